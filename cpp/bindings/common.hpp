@@ -1,0 +1,31 @@
+#pragma once
+// Shared helpers of the bindings: argument checks that raise ValueError with the expected shape.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <cmath>
+#include <string>
+
+namespace rrnn::py_bind {
+
+namespace py = pybind11;
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+inline std::string shape_of(const py::array& a) {
+  std::string s = "(";
+  for (py::ssize_t i = 0; i < a.ndim(); ++i) s += (i ? ", " : "") + std::to_string(a.shape(i));
+  return s + (a.ndim() == 1 ? ",)" : ")");
+}
+
+/// Raises ValueError unless every entry is finite, naming the flat index and the value.
+inline void require_finite(const Array& a, const char* name) {
+  const double* p = a.data();
+  for (py::ssize_t i = 0; i < a.size(); ++i) {
+    if (!std::isfinite(p[i])) {
+      throw py::value_error(std::string(name) + " must be finite: entry " + std::to_string(i) +
+                            " is " + std::to_string(p[i]));
+    }
+  }
+}
+
+}  // namespace rrnn::py_bind

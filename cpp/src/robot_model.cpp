@@ -1,0 +1,208 @@
+#include "rrnn/robot_model.hpp"
+
+#include <console_bridge/console.h>
+#include <urdf_parser/urdf_parser.h>
+
+#include <algorithm>
+#include <fstream>
+#include <limits>
+#include <mutex>
+#include <sstream>
+
+#include "rrnn/error.hpp"
+
+namespace rrnn {
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// urdfdom reports why a parse failed only through console_bridge; capture those lines so the
+// exception can carry them instead of leaving them on stderr.
+class CapturingHandler : public console_bridge::OutputHandler {
+ public:
+  void log(const std::string& text, console_bridge::LogLevel level, const char*, int) override {
+    if (level >= console_bridge::CONSOLE_BRIDGE_LOG_WARN) {
+      if (!messages.empty()) messages += "; ";
+      messages += text;
+    }
+  }
+  std::string messages;
+};
+
+std::mutex& parse_mutex() {
+  static std::mutex m;
+  return m;
+}
+
+urdf::ModelInterfaceSharedPtr parse(const std::string& xml, const std::string& source) {
+  std::lock_guard<std::mutex> lock(parse_mutex());
+  CapturingHandler handler;
+  console_bridge::OutputHandler* previous = console_bridge::getOutputHandler();
+  console_bridge::LogLevel previous_level = console_bridge::getLogLevel();
+  console_bridge::useOutputHandler(&handler);
+  console_bridge::setLogLevel(console_bridge::CONSOLE_BRIDGE_LOG_WARN);
+  urdf::ModelInterfaceSharedPtr model;
+  try {
+    model = urdf::parseURDF(xml);
+  } catch (const std::exception& e) {
+    handler.messages += e.what();
+  }
+  console_bridge::useOutputHandler(previous);
+  console_bridge::setLogLevel(previous_level);
+  if (!model) {
+    throw Error(source + ": not a valid URDF (malformed XML or missing required elements)" +
+                (handler.messages.empty() ? std::string() : ": " + handler.messages));
+  }
+  return model;
+}
+
+KDL::Vector to_kdl(const urdf::Vector3& v) { return KDL::Vector(v.x, v.y, v.z); }
+
+KDL::Frame to_kdl(const urdf::Pose& p) {
+  return KDL::Frame(
+      KDL::Rotation::Quaternion(p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w),
+      to_kdl(p.position));
+}
+
+const char* joint_type_name(int type) {
+  switch (type) {
+    case urdf::Joint::REVOLUTE: return "revolute";
+    case urdf::Joint::CONTINUOUS: return "continuous";
+    case urdf::Joint::PRISMATIC: return "prismatic";
+    case urdf::Joint::FLOATING: return "floating";
+    case urdf::Joint::PLANAR: return "planar";
+    case urdf::Joint::FIXED: return "fixed";
+    default: return "unknown";
+  }
+}
+
+std::string link_list(const std::vector<urdf::LinkSharedPtr>& links) {
+  std::string s;
+  for (const auto& l : links) s += (s.empty() ? "'" : ", '") + l->name + "'";
+  return s;
+}
+
+void collect_leaves(const urdf::LinkConstSharedPtr& link, std::vector<urdf::LinkSharedPtr>& out) {
+  if (link->child_links.empty()) {
+    out.push_back(std::const_pointer_cast<urdf::Link>(link));
+    return;
+  }
+  for (const auto& c : link->child_links) collect_leaves(c, out);
+}
+
+}  // namespace
+
+RobotModel RobotModel::from_urdf_file(const std::string& path, const std::string& base,
+                                      const std::string& tip) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open URDF file (missing or unreadable)");
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return from_urdf_string(ss.str(), base, tip, path);
+}
+
+RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::string& base,
+                                        const std::string& tip, const std::string& source) {
+  urdf::ModelInterfaceSharedPtr urdf_model = parse(xml, source);
+
+  urdf::LinkConstSharedPtr base_link =
+      base.empty() ? urdf_model->getRoot() : urdf_model->getLink(base);
+  if (!base_link) throw Error(source + ": unknown base link '" + base + "'");
+
+  urdf::LinkConstSharedPtr tip_link;
+  if (tip.empty()) {
+    std::vector<urdf::LinkSharedPtr> leaves;
+    collect_leaves(base_link, leaves);
+    if (leaves.size() != 1) {
+      throw Error(source + ": the tree branches below base link '" + base_link->name +
+                  "' into leaves " + link_list(leaves) + "; name the tip link");
+    }
+    tip_link = leaves.front();
+  } else {
+    tip_link = urdf_model->getLink(tip);
+    if (!tip_link) throw Error(source + ": unknown tip link '" + tip + "'");
+  }
+
+  // Walk up from the tip: in a tree the path to the base is unique, so no branch can sit on it.
+  std::vector<urdf::JointConstSharedPtr> joints;
+  for (urdf::LinkConstSharedPtr l = tip_link; l->name != base_link->name;) {
+    urdf::LinkConstSharedPtr parent = l->getParent();
+    if (!parent || !l->parent_joint) {
+      throw Error(source + ": base link '" + base_link->name + "' and tip link '" + tip_link->name +
+                  "' are not connected (the tip is not below the base)");
+    }
+    joints.push_back(l->parent_joint);
+    l = parent;
+  }
+  std::reverse(joints.begin(), joints.end());
+
+  RobotModel m;
+  m.name_ = urdf_model->getName();
+  m.base_ = base_link->name;
+  m.tip_ = tip_link->name;
+  m.source_ = source;
+  m.urdf_ = xml;
+  m.link_names_.push_back(m.base_);
+  std::vector<double> lo, hi, vel;
+  for (const auto& j : joints) {
+    const KDL::Frame origin = to_kdl(j->parent_to_joint_origin_transform);
+    const KDL::Vector axis = origin.M * to_kdl(j->axis);
+    KDL::Joint kdl_joint;
+    double lower = -kInf, upper = kInf, velocity = kInf;
+    switch (j->type) {
+      case urdf::Joint::FIXED:
+        kdl_joint = KDL::Joint(j->name, KDL::Joint::Fixed);
+        break;
+      case urdf::Joint::REVOLUTE:
+      case urdf::Joint::CONTINUOUS:
+      case urdf::Joint::PRISMATIC: {
+        if (j->axis.x == 0 && j->axis.y == 0 && j->axis.z == 0) {
+          throw Error(source + ": joint '" + j->name + "' has a zero axis");
+        }
+        const bool prismatic = j->type == urdf::Joint::PRISMATIC;
+        kdl_joint = KDL::Joint(j->name, origin.p, axis,
+                               prismatic ? KDL::Joint::TransAxis : KDL::Joint::RotAxis);
+        if (j->limits) {
+          if (j->type != urdf::Joint::CONTINUOUS) {
+            lower = j->limits->lower;
+            upper = j->limits->upper;
+            if (!(lower <= upper)) {
+              throw Error(source + ": joint '" + j->name + "' has lower limit " +
+                          std::to_string(lower) + " above upper limit " + std::to_string(upper));
+            }
+          }
+          // URDF has no way to say "unlimited"; a zero velocity would freeze the joint, so it is
+          // read as "not given".
+          if (j->limits->velocity > 0) velocity = j->limits->velocity;
+        }
+        lo.push_back(lower);
+        hi.push_back(upper);
+        vel.push_back(velocity);
+        m.joint_names_.push_back(j->name);
+        break;
+      }
+      default:
+        throw Error(source + ": joint '" + j->name + "' is of type " + joint_type_name(j->type) +
+                    ", which is not supported (only revolute, continuous, prismatic and fixed)");
+    }
+    m.chain_.addSegment(KDL::Segment(j->child_link_name, kdl_joint, origin));
+    m.link_names_.push_back(j->child_link_name);
+  }
+  if (m.joint_names_.empty()) {
+    throw Error(source + ": no moving joint between base link '" + m.base_ + "' and tip link '" +
+                m.tip_ + "'");
+  }
+  m.position_lower_ = Eigen::Map<Eigen::VectorXd>(lo.data(), lo.size());
+  m.position_upper_ = Eigen::Map<Eigen::VectorXd>(hi.data(), hi.size());
+  m.velocity_limit_ = Eigen::Map<Eigen::VectorXd>(vel.data(), vel.size());
+  return m;
+}
+
+std::string RobotModel::to_string() const {
+  std::ostringstream s;
+  s << "RobotModel(name='" << name_ << "', source='" << source_ << "', base='" << base_
+    << "', tip='" << tip_ << "', joints=" << n_joints() << ")";
+  return s.str();
+}
+
+}  // namespace rrnn

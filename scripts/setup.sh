@@ -1,0 +1,26 @@
+#!/usr/bin/env bash
+# Set-up, step 1 of 2: installs every dependency (Debian packages as root, Python packages into
+# ./.venv), builds and installs rrnn into the venv, then runs the main job.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends \
+    build-essential python3 python3-venv python3-dev \
+    liborocos-kdl-dev liburdfdom-dev libeigen3-dev libgtest-dev libgmock-dev libbenchmark-dev \
+    >/dev/null
+fi
+
+PYTHON=${PYTHON:-python3}
+[ -x .venv/bin/python ] || "$PYTHON" -m venv .venv
+.venv/bin/python -m pip install -q --upgrade pip
+# Build tools go into the venv so the C++ build and the wheel use the same CMake and pybind11;
+# the runtime dependencies come from pyproject.toml.
+.venv/bin/python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" "cmake>=3.20" ninja
+.venv/bin/python -m pip install -q --no-build-isolation ".[test]"
+
+if [ "${RRNN_SETUP_SKIP_MAIN:-0}" != 1 ]; then
+  .venv/bin/rrnn info
+fi
