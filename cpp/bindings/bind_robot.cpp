@@ -83,7 +83,7 @@ Eigen::MatrixXd two_rows(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) {
 
 }  // namespace
 
-const RobotModel& model_of(const py::object& robot) { return *robot.cast<PyRobot&>().model; }
+
 std::shared_ptr<const RobotModel> shared_model_of(const py::object& robot) {
   return robot.cast<PyRobot&>().model;
 }

@@ -29,3 +29,14 @@ inline void require_finite(const Array& a, const char* name) {
 }
 
 }  // namespace rrnn::py_bind
+
+#include <memory>
+
+namespace rrnn {
+class RobotModel;
+}
+
+namespace rrnn::py_bind {
+/// The model inside an `rrnn._core.Robot` (shared, so controllers can keep it alive).
+std::shared_ptr<const RobotModel> shared_model_of(const py::object& robot);
+}  // namespace rrnn::py_bind

@@ -4,7 +4,10 @@ The compiled core (``rrnn._core``) holds the kinematics, the controllers and the
 this package re-exports it with NumPy-friendly wrappers.
 """
 
-from rrnn._core import RrnnError, __version__
-from rrnn.robot import Robot
+from rrnn._core import Path, RrnnError, __version__, check_gains, design_gains
+from rrnn.robot import IIWA14_HOME, Robot
+from rrnn.scenarios import Scenario
+from rrnn.simulate import Trace, simulate
 
-__all__ = ["Robot", "RrnnError", "__version__"]
+__all__ = ["IIWA14_HOME", "Path", "Robot", "RrnnError", "Scenario", "Trace", "__version__",
+           "check_gains", "design_gains", "simulate"]

@@ -1,0 +1,50 @@
+#pragma once
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace rrnn {
+
+/// Bounds per derivative order k = 0..N (k = 0 angle in rad, k = 1 velocity in rad/s, ...,
+/// order k in rad/s^k), each a vector with one entry per joint: lower[k](j) <= theta_j^(k) <=
+/// upper[k](j). An infinite bound (lower -inf, upper +inf) means "no limit at that order".
+///
+/// Messages number joints from 1 (joint 1 is index 0), as robot descriptions name them
+/// (iiwa_joint_1..7); derivative orders are numbered from 0, as in the paper.
+struct Limits {
+  std::vector<Eigen::VectorXd> lower, upper;
+
+  Limits() = default;
+  /// Every bound +-infinity, orders 0..`orders`. Throws rrnn::Error for negative arguments.
+  Limits(int n_joints, int orders);
+  /// [-b_k, b_k] for every joint, k = 0..bound_per_order.size() - 1. Each b_k must be >= 0 and
+  /// not NaN (b_k = +inf: no limit at order k). Throws rrnn::Error otherwise.
+  static Limits symmetric(int n_joints, const std::vector<double>& bound_per_order);
+
+  /// N = lower.size() - 1, so -1 when empty.
+  int orders() const;
+  /// Size of lower[0]; 0 when empty.
+  int n_joints() const;
+
+  /// Throws rrnn::Error unless: lower.size() == upper.size() == orders + 1; every vector has
+  /// n_joints entries; no NaN; lower <= upper; for k >= 1 lower <= 0 <= upper (a box without 0
+  /// cannot be held at rest); no lower bound +inf and no upper bound -inf. The angle box (k = 0)
+  /// need not contain 0. joint_names is optional; when given it must have n_joints entries and
+  /// the name appears next to the joint number in messages.
+  void validate(int n_joints, int orders, const std::vector<std::string>& joint_names = {}) const;
+
+  /// One line per order with name and unit. Values are printed in the shortest form that reads
+  /// back to the same double ("inf"/"-inf" for no limit), as [a, b, c] lists, so they can be
+  /// pasted into a test or a config without losing a bit.
+  std::string to_string() const;
+};
+
+/// "angle", "velocity", "acceleration", "jerk", "snap", "crackle", "pop", then "order 7", ...
+/// The pointer is to static storage (valid for the whole program); k < 0 gives
+/// "invalid order", k above 127 gives "order >127".
+const char* order_name(int k);
+/// "rad", "rad/s", "rad/s^2", ... ("?" for k < 0).
+std::string order_unit(int k);
+
+}  // namespace rrnn

@@ -1,0 +1,106 @@
+#pragma once
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace rrnn {
+
+/// Timing law s(tau) that maps normalised time tau in [0,1] to normalised progress s in [0,1].
+enum class Timing {
+  Smooth,  ///< degree-11 smoothstep: derivatives 1..5 vanish at both ends
+  Sin2,    ///< sin^2(pi tau / 2): velocity vanishes at the ends, acceleration does not
+  Const,   ///< s = tau: constant speed, velocity jumps at the ends
+};
+
+/// Parses "smooth" | "sin2" | "const" (exact, lower case); throws Error listing the valid names.
+Timing timing_from_string(const std::string& name);
+/// The name timing_from_string accepts; "unknown" for a value outside the enum.
+const char* to_string(Timing timing);
+
+/// d^k s / d tau^k of the timing law s(tau), k = 0..5.
+/// Smooth: degree-11 smoothstep s(tau) = tau^6 * sum_{k=0..5} C(5+k,k) (1-tau)^k, whose derivatives
+///   1..5 vanish at both ends.
+/// Sin2: s = sin^2(pi tau / 2)  (velocity zero at ends, acceleration jumps at tau = 0).
+/// Const: s = tau.
+/// tau is clamped to [0,1]: outside it the law holds still (s = 0 or 1, every derivative 0), so
+/// that the caller sees the same rest state Path::sample reports before the start and after the
+/// end. At tau = 0 and tau = 1 themselves the one-sided derivative from inside [0,1] is returned
+/// (e.g. Const gives 1, Sin2 gives pi^2/2 for k = 2 at tau = 0).
+/// Throws Error for k outside 0..5 or non-finite tau.
+double timing_derivative(Timing timing, double tau, int k);
+
+enum class PathKind { Circle, Square, Line, Waypoints };
+/// "circle" | "square" | "line" | "waypoints"; "unknown" for a value outside the enum.
+const char* to_string(PathKind kind);
+
+/// Cartesian reference path r_d(t) (m) with its analytic velocity (m/s), for t in [0, duration].
+/// Immutable after construction; every quantity sample() needs is precomputed by the factory.
+class Path {
+ public:
+  /// Circle of radius R (m) through `start` in the plane spanned by unit vectors u, v (default
+  /// base y and z): centre c = start - R u, r_d = c + R (cos(phi) u + sin(phi) v),
+  /// phi = 2 pi s(t/T). One full turn, so the path ends where it started.
+  static Path circle(const Eigen::Vector3d& start, double radius_m, double duration_s,
+                     Timing timing, const Eigen::Vector3d& u = Eigen::Vector3d::UnitY(),
+                     const Eigen::Vector3d& v = Eigen::Vector3d::UnitZ());
+  /// Square of side L (m): corners start -> start+L u -> start+L u+L v -> start+L v -> start;
+  /// each side a rest-to-rest segment of duration T/4 with the timing law applied per segment.
+  static Path square(const Eigen::Vector3d& start, double side_m, double duration_s,
+                     Timing timing, const Eigen::Vector3d& u = Eigen::Vector3d::UnitY(),
+                     const Eigen::Vector3d& v = Eigen::Vector3d::UnitZ());
+  /// Straight rest-to-rest line from start to end (m) in duration_s (s).
+  static Path line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double duration_s,
+                   Timing timing);
+  /// Polyline through >= 2 points (m), each segment rest-to-rest, segment durations proportional
+  /// to segment length so that the peak speed is the same on every segment.
+  static Path waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
+                        Timing timing);
+
+  /// Desired position (m) and velocity (m/s) at time t (s). Motion covers the half-open interval
+  /// [0, duration): t < 0 gives the start at rest, t >= duration the end at rest. A NaN t gives
+  /// NaN outputs, so the caller's finiteness check reports it instead of a silent hold.
+  /// No heap allocation, noexcept: this runs inside a 1 kHz control step.
+  void sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity) const noexcept;
+  /// Total duration T (s).
+  double duration() const noexcept;
+  PathKind kind() const noexcept;
+  Timing timing() const noexcept;
+  /// The corner/waypoint list (m) for plotting and logs: square gives its 5 corners as a closed
+  /// polyline (start repeated at the end), line {start, end}, waypoints the points; circle: empty.
+  const std::vector<Eigen::Vector3d>& vertices() const noexcept;
+  /// Paste-able description with round-trip precision, e.g.
+  /// "Path::circle(start=(0.5, 0, 0.3), radius=0.15 m, duration=30 s, timing=smooth)";
+  /// u and v are listed only when they differ from the defaults.
+  std::string to_string() const;
+
+ private:
+  /// One rest-to-rest straight piece r = (1 - s) from + s to, s = s((t - t_begin) / duration).
+  struct Segment {
+    Eigen::Vector3d from;
+    Eigen::Vector3d to;
+    Eigen::Vector3d delta;  ///< to - from (m)
+    double t_begin = 0.0;   ///< s
+    double inv_duration = 0.0;  ///< 1/s
+  };
+
+  Path(PathKind kind, Timing timing, double duration_s);
+
+  PathKind kind_;
+  Timing timing_;
+  double duration_;
+  Eigen::Vector3d start_;  ///< held for t < 0
+  Eigen::Vector3d end_;    ///< held for t >= duration
+  // Circle and square: the factory arguments, kept for to_string().
+  double size_ = 0.0;  ///< radius (circle) or side (square), m
+  Eigen::Vector3d u_ = Eigen::Vector3d::UnitY();
+  Eigen::Vector3d v_ = Eigen::Vector3d::UnitZ();
+  // Circle only, precomputed so that sample() is a handful of flops and one sincos.
+  Eigen::Vector3d centre_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d radius_u_ = Eigen::Vector3d::Zero();  ///< R u (m)
+  Eigen::Vector3d radius_v_ = Eigen::Vector3d::Zero();  ///< R v (m)
+  std::vector<Segment> segments_;  ///< square, line, waypoints; sorted by t_begin
+  std::vector<Eigen::Vector3d> vertices_;
+};
+
+}  // namespace rrnn

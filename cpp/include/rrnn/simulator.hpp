@@ -1,0 +1,62 @@
+#pragma once
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "rrnn/controller.hpp"
+#include "rrnn/limits.hpp"
+#include "rrnn/path.hpp"
+
+namespace rrnn {
+
+struct SimulationOptions {
+  double duration = 0.0;        ///< s; 0 means the path's duration
+  int record_every = 1;         ///< keep every k-th control step in the trace (metrics use all)
+  double fd_spacing = 0.01;     ///< H (s): spacing of the finite-difference metrics, a multiple of dt
+  double tolerance = 1e-9;      ///< relative: |x| > bound (1 + tol) counts as a violation
+  Limits limits;                ///< bounds the metrics compare against, orders 0..N
+  Eigen::VectorXd q0;           ///< start (rad), at rest
+};
+
+/// Statistics of one derivative order, per joint.
+struct OrderStats {
+  bool available = false;       ///< false where a method has no state of that order
+  Eigen::VectorXd max_abs;      ///< max |θ^(k)| (rad/s^k)
+  Eigen::VectorXd ratio;        ///< max of θ^(k)/upper (θ^(k) > 0) or θ^(k)/lower (< 0); 0 for no bound
+  Eigen::VectorXi violations;   ///< samples beyond the bound
+  Eigen::VectorXd violation_time;  ///< s: violations × sample spacing
+};
+
+struct Metrics {
+  double max_error = 0.0;       ///< m, tool-point position error
+  double rms_error = 0.0;       ///< m
+  double fd_spacing = 0.0;      ///< H (s) used for `finite_differences`
+  /// Index k = 0..N. (a) From the controller's own states (exact derivatives for the cascade).
+  std::vector<OrderStats> states;
+  /// (b) From finite differences of the interval-mean velocity at spacing H, with the arm at rest
+  /// before t = 0; the same measure for every method.
+  std::vector<OrderStats> finite_differences;
+};
+
+struct Trace {
+  Result result = Result::Working;  ///< Finished, or the error that stopped the run
+  std::string message;              ///< why it stopped early (empty when Finished)
+  double dt = 0.0;
+  int steps = 0;                    ///< control steps completed
+  Eigen::VectorXd t;                ///< s, (T)
+  Eigen::MatrixXd q;                ///< rad, (T × n)
+  /// derivatives[k] (T × n), k = 0..orders of the controller: state at t, top order the value
+  /// commanded over [t, t + dt).
+  std::vector<Eigen::MatrixXd> derivatives;
+  Eigen::MatrixXd ee, ee_desired;   ///< m, (T × 3)
+  Eigen::VectorXd error;            ///< m, |ee − ee_desired|, (T)
+  Metrics metrics;
+};
+
+/// Runs `controller` along `path` from rest at options.q0 with the controller's fixed step.
+/// Arrays are allocated once up front; the loop allocates nothing. Throws rrnn::Error for bad
+/// options; a controller error (e.g. a non-finite state) ends the run early with `result` set
+/// and the trace cut at the last finite sample.
+Trace simulate(Controller& controller, const Path& path, const SimulationOptions& options);
+
+}  // namespace rrnn

@@ -1,0 +1,359 @@
+// GCC 12 reports a false -Wmaybe-uninitialized inside Eigen's blocked Householder code (only run
+// for matrices of 48+ rows) when Eigen is included with -I rather than as a system header. The
+// state of that diagnostic follows the header's source lines, so it must be set before the first
+// Eigen include, which is the one in gains.hpp.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+#include "rrnn/gains.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
+#include <vector>
+
+#include "rrnn/error.hpp"
+
+namespace rrnn {
+
+namespace {
+
+constexpr int kMaxOrders = 8;
+// Routh entries within this fraction of the terms they were computed from are cancellation
+// residue: the paper's circle gains give k4 (k5 - k3) = 0 exactly, which rounding must not hide.
+constexpr double kRouthZero = 1e-10;
+// Stand-in for a zero first-column entry; small against the O(1) entries of the rescaled
+// array, large enough that the 1/epsilon terms that follow stay far from overflow.
+constexpr double kRouthEpsilon = 1e-10;
+
+// Shortest decimal that reads back to the same double, so a rejected value can be pasted back.
+std::string fmt(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  char buf[32];
+  for (int precision = 1; precision <= 17; ++precision) {
+    std::snprintf(buf, sizeof buf, "%.*g", precision, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  return buf;
+}
+
+std::string fmt4(double v, bool sign = false) {
+  if (std::isinf(v)) return v > 0 ? "+inf" : "-inf";
+  char buf[32];
+  std::snprintf(buf, sizeof buf, sign ? "%+.4g" : "%.4g", v);
+  return buf;
+}
+
+void check_orders(int n, const std::string& who) {
+  if (n < 1 || n > kMaxOrders)
+    throw Error(who + ": orders " + std::to_string(n) + " is outside the supported range 1.." +
+                std::to_string(kMaxOrders));
+}
+
+void check_gain_vector(const Eigen::VectorXd& gains, const std::string& who) {
+  const int n = static_cast<int>(gains.size());
+  if (n < 1 || n > kMaxOrders)
+    throw Error(who + ": " + std::to_string(n) + " gains given (orders " + std::to_string(n) +
+                "), the supported orders are 1.." + std::to_string(kMaxOrders));
+  for (int i = 0; i < n; ++i)
+    if (!(std::isfinite(gains(i)) && gains(i) > 0))
+      throw Error(who + ": gain k" + std::to_string(i + 1) + " (index " + std::to_string(i) +
+                  ") is " + fmt(gains(i)) + ", every gain must be finite and > 0");
+}
+
+void check_positive(double v, const std::string& who, const std::string& what,
+                    const std::string& unit) {
+  if (!(std::isfinite(v) && v > 0))
+    throw Error(who + ": " + what + " " + fmt(v) + unit + " must be finite and > 0");
+}
+
+void check_lambda(double lambda, const std::string& who) {
+  if (!(std::isfinite(lambda) && lambda >= 0))
+    throw Error(who + ": lambda " + fmt(lambda) +
+                " must be finite and >= 0 (an eigenvalue of J^T J)");
+}
+
+double factorial(int n) {
+  double f = 1;
+  for (int i = 2; i <= n; ++i) f *= i;
+  return f;
+}
+
+// u = L x for one mode, built from the cascade itself rather than from D_N, so that tests
+// comparing the two check the derivation of the closed form.
+Eigen::RowVectorXd feedback_row(const Eigen::VectorXd& gains, double lambda) {
+  const int n = static_cast<int>(gains.size());
+  Eigen::RowVectorXd w = Eigen::RowVectorXd::Zero(n);
+  w(0) = -gains(0) * lambda;  // w1 = -k1 lambda x0
+  for (int i = 1; i < n; ++i) {
+    Eigen::RowVectorXd xi = Eigen::RowVectorXd::Zero(n);
+    xi(i) = 1;
+    w = -gains(i) * (xi - w);  // w(i+1) = -k(i+1) (x_i - w_i)
+  }
+  return w;
+}
+
+Eigen::MatrixXd continuous_matrix(const Eigen::VectorXd& gains, double lambda) {
+  const int n = static_cast<int>(gains.size());
+  Eigen::MatrixXd m = Eigen::MatrixXd::Zero(n, n);
+  for (int i = 0; i + 1 < n; ++i) m(i, i + 1) = 1;
+  m.row(n - 1) += feedback_row(gains, lambda);
+  return m;
+}
+
+Eigen::MatrixXd discrete_matrix(const Eigen::VectorXd& gains, double dt, double lambda) {
+  const int n = static_cast<int>(gains.size());
+  Eigen::MatrixXd phi = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd gamma(n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = i; j < n; ++j) phi(i, j) = std::pow(dt, j - i) / factorial(j - i);
+    gamma(i) = std::pow(dt, n - i) / factorial(n - i);
+  }
+  return phi + gamma * feedback_row(gains, lambda);
+}
+
+double spectral_radius_of(const Eigen::MatrixXd& m) {
+  if (m.size() == 0) return 0;
+  Eigen::EigenSolver<Eigen::MatrixXd> es(m, false);
+  return es.eigenvalues().cwiseAbs().maxCoeff();
+}
+
+// Monic polynomial in sigma = s / rho with rho ~ the largest root modulus, so that Routh
+// entries and companion eigenvalues are O(1) even when kN...k1 ~ 1e25 (paper's square gains).
+// A positive rescaling of s keeps every root in its half-plane.
+double rescale(const Eigen::VectorXd& poly, Eigen::VectorXd& out) {
+  const int n = static_cast<int>(poly.size()) - 1;
+  out = poly / poly(0);
+  double rho = 0;
+  for (int j = 1; j <= n; ++j)
+    if (out(j) != 0) rho = std::max(rho, std::pow(std::abs(out(j)), 1.0 / j));
+  if (!(rho > 0 && std::isfinite(rho))) rho = 1;
+  for (int j = 1; j <= n; ++j)
+    for (int q = 0; q < j; ++q) out(j) /= rho;
+  return rho;
+}
+
+void check_poly(const Eigen::VectorXd& poly, const std::string& who) {
+  if (poly.size() == 0) throw Error(who + ": empty polynomial (need the leading coefficient)");
+  for (Eigen::Index j = 0; j < poly.size(); ++j)
+    if (!std::isfinite(poly(j)))
+      throw Error(who + ": coefficient " + std::to_string(j) + " (of s^" +
+                  std::to_string(poly.size() - 1 - j) + ") is " + fmt(poly(j)) +
+                  ", must be finite");
+  if (poly(0) == 0)
+    throw Error(who + ": leading coefficient (of s^" + std::to_string(poly.size() - 1) +
+                ") is 0; drop leading zeros so the degree is defined");
+}
+
+Eigen::VectorXcd roots_of(const Eigen::VectorXd& poly) {
+  const int n = static_cast<int>(poly.size()) - 1;
+  if (n <= 0) return Eigen::VectorXcd(0);
+  Eigen::VectorXd c;
+  const double rho = rescale(poly, c);
+  Eigen::MatrixXd companion = Eigen::MatrixXd::Zero(n, n);
+  companion.row(0) = -c.tail(n).transpose();
+  for (int i = 1; i < n; ++i) companion(i, i - 1) = 1;
+  Eigen::EigenSolver<Eigen::MatrixXd> es(companion, false);
+  return es.eigenvalues() * rho;
+}
+
+double max_real(const Eigen::VectorXcd& roots) {
+  return roots.size() ? roots.real().maxCoeff() : -std::numeric_limits<double>::infinity();
+}
+
+struct Routh {
+  int rhp_roots;  // sign changes in the first column
+  bool strict;    // no special case met and every first-column entry > 0: Hurwitz
+};
+
+Routh routh(const Eigen::VectorXd& poly, const std::string& who) {
+  check_poly(poly, who);
+  const int n = static_cast<int>(poly.size()) - 1;
+  if (n == 0) return {0, true};
+  Eigen::VectorXd c;
+  rescale(poly, c);
+
+  // Rows hold the coefficients of s^p, s^(p-2), ...; one spare zero so "j + 1" never overruns.
+  const int width = n / 2 + 2;
+  Eigen::VectorXd prev = Eigen::VectorXd::Zero(width), cur = Eigen::VectorXd::Zero(width);
+  for (int j = 0; 2 * j <= n; ++j) prev(j) = c(2 * j);
+  for (int j = 0; 2 * j + 1 <= n; ++j) cur(j) = c(2 * j + 1);
+
+  std::vector<double> first{prev(0)};
+  bool strict = true;
+  for (int i = 1; i <= n; ++i) {
+    const int p = n - i;  // cur holds the row of s^p
+    const int len = p / 2 + 1;
+    if (cur.head(len).cwiseAbs().maxCoeff() == 0) {
+      // Roots symmetric about the origin: the row above, as a polynomial in s, divides D;
+      // its derivative continues the array.
+      strict = false;
+      for (int j = 0; j < len; ++j) cur(j) = prev(j) * (p + 1 - 2 * j);
+    }
+    if (cur(0) == 0) {
+      strict = false;
+      cur(0) = kRouthEpsilon * cur.head(len).cwiseAbs().maxCoeff();
+    }
+    first.push_back(cur(0));
+    if (i == n) break;
+
+    Eigen::VectorXd next = Eigen::VectorXd::Zero(width);
+    for (int j = 0; j < (p - 1) / 2 + 1; ++j) {
+      const double a = cur(0) * prev(j + 1), b = prev(0) * cur(j + 1);
+      const double e = (a - b) / cur(0);
+      const double scale = (std::abs(a) + std::abs(b)) / std::abs(cur(0));
+      next(j) = std::abs(e) <= kRouthZero * scale ? 0.0 : e;
+    }
+    prev = cur;
+    cur = next;
+  }
+
+  int changes = 0;
+  for (std::size_t i = 1; i < first.size(); ++i)
+    if ((first[i] > 0) != (first[i - 1] > 0)) ++changes;
+  // Leading entry is +1 after normalisation, so no sign change means every entry is positive.
+  return {changes, strict && changes == 0};
+}
+
+Eigen::VectorXd char_poly(const Eigen::VectorXd& gains, double lambda, const std::string& who) {
+  const int n = static_cast<int>(gains.size());
+  Eigen::VectorXd c(n + 1);
+  c(0) = 1;
+  double product = 1;
+  for (int j = 1; j <= n; ++j) {
+    product *= gains(n - j);  // kN, kN k(N-1), ..., kN...k1
+    c(j) = product;
+  }
+  c(n) *= lambda;
+  if (!c.allFinite())
+    throw Error(who + ": the gain product kN...k1 lambda overflows a double (" + fmt(c(n)) +
+                ")");
+  return c;
+}
+
+}  // namespace
+
+Eigen::VectorXd design_gains(int orders, double dt_s, double ratio, double lambda_max) {
+  const std::string who = "design_gains";
+  check_orders(orders, who);
+  check_positive(dt_s, who, "dt_s", " s");
+  if (!(std::isfinite(ratio) && ratio > 1))
+    throw Error(who + ": ratio " + fmt(ratio) +
+                " must be finite and > 1 (each level slower than the one above)");
+  check_positive(lambda_max, who, "lambda_max", "");
+
+  Eigen::VectorXd k(orders);
+  // k_N dt = 1: the top level settles within about one step under zero-order hold.
+  k(orders - 1) = 1.0 / dt_s;
+  for (int i = orders - 2; i >= 1; --i) k(i) = k(i + 1) / ratio;
+  // The task loop's rate is k1 lambda, so lambda_max sets its fastest mode.
+  k(0) = orders > 1 ? k(1) / (ratio * lambda_max) : 1.0 / (dt_s * lambda_max) / ratio;
+  return k;
+}
+
+Eigen::MatrixXd continuous_closed_loop(const Eigen::VectorXd& gains, double lambda) {
+  const std::string who = "continuous_closed_loop";
+  check_gain_vector(gains, who);
+  check_lambda(lambda, who);
+  return continuous_matrix(gains, lambda);
+}
+
+Eigen::MatrixXd discrete_closed_loop(const Eigen::VectorXd& gains, double dt_s, double lambda) {
+  const std::string who = "discrete_closed_loop";
+  check_gain_vector(gains, who);
+  check_positive(dt_s, who, "dt_s", " s");
+  check_lambda(lambda, who);
+  return discrete_matrix(gains, dt_s, lambda);
+}
+
+Eigen::VectorXd characteristic_polynomial(const Eigen::VectorXd& gains, double lambda) {
+  const std::string who = "characteristic_polynomial";
+  check_gain_vector(gains, who);
+  check_lambda(lambda, who);
+  return char_poly(gains, lambda, who);
+}
+
+int routh_hurwitz_rhp_roots(const Eigen::VectorXd& poly) {
+  return routh(poly, "routh_hurwitz_rhp_roots").rhp_roots;
+}
+
+GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_max, int grid) {
+  const std::string who = "check_gains";
+  check_gain_vector(gains, who);
+  check_positive(dt_s, who, "dt_s", " s");
+  check_positive(lambda_max, who, "lambda_max", "");
+  if (grid < 1) throw Error(who + ": grid " + std::to_string(grid) + " must be >= 1");
+
+  const int n = static_cast<int>(gains.size());
+  GainReport r;
+  r.orders = n;
+  r.dt_s = dt_s;
+  r.lambda_max = lambda_max;
+  r.grid = grid;
+
+  // The discrete loop depends on dt only through k_i dt; with those gains and a unit step the
+  // matrix is the one of the state theta^(i) dt^i, whose entries are O(k dt) instead of spanning
+  // dt^N .. kN...k1 (eigenvalues unchanged, far better conditioned).
+  const Eigen::VectorXd gains_dt = gains * dt_s;
+
+  // Inner loop (lambda = 0): D_N(s) = s * D_inner(s) and the discrete matrix is block upper
+  // triangular with the theta mode's z = 1 in the corner, so both drop exactly.
+  const Eigen::VectorXd inner_poly = char_poly(gains, 0.0, who).head(n);
+  r.inner_max_real_part = max_real(roots_of(inner_poly));
+  const bool inner_hurwitz = routh(inner_poly, who).strict;
+  r.inner_spectral_radius =
+      spectral_radius_of(discrete_matrix(gains_dt, 1.0, 0.0).bottomRightCorner(n - 1, n - 1));
+
+  r.continuous_stable = inner_hurwitz;
+  r.max_real_part = -std::numeric_limits<double>::infinity();
+  r.spectral_radius = 0;
+  for (int j = 1; j <= grid; ++j) {
+    const double lambda = j == grid ? lambda_max : lambda_max * j / grid;
+    const Eigen::VectorXd poly = char_poly(gains, lambda, who);
+    const double re = max_real(roots_of(poly));
+    if (re > r.max_real_part) {
+      r.max_real_part = re;
+      r.worst_lambda = lambda;
+    }
+    const Routh rh = routh(poly, who);
+    r.continuous_stable = r.continuous_stable && rh.strict;
+    r.routh_sign_changes = std::max(r.routh_sign_changes, rh.rhp_roots);
+    r.spectral_radius =
+        std::max(r.spectral_radius, spectral_radius_of(discrete_matrix(gains_dt, 1.0, lambda)));
+  }
+  r.discrete_stable = r.spectral_radius < 1 && r.inner_spectral_radius < 1;
+  return r;
+}
+
+std::string GainReport::to_string() const {
+  std::string s = std::to_string(orders) + " orders, dt = " + fmt4(dt_s) + " s, lambda on " +
+                  std::to_string(grid) + " points in (0, " + fmt4(lambda_max) + "]: ";
+  s += stable() ? "stable."
+                : std::string("UNSTABLE (") +
+                      (continuous_stable ? "discrete loop"
+                                         : discrete_stable ? "continuous loop" : "both loops") +
+                      ").";
+  s += " Continuous loop: largest real part " + fmt4(max_real_part, true) +
+       " 1/s at lambda = " + fmt4(worst_lambda) + ", Routh counts " +
+       (routh_sign_changes ? std::to_string(routh_sign_changes) : std::string("no")) +
+       " right-half-plane root" + (routh_sign_changes == 1 ? "" : "s") + ";";
+  s += orders > 1 ? " inner loop (orders 1.." + std::to_string(orders - 1) +
+                        ", lambda = 0) " + fmt4(inner_max_real_part, true) + " 1/s."
+                  : " no inner loop (1 order).";
+  s += " Discrete loop (zero-order hold): spectral radius " + fmt4(spectral_radius) +
+       (orders > 1 ? ", inner loop " + fmt4(inner_spectral_radius) : std::string()) +
+       " (stable below 1).";
+  return s;
+}
+
+}  // namespace rrnn

@@ -1,0 +1,384 @@
+#include "rrnn/path.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+#include <sstream>
+
+#include "rrnn/error.hpp"
+
+namespace rrnn {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kTwoPi = 2.0 * kPi;
+/// Tolerance on |u| - 1 and u.v for the plane of circle and square; loose enough for vectors
+/// typed in by hand or normalised in another program, tight enough that R stays R to 1e-9.
+constexpr double kBasisTolerance = 1e-9;
+
+/// Shortest decimal that parses back to the same double, so messages and to_string() can be
+/// pasted back without drift (default stream precision would print 1 + 1e-8 as "1").
+std::string fmt(double x) {
+  if (std::isnan(x)) return "nan";
+  if (std::isinf(x)) return x > 0 ? "inf" : "-inf";
+  // %g switches to an exponent once the integer digits exceed the precision ("3e+01" for 30);
+  // in the range people type by hand, keep raising the precision until the plain form appears.
+  const bool plain_range = x == 0.0 || (std::abs(x) >= 1e-4 && std::abs(x) < 1e15);
+  char buffer[40];
+  for (int precision = 1; precision <= 17; ++precision) {
+    std::snprintf(buffer, sizeof buffer, "%.*g", precision, x);
+    const bool exponent = std::strchr(buffer, 'e') != nullptr;
+    if (std::strtod(buffer, nullptr) == x && !(plain_range && exponent)) break;
+  }
+  return buffer;
+}
+
+std::string fmt(const Eigen::Vector3d& p) {
+  return "(" + fmt(p.x()) + ", " + fmt(p.y()) + ", " + fmt(p.z()) + ")";
+}
+
+void check_finite(const char* where, const char* name, const Eigen::Vector3d& p) {
+  if (!p.allFinite()) {
+    throw Error(std::string(where) + ": " + name + " must be finite, got " + fmt(p));
+  }
+}
+
+void check_positive(const char* where, const char* name, double value, const char* unit) {
+  if (!std::isfinite(value)) {
+    throw Error(std::string(where) + ": " + name + " must be finite, got " + fmt(value));
+  }
+  if (!(value > 0.0)) {
+    throw Error(std::string(where) + ": " + name + " must be > 0 " + unit + ", got " +
+                fmt(value));
+  }
+}
+
+void check_basis(const char* where, const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+  check_finite(where, "u", u);
+  check_finite(where, "v", v);
+  const auto check_unit = [where](const char* name, const Eigen::Vector3d& w) {
+    const double norm = w.norm();
+    if (!(std::abs(norm - 1.0) <= kBasisTolerance)) {
+      throw Error(std::string(where) + ": " + name + " must be a unit vector (| |" + name +
+                  "| - 1 | <= " + fmt(kBasisTolerance) + "), got |" + name + "| = " +
+                  fmt(norm) + " for " + name + " = " + fmt(w));
+    }
+  };
+  check_unit("u", u);
+  check_unit("v", v);
+  const double dot = u.dot(v);
+  if (!(std::abs(dot) <= kBasisTolerance)) {
+    throw Error(std::string(where) + ": u and v must be orthogonal (|u.v| <= " +
+                fmt(kBasisTolerance) + "), got u.v = " + fmt(dot));
+  }
+}
+
+/// s and ds/dtau of the law on tau already clamped to [0,1]; one call per sample().
+void law(Timing timing, double tau, double& s, double& ds) noexcept {
+  switch (timing) {
+    case Timing::Smooth: {
+      const double m = 1.0 - tau;
+      const double tau2 = tau * tau;
+      // Factored form: near tau = 1 it is 1 * (1 + small), where the monomial form cancels
+      // terms of size ~3465 and leaves ~1e-12 of noise that downstream differentiation amplifies.
+      const double tail = 1.0 + m * (6.0 + m * (21.0 + m * (56.0 + m * (126.0 + m * 252.0))));
+      s = tau2 * tau2 * tau2 * tail;
+      const double w = tau * m;
+      const double w2 = w * w;
+      ds = 2772.0 * w2 * w2 * w;
+      return;
+    }
+    case Timing::Sin2: {
+      // Reflect onto [0, 1/2] so that tau = 1 gives exactly s = 1 and ds = 0 (sin(pi) != 0).
+      if (tau <= 0.5) {
+        const double h = std::sin(0.5 * kPi * tau);
+        s = h * h;
+        ds = 0.5 * kPi * std::sin(kPi * tau);
+      } else {
+        const double r = 1.0 - tau;
+        const double h = std::cos(0.5 * kPi * r);
+        s = h * h;
+        ds = 0.5 * kPi * std::sin(kPi * r);
+      }
+      return;
+    }
+    case Timing::Const:
+      s = tau;
+      ds = 1.0;
+      return;
+  }
+  s = tau;  // unreachable for valid enum values; keeps the outputs defined
+  ds = 0.0;
+}
+
+/// k-th derivative on tau already in [0,1], k already in 0..5.
+double derivative_in_range(Timing timing, double tau, int k) noexcept {
+  double s = 0.0;
+  double ds = 0.0;
+  law(timing, tau, s, ds);
+  if (k == 0) return s;
+  if (k == 1) return ds;
+  switch (timing) {
+    case Timing::Smooth: {
+      // With w = tau (1 - tau) every derivative is a polynomial in w times (1 - 2 tau)^{0 or 1}
+      // (use (1 - 2 tau)^2 = 1 - 4 w); the w factors make the zeros at both ends exact.
+      const double w = tau * (1.0 - tau);
+      const double d = 1.0 - 2.0 * tau;
+      switch (k) {
+        case 2: return 13860.0 * (w * w) * (w * w) * d;
+        case 3: return 27720.0 * (w * w * w) * (2.0 - 9.0 * w);
+        case 4: return 166320.0 * (w * w) * (1.0 - 6.0 * w) * d;
+        default: return 332640.0 * w * (1.0 - 14.0 * w + 42.0 * w * w);
+      }
+    }
+    case Timing::Sin2: {
+      // s^(k) = -(pi^k / 2) cos(pi tau + k pi / 2); evaluated on the reflected argument for the
+      // same exact end values as law().
+      const bool reflect = tau > 0.5;
+      const double x = kPi * (reflect ? 1.0 - tau : tau);
+      const double sin_pt = std::sin(x);                          // sin(pi tau)
+      const double cos_pt = reflect ? -std::cos(x) : std::cos(x);  // cos(pi tau)
+      const double pk = 0.5 * std::pow(kPi, k);
+      switch (k) {
+        case 2: return pk * cos_pt;
+        case 3: return -pk * sin_pt;
+        case 4: return -pk * cos_pt;
+        default: return pk * sin_pt;
+      }
+    }
+    case Timing::Const:
+      return 0.0;
+  }
+  return 0.0;
+}
+
+}  // namespace
+
+Timing timing_from_string(const std::string& name) {
+  if (name == "smooth") return Timing::Smooth;
+  if (name == "sin2") return Timing::Sin2;
+  if (name == "const") return Timing::Const;
+  throw Error("timing: unknown name '" + name + "', valid names are smooth, sin2, const");
+}
+
+const char* to_string(Timing timing) {
+  switch (timing) {
+    case Timing::Smooth: return "smooth";
+    case Timing::Sin2: return "sin2";
+    case Timing::Const: return "const";
+  }
+  return "unknown";
+}
+
+const char* to_string(PathKind kind) {
+  switch (kind) {
+    case PathKind::Circle: return "circle";
+    case PathKind::Square: return "square";
+    case PathKind::Line: return "line";
+    case PathKind::Waypoints: return "waypoints";
+  }
+  return "unknown";
+}
+
+double timing_derivative(Timing timing, double tau, int k) {
+  if (k < 0 || k > 5) {
+    throw Error("timing derivative: order k must be in 0..5, got " + std::to_string(k));
+  }
+  if (!std::isfinite(tau)) throw Error("timing derivative: tau must be finite, got " + fmt(tau));
+  if (tau < 0.0) return 0.0;  // s = 0 held before the start
+  if (tau > 1.0) return k == 0 ? 1.0 : 0.0;  // s = 1 held after the end
+  return derivative_in_range(timing, tau, k);
+}
+
+Path::Path(PathKind kind, Timing timing, double duration_s)
+    : kind_(kind), timing_(timing), duration_(duration_s), start_(), end_() {}
+
+Path Path::circle(const Eigen::Vector3d& start, double radius_m, double duration_s,
+                  Timing timing, const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+  constexpr const char* kWhere = "path circle";
+  check_finite(kWhere, "start", start);
+  check_positive(kWhere, "radius", radius_m, "m");
+  check_positive(kWhere, "duration", duration_s, "s");
+  check_basis(kWhere, u, v);
+  Path path(PathKind::Circle, timing, duration_s);
+  path.start_ = start;
+  path.end_ = start;  // one full turn; exact, whereas c + R u would differ by rounding
+  path.size_ = radius_m;
+  path.u_ = u;
+  path.v_ = v;
+  path.centre_ = start - radius_m * u;
+  path.radius_u_ = radius_m * u;
+  path.radius_v_ = radius_m * v;
+  return path;
+}
+
+Path Path::square(const Eigen::Vector3d& start, double side_m, double duration_s, Timing timing,
+                  const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+  constexpr const char* kWhere = "path square";
+  check_finite(kWhere, "start", start);
+  check_positive(kWhere, "side", side_m, "m");
+  check_positive(kWhere, "duration", duration_s, "s");
+  check_basis(kWhere, u, v);
+  Path path(PathKind::Square, timing, duration_s);
+  path.size_ = side_m;
+  path.u_ = u;
+  path.v_ = v;
+  const Eigen::Vector3d a = start;
+  const Eigen::Vector3d b = start + side_m * u;
+  const Eigen::Vector3d c = b + side_m * v;
+  const Eigen::Vector3d d = start + side_m * v;
+  path.vertices_ = {a, b, c, d, a};
+  path.start_ = start;
+  path.end_ = start;
+  const double quarter = 0.25 * duration_s;  // exact: a power-of-two scaling
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Vector3d& from = path.vertices_[static_cast<std::size_t>(i)];
+    const Eigen::Vector3d& to = path.vertices_[static_cast<std::size_t>(i) + 1];
+    path.segments_.push_back({from, to, to - from, quarter * i, 1.0 / quarter});
+  }
+  return path;
+}
+
+Path Path::line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double duration_s,
+                Timing timing) {
+  constexpr const char* kWhere = "path line";
+  check_finite(kWhere, "start", start);
+  check_finite(kWhere, "end", end);
+  check_positive(kWhere, "duration", duration_s, "s");
+  if (start == end) {
+    throw Error(std::string(kWhere) + ": start and end must differ, both are " + fmt(start));
+  }
+  Path path(PathKind::Line, timing, duration_s);
+  path.start_ = start;
+  path.end_ = end;
+  path.vertices_ = {start, end};
+  path.segments_.push_back({start, end, end - start, 0.0, 1.0 / duration_s});
+  return path;
+}
+
+Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
+                     Timing timing) {
+  constexpr const char* kWhere = "path waypoints";
+  if (points.size() < 2) {
+    throw Error(std::string(kWhere) + ": need at least 2 points, got " +
+                std::to_string(points.size()));
+  }
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    check_finite(kWhere, ("point " + std::to_string(i)).c_str(), points[i]);
+  }
+  check_positive(kWhere, "duration", duration_s, "s");
+  const std::size_t n = points.size() - 1;
+  std::vector<double> cumulative(n + 1, 0.0);  // arc length up to point i, m
+  for (std::size_t i = 0; i < n; ++i) {
+    const double length = (points[i + 1] - points[i]).norm();
+    if (!(length > 0.0)) {
+      throw Error(std::string(kWhere) + ": segment " + std::to_string(i) + " (point " +
+                  std::to_string(i) + " -> point " + std::to_string(i + 1) +
+                  ") has zero length, both points are " + fmt(points[i]));
+    }
+    cumulative[i + 1] = cumulative[i] + length;
+  }
+  const double total = cumulative[n];
+  if (!std::isfinite(total)) {
+    throw Error(std::string(kWhere) + ": total length must be finite, got " + fmt(total) + " m");
+  }
+  Path path(PathKind::Waypoints, timing, duration_s);
+  path.start_ = points.front();
+  path.end_ = points.back();
+  path.vertices_ = points;
+  // Segment boundaries are shared between neighbours (end of i == begin of i + 1 bit for bit), so
+  // sample() at a boundary time lands on tau = 0 of the next segment, i.e. exactly on the point.
+  std::vector<double> boundary(n + 1);
+  for (std::size_t i = 0; i <= n; ++i) boundary[i] = duration_s * (cumulative[i] / total);
+  boundary[n] = duration_s;
+  for (std::size_t i = 0; i < n; ++i) {
+    const double span = boundary[i + 1] - boundary[i];
+    // A segment far shorter than the rest can round to a zero time span; give it the smallest
+    // positive one so that inv_duration stays finite (sample() then skips it in practice).
+    const double safe_span = span > 0.0 ? span : std::numeric_limits<double>::min();
+    path.segments_.push_back(
+        {points[i], points[i + 1], points[i + 1] - points[i], boundary[i], 1.0 / safe_span});
+  }
+  return path;
+}
+
+void Path::sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity) const noexcept {
+  if (std::isnan(t)) {
+    position.setConstant(std::numeric_limits<double>::quiet_NaN());
+    velocity.setConstant(std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  if (t < 0.0) {
+    position = start_;
+    velocity.setZero();
+    return;
+  }
+  if (t >= duration_) {
+    position = end_;
+    velocity.setZero();
+    return;
+  }
+  double s = 0.0;
+  double ds = 0.0;
+  if (kind_ == PathKind::Circle) {
+    law(timing_, t / duration_, s, ds);
+    const double phi = kTwoPi * s;
+    const double c = std::cos(phi);
+    const double sn = std::sin(phi);
+    const double phi_dot = kTwoPi * ds / duration_;  // rad/s
+    position = centre_ + c * radius_u_ + sn * radius_v_;
+    velocity = phi_dot * (c * radius_v_ - sn * radius_u_);
+    return;
+  }
+  // Last segment whose t_begin <= t; t >= 0 = segments_[0].t_begin, so it exists.
+  const auto after = std::upper_bound(
+      segments_.begin(), segments_.end(), t,
+      [](double time, const Segment& segment) { return time < segment.t_begin; });
+  const Segment& seg = *(after - 1);
+  const double tau = std::min(1.0, (t - seg.t_begin) * seg.inv_duration);
+  law(timing_, tau, s, ds);
+  // (1 - s) from + s to is exact at both ends, so corners and waypoints are hit bit for bit.
+  position = (1.0 - s) * seg.from + s * seg.to;
+  velocity = (ds * seg.inv_duration) * seg.delta;
+}
+
+double Path::duration() const noexcept { return duration_; }
+PathKind Path::kind() const noexcept { return kind_; }
+Timing Path::timing() const noexcept { return timing_; }
+const std::vector<Eigen::Vector3d>& Path::vertices() const noexcept { return vertices_; }
+
+std::string Path::to_string() const {
+  std::ostringstream out;
+  out << "Path::" << rrnn::to_string(kind_) << "(";
+  switch (kind_) {
+    case PathKind::Circle:
+      out << "start=" << fmt(start_) << ", radius=" << fmt(size_) << " m";
+      break;
+    case PathKind::Square:
+      out << "start=" << fmt(start_) << ", side=" << fmt(size_) << " m";
+      break;
+    case PathKind::Line:
+      out << "start=" << fmt(start_) << ", end=" << fmt(end_);
+      break;
+    case PathKind::Waypoints: {
+      out << "points=[";
+      for (std::size_t i = 0; i < vertices_.size(); ++i) {
+        out << (i ? ", " : "") << fmt(vertices_[i]);
+      }
+      out << "]";
+      break;
+    }
+  }
+  out << ", duration=" << fmt(duration_) << " s, timing=" << rrnn::to_string(timing_);
+  if (kind_ == PathKind::Circle || kind_ == PathKind::Square) {
+    if (u_ != Eigen::Vector3d::UnitY()) out << ", u=" << fmt(u_);
+    if (v_ != Eigen::Vector3d::UnitZ()) out << ", v=" << fmt(v_);
+  }
+  out << ")";
+  return out.str();
+}
+
+}  // namespace rrnn

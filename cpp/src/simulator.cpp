@@ -1,0 +1,193 @@
+#include "rrnn/simulator.hpp"
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include "rrnn/error.hpp"
+
+namespace rrnn {
+namespace {
+
+/// Online max / ratio / violation counting for one order.
+struct StatsAccumulator {
+  OrderStats s;
+  Eigen::VectorXd lower, upper;
+  double spacing = 0, tol = 0;
+
+  void init(int n, const Eigen::VectorXd& lo, const Eigen::VectorXd& hi, double spacing_s,
+            double tolerance) {
+    s.available = true;
+    s.max_abs = Eigen::VectorXd::Zero(n);
+    s.ratio = Eigen::VectorXd::Zero(n);
+    s.violations = Eigen::VectorXi::Zero(n);
+    s.violation_time = Eigen::VectorXd::Zero(n);
+    lower = lo;
+    upper = hi;
+    spacing = spacing_s;
+    tol = tolerance;
+  }
+
+  void add(int j, double v) {
+    s.max_abs(j) = std::max(s.max_abs(j), std::abs(v));
+    double r = 0.0;
+    if (v > 0 && std::isfinite(upper(j))) r = upper(j) > 0 ? v / upper(j) : INFINITY;
+    if (v < 0 && std::isfinite(lower(j))) r = lower(j) < 0 ? v / lower(j) : INFINITY;
+    s.ratio(j) = std::max(s.ratio(j), r);
+    if (v > upper(j) + tol * std::abs(upper(j)) || v < lower(j) - tol * std::abs(lower(j))) {
+      ++s.violations(j);
+      s.violation_time(j) += spacing;
+    }
+  }
+};
+
+double binomial(int n, int k) {
+  double r = 1;
+  for (int i = 1; i <= k; ++i) r = r * (n - k + i) / i;
+  return r;
+}
+
+}  // namespace
+
+Trace simulate(Controller& controller, const Path& path, const SimulationOptions& o) {
+  const RobotModel& model = controller.model();
+  const int n = model.n_joints();
+  const int nc = controller.orders();
+  const double dt = controller.dt();
+  const double duration = o.duration > 0 ? o.duration : path.duration();
+  if (!(std::isfinite(duration) && duration > 0)) {
+    throw Error("simulate: duration must be > 0 s, got " + std::to_string(duration));
+  }
+  if (o.record_every < 1) {
+    throw Error("simulate: record_every must be >= 1, got " + std::to_string(o.record_every));
+  }
+  const int N = o.limits.orders();
+  if (N < 0) throw Error("simulate: limits are empty; give at least orders 0 and 1");
+  o.limits.validate(n, N, model.joint_names());
+  const long fd_every = std::lround(o.fd_spacing / dt);
+  if (!(o.fd_spacing > 0) || fd_every < 1 ||
+      std::abs(fd_every * dt - o.fd_spacing) > 1e-9 * o.fd_spacing) {
+    std::ostringstream m;
+    m << "simulate: finite-difference spacing H = " << o.fd_spacing
+      << " s must be a positive multiple of dt = " << dt << " s";
+    throw Error(m.str());
+  }
+  const double H = fd_every * dt;
+  JointState state = controller.initial_state(o.q0);
+
+  const long steps = std::lround(duration / dt);
+  const long samples = (steps + o.record_every - 1) / o.record_every;
+  Trace tr;
+  tr.dt = dt;
+  tr.t.resize(samples);
+  tr.q.resize(samples, n);
+  tr.derivatives.assign(nc + 1, Eigen::MatrixXd(samples, n));
+  tr.ee.resize(samples, 3);
+  tr.ee_desired.resize(samples, 3);
+  tr.error.resize(samples);
+
+  std::vector<StatsAccumulator> st(N + 1), fd(N + 1);
+  for (int k = 0; k <= N; ++k) {
+    if (k <= nc) st[k].init(n, o.limits.lower[k], o.limits.upper[k], dt, o.tolerance);
+    fd[k].init(n, o.limits.lower[k], o.limits.upper[k], H, o.tolerance);
+  }
+  // Finite differences: p accumulates the exact step increments (not differences of θ), sampled
+  // every H; v holds the last N interval-mean velocities, zero before t = 0 (arm at rest).
+  Eigen::VectorXd p = Eigen::VectorXd::Zero(n), pc = Eigen::VectorXd::Zero(n),
+                  p_last = Eigen::VectorXd::Zero(n);
+  Eigen::MatrixXd v = Eigen::MatrixXd::Zero(std::max(N, 1), n);  // row 0 newest
+  std::vector<std::vector<double>> binom(N + 1);
+  std::vector<double> hpow(N + 1, 1.0);
+  for (int k = 0; k <= N; ++k) {
+    for (int m = 0; m <= k; ++m) binom[k].push_back(binomial(k, m));
+    if (k > 0) hpow[k] = hpow[k - 1] * H;
+  }
+
+  double sum_sq = 0.0, max_err = 0.0;
+  long err_count = 0;
+  TaskReference ref;
+  Eigen::Vector3d r_d, rd_dot;
+  long recorded = 0;
+  for (long i = 0; i < steps; ++i) {
+    const double t = i * dt;
+    const bool record = i % o.record_every == 0;
+    // Rows below the top order are the state at t, before the step; the top order is what the
+    // step commands over [t, t + dt).
+    if (record) {
+      tr.t(recorded) = t;
+      tr.q.row(recorded) = state.derivatives.row(0);
+      for (int k = 0; k < nc; ++k) tr.derivatives[k].row(recorded) = state.derivatives.row(k);
+    }
+    for (int k = 0; k < std::min(nc, N + 1); ++k) {
+      for (int j = 0; j < n; ++j) st[k].add(j, state.derivatives(k, j));
+    }
+    path.sample(t, r_d, rd_dot);
+    ref.position = r_d;
+    ref.velocity = rd_dot;
+    const Result res = controller.step(ref, state);
+    if (is_error(res)) {
+      tr.result = res;
+      std::ostringstream m;
+      m << "controller " << controller.name() << " stopped at t = " << t << " s: " << to_string(res)
+        << (res == Result::ErrorNonFinite ? " (a state left the finite range: unstable gains?)" : "");
+      tr.message = m.str();
+      break;
+    }
+    const double err = state.task_error.norm();
+    sum_sq += err * err;
+    max_err = std::max(max_err, err);
+    ++err_count;
+    if (record) {
+      tr.derivatives[nc].row(recorded) = state.derivatives.row(nc);
+      tr.ee.row(recorded) = state.tip_position.transpose();
+      tr.ee_desired.row(recorded) = r_d.transpose();
+      tr.error(recorded) = err;
+      ++recorded;
+    }
+    for (int j = 0; j < n; ++j) {
+      if (nc <= N) st[nc].add(j, state.derivatives(nc, j));
+      const double y = state.increment(j) - pc(j);
+      const double s = p(j) + y;
+      pc(j) = (s - p(j)) - y;
+      p(j) = s;
+    }
+    if ((i + 1) % fd_every == 0) {
+      for (int r = static_cast<int>(v.rows()) - 1; r > 0; --r) v.row(r) = v.row(r - 1);
+      v.row(0) = ((p - p_last) / H).transpose();
+      p_last = p;
+      for (int j = 0; j < n; ++j) {
+        fd[0].add(j, o.q0(j) + p(j));
+        for (int k = 1; k <= N; ++k) {
+          // Backward difference of order k-1 of the interval-mean velocity, over H.
+          double d = 0.0;
+          for (int m = 0; m < k; ++m) d += ((m % 2) ? -1.0 : 1.0) * binom[k - 1][m] * v(m, j);
+          fd[k].add(j, d / hpow[k - 1]);
+        }
+      }
+    }
+    tr.steps = static_cast<int>(i + 1);
+  }
+  if (!is_error(tr.result)) {
+    // The state reached at the end counts too.
+    for (int k = 0; k < std::min(nc, N + 1); ++k) {
+      for (int j = 0; j < n; ++j) st[k].add(j, state.derivatives(k, j));
+    }
+  }
+  if (!is_error(tr.result)) tr.result = Result::Finished;
+  tr.t.conservativeResize(recorded);
+  tr.q.conservativeResize(recorded, n);
+  for (auto& d : tr.derivatives) d.conservativeResize(recorded, n);
+  tr.ee.conservativeResize(recorded, 3);
+  tr.ee_desired.conservativeResize(recorded, 3);
+  tr.error.conservativeResize(recorded);
+  tr.metrics.max_error = max_err;
+  tr.metrics.rms_error = err_count ? std::sqrt(sum_sq / err_count) : 0.0;
+  tr.metrics.fd_spacing = H;
+  for (int k = 0; k <= N; ++k) {
+    tr.metrics.states.push_back(st[k].s);
+    tr.metrics.finite_differences.push_back(fd[k].s);
+  }
+  return tr;
+}
+
+}  // namespace rrnn

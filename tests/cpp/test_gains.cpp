@@ -1,0 +1,492 @@
+// See gains.cpp: silences a GCC 12 false positive inside Eigen when it is not a system header.
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#endif
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC diagnostic pop
+#endif
+
+#include "rrnn/gains.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <complex>
+#include <functional>
+#include <limits>
+#include <random>
+#include <string>
+
+#include <gtest/gtest.h>
+
+#include "rrnn/error.hpp"
+
+namespace {
+
+using Eigen::VectorXd;
+
+// Paper section 5.1 (k1 = 100, k_i = c_i k1), read as k1..k5.
+VectorXd circle_gains() {
+  VectorXd k(5);
+  k << 100, 1e4, 2e4, 2e4, 2e4;
+  return k;
+}
+VectorXd square_gains() {
+  VectorXd k(5);
+  k << 100, 1e5, 1.5e5, 2e5, 2.5e5;
+  return k;
+}
+// sigma_max(J_pos)^2 at the notes' start configuration (sigma = 0.85, 0.83, 0.27).
+constexpr double kLambdaMax = 0.7225;
+
+std::string thrown(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const rrnn::Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+Eigen::VectorXcd eigenvalues(const Eigen::MatrixXd& m) {
+  return Eigen::EigenSolver<Eigen::MatrixXd>(m, false).eigenvalues();
+}
+
+// Roots of a polynomial (highest power first) by the companion matrix, independent of gains.cpp.
+Eigen::VectorXcd roots(const VectorXd& p) {
+  const int n = static_cast<int>(p.size()) - 1;
+  Eigen::MatrixXd c = Eigen::MatrixXd::Zero(n, n);
+  for (int j = 0; j < n; ++j) c(0, j) = -p(j + 1) / p(0);
+  for (int i = 1; i < n; ++i) c(i, i - 1) = 1;
+  return eigenvalues(c);
+}
+
+// Time unit in which D_N's coefficients are at most 1: roots scaled by it are O(1).
+double time_unit(const VectorXd& p) {
+  double rho = 0;
+  for (int j = 1; j < p.size(); ++j) rho = std::max(rho, std::pow(std::abs(p(j) / p(0)), 1.0 / j));
+  return rho > 0 ? 1 / rho : 1;
+}
+
+// The same loop with the state theta^(i) tau^i (a diagonal similarity) and time measured in
+// units of tau: eigenvalues become mu * tau for the continuous matrix and stay the same for the
+// discrete one (pass scale_time = false), while the entries shrink from ~1e-25..1e25 to O(1),
+// which Eigen's unbalanced eigensolver needs for accurate eigenvalues.
+Eigen::MatrixXd rescaled(const Eigen::MatrixXd& m, double tau, bool scale_time) {
+  Eigen::MatrixXd r = m;
+  for (int i = 0; i < m.rows(); ++i)
+    for (int j = 0; j < m.cols(); ++j) r(i, j) *= std::pow(tau, i - j + (scale_time ? 1 : 0));
+  return r;
+}
+
+VectorXd random_gains(std::mt19937& rng, int n) {
+  // Log-uniform over two decades: ratios near and far from 1, stable and unstable sets.
+  std::uniform_real_distribution<double> e(1.0, 3.0);
+  VectorXd k(n);
+  for (int i = 0; i < n; ++i) k(i) = std::pow(10.0, e(rng));
+  return k;
+}
+
+// ---------------------------------------------------------------------------------- design_gains
+
+TEST(DesignGains, GeometricSetEndingAtOneOverDt) {
+  const VectorXd k = rrnn::design_gains(5, 1e-3, 2.0, kLambdaMax);
+  ASSERT_EQ(k.size(), 5);
+  EXPECT_DOUBLE_EQ(k(4), 1000);
+  EXPECT_DOUBLE_EQ(k(3), 500);
+  EXPECT_DOUBLE_EQ(k(2), 250);
+  EXPECT_DOUBLE_EQ(k(1), 125);
+  EXPECT_DOUBLE_EQ(k(0), 125 / (2 * kLambdaMax));  // 86.5: k1 lambda_max = k2 / ratio
+
+  // METHOD-NOTES' ratio-1.5 set, k ~ (273, 296, 444, 667, 1000).
+  const VectorXd k15 = rrnn::design_gains(5, 1e-3, 1.5, kLambdaMax);
+  EXPECT_NEAR(k15(0), 273.4, 0.1);
+  EXPECT_NEAR(k15(1), 296.3, 0.1);
+  EXPECT_NEAR(k15(2), 444.4, 0.1);
+  EXPECT_NEAR(k15(3), 666.7, 0.1);
+  EXPECT_DOUBLE_EQ(k15(4), 1000);
+}
+
+TEST(DesignGains, SmallOrders) {
+  const VectorXd k1 = rrnn::design_gains(1, 1e-3, 2.0, 0.5);
+  ASSERT_EQ(k1.size(), 1);
+  EXPECT_DOUBLE_EQ(k1(0), 1.0 / (1e-3 * 0.5) / 2.0);
+  const VectorXd k2 = rrnn::design_gains(2, 1e-2, 4.0, 0.5);
+  ASSERT_EQ(k2.size(), 2);
+  EXPECT_DOUBLE_EQ(k2(1), 100);
+  EXPECT_DOUBLE_EQ(k2(0), 100 / (4.0 * 0.5));
+}
+
+TEST(DesignGains, ValidatesArguments) {
+  for (int n = 1; n <= 8; ++n) EXPECT_EQ(rrnn::design_gains(n, 1e-3).size(), n);
+  const std::string m0 = thrown([] { rrnn::design_gains(0, 1e-3); });
+  EXPECT_NE(m0.find("orders 0"), std::string::npos) << m0;
+  EXPECT_NE(m0.find("1..8"), std::string::npos) << m0;
+  const std::string m9 = thrown([] { rrnn::design_gains(9, 1e-3); });
+  EXPECT_NE(m9.find("orders 9"), std::string::npos) << m9;
+  EXPECT_NE(thrown([] { rrnn::design_gains(5, 0); }).find("dt_s 0 s"), std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::design_gains(5, -1e-3); }).find("dt_s -0.001 s"),
+            std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::design_gains(5, 1e-3, 1.0); }).find("ratio 1 "), std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::design_gains(5, 1e-3, 2.0, 0); }).find("lambda_max 0"),
+            std::string::npos);
+  EXPECT_FALSE(thrown([] { rrnn::design_gains(5, std::nan(""), 2.0); }).empty());
+  EXPECT_FALSE(
+      thrown([] { rrnn::design_gains(5, 1e-3, std::numeric_limits<double>::infinity()); })
+          .empty());
+}
+
+// ------------------------------------------------------------------ polynomial and loop matrices
+
+TEST(CharacteristicPolynomial, FiveOrdersIsSTimesD4PlusTaskTerm) {
+  const VectorXd k = circle_gains();
+  const double k1 = k(0), k2 = k(1), k3 = k(2), k4 = k(3), k5 = k(4), lambda = 0.37;
+  // D4 = s^4 + k5 s^3 + k5k4 s^2 + k5k4k3 s + k5k4k3k2; D5 = s D4 + k1 lambda k5k4k3k2.
+  VectorXd expected(6);
+  expected << 1, k5, k5 * k4, k5 * k4 * k3, k5 * k4 * k3 * k2, k1 * lambda * k5 * k4 * k3 * k2;
+  const VectorXd p = rrnn::characteristic_polynomial(k, lambda);
+  ASSERT_EQ(p.size(), 6);
+  for (int j = 0; j < 6; ++j) EXPECT_DOUBLE_EQ(p(j), expected(j)) << "coefficient " << j;
+}
+
+TEST(CharacteristicPolynomial, MatchesClosedLoopEigenvaluesForRandomGains) {
+  std::mt19937 rng(20220517);
+  std::uniform_real_distribution<double> lam(0.0, 1.0);
+  for (int n = 1; n <= 8; ++n)
+    for (int trial = 0; trial < 20; ++trial) {
+      const VectorXd k = random_gains(rng, n);
+      const double lambda = lam(rng);
+      const VectorXd p_raw = rrnn::characteristic_polynomial(k, lambda);
+      const Eigen::MatrixXd a = rrnn::continuous_closed_loop(k, lambda);
+      ASSERT_EQ(a.rows(), n);
+      // Compared in the time unit tau: coefficients p_j tau^j, eigenvalues mu tau.
+      const double tau = time_unit(p_raw);
+      VectorXd p = p_raw;
+      for (int j = 0; j <= n; ++j) p(j) *= std::pow(tau, j);
+      const Eigen::VectorXcd mu = eigenvalues(rescaled(a, tau, true));
+      // Every eigenvalue of A + B L is a root of D_N, up to a perturbation of the (O(1))
+      // coefficients of the size of the eigensolver's rounding.
+      for (int i = 0; i < n; ++i) {
+        std::complex<double> value = 0;
+        for (int j = 0; j <= n; ++j) value = value * mu(i) + p(j);
+        EXPECT_LE(std::abs(value), 1e-12 * std::pow(1 + std::abs(mu(i)), n))
+            << "N " << n << " trial " << trial;
+      }
+      // And the polynomial rebuilt from those eigenvalues has D_N's coefficients (all <= 1).
+      Eigen::VectorXcd q = Eigen::VectorXcd::Zero(n + 1);
+      q(0) = 1;
+      for (int i = 0; i < n; ++i)
+        for (int j = i + 1; j >= 1; --j) q(j) -= mu(i) * q(j - 1);
+      for (int j = 0; j <= n; ++j)
+        EXPECT_NEAR(q(j).real(), p(j), 1e-10) << "N " << n << " coefficient " << j;
+    }
+}
+
+TEST(ClosedLoop, DiscreteIsExactZeroOrderHoldOfContinuous) {
+  std::mt19937 rng(7);
+  for (int n = 1; n <= 8; ++n) {
+    const VectorXd k = random_gains(rng, n);
+    const double dt = 2e-3, lambda = 0.6;
+    const Eigen::MatrixXd acl = rrnn::continuous_closed_loop(k, lambda);
+    Eigen::MatrixXd a = Eigen::MatrixXd::Zero(n, n);
+    for (int i = 0; i + 1 < n; ++i) a(i, i + 1) = 1;
+    const Eigen::RowVectorXd l = acl.row(n - 1) - a.row(n - 1);
+    // The chain is nilpotent, so exp(A dt) and its integral are finite sums.
+    Eigen::MatrixXd phi = Eigen::MatrixXd::Zero(n, n), power = Eigen::MatrixXd::Identity(n, n);
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(n), gamma = Eigen::VectorXd::Zero(n);
+    b(n - 1) = 1;
+    double factorial = 1;
+    for (int m = 0; m <= n; ++m) {
+      if (m > 0) factorial *= m;
+      phi += power * std::pow(dt, m) / factorial;
+      gamma += power * b * std::pow(dt, m + 1) / (factorial * (m + 1));
+      power = power * a;
+    }
+    const Eigen::MatrixXd expected = phi + gamma * l;
+    const Eigen::MatrixXd got = rrnn::discrete_closed_loop(k, dt, lambda);
+    ASSERT_EQ(got.rows(), n);
+    for (int i = 0; i < n; ++i)
+      for (int j = 0; j < n; ++j)
+        EXPECT_NEAR(got(i, j), expected(i, j), 1e-12 * (1 + std::abs(expected(i, j))))
+            << "N " << n << " (" << i << "," << j << ")";
+  }
+}
+
+TEST(ClosedLoop, OneOrderIsScalar) {
+  VectorXd k(1);
+  k << 40;
+  EXPECT_DOUBLE_EQ(rrnn::continuous_closed_loop(k, 0.5)(0, 0), -20);
+  EXPECT_DOUBLE_EQ(rrnn::discrete_closed_loop(k, 0.01, 0.5)(0, 0), 1 - 0.2);
+}
+
+TEST(ClosedLoop, ValidatesArguments) {
+  const VectorXd k = circle_gains();
+  EXPECT_NE(thrown([&] { rrnn::continuous_closed_loop(k, -1); }).find("lambda -1"),
+            std::string::npos);
+  EXPECT_NE(thrown([&] { rrnn::discrete_closed_loop(k, 0, 1); }).find("dt_s 0 s"),
+            std::string::npos);
+  EXPECT_NO_THROW(rrnn::characteristic_polynomial(k, 0));
+  EXPECT_FALSE(thrown([&] { rrnn::characteristic_polynomial(VectorXd(0), 1); }).empty());
+}
+
+// ---------------------------------------------------------------------------------------- Routh
+
+int rhp_by_eigenvalues(const VectorXd& p, bool* ambiguous) {
+  const Eigen::VectorXcd r = roots(p);
+  int count = 0;
+  *ambiguous = false;
+  for (int i = 0; i < r.size(); ++i) {
+    if (std::abs(r(i).real()) < 1e-6 * std::abs(r(i))) *ambiguous = true;
+    if (r(i).real() > 0) ++count;
+  }
+  return count;
+}
+
+TEST(Routh, CountsRightHalfPlaneRootsOfRandomPolynomials) {
+  std::mt19937 rng(12345);
+  std::normal_distribution<double> coef(0.0, 1.0);
+  std::uniform_real_distribution<double> magnitude(-3.0, 3.0);
+  int checked = 0;
+  for (int n = 1; n <= 8; ++n)
+    for (int trial = 0; trial < 200; ++trial) {
+      VectorXd p(n + 1);
+      for (int j = 0; j <= n; ++j) p(j) = coef(rng) * std::pow(10.0, magnitude(rng));
+      bool ambiguous = false;
+      const int expected = rhp_by_eigenvalues(p, &ambiguous);
+      if (ambiguous) continue;
+      ++checked;
+      EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(p), expected) << "N " << n << " trial " << trial;
+    }
+  EXPECT_GT(checked, 1500);
+  // Polynomials with all-positive coefficients are the interesting (stable or not) case.
+  for (int n = 1; n <= 8; ++n)
+    for (int trial = 0; trial < 200; ++trial) {
+      VectorXd p(n + 1);
+      for (int j = 0; j <= n; ++j) p(j) = std::pow(10.0, magnitude(rng));
+      bool ambiguous = false;
+      const int expected = rhp_by_eigenvalues(p, &ambiguous);
+      if (!ambiguous) {
+        EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(p), expected) << "N " << n << " trial " << trial;
+      }
+    }
+}
+
+TEST(Routh, SpecialCases) {
+  auto poly = [](std::initializer_list<double> c) {
+    VectorXd p(static_cast<Eigen::Index>(c.size()));
+    Eigen::Index i = 0;
+    for (double v : c) p(i++) = v;
+    return p;
+  };
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({3})), 0);
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 2})), 0);
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, -2})), 1);
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({-1, 2})), 1);  // sign of the leading term
+  // Zero first-column entry, epsilon method: textbook case with 2 RHP roots.
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 2, 2, 4, 11, 10})), 2);
+  // Zero rows (roots symmetric about the origin); imaginary-axis roots are not counted.
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 1})), 0);               // +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 1, 1})), 0);            // -1, +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 0, 0, -1})), 1);        // +-1, +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 7, 6, 42, 8, 56})), 0);    // -7, +-j2, +-j sqrt2
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, -1, 0})), 1);           // 0, +-1
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 0})), 0);               // 0, -1
+  // Huge coefficients (the paper's square gains reach 1e23) are rescaled, not overflowed.
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 3e60, 3e120, 1e180})), 0);  // (s + 1e60)^3
+
+  EXPECT_FALSE(thrown([&] { rrnn::routh_hurwitz_rhp_roots(VectorXd(0)); }).empty());
+  const std::string lead = thrown([&] { rrnn::routh_hurwitz_rhp_roots(poly({0, 1, 2})); });
+  EXPECT_NE(lead.find("leading coefficient"), std::string::npos) << lead;
+  const std::string nan = thrown([&] { rrnn::routh_hurwitz_rhp_roots(poly({1, std::nan("")})); });
+  EXPECT_NE(nan.find("coefficient 1"), std::string::npos) << nan;
+}
+
+// ------------------------------------------------------------------------------ the paper's gains
+
+TEST(PaperGains, CircleInnerLoopFailsRouthConditionAWithEquality) {
+  const VectorXd k = circle_gains();
+  // D4 Hurwitz needs (a) k5 > k3 and (b) k4 (k5 - k3) > k5 k2: here k5 - k3 is exactly 0, the
+  // s^2 row of the Routh array starts with 0 and the epsilon method finds the unstable pair.
+  EXPECT_EQ(k(4) - k(2), 0.0);
+  const VectorXd d4 = rrnn::characteristic_polynomial(k, 0).head(5);
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(d4), 2);
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(rrnn::characteristic_polynomial(k, 0.72)), 2);
+}
+
+TEST(PaperGains, CircleIsUnstable) {
+  const rrnn::GainReport r = rrnn::check_gains(circle_gains(), 1e-3, 0.72);
+  EXPECT_FALSE(r.continuous_stable);
+  EXPECT_FALSE(r.discrete_stable);
+  EXPECT_FALSE(r.stable());
+  EXPECT_EQ(r.orders, 5);
+  EXPECT_NEAR(r.max_real_part, 3376, 0.02 * 3376);      // measured +3378.2 1/s at lambda 0.72
+  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // METHOD-NOTES' +3376 is the inner loop
+  EXPECT_DOUBLE_EQ(r.worst_lambda, 0.72);
+  EXPECT_EQ(r.routh_sign_changes, 2);
+  EXPECT_GT(r.spectral_radius, 1);
+  EXPECT_NE(r.to_string().find("UNSTABLE"), std::string::npos) << r.to_string();
+}
+
+TEST(PaperGains, CircleIsUnstableAtEveryStepSize) {
+  // Gains fixed, so the continuous pair at +3376 1/s shows up as |z| ~ exp(3376 dt) > 1 at
+  // small steps and as a far larger radius once kN dt > 1.
+  for (double dt : {1e-3, 1e-4, 1e-5, 1e-6}) {
+    const rrnn::GainReport r = rrnn::check_gains(circle_gains(), dt, 0.72, 16);
+    EXPECT_FALSE(r.discrete_stable) << "dt " << dt;
+    EXPECT_GT(r.spectral_radius, 1.0) << "dt " << dt;
+  }
+}
+
+TEST(PaperGains, SquareIsUnstable) {
+  const rrnn::GainReport r = rrnn::check_gains(square_gains(), 1e-3, 0.72);
+  EXPECT_FALSE(r.continuous_stable);
+  EXPECT_FALSE(r.discrete_stable);
+  EXPECT_NEAR(r.max_real_part, 9218, 0.02 * 9218);  // measured +9218.3 1/s
+  EXPECT_EQ(r.routh_sign_changes, 2);
+
+  // Reading the paper's k3..k6 as k2..k5 (METHOD-NOTES: +28 005 1/s).
+  VectorXd shifted(5);
+  shifted << 100, 1.5e5, 2e5, 2.5e5, 3e5;
+  EXPECT_NEAR(rrnn::check_gains(shifted, 1e-3, 0.72).max_real_part, 28005, 0.02 * 28005);
+}
+
+// ------------------------------------------------------------------------ time-scale separation
+
+TEST(DesignedGains, RatioTwoAndOneAndAHalfAreStable) {
+  for (double ratio : {2.0, 1.5}) {
+    const VectorXd k = rrnn::design_gains(5, 1e-3, ratio, kLambdaMax);
+    const rrnn::GainReport r = rrnn::check_gains(k, 1e-3, kLambdaMax);
+    EXPECT_TRUE(r.continuous_stable) << r.to_string();
+    EXPECT_TRUE(r.discrete_stable) << r.to_string();
+    EXPECT_TRUE(r.stable());
+    EXPECT_LT(r.max_real_part, 0);
+    EXPECT_LT(r.inner_max_real_part, 0);
+    EXPECT_LT(r.spectral_radius, 1);
+    EXPECT_LT(r.inner_spectral_radius, 1);
+    EXPECT_EQ(r.routh_sign_changes, 0);
+    EXPECT_NE(r.to_string().find("stable."), std::string::npos) << r.to_string();
+  }
+  // Measured: the slowest mode sits at the smallest grid lambda, z ~ 1 - k1 lambda dt.
+  const rrnn::GainReport r2 =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 2.0, kLambdaMax), 1e-3, kLambdaMax);
+  EXPECT_NEAR(r2.spectral_radius, 0.999016, 1e-5);
+  const rrnn::GainReport r15 =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.5, kLambdaMax), 1e-3, kLambdaMax);
+  EXPECT_NEAR(r15.spectral_radius, 0.996886, 1e-5);
+}
+
+TEST(DesignedGains, RatioOnePointTwoIsUnstable) {
+  const rrnn::GainReport r =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.2, kLambdaMax), 1e-3, kLambdaMax);
+  EXPECT_FALSE(r.continuous_stable);
+  EXPECT_FALSE(r.discrete_stable);
+  EXPECT_NEAR(r.max_real_part, 226.4, 1.0);     // 1/s
+  EXPECT_NEAR(r.spectral_radius, 1.2973, 1e-3);
+  EXPECT_EQ(r.routh_sign_changes, 2);
+}
+
+TEST(DesignedGains, SqrtTwoIsTheThresholdForFourOrdersOnly) {
+  // N = 4, constant ratio rho: condition (b) becomes rho^2 - 1 > 1, i.e. rho > sqrt(2).
+  EXPECT_FALSE(rrnn::check_gains(rrnn::design_gains(4, 1e-3, 1.41, kLambdaMax), 1e-3, kLambdaMax)
+                   .continuous_stable);
+  EXPECT_TRUE(rrnn::check_gains(rrnn::design_gains(4, 1e-3, 1.42, kLambdaMax), 1e-3, kLambdaMax)
+                  .continuous_stable);
+  // N = 5 needs rho > ~1.4656: sqrt(2) < 1.45 is still unstable in continuous time, while the
+  // zero-order-hold loop at kN dt = 1 is stable there; both agree again from 1.47.
+  const rrnn::GainReport r145 =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.45, kLambdaMax), 1e-3, kLambdaMax);
+  EXPECT_FALSE(r145.continuous_stable);
+  EXPECT_NEAR(r145.max_real_part, 11.15, 0.05);
+  EXPECT_TRUE(r145.discrete_stable);
+  EXPECT_FALSE(r145.stable());
+  EXPECT_FALSE(rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.46, kLambdaMax), 1e-3, kLambdaMax)
+                   .continuous_stable);
+  EXPECT_TRUE(
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.47, kLambdaMax), 1e-3, kLambdaMax).stable());
+}
+
+TEST(DesignedGains, RatioTwoIsStableForEveryOrder) {
+  for (int n = 1; n <= 8; ++n)
+    for (double dt : {1e-3, 1e-2}) {
+      const rrnn::GainReport r =
+          rrnn::check_gains(rrnn::design_gains(n, dt, 2.0, kLambdaMax), dt, kLambdaMax);
+      EXPECT_TRUE(r.stable()) << "N " << n << ": " << r.to_string();
+    }
+}
+
+TEST(DesignedGains, OnlyKDtMattersForTheDiscreteLoop) {
+  const rrnn::GainReport a =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.5, kLambdaMax), 1e-3, kLambdaMax);
+  const rrnn::GainReport b =
+      rrnn::check_gains(rrnn::design_gains(5, 1e-5, 1.5, kLambdaMax), 1e-5, kLambdaMax);
+  EXPECT_NEAR(a.spectral_radius, b.spectral_radius, 1e-12);
+  EXPECT_NEAR(b.max_real_part, 100 * a.max_real_part, 1e-6 * std::abs(b.max_real_part));
+}
+
+// ----------------------------------------------------------------------------------- check_gains
+
+TEST(CheckGains, AgreesWithTheExposedMatrices) {
+  std::mt19937 rng(99);
+  int stable = 0, unstable = 0;
+  for (int n = 1; n <= 8; ++n)
+    for (int trial = 0; trial < 10; ++trial) {
+      const VectorXd k = random_gains(rng, n);
+      const double dt = 0.5 / k(n - 1);  // kN dt = 0.5
+      const rrnn::GainReport r = rrnn::check_gains(k, dt, 0.8, 1);  // one point: lambda = 0.8
+      const double tau = time_unit(rrnn::characteristic_polynomial(k, 0.8));
+      const Eigen::VectorXcd mu =
+          eigenvalues(rescaled(rrnn::continuous_closed_loop(k, 0.8), tau, true)) / tau;
+      const double re = mu.real().maxCoeff(), size = mu.cwiseAbs().maxCoeff();
+      EXPECT_NEAR(r.max_real_part, re, 1e-9 * size) << "N " << n;
+      const Eigen::VectorXcd z =
+          eigenvalues(rescaled(rrnn::discrete_closed_loop(k, dt, 0.8), dt, false));
+      EXPECT_NEAR(r.spectral_radius, z.cwiseAbs().maxCoeff(), 1e-9) << "N " << n;
+      // Routh and the roots tell the same story.
+      EXPECT_EQ(r.continuous_stable, r.max_real_part < 0 && r.inner_max_real_part < 0)
+          << r.to_string();
+      EXPECT_EQ(r.routh_sign_changes > 0, r.max_real_part > 0) << r.to_string();
+      ++(r.continuous_stable ? stable : unstable);
+    }
+  EXPECT_GT(stable, 10);  // the random sets cover both outcomes
+  EXPECT_GT(unstable, 10);
+}
+
+TEST(CheckGains, OneOrderHasNoInnerLoop) {
+  VectorXd k(1);
+  k << 500;
+  const rrnn::GainReport r = rrnn::check_gains(k, 1e-3, 2.0, 8);
+  EXPECT_TRUE(r.stable());
+  EXPECT_EQ(r.inner_max_real_part, -std::numeric_limits<double>::infinity());
+  EXPECT_EQ(r.inner_spectral_radius, 0);
+  EXPECT_DOUBLE_EQ(r.max_real_part, -500 * 2.0 / 8);  // slowest at the first grid point
+  EXPECT_DOUBLE_EQ(r.spectral_radius, 1 - 500 * 0.25 * 1e-3);
+  // k1 lambda dt = 2.5 > 2: the Euler-like scalar step overshoots.
+  EXPECT_FALSE(rrnn::check_gains(k, 1e-3 * 10, 0.5, 8).discrete_stable);
+}
+
+TEST(CheckGains, ValidatesArguments) {
+  const VectorXd k = circle_gains();
+  VectorXd bad = k;
+  bad(2) = -5;
+  const std::string m = thrown([&] { rrnn::check_gains(bad, 1e-3, 1); });
+  EXPECT_NE(m.find("k3 (index 2) is -5"), std::string::npos) << m;
+  bad(2) = 0;
+  EXPECT_NE(thrown([&] { rrnn::check_gains(bad, 1e-3, 1); }).find("k3 (index 2) is 0"),
+            std::string::npos);
+  bad(2) = std::nan("");
+  EXPECT_NE(thrown([&] { rrnn::check_gains(bad, 1e-3, 1); }).find("k3 (index 2) is nan"),
+            std::string::npos);
+  const std::string m9 = thrown([] { rrnn::check_gains(VectorXd::Ones(9), 1e-3, 1); });
+  EXPECT_NE(m9.find("orders 9"), std::string::npos) << m9;
+  const std::string m0 = thrown([] { rrnn::check_gains(VectorXd(0), 1e-3, 1); });
+  EXPECT_NE(m0.find("orders 0"), std::string::npos) << m0;
+  EXPECT_NE(thrown([&] { rrnn::check_gains(k, 0, 1); }).find("dt_s 0 s"), std::string::npos);
+  EXPECT_NE(thrown([&] { rrnn::check_gains(k, 1e-3, -1); }).find("lambda_max -1"),
+            std::string::npos);
+  EXPECT_NE(thrown([&] { rrnn::check_gains(k, 1e-3, 1, 0); }).find("grid 0"), std::string::npos);
+  for (int n = 1; n <= 8; ++n) EXPECT_NO_THROW(rrnn::check_gains(VectorXd::Ones(n), 1e-3, 1, 4));
+}
+
+}  // namespace
