@@ -8,6 +8,7 @@ from rrnn._core import Path, RrnnError, __version__, check_gains, design_gains
 from rrnn.robot import IIWA14_HOME, Robot
 from rrnn.scenarios import Scenario
 from rrnn.simulate import Trace, simulate
+from rrnn import log  # noqa: E402  (after simulate: log builds on Trace)
 
-__all__ = ["IIWA14_HOME", "Path", "Robot", "RrnnError", "Scenario", "Trace", "__version__",
+__all__ = ["IIWA14_HOME", "Path", "log", "Robot", "RrnnError", "Scenario", "Trace", "__version__",
            "check_gains", "design_gains", "simulate"]
