@@ -43,6 +43,8 @@ py::dict stats_dict(const OrderStats& s) {
         std::vector<int>(s.violations.data(), s.violations.data() + s.violations.size());
     d["violation_time"] = std::vector<double>(s.violation_time.data(),
                                               s.violation_time.data() + s.violation_time.size());
+    d["resolution"] =
+        std::vector<double>(s.resolution.data(), s.resolution.data() + s.resolution.size());
   }
   return d;
 }

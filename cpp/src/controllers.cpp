@@ -165,20 +165,20 @@ JointState Controller::initial_state(const Eigen::VectorXd& q0) const {
 
 std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig& c) {
   if (c.orders < 1 || c.orders > 8) {
-    throw Error("rrnn: orders must be 1..8, got " + std::to_string(c.orders));
+    throw Error("cascade: orders must be 1..8, got " + std::to_string(c.orders));
   }
   if (c.gains.size() != c.orders) {
-    throw Error("rrnn: " + std::to_string(c.orders) + " orders need " + std::to_string(c.orders) +
+    throw Error("cascade: " + std::to_string(c.orders) + " orders need " + std::to_string(c.orders) +
                 " gains k1..k" + std::to_string(c.orders) + ", got " +
                 std::to_string(c.gains.size()));
   }
   for (int i = 0; i < c.gains.size(); ++i) {
-    const std::string what = "rrnn: gain k" + std::to_string(i + 1) + " (1/s)";
+    const std::string what = "cascade: gain k" + std::to_string(i + 1) + " (1/s)";
     require_positive(c.gains(i), what.c_str());
   }
-  require_positive(c.dt, "rrnn: dt (s)");
-  require_positive(c.kappa, "rrnn: kappa (1/s)");
-  if (c.feedforward) require_positive(c.damping, "rrnn: damping (m)");
+  require_positive(c.dt, "cascade: dt (s)");
+  require_positive(c.kappa, "cascade: kappa (1/s)");
+  if (c.feedforward) require_positive(c.damping, "cascade: damping (m)");
   c.limits.validate(model.n_joints(), c.orders, model.joint_names());
   switch (c.orders) {
     case 1: return cascade<1>(model, c);

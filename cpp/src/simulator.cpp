@@ -22,24 +22,36 @@ struct StatsAccumulator {
     s.ratio = Eigen::VectorXd::Zero(n);
     s.violations = Eigen::VectorXi::Zero(n);
     s.violation_time = Eigen::VectorXd::Zero(n);
+    s.resolution = Eigen::VectorXd::Zero(n);
     lower = lo;
     upper = hi;
     spacing = spacing_s;
     tol = tolerance;
   }
 
-  void add(int j, double v) {
+  /// `floor`: the round-off this sample cannot resolve (rad/s^k); a value beyond the bound by
+  /// less than that is not counted as a violation, and the largest floor is reported.
+  void add(int j, double v, double floor = 0.0) {
+    s.resolution(j) = std::max(s.resolution(j), floor);
     s.max_abs(j) = std::max(s.max_abs(j), std::abs(v));
     double r = 0.0;
     if (v > 0 && std::isfinite(upper(j))) r = upper(j) > 0 ? v / upper(j) : INFINITY;
     if (v < 0 && std::isfinite(lower(j))) r = lower(j) < 0 ? v / lower(j) : INFINITY;
     s.ratio(j) = std::max(s.ratio(j), r);
-    if (v > upper(j) + tol * std::abs(upper(j)) || v < lower(j) - tol * std::abs(lower(j))) {
+    if (v > upper(j) + tol * std::abs(upper(j)) + floor ||
+        v < lower(j) - tol * std::abs(lower(j)) - floor) {
       ++s.violations(j);
       s.violation_time(j) += spacing;
     }
   }
 };
+
+void kahan_add(double& sum, double& compensation, double value) {
+  const double y = value - compensation;
+  const double t = sum + y;
+  compensation = (t - sum) - y;
+  sum = t;
+}
 
 double binomial(int n, int k) {
   double r = 1;
@@ -91,10 +103,17 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     if (k <= nc) st[k].init(n, o.limits.lower[k], o.limits.upper[k], dt, o.tolerance);
     fd[k].init(n, o.limits.lower[k], o.limits.upper[k], H, o.tolerance);
   }
-  // Finite differences: p accumulates the exact step increments (not differences of θ), sampled
-  // every H; v holds the last N interval-mean velocities, zero before t = 0 (arm at rest).
+  // Finite differences: each window of length H sums its own step increments (not differences
+  // of θ, and not differences of a running total, whose ulp(|θ − θ0|)/H round-off the higher
+  // differences would amplify by 2^(k−1)/H^(k−1)); v holds the last N interval-mean velocities,
+  // zero before t = 0 (arm at rest). p, the displacement θ − θ0, serves order 0 only.
   Eigen::VectorXd p = Eigen::VectorXd::Zero(n), pc = Eigen::VectorXd::Zero(n),
-                  p_last = Eigen::VectorXd::Zero(n);
+                  window = Eigen::VectorXd::Zero(n), wc = Eigen::VectorXd::Zero(n),
+                  window_abs = Eigen::VectorXd::Zero(n);
+  // Σ|δ| of the last N windows: each δ carries up to (orders + 1)·ε of it in rounding, which the
+  // (k−1)-th difference amplifies by up to 2^(k−1) and the division by H^k scales.
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(std::max(N, 1), n);
+  const double rounding = (nc + 1) * std::numeric_limits<double>::epsilon();
   Eigen::MatrixXd v = Eigen::MatrixXd::Zero(std::max(N, 1), n);  // row 0 newest
   std::vector<std::vector<double>> binom(N + 1);
   std::vector<double> hpow(N + 1, 1.0);
@@ -146,22 +165,29 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     }
     for (int j = 0; j < n; ++j) {
       if (nc <= N) st[nc].add(j, state.derivatives(nc, j));
-      const double y = state.increment(j) - pc(j);
-      const double s = p(j) + y;
-      pc(j) = (s - p(j)) - y;
-      p(j) = s;
+      kahan_add(p(j), pc(j), state.increment(j));
+      kahan_add(window(j), wc(j), state.increment(j));
+      window_abs(j) += std::abs(state.increment(j));
     }
     if ((i + 1) % fd_every == 0) {
-      for (int r = static_cast<int>(v.rows()) - 1; r > 0; --r) v.row(r) = v.row(r - 1);
-      v.row(0) = ((p - p_last) / H).transpose();
-      p_last = p;
+      for (int r = static_cast<int>(v.rows()) - 1; r > 0; --r) {
+        v.row(r) = v.row(r - 1);
+        a.row(r) = a.row(r - 1);
+      }
+      a.row(0) = window_abs.transpose();
+      window_abs.setZero();
+      v.row(0) = ((window - wc) / H).transpose();
+      window.setZero();
+      wc.setZero();
       for (int j = 0; j < n; ++j) {
         fd[0].add(j, o.q0(j) + p(j));
         for (int k = 1; k <= N; ++k) {
           // Backward difference of order k-1 of the interval-mean velocity, over H.
           double d = 0.0;
           for (int m = 0; m < k; ++m) d += ((m % 2) ? -1.0 : 1.0) * binom[k - 1][m] * v(m, j);
-          fd[k].add(j, d / hpow[k - 1]);
+          const double floor =
+              std::ldexp(rounding, k - 1) * a.col(j).head(k).maxCoeff() / (hpow[k - 1] * H);
+          fd[k].add(j, d / hpow[k - 1], floor);
         }
       }
     }

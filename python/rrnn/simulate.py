@@ -153,6 +153,8 @@ def _stats(s: dict) -> dict:
         "violations": list(s["violations"]),
         "violations_total": int(sum(s["violations"])),
         "violation_time_s": list(s["violation_time"]),
+        # Round-off floor of the finite differences (rad/s^k, 0 for states), see simulator.hpp.
+        "resolution": list(s["resolution"]),
     }
 
 

@@ -25,6 +25,10 @@ struct OrderStats {
   Eigen::VectorXd ratio;        ///< max of θ^(k)/upper (θ^(k) > 0) or θ^(k)/lower (< 0); 0 for no bound
   Eigen::VectorXi violations;   ///< samples beyond the bound
   Eigen::VectorXd violation_time;  ///< s: violations × sample spacing
+  /// Finite differences only (0 for states): the largest round-off floor of a sample, rad/s^k —
+  /// 2^(k−1)·(K + 1)·ε·Σ|δ|/H^k for order k, Σ|δ| the absolute increments of one window, K the
+  /// controller's order. Excess over a bound smaller than this is not counted as a violation.
+  Eigen::VectorXd resolution;
 };
 
 struct Metrics {
