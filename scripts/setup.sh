@@ -22,5 +22,5 @@ PYTHON=${PYTHON:-python3}
 .venv/bin/python -m pip install -q --no-build-isolation ".[test]"
 
 if [ "${RRNN_SETUP_SKIP_MAIN:-0}" != 1 ]; then
-  .venv/bin/rrnn info
+  .venv/bin/rrnn simulate --path square --orders 5
 fi

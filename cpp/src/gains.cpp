@@ -14,6 +14,8 @@
 
 #include "rrnn/gains.hpp"
 
+#include <complex>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -122,10 +124,40 @@ Eigen::MatrixXd discrete_matrix(const Eigen::VectorXd& gains, double dt, double 
   return phi + gamma * feedback_row(gains, lambda);
 }
 
-double spectral_radius_of(const Eigen::MatrixXd& m) {
-  if (m.size() == 0) return 0;
-  Eigen::EigenSolver<Eigen::MatrixXd> es(m, false);
-  return es.eigenvalues().cwiseAbs().maxCoeff();
+// Phi + Gamma L - I, formed without ever adding the identity: when every k dt is small the
+// eigenvalues z sit within k dt of 1, and computing them from Phi + Gamma L would lose that
+// distance to the rounding of 1 + (small) (a stable loop then read as |z| = 1.00009).
+Eigen::MatrixXd discrete_matrix_minus_identity(const Eigen::VectorXd& gains, double dt,
+                                               double lambda) {
+  Eigen::MatrixXd m = discrete_matrix(gains, dt, lambda);
+  const int n = static_cast<int>(gains.size());
+  Eigen::VectorXd gamma(n);
+  for (int i = 0; i < n; ++i) gamma(i) = std::pow(dt, n - i) / factorial(n - i);
+  const Eigen::RowVectorXd L = feedback_row(gains, lambda);
+  for (int i = 0; i < n; ++i) m(i, i) = gamma(i) * L(i);
+  return m;
+}
+
+// Spectral radius from the eigenvalues mu of M - I: |z|^2 = 1 + (2 Re mu + |mu|^2), with the
+// bracket evaluated on its own so a radius of 1 - 1e-9 stays distinguishable from 1.
+// `scale` ~ the expected |mu|: M - I is companion-like (ones above the diagonal, the feedback in
+// the last row), whose eigenvalues are perturbed by about eps^(1/N) unless the state is rescaled
+// so every entry is O(scale); the similarity diag(scale^-i) does that and keeps the eigenvalues.
+double spectral_radius_of(Eigen::MatrixXd m_minus_identity, double scale = 1.0) {
+  if (m_minus_identity.size() == 0) return 0;
+  if (scale > 0 && std::isfinite(scale) && scale < 1) {
+    const int n = static_cast<int>(m_minus_identity.rows());
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) m_minus_identity(i, j) *= std::pow(scale, j - i);
+    }
+  }
+  Eigen::EigenSolver<Eigen::MatrixXd> es(m_minus_identity, false);
+  double q = -1.0;
+  for (int i = 0; i < es.eigenvalues().size(); ++i) {
+    const std::complex<double> mu = es.eigenvalues()(i);
+    q = std::max(q, 2.0 * mu.real() + std::norm(mu));
+  }
+  return std::sqrt(std::max(0.0, 1.0 + q));
 }
 
 // Monic polynomial in sigma = s / rho with rho ~ the largest root modulus, so that Routh
@@ -311,8 +343,10 @@ GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_
   const Eigen::VectorXd inner_poly = char_poly(gains, 0.0, who).head(n);
   r.inner_max_real_part = max_real(roots_of(inner_poly));
   const bool inner_hurwitz = routh(inner_poly, who).strict;
-  r.inner_spectral_radius =
-      spectral_radius_of(discrete_matrix(gains_dt, 1.0, 0.0).bottomRightCorner(n - 1, n - 1));
+  const Eigen::VectorXcd inner_roots = roots_of(inner_poly);
+  r.inner_spectral_radius = spectral_radius_of(
+      discrete_matrix_minus_identity(gains_dt, 1.0, 0.0).bottomRightCorner(n - 1, n - 1),
+      inner_roots.size() ? inner_roots.cwiseAbs().maxCoeff() * dt_s : 1.0);
 
   r.continuous_stable = inner_hurwitz;
   r.max_real_part = -std::numeric_limits<double>::infinity();
@@ -320,7 +354,8 @@ GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_
   for (int j = 1; j <= grid; ++j) {
     const double lambda = j == grid ? lambda_max : lambda_max * j / grid;
     const Eigen::VectorXd poly = char_poly(gains, lambda, who);
-    const double re = max_real(roots_of(poly));
+    const Eigen::VectorXcd roots = roots_of(poly);
+    const double re = max_real(roots);
     if (re > r.max_real_part) {
       r.max_real_part = re;
       r.worst_lambda = lambda;
@@ -329,7 +364,9 @@ GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_
     r.continuous_stable = r.continuous_stable && rh.strict;
     r.routh_sign_changes = std::max(r.routh_sign_changes, rh.rhp_roots);
     r.spectral_radius =
-        std::max(r.spectral_radius, spectral_radius_of(discrete_matrix(gains_dt, 1.0, lambda)));
+        std::max(r.spectral_radius,
+                 spectral_radius_of(discrete_matrix_minus_identity(gains_dt, 1.0, lambda),
+                                    roots.cwiseAbs().maxCoeff() * dt_s));
   }
   r.discrete_stable = r.spectral_radius < 1 && r.inner_spectral_radius < 1;
   return r;

@@ -66,15 +66,21 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   const int n = model.n_joints();
   const int nc = controller.orders();
   const double dt = controller.dt();
-  const double duration = o.duration > 0 ? o.duration : path.duration();
-  if (!(std::isfinite(duration) && duration > 0)) {
-    throw Error("simulate: duration must be > 0 s, got " + std::to_string(duration));
+  // 0 means "the path's duration"; anything else must be a real, positive time.
+  if (o.duration != 0.0 && !(std::isfinite(o.duration) && o.duration > 0)) {
+    throw Error("simulate: duration must be > 0 s (or 0 for the path's duration), got " +
+                std::to_string(o.duration));
   }
+  const double duration = o.duration > 0 ? o.duration : path.duration();
   if (o.record_every < 1) {
     throw Error("simulate: record_every must be >= 1, got " + std::to_string(o.record_every));
   }
   const int N = o.limits.orders();
-  if (N < 0) throw Error("simulate: limits are empty; give at least orders 0 and 1");
+  if (N < std::max(1, nc)) {
+    throw Error("simulate: limits give orders 0.." + std::to_string(N) + "; the metrics need " +
+                "orders 0.." + std::to_string(std::max(1, nc)) + " (at least angle and velocity, " +
+                "and every order the controller " + controller.name() + " commands)");
+  }
   o.limits.validate(n, N, model.joint_names());
   const long fd_every = std::lround(o.fd_spacing / dt);
   if (!(o.fd_spacing > 0) || fd_every < 1 ||

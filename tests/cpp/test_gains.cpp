@@ -453,6 +453,20 @@ TEST(CheckGains, AgreesWithTheExposedMatrices) {
   EXPECT_GT(unstable, 10);
 }
 
+TEST(CheckGains, SlowLoopsAtSmallStepsStayDistinguishableFromOne) {
+  // k·dt ~ 1e-5: every z lies within ~1e-7 of 1. Computed from Φ + ΓL directly, rounding of
+  // 1 + (small) and the companion-like conditioning (eps^(1/N)) read this stable set as 1.00005.
+  Eigen::VectorXd k(5);
+  k << 1, 2, 4, 8, 16;
+  const double dt = 1e-5;
+  const rrnn::GainReport r = rrnn::check_gains(k, dt, 0.905);
+  EXPECT_TRUE(r.continuous_stable);
+  EXPECT_TRUE(r.discrete_stable) << r.to_string();
+  ASSERT_LT(r.max_real_part, 0.0);
+  // For s·dt ≪ 1 the slowest discrete mode is z ≈ exp(s dt).
+  EXPECT_NEAR(r.spectral_radius, std::exp(r.max_real_part * dt), 1e-9) << r.to_string();
+}
+
 TEST(CheckGains, OneOrderHasNoInnerLoop) {
   VectorXd k(1);
   k << 500;

@@ -1,0 +1,271 @@
+"""Reading the command line's input files: per-order joint bounds (``--limits``, YAML or JSON) and
+waypoints (``--waypoints``, CSV).
+
+Both readers raise `InputFileError` (a ValueError) with one line naming the file and what is wrong.
+
+Limits file
+-----------
+Bounds of orders k = 0..K, in rad/s^k. Either a mapping ``{"orders": {...}}`` (or the mapping of
+orders itself) from order to bound, or a plain list indexed by order::
+
+    orders:
+      0: 2.0                                   # ±2 rad, every joint
+      1: [0.2, 0.2, 0.2, 0.2, 0.3, 0.3, 0.3]   # ±b per joint (rad/s)
+      2: {lower: -0.1, upper: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.2]}
+      3: null                                  # unbounded
+
+A bound is a number b >= 0 (the box ±b for every joint), a list of one b per joint, a mapping with
+``lower`` and ``upper`` (each a number or one per joint), or null / .inf (unbounded). Orders
+missing below the highest one given are unbounded, and so is every order above it: the file
+replaces the scenario's bounds as a whole.
+
+Waypoints file
+--------------
+CSV, one point a row, columns x, y, z (m): offsets from the tool point at the start configuration.
+An optional header row (non-numeric cells) is skipped, as are blank lines and lines starting with
+``#``. At least two points.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+
+from rrnn.scenarios import MAX_ORDERS
+
+
+class InputFileError(ValueError):
+    """An input file that cannot be used; the message is one line naming the file."""
+
+
+# ---------------------------------------------------------------------------------- limits
+
+
+def load_limits(path, n_joints: int, joint_names: Optional[Sequence[str]] = None,
+                max_order: int = MAX_ORDERS) -> tuple:
+    """Read a limits file; returns bounds by order, ready for `Scenario.bounds`.
+
+    Each entry is a float (symmetric, every joint; inf = unbounded), an array of shape (n,)
+    (symmetric per joint) or an array of shape (2, n) (lower row, upper row).
+    """
+    path = Path(path)
+    data = _parse_structured(path)
+    return parse_limits(data, n_joints, joint_names, max_order, source=str(path))
+
+
+def parse_limits(data, n_joints: int, joint_names: Optional[Sequence[str]] = None,
+                 max_order: int = MAX_ORDERS, source: str = "limits") -> tuple:
+    """The bounds of an already-parsed limits document (see `load_limits`)."""
+    names = list(joint_names) if joint_names is not None else [f"joint {j + 1}"
+                                                               for j in range(n_joints)]
+
+    def fail(msg):
+        raise InputFileError(f"{source}: {msg}")
+
+    if isinstance(data, dict) and "orders" in data:
+        extra = sorted(str(k) for k in data if k != "orders")
+        if extra:
+            fail(f"unknown key(s) {', '.join(repr(k) for k in extra)}; expected only 'orders'")
+        data = data["orders"]
+    if isinstance(data, list):
+        entries = dict(enumerate(data))
+    elif isinstance(data, dict):
+        entries = {}
+        for key, value in data.items():
+            order = _order_key(key)
+            if order is None:
+                fail(f"order {key!r} is not an integer 0..{max_order} (expected a mapping "
+                     "'orders: {0: ..., 1: ...}' or a list by order)")
+            if order in entries:
+                fail(f"order {order} is given twice")
+            entries[order] = value
+    elif data is None:
+        fail("the file is empty; give the bounds of each order")
+    else:
+        fail(f"expected a mapping 'orders: {{0: ..., 1: ...}}' or a list by order, got "
+             f"{type(data).__name__}")
+    if not entries:
+        fail("no orders given")
+    top = max(entries)
+    if min(entries) < 0 or top > max_order:
+        bad = min(entries) if min(entries) < 0 else top
+        fail(f"order {bad} is outside 0..{max_order}")
+
+    bounds = []
+    for k in range(top + 1):
+        bounds.append(_bound(entries.get(k), k, n_joints, names, fail))
+    return tuple(bounds)
+
+
+def _order_key(key) -> Optional[int]:
+    if isinstance(key, bool):
+        return None
+    if isinstance(key, int):
+        return key
+    if isinstance(key, str):
+        try:
+            return int(key.strip())
+        except ValueError:
+            return None
+    return None
+
+
+def _bound(value, k: int, n: int, names, fail):
+    where = f"order {k}"
+    if value is None:
+        return math.inf
+    if isinstance(value, dict):
+        keys = set(value)
+        if keys != {"lower", "upper"}:
+            missing = sorted({"lower", "upper"} - keys)
+            extra = sorted(str(x) for x in keys - {"lower", "upper"})
+            what = (f"missing {', '.join(missing)}" if missing else "") + \
+                   ("; " if missing and extra else "") + \
+                   (f"unknown key(s) {', '.join(extra)}" if extra else "")
+            fail(f"{where}: a lower/upper bound needs exactly the keys 'lower' and 'upper' "
+                 f"({what})")
+        lower = _values(value["lower"], f"{where} lower", n, fail, signed=True, none=-math.inf)
+        upper = _values(value["upper"], f"{where} upper", n, fail, signed=True, none=math.inf)
+        lo = np.broadcast_to(lower, (n,)).astype(float)
+        hi = np.broadcast_to(upper, (n,)).astype(float)
+        for j in range(n):
+            if lo[j] > hi[j]:
+                fail(f"{where}, joint {j + 1} ({names[j]}): lower {lo[j]:g} > upper {hi[j]:g}")
+        return np.stack([lo, hi])
+    b = _values(value, where, n, fail, signed=False)
+    return float(b) if np.ndim(b) == 0 else b
+
+
+def _values(value, where: str, n: int, fail, signed: bool, none=math.inf):
+    """A number or a list of n numbers; null means `none` (unbounded)."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            hint = ("; for a [lower, upper] pair write {lower: ..., upper: ...}"
+                    if len(value) == 2 else "")
+            fail(f"{where}: {len(value)} values for {n} joints (give one number for every joint, "
+                 f"or one per joint){hint}")
+        return np.array([_number(v, f"{where}, joint {j + 1}", fail, signed, none)
+                         for j, v in enumerate(value)])
+    return np.float64(_number(value, where, fail, signed, none))
+
+
+def _number(value, where: str, fail, signed: bool, none: float) -> float:
+    if value is None:
+        return none
+    if isinstance(value, bool) or not isinstance(value, (int, float, str)):
+        fail(f"{where}: {value!r} is not a number")
+    text = value.strip().lower().replace(".inf", "inf") if isinstance(value, str) else value
+    try:
+        x = float(text)  # "inf" and YAML's ".inf", if quoted, are accepted
+    except ValueError:
+        fail(f"{where}: {value!r} is not a number")
+    if math.isnan(x):
+        fail(f"{where}: NaN is not a bound")
+    if not signed and x < 0:
+        fail(f"{where}: a symmetric bound ±b needs b >= 0, got {x:g} (for an asymmetric box "
+             "write {lower: ..., upper: ...})")
+    return x
+
+
+def _parse_structured(path: Path):
+    text = _read_text(path, "limits file")
+    stripped = text.lstrip()
+    json_error = None
+    if path.suffix.lower() == ".json" or stripped[:1] in ("{", "["):
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            json_error = exc
+    import yaml
+
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        if json_error is not None and path.suffix.lower() == ".json":
+            raise InputFileError(f"{path}: not valid JSON: {json_error.msg} at line "
+                                 f"{json_error.lineno}, column {json_error.colno}") from None
+        mark = getattr(exc, "problem_mark", None)
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise InputFileError(f"{path}: not valid YAML or JSON: {problem}{at}") from None
+
+
+def _read_text(path: Path, what: str) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise InputFileError(f"{path}: {what} is a directory") from None
+    except UnicodeDecodeError:
+        raise InputFileError(f"{path}: {what} is not UTF-8 text") from None
+    except OSError as exc:
+        raise InputFileError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+
+
+# ---------------------------------------------------------------------------------- waypoints
+
+
+def load_waypoints(path) -> np.ndarray:
+    """Read a waypoints CSV; returns an array of shape (m, 3), m >= 2, in m."""
+    path = Path(path)
+    return parse_waypoints(_read_text(path, "waypoints file"), source=str(path))
+
+
+def parse_waypoints(text: str, source: str = "waypoints") -> np.ndarray:
+    """The points of waypoints CSV text (see `load_waypoints`)."""
+    rows = []
+    first = True
+    for lineno, row in _csv_rows(text):
+        cells = [c.strip() for c in row]
+        numbers = [_maybe_float(c) for c in cells]
+        if first and all(x is None for x in numbers):
+            first = False  # a header
+            if len(cells) != 3:
+                raise InputFileError(f"{source}: line {lineno}: the header has {len(cells)} "
+                                     "columns; expected 3 (x, y, z)")
+            continue
+        first = False
+        if len(cells) != 3:
+            raise InputFileError(f"{source}: line {lineno}: {len(cells)} columns; expected 3 "
+                                 "(x, y, z in m)")
+        for c, x in zip(cells, numbers):
+            if x is None:
+                raise InputFileError(f"{source}: line {lineno}: {c!r} is not a number")
+            if not math.isfinite(x):
+                raise InputFileError(f"{source}: line {lineno}: {c!r} is not a finite number")
+        rows.append(numbers)
+    if len(rows) < 2:
+        raise InputFileError(f"{source}: {len(rows)} point(s); a waypoints path needs at least 2 "
+                             "(x, y, z offsets from the start tool point, m)")
+    return np.array(rows, dtype=float)
+
+
+def polyline_length(points: np.ndarray) -> float:
+    """Length (m) of the polyline from the start point (the origin) through `points`."""
+    pts = np.vstack([np.zeros(3), np.asarray(points, dtype=float)])
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def _csv_rows(text: str):
+    reader = csv.reader(io.StringIO(text))
+    for row in reader:
+        lineno = reader.line_num
+        if not row or all(not c.strip() for c in row):
+            continue
+        if row[0].lstrip().startswith("#"):
+            continue
+        yield lineno, row
+
+
+def _maybe_float(cell: str) -> Optional[float]:
+    try:
+        return float(cell)
+    except ValueError:
+        return None

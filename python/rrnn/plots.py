@@ -1,0 +1,360 @@
+"""The paper's figures and a metrics table, from `Trace` objects. Pure: figures are plain
+`matplotlib.figure.Figure` objects, not pyplot's (no global figure registry, no backend switch);
+saving to PNG renders them with Agg whatever the session's backend.
+
+- `tracking_figure`: Fig. 2 — tool path against the desired path in 3D, and the error over time.
+- `joint_orders_figure`: Figs. 3–8 — joint variables of orders 0..N with their bounds (dashed).
+  Where a controller has no state of an order (the baselines above velocity), the panel shows the
+  finite-difference estimate at spacing H computed from the trace (see `finite_differences`).
+- `save_figures`, `metrics_table_markdown`.
+
+Units: s, m (errors in mm on the plots), rad/s^k.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import uuid
+from pathlib import Path
+from typing import Iterable, Optional, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure  # matplotlib registers the "3d" projection itself
+
+METHOD_NAMES = {"rrnn": "RRNN", "pinv": "pseudoinverse", "rnn": "RNN"}
+PANEL_LETTERS = "abcdefghijklmnop"
+
+
+# ------------------------------------------------------------------------------- labels
+
+
+def gains_kind(trace) -> Optional[str]:
+    """"tuned", "paper" or "custom" for the RRNN; None for the baselines."""
+    if trace.method != "rrnn":
+        return None
+    g = trace.scenario.gains
+    return g if isinstance(g, str) else "custom"
+
+
+def is_unstable(trace) -> bool:
+    """True if check_gains proved the run's gains unstable (it was run with allow_unstable)."""
+    check = (trace.metrics or {}).get("gain_check")
+    return bool(check) and check.get("stable") is False
+
+
+def trace_label(trace) -> str:
+    """A short human label: method, orders, gains, and UNSTABLE if check_gains says so."""
+    name = METHOD_NAMES.get(trace.method, trace.method)
+    if trace.method == "rrnn":
+        label = f"{name} N={trace.orders}, {gains_kind(trace)} gains"
+    else:
+        label = name
+    if is_unstable(trace):
+        label += " (UNSTABLE)"
+    return label
+
+
+def trace_stem(trace) -> str:
+    """A file-name stem: <path>-<method>-N<orders>[-<gains>] (gains when not tuned)."""
+    stem = f"{trace.scenario.path}-{trace.method}-N{trace.orders}"
+    kind = gains_kind(trace)
+    if kind not in (None, "tuned"):
+        stem += f"-{kind}"
+    return stem
+
+
+def order_symbol(k: int) -> str:
+    """Mathtext symbol of θ^(k)."""
+    if k == 0:
+        return r"$\theta$"
+    if k == 1:
+        return r"$\dot\theta$"
+    if k == 2:
+        return r"$\ddot\theta$"
+    return rf"$\theta^{{({k})}}$"
+
+
+def order_unit(k: int) -> str:
+    return "rad" if k == 0 else ("rad/s" if k == 1 else f"rad/s^{k}")
+
+
+def _unit_tex(k: int) -> str:
+    return "rad" if k == 0 else ("rad/s" if k == 1 else rf"rad/s$^{{{k}}}$")
+
+
+def format_bound(lower, upper) -> str:
+    """Bounds of one order over the joints, compactly: "±0.2", "[-0.1, 0.3]", "per joint",
+    "none"."""
+    lo = np.asarray([-math.inf if v is None else v for v in lower], dtype=float)
+    hi = np.asarray([math.inf if v is None else v for v in upper], dtype=float)
+    if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
+        return "none"
+    if np.all(lo == lo[0]) and np.all(hi == hi[0]):
+        if lo[0] == -hi[0]:
+            return f"±{hi[0]:g}"
+        return f"[{lo[0]:g}, {hi[0]:g}]"
+    return "per joint"
+
+
+def fd_spacing(trace) -> float:
+    """H (s) of the finite-difference metrics of the trace."""
+    m = trace.metrics or {}
+    h = m.get("fd_spacing_s")
+    return float(h) if h else float(trace.scenario.fd_spacing)
+
+
+# ------------------------------------------------------------------------ finite differences
+
+
+def finite_differences(trace, order: int, spacing: Optional[float] = None):
+    """Finite-difference estimate of θ^(order) from the recorded joint angles.
+
+    As in the simulator's metrics: θ is sampled every H (default: the trace's fd_spacing, rounded
+    to a whole number of recorded samples), the interval-mean velocity over each H is formed, and
+    θ^(k) for k >= 2 is the backward difference of order k − 1 of those velocities over H^(k−1),
+    with the arm at rest before t = 0. Returns (t, values, H): t (M,) s are the ends of the
+    intervals, values (M, n) in rad/s^k, H the spacing actually used (s).
+    """
+    t = np.asarray(trace.t, dtype=float)
+    q = np.asarray(trace.q, dtype=float)
+    if order < 0:
+        raise ValueError(f"order must be >= 0, got {order}")
+    rec = float(t[1] - t[0]) if len(t) > 1 else float(trace.dt)
+    wanted = fd_spacing(trace) if spacing is None else float(spacing)
+    step = max(1, int(round(wanted / rec)))
+    H = step * rec
+    idx = np.arange(0, len(t), step)
+    qs, ts = q[idx], t[idx]
+    if order == 0:
+        return ts, qs, H
+    if len(idx) < 2:
+        return ts[:0], qs[:0], H
+    v = np.diff(qs, axis=0) / H  # interval-mean velocity over [t_{m-1}, t_m]
+    d = np.vstack([np.zeros((order - 1, q.shape[1])), v])  # at rest before t = 0
+    for _ in range(order - 1):
+        d = np.diff(d, axis=0) / H
+    return ts[1:], d, H
+
+
+# --------------------------------------------------------------------------------- figures
+
+
+def _as_list(traces_or_trace) -> list:
+    if isinstance(traces_or_trace, (list, tuple)):
+        return list(traces_or_trace)
+    return [traces_or_trace]
+
+
+def _cube_limits(ax, points: np.ndarray) -> None:
+    lo, hi = np.nanmin(points, axis=0), np.nanmax(points, axis=0)
+    centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 1e-3) * 1.05
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_zlim(centre[2] - half, centre[2] + half)
+    ax.set_box_aspect((1, 1, 1))
+
+
+def tracking_figure(traces_or_trace) -> Figure:
+    """Fig. 2: per trace, one column: the tool path (solid) against the desired path (dashed) in
+    3D (m), and below it the position error e = r − r_d over time (mm): e_x, e_y, e_z and |e|."""
+    traces = _as_list(traces_or_trace)
+    if not traces:
+        raise ValueError("tracking_figure needs at least one trace")
+    cols = len(traces)
+    fig = Figure(figsize=(4.8 * cols, 8.2), layout="constrained")
+    for c, tr in enumerate(traces):
+        ee, ed = np.asarray(tr.ee), np.asarray(tr.ee_desired)
+        ax = fig.add_subplot(2, cols, c + 1, projection="3d")
+        ax.plot(ed[:, 0], ed[:, 1], ed[:, 2], "k--", lw=1.2, label="desired")
+        ax.plot(ee[:, 0], ee[:, 1], ee[:, 2], "-", color="C0", lw=1.0, label="tool point")
+        ax.scatter(*ee[0], color="C3", s=12, label="start")
+        _cube_limits(ax, np.vstack([ee, ed]))
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.set_zlabel("z (m)")
+        ax.set_title(f"({PANEL_LETTERS[c]}) {tr.scenario.path}: {trace_label(tr)}", fontsize=9)
+        ax.legend(loc="upper left", fontsize=7)
+
+        ax = fig.add_subplot(2, cols, cols + c + 1)
+        e_mm = (ee - ed) * 1e3
+        t = np.asarray(tr.t)
+        for i, name in enumerate("xyz"):
+            ax.plot(t, e_mm[:, i], lw=0.9, label=f"$e_{name}$")
+        ax.plot(t, np.asarray(tr.error) * 1e3, "k", lw=0.9, label="$|e|$")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("error (mm)")
+        m = tr.metrics or {}
+        if "max_error_m" in m:
+            ax.set_title(f"({PANEL_LETTERS[cols + c]}) max {m['max_error_m'] * 1e3:.3g} mm, "
+                         f"RMS {m['rms_error_m'] * 1e3:.3g} mm", fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=7, ncol=4, loc="best")
+    return fig
+
+
+def joint_orders_figure(trace) -> Figure:
+    """Figs. 3–8: one panel per order k = 0..N, every joint, the bounds dashed. Orders the
+    controller has as states are plotted from them; higher orders (the baselines above velocity)
+    from finite differences at spacing H, labelled "FD at H"."""
+    n_panels = trace.orders + 1
+    n_states = np.asarray(trace.derivatives).shape[0]
+    cols = 2 if n_panels > 1 else 1
+    rows = math.ceil(n_panels / cols)
+    fig = Figure(figsize=(6.2 * cols, 2.6 * rows + 0.8), layout="constrained")
+    axes = [fig.add_subplot(rows, cols, k + 1) for k in range(n_panels)]
+    n = trace.n_joints
+    names = list(trace.scenario.robot.joint_names) if trace.scenario.robot.n_joints == n else \
+        [f"joint {j + 1}" for j in range(n)]
+    lines = []
+    for k, ax in enumerate(axes):
+        if k < n_states:
+            t, values, source = np.asarray(trace.t), np.asarray(trace.derivatives[k]), "state"
+        else:
+            t, values, H = finite_differences(trace, k)
+            source = f"FD at H = {H * 1e3:g} ms"
+        lines = ax.plot(t, values, lw=0.8)
+        lo, hi = np.asarray(trace.lower[k], float), np.asarray(trace.upper[k], float)
+        for bound in (lo, hi):
+            finite = np.isfinite(bound)
+            if not finite.any():
+                continue
+            if np.all(bound == bound[0]):
+                ax.axhline(bound[0], color="k", ls="--", lw=1.0)
+            else:
+                for j in np.flatnonzero(finite):
+                    ax.axhline(bound[j], color=f"C{j % 10}", ls="--", lw=0.8)
+        title = f"({PANEL_LETTERS[k]}) {order_symbol(k)} ({_unit_tex(k)})"
+        if source != "state":
+            title += f" — {source}"
+        ax.set_title(title, fontsize=9)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(f"{order_symbol(k)} ({_unit_tex(k)})")
+        ax.grid(True, alpha=0.3)
+    fig.legend(lines, names, loc="outside lower center", ncol=min(n, 8), fontsize=8)
+    fig.suptitle(f"{trace.scenario.path}: {trace_label(trace)} — joint variables of orders "
+                 f"0..{trace.orders}, bounds dashed", fontsize=10)
+    return fig
+
+
+def save_figure(fig: Figure, path, dpi: int = 110) -> Path:
+    """Save as PNG atomically: a temporary file in the same directory, then a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "xb") as fh:
+            fig.savefig(fh, format="png", dpi=dpi)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def save_figures(traces, out_dir, dpi: int = 110) -> list:
+    """Write the tracking figure of all traces and one joint-orders figure per trace as PNG into
+    the existing directory `out_dir`; returns the paths written.
+
+    Names: ``tracking-<stem>.png`` for one trace (``tracking-<path>.png`` for several on one
+    path) and ``joints-<stem>.png`` per trace, with stem <path>-<method>-N<orders>[-<gains>].
+    """
+    traces = _as_list(traces)
+    if not traces:
+        raise ValueError("save_figures needs at least one trace")
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise ValueError(f"output directory {out} does not exist")
+    stems = _unique([trace_stem(t) for t in traces])
+    paths_ = {t.scenario.path for t in traces}
+    track = f"tracking-{stems[0]}" if len(traces) == 1 else \
+        f"tracking-{paths_.pop() if len(paths_) == 1 else 'all'}"
+    written = [save_figure(tracking_figure(traces), out / f"{track}.png", dpi)]
+    for tr, stem in zip(traces, stems):
+        written.append(save_figure(joint_orders_figure(tr), out / f"joints-{stem}.png", dpi))
+    return written
+
+
+def _unique(stems: Sequence[str]) -> list:
+    seen, out = {}, []
+    for s in stems:
+        seen[s] = seen.get(s, 0) + 1
+        out.append(s if seen[s] == 1 else f"{s}-{seen[s]}")
+    return out
+
+
+# ------------------------------------------------------------------------------- metrics
+
+
+def _fmt(x, spec=".4g") -> str:
+    return "—" if x is None else format(x, spec)
+
+
+def _order_rows(trace) -> Iterable[dict]:
+    """Per order: bound text, max |state| and ratio, max |FD| and ratio, violation counts."""
+    for o in (trace.metrics or {}).get("per_order", []):
+        row = {"order": o["order"], "name": o["name"], "unit": o["unit"],
+               "bound": format_bound(o["lower"], o["upper"])}
+        for kind in ("states", "finite_differences"):
+            s = o[kind]
+            if s.get("available"):
+                row[kind] = (max(s["max_abs"]), s["max_ratio"], s["violations_total"],
+                             max(s.get("violation_time_s") or [0.0]))
+            else:
+                row[kind] = None
+        yield row
+
+
+def metrics_table_markdown(traces) -> str:
+    """Markdown: a summary table (one row per trace) and a per-order table of max |θ^(k)|
+    against its bound, for the states and for finite differences at H."""
+    traces = _as_list(traces)
+    out = []
+    if traces:
+        s = traces[0].scenario
+        out.append(f"# {s.path}: {traces[0].orders} orders, timing {s.timing}, "
+                   f"{s.duration:g} s, dt = {s.dt * 1e3:g} ms\n")
+    out.append("Ratio = max over joints and time of θ^(k) / bound on its side; above 1 is a "
+               "violation (**bold**). FD: finite differences of θ at spacing H.\n")
+    out.append("| run | gains (1/s) | stable | max error (mm) | RMS error (mm) | "
+               "within bounds (states) | within bounds (FD) |")
+    out.append("|---|---|---|---|---|---|---|")
+    for tr in traces:
+        m = tr.metrics or {}
+        gains = m.get("gains")
+        gtxt = "—" if not gains else ", ".join(f"{g:.4g}" for g in gains)
+        check = m.get("gain_check")
+        stable = "—" if not check else ("yes" if check.get("stable") else "**UNSTABLE**")
+        out.append(f"| {trace_label(tr)} | {gtxt} | {stable} | {_mm(m.get('max_error_m'))} | "
+                   f"{_mm(m.get('rms_error_m'))} | "
+                   f"{_yes(m.get('within_bounds_states'))} | "
+                   f"{_yes(m.get('within_bounds_finite_differences'))} |")
+    out.append("")
+    h = {f"{fd_spacing(tr) * 1e3:g} ms" for tr in traces}
+    out.append(f"FD spacing H = {', '.join(sorted(h))}.\n")
+    out.append("| run | order | bound | max \\|state\\| | ratio | violations | max \\|FD\\| | "
+               "ratio | violations |")
+    out.append("|---|---|---|---|---|---|---|---|---|")
+    for tr in traces:
+        for row in _order_rows(tr):
+            cells = [trace_label(tr), f"{row['order']} {row['name']} ({row['unit']})",
+                     row["bound"]]
+            for kind in ("states", "finite_differences"):
+                v = row[kind]
+                if v is None:
+                    cells += ["—", "—", "—"]
+                    continue
+                mx, ratio, nviol, _ = v
+                rtxt = "∞" if ratio is None else format(ratio, ".3g")
+                if nviol:
+                    rtxt = f"**{rtxt}**"
+                cells += [_fmt(mx), rtxt, f"**{nviol}**" if nviol else "0"]
+            out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _mm(metres) -> str:
+    return "—" if metres is None else format(metres * 1e3, ".4g")
+
+
+def _yes(v) -> str:
+    return "—" if v is None else ("yes" if v else "**no**")

@@ -1,0 +1,488 @@
+// Real-time safety: Controller::step (cascade N = 1, 5, 8 with and without feed-forward, both
+// baselines), Kinematics::forward / jacobian / tip_position and Path::sample must not touch the
+// heap once warmed up.
+//
+// How allocations are counted. This file replaces the global operator new/delete family; the
+// replacements forward to malloc/free and count only while a counter is armed on the calling
+// thread, so every other test in the binary sees ordinary allocation. operator new alone is not
+// enough: Eigen's dynamic matrices allocate through std::malloc (Eigen/src/Core/util/Memory.h,
+// aligned_malloc → std::malloc), bypassing operator new entirely, and a temporary VectorXd inside
+// a step is exactly the mistake this test must catch. So on glibc (without a sanitizer, which
+// owns malloc itself) the malloc family is interposed as well, forwarding to glibc's own
+// __libc_malloc & co. and counting under the same arming. The canary tests prove that both
+// paths are seen.
+#include <gtest/gtest.h>
+
+#include <Eigen/Core>
+#include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
+#include <cerrno>
+#include <cmath>
+#include <cstddef>
+#include <cstdlib>
+#include <memory>
+#include <new>
+#include <string>
+#include <vector>
+
+#include "rrnn/controller.hpp"
+#include "rrnn/gains.hpp"
+#include "rrnn/kinematics.hpp"
+#include "rrnn/limits.hpp"
+#include "rrnn/path.hpp"
+#include "rrnn/robot_model.hpp"
+
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || \
+    __has_feature(thread_sanitizer)
+#define RRNN_TEST_SANITIZED 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
+#define RRNN_TEST_SANITIZED 1
+#endif
+#if defined(__GLIBC__) && !defined(RRNN_TEST_SANITIZED)
+#define RRNN_TEST_COUNT_MALLOC 1
+#endif
+
+namespace {
+
+// Constant-initialised, so access needs no TLS wrapper and is safe from inside malloc.
+thread_local bool g_armed = false;
+thread_local long g_new_count = 0;
+thread_local long g_malloc_count = 0;
+
+inline void note_new() {
+  if (g_armed) ++g_new_count;
+}
+inline void note_malloc() {
+  if (g_armed) ++g_malloc_count;
+}
+
+void* checked_malloc(std::size_t size) {
+  note_new();
+  void* p = std::malloc(size == 0 ? 1 : size);
+  if (!p) throw std::bad_alloc();
+  return p;
+}
+
+void* checked_aligned(std::size_t size, std::size_t align) {
+  note_new();
+  if (align < sizeof(void*)) align = sizeof(void*);
+  void* p = nullptr;
+  if (posix_memalign(&p, align, size == 0 ? 1 : size) != 0) throw std::bad_alloc();
+  return p;
+}
+
+// Counts allocations made on this thread while alive.
+class AllocationCounter {
+ public:
+  AllocationCounter() {
+    g_new_count = 0;
+    g_malloc_count = 0;
+    g_armed = true;
+  }
+  ~AllocationCounter() { g_armed = false; }
+  AllocationCounter(const AllocationCounter&) = delete;
+  AllocationCounter& operator=(const AllocationCounter&) = delete;
+  void stop() { g_armed = false; }
+  long operator_new() const { return g_new_count; }
+  long malloc_family() const { return g_malloc_count; }
+  long total() const { return g_new_count + g_malloc_count; }
+};
+
+}  // namespace
+
+// ---- replaceable global allocation functions (must be global, not in a namespace) ----------
+
+void* operator new(std::size_t size) { return checked_malloc(size); }
+void* operator new[](std::size_t size) { return checked_malloc(size); }
+void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
+  note_new();
+  return std::malloc(size == 0 ? 1 : size);
+}
+void* operator new[](std::size_t size, const std::nothrow_t&) noexcept {
+  note_new();
+  return std::malloc(size == 0 ? 1 : size);
+}
+void* operator new(std::size_t size, std::align_val_t al) {
+  return checked_aligned(size, static_cast<std::size_t>(al));
+}
+void* operator new[](std::size_t size, std::align_val_t al) {
+  return checked_aligned(size, static_cast<std::size_t>(al));
+}
+void* operator new(std::size_t size, std::align_val_t al, const std::nothrow_t&) noexcept {
+  try {
+    return checked_aligned(size, static_cast<std::size_t>(al));
+  } catch (...) {
+    return nullptr;
+  }
+}
+void* operator new[](std::size_t size, std::align_val_t al, const std::nothrow_t&) noexcept {
+  try {
+    return checked_aligned(size, static_cast<std::size_t>(al));
+  } catch (...) {
+    return nullptr;
+  }
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
+void operator delete(void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+void operator delete[](void* p, std::align_val_t, const std::nothrow_t&) noexcept { std::free(p); }
+
+#ifdef RRNN_TEST_COUNT_MALLOC
+// glibc exports its allocator under these names too ("Replacing malloc", glibc manual), so a
+// program-wide malloc can forward to it; every block still comes from, and returns to, glibc.
+extern "C" {
+void* __libc_malloc(std::size_t);
+void* __libc_calloc(std::size_t, std::size_t);
+void* __libc_realloc(void*, std::size_t);
+void* __libc_memalign(std::size_t, std::size_t);
+void __libc_free(void*);
+
+void* malloc(std::size_t size) {
+  note_malloc();
+  return __libc_malloc(size);
+}
+void* calloc(std::size_t n, std::size_t size) {
+  note_malloc();
+  return __libc_calloc(n, size);
+}
+void* realloc(void* p, std::size_t size) {
+  note_malloc();
+  return __libc_realloc(p, size);
+}
+void free(void* p) { __libc_free(p); }
+void* memalign(std::size_t align, std::size_t size) {
+  note_malloc();
+  return __libc_memalign(align, size);
+}
+void* aligned_alloc(std::size_t align, std::size_t size) {
+  note_malloc();
+  return __libc_memalign(align, size);
+}
+int posix_memalign(void** out, std::size_t align, std::size_t size) {
+  note_malloc();
+  if (align < sizeof(void*) || (align & (align - 1)) != 0) return EINVAL;
+  void* p = __libc_memalign(align, size);
+  if (!p) return ENOMEM;
+  *out = p;
+  return 0;
+}
+}  // extern "C"
+#endif
+
+namespace {
+
+const rrnn::RobotModel& iiwa() {
+  static const rrnn::RobotModel model =
+      rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
+  return model;
+}
+
+Eigen::VectorXd theta0() {
+  Eigen::VectorXd q(7);
+  q << 0, 0.6, 0, -1.2, 0, 0.8, 0;
+  return q;
+}
+
+Eigen::Vector3d start_tip() {
+  rrnn::Kinematics kin(iiwa());
+  Eigen::Vector3d r;
+  kin.tip_position(theta0(), r);
+  return r;
+}
+
+double lambda_max() {
+  rrnn::Kinematics kin(iiwa());
+  rrnn::Matrix6Xd J(6, 7);
+  kin.jacobian(theta0(), J);
+  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
+}
+
+rrnn::Limits box_limits(int orders) {
+  const double inf = std::numeric_limits<double>::infinity();
+  const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, inf, inf, inf};
+  return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
+}
+
+// Runs `steps` control periods along a circle, the first one (warm-up) unarmed; returns the
+// counter, and how many steps failed (must be 0 so that the step really ran its full path).
+struct StepRun {
+  long new_count = 0, malloc_count = 0, errors = 0;
+};
+
+StepRun run_steps(rrnn::Controller& ctl, int steps = 200) {
+  const rrnn::Path path = rrnn::Path::circle(start_tip(), 0.15, 1.0, rrnn::Timing::Sin2);
+  rrnn::JointState s = ctl.initial_state(theta0());
+  rrnn::TaskReference ref;
+  path.sample(0.0, ref.position, ref.velocity);
+  StepRun out;
+  if (rrnn::is_error(ctl.step(ref, s))) ++out.errors;  // warm-up
+  {
+    AllocationCounter counter;
+    for (int m = 1; m < steps; ++m) {
+      path.sample(m * ctl.dt(), ref.position, ref.velocity);
+      if (rrnn::is_error(ctl.step(ref, s))) ++out.errors;
+    }
+    counter.stop();
+    out.new_count = counter.operator_new();
+    out.malloc_count = counter.malloc_family();
+  }
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Canaries: the counter sees what it must see, and only while armed
+// ---------------------------------------------------------------------------------------------
+
+TEST(RealtimeCounter, SeesOperatorNewOnlyWhileArmed) {
+  {
+    AllocationCounter counter;
+    std::unique_ptr<int> p(new int(3));
+    std::vector<double> v(100);
+    std::string s(200, 'x');  // beyond any small-string buffer
+    counter.stop();
+    EXPECT_GE(counter.operator_new(), 3);
+    EXPECT_EQ(*p + static_cast<int>(v.size() + s.size()), 303);
+  }
+  AllocationCounter counter;
+  counter.stop();
+  std::vector<double> unseen(100);
+  EXPECT_EQ(counter.total(), 0) << "counted while disarmed";
+  EXPECT_EQ(unseen.size(), 100u);
+}
+
+TEST(RealtimeCounter, SeesEigenHeapAllocations) {
+#ifndef RRNN_TEST_COUNT_MALLOC
+  GTEST_SKIP() << "malloc is not interposed here (not glibc, or a sanitizer owns it)";
+#else
+  Eigen::VectorXd a = Eigen::VectorXd::Random(50), b = Eigen::VectorXd::Random(50);
+  double sum = 0;
+  {
+    AllocationCounter counter;
+    Eigen::VectorXd tmp = a + b;  // a heap temporary, through std::malloc
+    Eigen::MatrixXd m(8, 8);
+    m.setZero();
+    sum = tmp.sum() + m.sum();
+    void* raw = std::malloc(16);
+    std::free(raw);
+    counter.stop();
+    EXPECT_GE(counter.malloc_family(), 3) << "Eigen's / malloc's allocations were not seen";
+  }
+  EXPECT_TRUE(std::isfinite(sum));
+#endif
+}
+
+// A controller with the classic mistake (an Eigen temporary per step) must be caught by the very
+// harness the real controllers go through.
+class AllocatingController final : public rrnn::Controller {
+ public:
+  int orders() const override { return 1; }
+  const char* name() const override { return "allocating"; }
+  double dt() const override { return 1e-3; }
+  const rrnn::RobotModel& model() const override { return iiwa(); }
+  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s) noexcept override {
+    const Eigen::VectorXd q = s.derivatives.row(0).transpose();  // heap, via std::malloc
+    s.derivatives.row(0) = q.transpose();
+    s.time += dt();
+    return rrnn::Result::Working;
+  }
+  std::string to_string() const override { return "AllocatingController"; }
+};
+
+class NewingController final : public rrnn::Controller {
+ public:
+  int orders() const override { return 1; }
+  const char* name() const override { return "newing"; }
+  double dt() const override { return 1e-3; }
+  const rrnn::RobotModel& model() const override { return iiwa(); }
+  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s) noexcept override {
+    const std::unique_ptr<double> box(new (std::nothrow) double(s.time));
+    s.time = (box ? *box : s.time) + dt();
+    return rrnn::Result::Working;
+  }
+  std::string to_string() const override { return "NewingController"; }
+};
+
+TEST(RealtimeCounter, CatchesAllocatingSteps) {
+  NewingController newing;
+  const StepRun a = run_steps(newing, 50);
+  EXPECT_GE(a.new_count, 49);
+#ifdef RRNN_TEST_COUNT_MALLOC
+  AllocatingController allocating;
+  const StepRun b = run_steps(allocating, 50);
+  EXPECT_GE(b.malloc_count, 49);
+#endif
+}
+
+// ---------------------------------------------------------------------------------------------
+// Controllers
+// ---------------------------------------------------------------------------------------------
+
+void expect_allocation_free(rrnn::Controller& ctl) {
+  const StepRun r = run_steps(ctl);
+  EXPECT_EQ(r.errors, 0) << ctl.to_string();
+  EXPECT_EQ(r.new_count, 0) << ctl.to_string() << ": operator new called inside step()";
+  EXPECT_EQ(r.malloc_count, 0) << ctl.to_string() << ": malloc called inside step()";
+}
+
+void check_cascade(int orders, bool feedforward) {
+  rrnn::RrnnConfig c;
+  c.orders = orders;
+  c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max());
+  c.limits = box_limits(orders);
+  c.feedforward = feedforward;
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  expect_allocation_free(*ctl);
+}
+
+TEST(RealtimeStep, CascadeN1) { check_cascade(1, false); }
+TEST(RealtimeStep, CascadeN5) { check_cascade(5, false); }
+TEST(RealtimeStep, CascadeN8) { check_cascade(8, false); }
+TEST(RealtimeStep, CascadeN1FeedForward) { check_cascade(1, true); }
+TEST(RealtimeStep, CascadeN5FeedForward) { check_cascade(5, true); }
+TEST(RealtimeStep, CascadeN8FeedForward) { check_cascade(8, true); }
+
+TEST(RealtimeStep, Pseudoinverse) {
+  auto ctl = rrnn::make_pseudoinverse(iiwa(), rrnn::PseudoinverseConfig{});
+  expect_allocation_free(*ctl);
+}
+
+TEST(RealtimeStep, ProjectionRnn) {
+  for (bool ff : {false, true}) {
+    rrnn::ProjectionRnnConfig c;
+    c.limits = box_limits(1);
+    c.feedforward = ff;
+    auto ctl = rrnn::make_projection_rnn(iiwa(), c);
+    expect_allocation_free(*ctl);
+  }
+}
+
+// The rejection paths are real-time too: an invalid input must not allocate either.
+TEST(RealtimeStep, InvalidInputDoesNotAllocate) {
+  rrnn::RrnnConfig c;
+  c.orders = 5;
+  c.gains = rrnn::design_gains(5, 1e-3, 2.0, lambda_max());
+  c.limits = box_limits(5);
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  rrnn::JointState s = ctl->initial_state(theta0());
+  rrnn::JointState wrong = ctl->initial_state(Eigen::VectorXd::Zero(7));
+  wrong.derivatives.conservativeResize(3, Eigen::NoChange);
+  rrnn::TaskReference ref;
+  ref.position = start_tip();
+  ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working);
+  rrnn::TaskReference nan_ref = ref;
+  nan_ref.position.x() = std::nan("");
+  rrnn::Result a, b;
+  long count;
+  {
+    AllocationCounter counter;
+    a = ctl->step(nan_ref, s);
+    b = ctl->step(ref, wrong);
+    counter.stop();
+    count = counter.total();
+  }
+  EXPECT_EQ(a, rrnn::Result::ErrorInvalidInput);
+  EXPECT_EQ(b, rrnn::Result::ErrorInvalidInput);
+  EXPECT_EQ(count, 0);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Kinematics and the path
+// ---------------------------------------------------------------------------------------------
+
+TEST(RealtimeKinematics, ForwardJacobianAndTipPosition) {
+  rrnn::Kinematics kin(iiwa());
+  Eigen::VectorXd q = theta0();
+  Eigen::Isometry3d pose;
+  Eigen::Vector3d r;
+  rrnn::Matrix6Xd J(6, 7);
+  kin.forward(q, pose);  // warm-up
+  kin.jacobian(q, J);
+  kin.tip_position(q, r);
+  long fwd, jac, tip;
+  double checksum = 0;
+  {
+    AllocationCounter counter;
+    for (int i = 0; i < 100; ++i) {
+      q(i % 7) += 1e-3;
+      kin.forward(q, pose);
+      checksum += pose.translation().sum();
+    }
+    counter.stop();
+    fwd = counter.total();
+  }
+  {
+    AllocationCounter counter;
+    for (int i = 0; i < 100; ++i) {
+      q(i % 7) -= 1e-3;
+      kin.jacobian(q, J);
+      checksum += J.sum();
+    }
+    counter.stop();
+    jac = counter.total();
+  }
+  {
+    AllocationCounter counter;
+    for (int i = 0; i < 100; ++i) {
+      q(i % 7) += 2e-3;
+      kin.tip_position(q, r);
+      checksum += r.sum();
+    }
+    counter.stop();
+    tip = counter.total();
+  }
+  // A block of a larger vector goes through the Eigen::Ref without a copy.
+  Eigen::MatrixXd states = Eigen::MatrixXd::Zero(7, 3);
+  states.col(1) = theta0();
+  long ref_count;
+  {
+    AllocationCounter counter;
+    kin.tip_position(states.col(1), r);
+    kin.jacobian(states.col(1), J);
+    counter.stop();
+    ref_count = counter.total();
+  }
+  EXPECT_EQ(fwd, 0) << "Kinematics::forward allocated";
+  EXPECT_EQ(jac, 0) << "Kinematics::jacobian allocated";
+  EXPECT_EQ(tip, 0) << "Kinematics::tip_position allocated";
+  EXPECT_EQ(ref_count, 0) << "a column block as q allocated";
+  EXPECT_TRUE(std::isfinite(checksum));
+}
+
+TEST(RealtimePath, SampleDoesNotAllocate) {
+  const Eigen::Vector3d r0 = start_tip();
+  const std::vector<rrnn::Path> paths = {
+      rrnn::Path::circle(r0, 0.15, 30.0, rrnn::Timing::Smooth),
+      rrnn::Path::square(r0, 0.2, 40.0, rrnn::Timing::Sin2),
+      rrnn::Path::line(r0, r0 + Eigen::Vector3d(0, 0.1, 0.1), 5.0, rrnn::Timing::Const)};
+  Eigen::Vector3d p, v;
+  for (const rrnn::Path& path : paths) {
+    path.sample(0.0, p, v);
+    long count;
+    double checksum = 0;
+    {
+      AllocationCounter counter;
+      for (int i = -10; i < 500; ++i) {
+        path.sample(i * path.duration() / 450, p, v);
+        checksum += p.sum() + v.sum();
+      }
+      counter.stop();
+      count = counter.total();
+    }
+    EXPECT_EQ(count, 0) << path.to_string();
+    EXPECT_TRUE(std::isfinite(checksum));
+  }
+}
+
+}  // namespace

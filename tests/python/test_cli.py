@@ -1,0 +1,491 @@
+"""The `rrnn` command line: every command, every bad input, and one real subprocess run."""
+
+import io
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import rrnn
+from rrnn import cli, limits_file, log
+from rrnn.cli import main
+from rrnn.scenarios import SECONDS_PER_METRE, Scenario
+
+PNG = b"\x89PNG\r\n\x1a\n"
+#: A short, feasible task for tests that need a run but not the paper's: a 2 cm line in 2 s.
+QUICK = ["--path", "line", "--size", "0.02", "--duration", "2"]
+
+
+def invoke(args, cwd=None):
+    runner = CliRunner()
+    if cwd is None:
+        return runner.invoke(main, args, prog_name="rrnn")
+    old = os.getcwd()
+    os.chdir(cwd)
+    try:
+        return runner.invoke(main, args, prog_name="rrnn")
+    finally:
+        os.chdir(old)
+
+
+def assert_png(path, min_kb=20):
+    data = Path(path).read_bytes()
+    assert data[:8] == PNG, path
+    assert len(data) > min_kb * 1024, (path, len(data))
+
+
+# ------------------------------------------------------------------- one real subprocess run
+
+
+@pytest.fixture(scope="module")
+def square_log(tmp_path_factory):
+    """`rrnn simulate --path square --orders 5` run by the installed entry point in a tmp dir."""
+    work = tmp_path_factory.mktemp("square")
+    exe = Path(sys.executable).with_name("rrnn")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "rrnn.cli"]
+    proc = subprocess.run(cmd + ["simulate", "--path", "square", "--orders", "5"], cwd=work,
+                          capture_output=True, text=True, timeout=300)
+    return work, proc
+
+
+def test_real_run_writes_the_default_log_and_prints_the_summary(square_log):
+    work, proc = square_log
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in work.iterdir()) == ["square-rrnn-N5.mcap"]
+    out = proc.stdout
+    assert "tool-point error: max" in out and "mm, RMS" in out
+    for k, name in enumerate(["angle", "velocity", "acceleration", "jerk", "snap", "crackle"]):
+        assert any(line.startswith(f"{k}  {name}") for line in out.splitlines()), out
+    assert "max |FD| (H=10 ms)" in out and "±0.15" in out and "rad/s^5" in out
+    assert "all bounds met" in out and "VIOLATED" not in out
+    assert "Traceback" not in proc.stderr
+    assert "wrote square-rrnn-N5.mcap" in proc.stderr  # status on stderr, not stdout
+    assert "\r" not in proc.stderr  # not a terminal: no progress indicator
+
+
+def test_plot_from_the_log_written_by_simulate(square_log, tmp_path):
+    work, proc = square_log
+    assert proc.returncode == 0, proc.stderr
+    result = invoke(["plot", str(work / "square-rrnn-N5.mcap"), "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["joints-square-rrnn-N5.png", "tracking-square-rrnn-N5.png"]
+    for name in names:
+        assert_png(tmp_path / name)
+    # The summary printed from the log is the one printed by the run.
+    assert "tool-point error: max" in result.stdout
+    table = [line for line in proc.stdout.splitlines() if line[:1].isdigit()]
+    assert table and all(line in result.stdout for line in table)
+
+
+# -------------------------------------------------------------------------------- --json
+
+
+def test_json_equals_the_python_api(tmp_path):
+    result = invoke(["simulate", "--path", "square", "--orders", "5", "--json", "--log-rate",
+                     "10", "--out", str(tmp_path / "sq.mcap")])
+    assert result.exit_code == 0, result.stderr
+    got = json.loads(result.stdout)  # stdout holds the JSON object and nothing else
+    assert isinstance(got, dict)
+    want = rrnn.simulate(Scenario.preset("square"), "rrnn", 5).metrics
+    assert got == json.loads(json.dumps(want))  # exactly: every float round-trips
+    assert got["per_order"][3]["states"]["max_abs"] == want["per_order"][3]["states"]["max_abs"]
+    assert (tmp_path / "sq.mcap").is_file()
+
+
+def test_json_of_a_baseline_and_the_seed_is_recorded(tmp_path):
+    out = tmp_path / "p.mcap"
+    result = invoke(["simulate", *QUICK, "--method", "pinv", "--json", "--seed", "7", "--out",
+                     str(out)])
+    assert result.exit_code == 0, result.stderr
+    got = json.loads(result.stdout)
+    assert got["method"] == "pinv" and got["seed"] == 7 and got["gains"] is None
+    assert got["per_order"][2]["states"] == {"available": False}
+    assert log.read(out).metrics["seed"] == 7
+
+
+# ------------------------------------------------------------------------- other options
+
+
+def test_quiet_prints_nothing(tmp_path):
+    result = invoke(["simulate", *QUICK, "--quiet", "--out", str(tmp_path / "q.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert result.stdout == "" and result.stderr == ""
+    assert (tmp_path / "q.mcap").is_file()
+
+
+def test_default_output_name_in_the_current_directory(tmp_path):
+    result = invoke(["simulate", *QUICK, "--method", "rnn", "--orders", "3", "-q"], cwd=tmp_path)
+    assert result.exit_code == 0, result.stderr
+    assert [p.name for p in tmp_path.iterdir()] == ["line-rnn-N3.mcap"]
+
+
+def test_figures_and_log_rate(tmp_path):
+    out = tmp_path / "run.mcap"
+    result = invoke(["simulate", *QUICK, "--method", "pinv", "--figures", str(tmp_path),
+                     "--log-rate", "100", "--out", str(out)])
+    assert result.exit_code == 0, result.stderr
+    assert_png(tmp_path / "tracking-line-pinv-N5.png")
+    assert_png(tmp_path / "joints-line-pinv-N5.png")
+    trace = log.read(out)
+    assert len(trace.t) == 200 and trace.t[1] - trace.t[0] == pytest.approx(0.01)
+    assert f"wrote {tmp_path / 'joints-line-pinv-N5.png'}" in result.stderr
+
+
+def test_options_reach_the_scenario(tmp_path):
+    out = tmp_path / "o.mcap"
+    result = invoke(["simulate", "--path", "circle", "--size", "0.01", "--duration", "1.5",
+                     "--timing", "sin2", "--feedforward", "--dt", "0.002", "--fd-spacing", "0.02",
+                     "--orders", "3", "--gains", "tuned", "--out", str(out), "--json", "-q"])
+    assert result.exit_code == 0, result.stderr
+    m = json.loads(result.stdout)
+    assert m["dt_s"] == 0.002 and m["duration_s"] == 1.5 and m["fd_spacing_s"] == 0.02
+    assert "feedforward=true" in m["controller"] and m["orders"] == 3
+    s = log.read(out).scenario
+    assert (s.path, s.size, s.timing, s.feedforward) == ("circle", 0.01, "sin2", True)
+
+
+def test_explicit_gains(tmp_path):
+    result = invoke(["simulate", *QUICK, "--orders", "2", "--gains", "40, 100", "--json", "-q",
+                     "--out", str(tmp_path / "g.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert json.loads(result.stdout)["gains"] == [40.0, 100.0]
+
+
+def test_unstable_gains_run_with_allow_unstable(tmp_path):
+    result = invoke(["simulate", "--path", "square", "--gains", "paper", "--allow-unstable",
+                     "--duration", "1", "--out", str(tmp_path / "u.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert "paper gains (UNSTABLE)" in result.stdout
+    assert "check_gains: UNSTABLE" in result.stdout
+
+
+def test_summary_marks_violations(tmp_path):
+    # The pseudoinverse with a constant-speed time law jumps in velocity at the start.
+    result = invoke(["simulate", *QUICK, "--timing", "const", "--method", "pinv",
+                     "--out", str(tmp_path / "v.mcap")])
+    assert result.exit_code == 0, result.stderr
+    lines = result.stdout.splitlines()
+    accel = next(line for line in lines if line.startswith("2  acceleration"))
+    assert "<-- VIOLATED (FD:" in accel
+    assert "BOUNDS VIOLATED at order(s) 2" in result.stdout
+
+
+def test_limits_yaml_and_json(tmp_path):
+    yaml_file = tmp_path / "lim.yaml"
+    yaml_file.write_text("orders:\n  0: 2.0\n  1: [0.2, 0.2, 0.2, 0.2, 0.3, 0.3, 0.3]\n"
+                         "  2: {lower: -0.1, upper: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.2]}\n"
+                         "  3: null\n")
+    json_file = tmp_path / "lim.json"
+    json_file.write_text(json.dumps([2.0, 0.25, 0.5]))
+    for f, upper1 in ((yaml_file, [0.2] * 4 + [0.3] * 3), (json_file, [0.25] * 7)):
+        result = invoke(["simulate", *QUICK, "--orders", "3", "--limits", str(f), "--json",
+                         "-q", "--out", str(tmp_path / "l.mcap")])
+        assert result.exit_code == 0, result.stderr
+        per_order = json.loads(result.stdout)["per_order"]
+        assert per_order[1]["upper"] == upper1
+        assert per_order[3]["upper"] == [None] * 7  # unbounded
+    assert per_order[2]["lower"] == [-0.5] * 7
+
+
+def test_waypoints_file(tmp_path):
+    csv = tmp_path / "wp.csv"
+    csv.write_text("x,y,z\n# a comment\n0, 0.01, 0\n\n0, 0.01, 0.01\n")
+    out = tmp_path / "w.mcap"
+    result = invoke(["simulate", "--waypoints", str(csv), "--orders", "3", "--out", str(out),
+                     "--json", "-q"])
+    assert result.exit_code == 0, result.stderr
+    m = json.loads(result.stdout)
+    assert m["duration_s"] == pytest.approx(0.02 * SECONDS_PER_METRE)
+    s = log.read(out).scenario
+    assert s.path == "waypoints"
+    np.testing.assert_array_equal(s.waypoints, [[0, 0.01, 0], [0, 0.01, 0.01]])
+
+
+# ----------------------------------------------------------------------------- compare
+
+
+def test_compare_writes_the_figures_and_the_table(tmp_path):
+    result = invoke(["compare", "--path", "circle", "--duration", "3", "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["joints-circle-pinv-N5.png", "joints-circle-rnn-N5.png",
+                     "joints-circle-rrnn-N5-paper.png", "joints-circle-rrnn-N5.png",
+                     "metrics.md", "tracking-circle.png"]
+    for name in names[:-2] + names[-1:]:
+        assert_png(tmp_path / name)
+    md = (tmp_path / "metrics.md").read_text()
+    assert "| RRNN N=5, paper gains (UNSTABLE) |" in md and "**UNSTABLE**" in md
+    for label in ("RRNN N=5, tuned gains", "pseudoinverse", "RNN"):
+        assert f"| {label} |" in md
+    assert "UNSTABLE" in result.stdout
+    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 4
+
+
+def test_compare_skips_the_paper_gains_for_other_orders(tmp_path):
+    result = invoke(["compare", "--path", "square", "--orders", "2", "--duration", "2",
+                     "--timing", "sin2", "--out", str(tmp_path), "-q"])
+    assert result.exit_code == 0, result.output
+    assert result.stdout == ""
+    md = (tmp_path / "metrics.md").read_text()
+    assert "skipped (the paper gives gains for N = 5, not 2)" in md
+    assert not (tmp_path / "joints-square-rrnn-N2-paper.png").exists()
+    assert (tmp_path / "joints-square-rnn-N2.png").exists()
+
+
+# -------------------------------------------------------------------------------- info
+
+
+def test_info_prints_the_robot_and_the_default_scenario():
+    result = invoke(["info"])
+    assert result.exit_code == 0, result.output
+    assert "iiwa_joint_7" in result.output
+    assert "tip at θ0 (m)" in result.output
+    assert "default scenario (rrnn simulate): path circle, radius 0.15 m" in result.output
+    assert "±0.2 rad/s, ±0.1 rad/s^2" in result.output
+    assert "tuned gains k1..k5 (1/s)" in result.output and "stable by check_gains" in result.output
+
+
+def test_info_bad_urdf(tmp_path):
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot")
+    result = invoke(["info", "--urdf", str(bad)])
+    assert result.exit_code == 2
+    assert "bad.urdf" in result.stderr and "Traceback" not in result.output
+    assert len(result.stderr.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------------------- help
+
+
+@pytest.mark.parametrize("command, needles", [
+    ([], ["simulate", "compare", "plot", "info", "rad/s^k", "mm", "1/s"]),
+    (["simulate"], ["in s", "1 ms", "in m", "(mm)", "rad/s^k", "in Hz", "1/s", "--seed",
+                    "--allow-unstable", "--json", "--figures", "--limits", "--waypoints",
+                    "--quiet", "--log-rate", "--feedforward"]),
+    (["compare"], ["in s", "PNG", "metrics.md", "UNSTABLE", "0.15 m", "mm"]),
+    (["plot"], ["MCAP", "PNG", "mm", "rad/s^k"]),
+    (["info"], ["rad", "rad/s", "URDF"]),
+])
+def test_help_mentions_units(command, needles):
+    result = invoke(command + ["--help"])
+    assert result.exit_code == 0
+    text = " ".join(result.output.split())
+    for needle in needles:
+        assert needle in text, needle
+
+
+# -------------------------------------------------------------------------- bad input
+
+
+def _files(tmp_path):
+    """Input files for the bad-input cases, in their own directory."""
+    d = tmp_path / "inputs"
+    d.mkdir()
+    files = {
+        "bad_yaml": "orders: [1, 2\n",
+        "bad_json.json": '{"orders": {"0": 2.0,, }}',
+        "count.yaml": "orders:\n  0: 2\n  1: [0.1, 0.2, 0.3]\n",
+        "lohi.json": json.dumps({"orders": {"0": 2, "1": {"lower": [-0.1] * 7,
+                                                          "upper": [0.1, 0.1, 0.5, 0.1, 0.1,
+                                                                    0.1, 0.1]},
+                                            "2": {"lower": 0.5, "upper": 0.1}}}),
+        "scalar.yaml": "just text\n",
+        "negative.yaml": "orders: {0: 2, 1: -0.1}\n",
+        "key.yaml": "orders: {zero: 2}\n",
+        "nozero.yaml": "orders: {0: 2, 1: {lower: 0.05, upper: 0.1}}\n",
+        "one.csv": "x,y,z\n0,0.1,0\n",
+        "nan.csv": "0,0.1,0\n0,abc,0.1\n",
+        "cols.csv": "0,0.1\n0,0.2\n",
+        "ok.csv": "0,0.01,0\n0,0.01,0.01\n",
+        "a_file": "not a directory\n",
+    }
+    for name, text in files.items():
+        (d / name).write_text(text)
+    return d
+
+
+BAD = [
+    (["simulate", "--path", "spiral"], "'spiral' is not one of 'circle', 'square', 'line'"),
+    (["simulate", "--method", "lqr"], "Invalid value for '--method'"),
+    (["simulate", "--orders", "9"], "9 is not in the range 1<=x<=8"),
+    (["simulate", "--orders", "0"], "0 is not in the range 1<=x<=8"),
+    (["simulate", "--orders", "two"], "'two' is not a valid integer"),
+    (["simulate", "--limits", "{in}/bad_yaml"], "not valid YAML or JSON"),
+    (["simulate", "--limits", "{in}/bad_json.json"], "not valid JSON"),
+    (["simulate", "--limits", "{in}/count.yaml"], "order 1: 3 values for 7 joints"),
+    (["simulate", "--limits", "{in}/lohi.json"], "order 2, joint 1 (iiwa_joint_1): lower 0.5 > "
+                                                 "upper 0.1"),
+    (["simulate", "--limits", "{in}/scalar.yaml"], "expected a mapping"),
+    (["simulate", "--limits", "{in}/negative.yaml"], "needs b >= 0"),
+    (["simulate", "--limits", "{in}/key.yaml"], "order 'zero' is not an integer"),
+    (["simulate", "--limits", "{in}/nozero.yaml"], "a box without 0 cannot be held at rest"),
+    (["simulate", "--limits", "{in}/missing.yaml"], "limits file not found"),
+    (["simulate", "--dt", "0"], "--dt must be a finite number > 0 (s), got 0"),
+    (["simulate", "--dt", "-0.001"], "--dt must be a finite number > 0"),
+    (["simulate", "--dt", "0.003"], "must be a whole multiple of dt = 0.003 s"),
+    (["simulate", "--duration", "0"], "--duration must be a finite number > 0 (s)"),
+    (["simulate", "--duration", "-5"], "--duration must be a finite number > 0"),
+    (["simulate", "--gains", "1,2,3"], "--gains 1,2,3: 5 orders need 5 gains k1..k5, got 3"),
+    (["simulate", "--gains", "fast"], "--gains 'fast': expected 'tuned', 'paper' or"),
+    (["simulate", "--gains", "paper"], "--gains paper: proven unstable by check_gains"),
+    (["simulate", "--gains", "1,1,1,1,1000"], "proven unstable"),
+    (["simulate", "--gains", "paper", "--orders", "3"], "gives gains for 5 orders only"),
+    (["simulate", "--waypoints", "{in}/one.csv"], "1 point(s); a waypoints path needs at least 2"),
+    (["simulate", "--waypoints", "{in}/nan.csv"], "line 2: 'abc' is not a number"),
+    (["simulate", "--waypoints", "{in}/cols.csv"], "2 columns; expected 3"),
+    (["simulate", "--waypoints", "{in}/ok.csv", "--path", "circle"],
+     "--waypoints needs --path waypoints"),
+    (["simulate", "--out", "{out}/nowhere/run.mcap"], "nowhere does not exist"),
+    (["simulate", "--out", "{in}/a_file/run.mcap"], "a_file is not a directory"),
+    (["simulate", "--out", "{out}"], "is a directory"),
+    (["simulate", "--figures", "{out}/nowhere"], "--figures"),
+    (["simulate", "--log-rate", "0"], "--log-rate must be a finite number > 0 (Hz)"),
+    (["simulate", "--size", "-1"], "--size must be a finite number > 0 (m)"),
+    (["info", "--urdf", "{in}/a_file"], "a_file"),
+    (["plot", "{in}/a_file"], "is not an rrnn MCAP log"),
+    (["plot", "{in}/missing.mcap"], "does not exist"),
+    (["compare", "--path", "line"], "'line' is not one of 'circle', 'square'"),
+    (["compare", "--out", "{out}/nowhere"], "nowhere does not exist"),
+    (["simulate", "--bogus"], "No such option '--bogus'"),
+]
+
+
+@pytest.mark.parametrize("args, message", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input(tmp_path, args, message):
+    inputs = _files(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    args = [a.format(**{"in": inputs, "out": out}) for a in args]
+    before = sorted(p.name for p in inputs.iterdir())
+    result = invoke(args, cwd=out)
+    assert result.exit_code == 2, (result.exit_code, result.output)
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert message in lines[0], lines[0]
+    assert lines[0].startswith(f"rrnn {args[0]}: error: ")
+    assert "Traceback" not in result.output
+    assert list(out.iterdir()) == []  # no partial file, nothing written
+    assert sorted(p.name for p in inputs.iterdir()) == before
+
+
+def test_unwritable_output_directory_is_found_before_simulating(tmp_path, monkeypatch):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    simulated = []
+    monkeypatch.setattr(rrnn, "simulate", lambda *a, **k: simulated.append(1))
+    if os.geteuid() != 0:
+        ro.chmod(0o500)
+    else:  # root writes anywhere: make the probe fail as a read-only directory would
+        def refuse(*args, **kwargs):
+            raise PermissionError(13, "Permission denied")
+        monkeypatch.setattr(cli.tempfile, "NamedTemporaryFile", refuse)
+    try:
+        for args in (["simulate", "--out", str(ro / "x.mcap")],
+                     ["simulate", "--figures", str(ro), "--out", str(tmp_path / "y.mcap")],
+                     ["compare", "--out", str(ro)], ["plot", __file__, "--out", str(ro)]):
+            result = invoke(args)
+            assert result.exit_code == 2, result.output
+            assert "cannot write in directory" in result.stderr and "Permission denied" in \
+                result.stderr, result.stderr
+    finally:
+        ro.chmod(0o700)
+    assert simulated == [] and list(ro.iterdir()) == []
+
+
+def test_a_run_that_diverges_is_one_line_exit_2(tmp_path, monkeypatch):
+    def diverge(*args, **kwargs):
+        raise rrnn.RrnnError("rrnn: controller Cascade<5> stopped at t = 0.5 s: non-finite state")
+    monkeypatch.setattr(rrnn, "simulate", diverge)
+    result = invoke(["simulate", *QUICK, "--out", str(tmp_path / "d.mcap")])
+    assert result.exit_code == 2
+    assert result.stderr == ("rrnn simulate: error: controller Cascade<5> stopped at t = 0.5 s: "
+                             "non-finite state\n")
+    assert list(tmp_path.iterdir()) == []
+
+
+# -------------------------------------------------------------------------- progress
+
+
+def test_progress_indicator_shows_elapsed_time_and_erases_itself():
+    stream = io.StringIO()
+    value = cli.run_with_progress(lambda: time.sleep(0.35) or 42, "simulating", True,
+                                  stream=stream, delay=0.1, interval=0.05)
+    assert value == 42
+    text = stream.getvalue()
+    assert "simulating: 0." in text and "s elapsed" in text
+    assert text.endswith("\r") and text.rstrip("\r").split("\r")[-1].strip() == ""
+
+
+def test_progress_indicator_is_silent_when_off_or_fast():
+    stream = io.StringIO()
+    assert cli.run_with_progress(lambda: 1, "x", False, stream=stream) == 1
+    assert cli.run_with_progress(lambda: 2, "x", True, stream=stream, delay=5) == 2
+    assert stream.getvalue() == ""
+    with pytest.raises(ValueError, match="boom"):
+        cli.run_with_progress(lambda: (_ for _ in ()).throw(ValueError("boom")), "x", True,
+                              stream=stream, delay=0)
+
+
+def test_progress_is_off_when_not_a_terminal():
+    assert not cli._progress_enabled(False)  # pytest captures stdout: not a TTY
+    assert not cli._progress_enabled(True)
+
+
+# ---------------------------------------------------------------------- limits_file
+
+
+def test_parse_limits_forms():
+    names = [f"j{i}" for i in range(1, 4)]
+    b = limits_file.parse_limits({"orders": {"0": 2, 1: [0.1, 0.2, 0.3],
+                                             "3": {"lower": -1, "upper": [1, 2, None]}}}, 3, names)
+    assert len(b) == 4 and b[0] == 2.0 and math.isinf(b[2])
+    np.testing.assert_array_equal(b[1], [0.1, 0.2, 0.3])
+    np.testing.assert_array_equal(b[3], [[-1, -1, -1], [1, 2, np.inf]])
+    assert limits_file.parse_limits([2, 0.5], 3) == (2.0, 0.5)
+    assert limits_file.parse_limits({0: 2, 2: ".inf"}, 3) == (2.0, math.inf, math.inf)
+    s = Scenario.preset("square", bounds=limits_file.parse_limits([2, [0.1] * 7], 7))
+    lower, upper = s.limits(2)
+    np.testing.assert_array_equal(upper[1], [0.1] * 7)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({}, "no orders given"),
+    (None, "the file is empty"),
+    ({"orders": [1], "units": "rad"}, "unknown key(s) 'units'"),
+    ({"orders": {9: 1}}, "order 9 is outside 0..8"),
+    ({"orders": {"1": 1, 1: 2}}, "order 1 is given twice"),
+    ([2, True], "order 1: True is not a number"),
+    ([2, "fast"], "order 1: 'fast' is not a number"),
+    ([2, [0.1, 0.2]], "order 1: 2 values for 3 joints"),
+    ([2, [0.1, 0.2]], "for a [lower, upper] pair write {lower: ..., upper: ...}"),
+    ([2, [0.1, 0.2, -0.3]], "order 1, joint 3: a symmetric bound ±b needs b >= 0"),
+    ([2, {"lower": -1}], "missing upper"),
+    ([2, {"lower": -1, "upper": 1, "mid": 0}], "unknown key(s) mid"),
+    ([2, float("nan")], "NaN is not a bound"),
+])
+def test_parse_limits_errors(data, message):
+    with pytest.raises(limits_file.InputFileError) as err:
+        limits_file.parse_limits(data, 3, source="lim.yaml")
+    assert message in str(err.value) and str(err.value).startswith("lim.yaml: ")
+    assert "\n" not in str(err.value)
+
+
+def test_parse_waypoints():
+    pts = limits_file.parse_waypoints("X (m), Y (m), Z (m)\n0,0.1,0\n  0.0 , 0.1, 0.2 \n")
+    np.testing.assert_array_equal(pts, [[0, 0.1, 0], [0, 0.1, 0.2]])
+    assert limits_file.polyline_length(pts) == pytest.approx(0.3)
+    for text, message in (("", "0 point(s)"), ("0,0,0\n0,0,inf\n", "not a finite number"),
+                          ("a,b\n1,2,3\n", "the header has 2 columns"),
+                          ("1,2,3\nx,y,z\n", "line 2: 'x' is not a number")):
+        with pytest.raises(limits_file.InputFileError, match=None) as err:
+            limits_file.parse_waypoints(text, source="w.csv")
+        assert message in str(err.value)

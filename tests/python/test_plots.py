@@ -1,0 +1,199 @@
+"""rrnn.plots: the paper's figures and the metrics table, from Traces."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+import rrnn
+from rrnn import plots
+from rrnn.scenarios import Scenario
+
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def traces():
+    """The square task scaled down (5 cm side in 10 s: the paper's speed), every method, and the
+    paper's gains for a second (unstable, run anyway)."""
+    s = Scenario.preset("square", size=0.05, duration=10.0)
+    runs = {m: rrnn.simulate(s, m, 5) for m in ("rrnn", "pinv", "rnn")}
+    runs["paper"] = rrnn.simulate(s.replace(gains="paper", allow_unstable=True, duration=1.0),
+                                  "rrnn", 5)
+    return runs
+
+
+def fake_trace(q, dt=0.001, H=0.01):
+    """Just what finite_differences reads."""
+    t = np.arange(len(q)) * dt
+    return SimpleNamespace(t=t, q=np.asarray(q, float).reshape(len(q), -1), dt=dt,
+                           metrics={"fd_spacing_s": H}, scenario=SimpleNamespace(fd_spacing=H))
+
+
+# ------------------------------------------------------------------ finite differences
+
+
+def test_finite_differences_of_a_polynomial_are_exact():
+    # θ = t^3 from rest: the interval-mean velocity of [t-H, t] is (t^3 - (t-H)^3)/H, its first
+    # backward difference over H is the second derivative at t - H (6 (t - H)), its second the
+    # third derivative, 6, once away from t = 0.
+    dt, H = 0.001, 0.01
+    t = np.arange(2001) * dt
+    tr = fake_trace(t**3, dt, H)
+    tt, v, h = plots.finite_differences(tr, 1)
+    assert h == pytest.approx(H) and tt[0] == pytest.approx(H) and len(tt) == 200
+    np.testing.assert_allclose(v[:, 0], (tt**3 - (tt - H) ** 3) / H, rtol=1e-9, atol=1e-12)
+    tt, a, _ = plots.finite_differences(tr, 2)
+    np.testing.assert_allclose(a[1:, 0], 6 * (tt[1:] - H), rtol=1e-6)
+    tt, j, _ = plots.finite_differences(tr, 3)
+    np.testing.assert_allclose(j[2:, 0], 6.0, rtol=1e-6)
+    tt, s, _ = plots.finite_differences(tr, 4)
+    np.testing.assert_allclose(s[3:, 0], 0.0, atol=1e-3)
+    t0, q0, _ = plots.finite_differences(tr, 0)
+    np.testing.assert_array_equal(q0[:, 0], t[::10] ** 3)
+
+
+def test_finite_differences_spacing_follows_the_samples():
+    tr = fake_trace(np.zeros(100), dt=0.003, H=0.01)  # H is not a multiple of 3 ms
+    _, _, h = plots.finite_differences(tr, 2)
+    assert h == pytest.approx(0.009)
+    _, _, h = plots.finite_differences(tr, 2, spacing=0.001)  # below the sample spacing
+    assert h == pytest.approx(0.003)
+
+
+def test_finite_differences_match_the_simulator_metrics(traces):
+    for method in ("pinv", "rnn", "rrnn"):
+        tr = traces[method]
+        for k in range(1, 6):
+            _, v, h = plots.finite_differences(tr, k)
+            assert h == pytest.approx(tr.metrics["fd_spacing_s"])
+            want = np.array(tr.metrics["per_order"][k]["finite_differences"]["max_abs"])
+            got = np.abs(v).max(axis=0)
+            # Same estimator; the simulator differences the exact step increments, we difference
+            # θ as recorded, so rounding grows with the order (×1/H per order).
+            np.testing.assert_allclose(got, want, rtol=1e-6 if k <= 3 else 1e-2, atol=1e-12)
+
+
+# -------------------------------------------------------------------------------- figures
+
+
+def test_tracking_figure(traces):
+    fig = plots.tracking_figure(traces["rrnn"])
+    assert isinstance(fig, Figure)
+    axes = fig.get_axes()
+    assert len(axes) == 2 and axes[0].name == "3d"
+    assert axes[1].get_ylabel() == "error (mm)" and axes[1].get_xlabel() == "t (s)"
+    labels = [line.get_label() for line in axes[1].get_lines()]
+    assert labels == ["$e_x$", "$e_y$", "$e_z$", "$|e|$"]
+    norm = axes[1].get_lines()[3].get_ydata()
+    np.testing.assert_allclose(norm, traces["rrnn"].error * 1e3)
+    assert "max" in axes[1].get_title() and "mm" in axes[1].get_title()
+    several = plots.tracking_figure(list(traces.values()))
+    assert len(several.get_axes()) == 8
+    assert "UNSTABLE" in several.get_axes()[6].get_title()  # creation order: 3D, error, 3D…
+    with pytest.raises(ValueError):
+        plots.tracking_figure([])
+
+
+def _dashed_levels(ax):
+    return sorted({round(float(line.get_ydata()[0]), 12) for line in ax.get_lines()
+                   if line.get_linestyle() == "--"})
+
+
+def test_joint_orders_figure_rrnn_states(traces):
+    tr = traces["rrnn"]
+    fig = plots.joint_orders_figure(tr)
+    axes = fig.get_axes()
+    assert len(axes) == 6
+    for k, (ax, b) in enumerate(zip(axes, (2.0, 0.1, 0.15, 0.2, 0.4, 0.5))):
+        assert _dashed_levels(ax) == [-b, b]
+        assert "FD" not in ax.get_title()
+        solid = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
+        assert len(solid) == 7
+        np.testing.assert_array_equal(solid[3].get_ydata(), tr.derivatives[k][:, 3])
+    assert "rad/s$^{5}$" in axes[5].get_title()
+    assert "iiwa_joint_7" in [t.get_text() for t in fig.legends[0].get_texts()]
+
+
+def test_joint_orders_figure_baseline_uses_finite_differences(traces):
+    fig = plots.joint_orders_figure(traces["pinv"])
+    titles = [ax.get_title() for ax in fig.get_axes()]
+    assert all("FD" not in t for t in titles[:2])
+    assert all("FD at H = 10 ms" in t for t in titles[2:])
+    _, v, _ = plots.finite_differences(traces["pinv"], 4)
+    line = fig.get_axes()[4].get_lines()[0]
+    np.testing.assert_array_equal(line.get_ydata(), v[:, 0])
+
+
+def test_joint_orders_figure_per_joint_and_missing_bounds():
+    lower = (np.array([-0.1, -0.2, -0.1, -0.1, -0.1, -0.1, -0.3]),
+             np.array([0.1, 0.2, 0.1, 0.1, 0.1, 0.1, 0.3]))
+    s = Scenario.preset("line", size=0.01, duration=1.0,
+                        bounds=(2.0, np.stack(lower), float("inf")))
+    tr = rrnn.simulate(s, "rrnn", 2)
+    axes = plots.joint_orders_figure(tr).get_axes()
+    assert _dashed_levels(axes[1]) == [-0.3, -0.2, -0.1, 0.1, 0.2, 0.3]
+    assert _dashed_levels(axes[2]) == []
+
+
+def test_save_figures(traces, tmp_path):
+    written = plots.save_figures([traces["rrnn"], traces["paper"]], tmp_path)
+    names = [p.name for p in written]
+    assert names == ["tracking-square.png", "joints-square-rrnn-N5.png",
+                     "joints-square-rrnn-N5-paper.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)  # no temporary files
+    for p in written:
+        data = p.read_bytes()
+        assert data[:8] == PNG and len(data) > 30_000
+    one = plots.save_figures(traces["pinv"], tmp_path)
+    assert [p.name for p in one] == ["tracking-square-pinv-N5.png", "joints-square-pinv-N5.png"]
+    twice = plots.save_figures([traces["rnn"], traces["rnn"]], tmp_path)
+    assert [p.name for p in twice][1:] == ["joints-square-rnn-N5.png", "joints-square-rnn-N5-2.png"]
+    with pytest.raises(ValueError, match="does not exist"):
+        plots.save_figures(traces["rrnn"], tmp_path / "nope")
+
+
+def test_figures_are_not_pyplot_figures(traces):
+    import matplotlib.pyplot as plt
+
+    before = plt.get_fignums()
+    plots.tracking_figure(traces["pinv"])
+    plots.joint_orders_figure(traces["pinv"])
+    assert plt.get_fignums() == before
+
+
+# --------------------------------------------------------------------------- metrics table
+
+
+def test_metrics_table_markdown(traces):
+    md = plots.metrics_table_markdown(list(traces.values()))
+    lines = md.splitlines()
+    assert lines[0] == "# square: 5 orders, timing smooth, 10 s, dt = 1 ms"
+    header = next(line for line in lines if line.startswith("| run | gains"))
+    assert "max error (mm)" in header and "RMS error (mm)" in header
+    rows = [line for line in lines if line.startswith("| RRNN N=5, tuned gains | 0 angle")]
+    assert len(rows) == 1 and "| ±2 |" in rows[0]
+    pinv_accel = next(line for line in lines if line.startswith("| pseudoinverse | 2 acc"))
+    assert pinv_accel.split(" | ")[3:6] == ["—", "—", "—"]  # no state of order 2
+    prefix = "| RRNN N=5, paper gains (UNSTABLE) | 100, 1e+05"
+    paper = next(line for line in lines if line.startswith(prefix))
+    assert "**UNSTABLE**" in paper and "**no**" in paper
+    m = traces["rrnn"].metrics
+    k1 = f"{m['gains'][0]:.4g}, "
+    summary = next(line for line in lines if line.startswith(f"| RRNN N=5, tuned gains | {k1}"))
+    assert f"| {m['max_error_m'] * 1e3:.4g} | {m['rms_error_m'] * 1e3:.4g} |" in summary
+    assert "FD spacing H = 10 ms." in md
+    n_order_rows = sum(1 for line in lines if line.count("|") == 10 and "(rad" in line)
+    assert n_order_rows == 4 * 6
+
+
+def test_labels_and_bounds_text(traces):
+    assert plots.trace_label(traces["rrnn"]) == "RRNN N=5, tuned gains"
+    assert plots.trace_label(traces["paper"]) == "RRNN N=5, paper gains (UNSTABLE)"
+    assert plots.trace_label(traces["rnn"]) == "RNN"
+    assert plots.trace_stem(traces["paper"]) == "square-rrnn-N5-paper"
+    assert plots.format_bound([-0.2] * 3, [0.2] * 3) == "±0.2"
+    assert plots.format_bound([-0.1] * 3, [0.3] * 3) == "[-0.1, 0.3]"
+    assert plots.format_bound([-0.1, -0.2], [0.1, 0.2]) == "per joint"
+    assert plots.format_bound([None, None], [None, None]) == "none"
