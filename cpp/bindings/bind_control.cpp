@@ -247,7 +247,7 @@ void bind_control(py::module_& m) {
       "simulate",
       [](PyController& p, const Path& path, const Eigen::VectorXd& q0, const Eigen::MatrixXd& lower,
          const Eigen::MatrixXd& upper, double duration, int record_every, double fd_spacing,
-         double tolerance) {
+         double tolerance, bool allow_unstable, double lambda_margin) {
         SimulationOptions o;
         o.q0 = q0;
         o.limits = limits_from(lower, upper);
@@ -255,6 +255,8 @@ void bind_control(py::module_& m) {
         o.record_every = record_every;
         o.fd_spacing = fd_spacing;
         o.tolerance = tolerance;
+        o.allow_unstable = allow_unstable;
+        o.lambda_margin = lambda_margin;
         Trace tr;
         {
           py::gil_scoped_release release;
@@ -285,7 +287,8 @@ void bind_control(py::module_& m) {
       },
       py::arg("controller"), py::arg("path"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
       py::arg("duration") = 0.0, py::arg("record_every") = 1, py::arg("fd_spacing") = 0.01,
-      py::arg("tolerance") = 1e-9);
+      py::arg("tolerance") = 1e-9, py::arg("allow_unstable") = false,
+      py::arg("lambda_margin") = 1.25);
 }
 
 }  // namespace rrnn::py_bind

@@ -4,7 +4,10 @@
 #include <limits>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
+
 #include "rrnn/error.hpp"
+#include "rrnn/gains.hpp"
 
 namespace rrnn {
 namespace {
@@ -92,8 +95,30 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   }
   const double H = fd_every * dt;
   JointState state = controller.initial_state(o.q0);
-
   const long steps = std::lround(duration / dt);
+  if (steps < 1) {
+    std::ostringstream m;
+    m << "simulate: duration " << duration << " s is shorter than one step (dt = " << dt << " s)";
+    throw Error(m.str());
+  }
+
+  const Eigen::VectorXd gains = controller.gains();
+  if (gains.size() > 0 && !o.allow_unstable) {
+    Kinematics kin(model);
+    Matrix6Xd J(6, n);
+    kin.jacobian(o.q0, J);
+    const Eigen::Matrix3d JJt = J.topRows<3>() * J.topRows<3>().transpose();
+    const double lambda_max =
+        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(JJt, Eigen::EigenvaluesOnly).eigenvalues()(2);
+    if (lambda_max > 0) {
+      const GainReport report = check_gains(gains, dt, o.lambda_margin * lambda_max);
+      if (!report.stable()) {
+        throw Error("simulate: gains proven unstable (set allow_unstable to run them anyway): " +
+                    report.to_string());
+      }
+    }
+  }
+
   const long samples = (steps + o.record_every - 1) / o.record_every;
   Trace tr;
   tr.dt = dt;

@@ -543,6 +543,7 @@ def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration
     if seed is not None:
         random.seed(seed)
         np.random.seed(seed % 2**32)
+        scenario = scenario.replace(seed=seed)
     trace = _simulate(scenario, method, orders, quiet, seed)
 
     from rrnn import log

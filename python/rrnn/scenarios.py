@@ -62,6 +62,7 @@ class Scenario:
         orders: default number of orders N of the cascade.
         allow_unstable: run gains that check_gains proves unstable.
         record_every: keep every k-th step in the trace; None = every step up to 1 kHz.
+        seed: recorded with the run for reproducibility; nothing in a simulation is random.
     """
 
     name: str = "custom"
@@ -84,6 +85,7 @@ class Scenario:
     orders: int = 5
     allow_unstable: bool = False
     record_every: Optional[int] = None
+    seed: Optional[int] = None
 
     @staticmethod
     def presets() -> tuple:

@@ -9,7 +9,7 @@ from typing import Optional
 import numpy as np
 
 from rrnn import _core
-from rrnn.scenarios import MAX_ORDERS, METHODS, Scenario
+from rrnn.scenarios import LAMBDA_MARGIN, MAX_ORDERS, METHODS, Scenario
 
 
 @dataclass
@@ -92,8 +92,11 @@ def simulate(scenario: Scenario, method: str = "rrnn", orders: Optional[int] = N
                                           scenario.feedforward)
 
     record_every = scenario.record_every or max(1, round(1e-3 / scenario.dt))
+    # Python checked the gains above (to say so before building anything); the C++ simulator
+    # checks again for C++ users, with the same margin.
     raw = _core.simulate(controller, path, theta0, lower, upper, scenario.duration,
-                         record_every, scenario.fd_spacing, 1e-9)
+                         record_every, scenario.fd_spacing, 1e-9, scenario.allow_unstable,
+                         LAMBDA_MARGIN)
     if raw["result"] != _core.Result.Finished:
         raise _core.RrnnError(f"rrnn: {raw['message']}")
 

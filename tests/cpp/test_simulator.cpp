@@ -151,6 +151,16 @@ TEST(SimulatorTuned, SmoothCircleN5TracksWithinTenMillimetresAndEveryBound) {
     EXPECT_LE(fd.ratio.maxCoeff(), 1.0) << "order " << k;
     EXPECT_EQ(st.violation_time.sum(), 0.0);
     EXPECT_EQ(fd.violation_time.sum(), 0.0);
+    // The round-off floor below which an excess is not counted must stay far below the bound,
+    // or it would hide real violations (states are exact: no floor).
+    if (st.resolution.size() > 0) {
+      EXPECT_EQ(st.resolution.maxCoeff(), 0.0) << "order " << k;
+    }
+    ASSERT_EQ(fd.resolution.size(), 7) << "order " << k;
+    if (k >= 1) {
+      EXPECT_GT(fd.resolution.maxCoeff(), 0.0) << "order " << k;
+    }
+    EXPECT_LT(fd.resolution.maxCoeff(), 1e-6 * box_limits(5).upper[k](0)) << "order " << k;
     // The motion is real at every order (a silent all-zero metric would also "pass").
     EXPECT_GT(st.max_abs.maxCoeff(), 0.0) << "order " << k;
     EXPECT_GT(fd.max_abs.maxCoeff(), 0.0) << "order " << k;
@@ -503,7 +513,9 @@ TEST(SimulatorErrors, UnboundedPaperGainsStopWithNonFinite) {
   c.gains = (Eigen::VectorXd(5) << 100, 1e4, 2e4, 2e4, 2e4).finished();
   c.limits = rrnn::Limits(7, 5);
   auto ctl = rrnn::make_rrnn(iiwa(), c);
-  const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), options(box_limits(5)));
+  rrnn::SimulationOptions o = options(box_limits(5));
+  o.allow_unstable = true;
+  const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), o);
   EXPECT_EQ(tr.result, rrnn::Result::ErrorNonFinite) << tr.message;
   EXPECT_THAT(tr.message, HasSubstr("unstable gains"));
   EXPECT_GT(tr.steps, 0);
@@ -585,6 +597,13 @@ TEST(SimulatorOptions, DurationMustBePositive) {
   EXPECT_EQ(tr.steps, 30000) << "duration 0 runs the whole path";
 }
 
+TEST(SimulatorOptions, DurationShorterThanOneStepIsRefused) {
+  rrnn::SimulationOptions o = options(box_limits(5));
+  o.duration = 0.4e-3;  // rounds to 0 steps at dt = 1 ms
+  const std::string msg = simulate_error(o);
+  EXPECT_THAT(msg, HasSubstr("shorter than one step")) << msg;
+}
+
 TEST(SimulatorOptions, RecordEveryMustBeAtLeastOne) {
   for (int every : {0, -3}) {
     rrnn::SimulationOptions o = options(box_limits(5));
@@ -653,7 +672,13 @@ TEST(SimulatorPaperGains, CircleFinishesButFailsHonestly) {
   c.gains = (Eigen::VectorXd(5) << 100, 1e4, 2e4, 2e4, 2e4).finished();
   EXPECT_FALSE(rrnn::check_gains(c.gains, kDt, lambda_max()).stable());
   auto ctl = rrnn::make_rrnn(iiwa(), c);
-  const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), options(c.limits, 10));
+  // Refused unless asked for: check_gains proves these gains unstable.
+  const std::string refused = error_of([&] { rrnn::simulate(*ctl, circle(), options(c.limits)); });
+  EXPECT_THAT(refused, HasSubstr("gains proven unstable"));
+  EXPECT_THAT(refused, HasSubstr("allow_unstable"));
+  rrnn::SimulationOptions o = options(c.limits, 10);
+  o.allow_unstable = true;
+  const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), o);
   ASSERT_EQ(tr.result, rrnn::Result::Finished) << tr.message;
   EXPECT_EQ(tr.steps, 30000);
   EXPECT_TRUE(all_finite(tr));

@@ -606,3 +606,16 @@ def test_zoh_states_are_exact_polynomial_derivatives(N):
     theta = s.derivatives[0] - s.compensation
     np.testing.assert_allclose(theta - q0, disp, rtol=0, atol=4 * np.spacing(np.abs(q0).max()))
     assert s.time == pytest.approx(K * h, rel=1e-12)
+
+
+def test_the_cpp_simulator_itself_refuses_proven_unstable_gains():
+    """C++ users get the same refusal as simulate(): the check is in rrnn::simulate too."""
+    sc = rrnn.Scenario.preset("paper-circle")
+    lower, upper = sc.limits(5)
+    ctl = _core.Controller.rrnn(sc.robot._core, 5, np.array(S.PAPER_CIRCLE_GAINS), lower, upper,
+                                sc.dt)
+    with pytest.raises(rrnn.RrnnError, match="gains proven unstable.*allow_unstable"):
+        _core.simulate(ctl, sc.make_path(), sc.theta0, lower, upper, 1.0)
+    raw = _core.simulate(ctl, sc.make_path(), sc.theta0, lower, upper, 1.0,
+                         allow_unstable=True)
+    assert raw["result"] == _core.Result.Finished

@@ -75,6 +75,7 @@ class Cascade final : public Controller {
   double dt() const override { return config_.dt; }
   const RobotModel& model() const override { return task_.model(); }
   const ZohChain<N>& chain() const { return chain_; }
+  Eigen::VectorXd gains() const override { return gains_; }
 
   Result step(const TaskReference& ref, JointState& s) noexcept override {
     if (s.derivatives.rows() != N + 1 || s.derivatives.cols() != n_ ||

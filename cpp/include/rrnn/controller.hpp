@@ -59,6 +59,8 @@ class Controller {
   /// as it was).
   virtual Result step(const TaskReference& reference, JointState& state) noexcept = 0;
   virtual std::string to_string() const = 0;
+  /// Cascade gains k1..kN (1/s) that check_gains can judge; empty for controllers without them.
+  virtual Eigen::VectorXd gains() const { return Eigen::VectorXd(); }
 };
 
 /// The paper's cascade (eq. 5–8, 10): targets w1 = P_Ω1(−k1 Jᵀ(r − r_d) [+ J⁺ ṙ_d]),

@@ -16,6 +16,10 @@ struct SimulationOptions {
   double tolerance = 1e-9;      ///< relative: |x| > bound (1 + tol) counts as a violation
   Limits limits;                ///< bounds the metrics compare against, orders 0..N
   Eigen::VectorXd q0;           ///< start (rad), at rest
+  /// Run cascade gains that check_gains proves unstable at this dt (over λ ∈ [0, lambda_margin ·
+  /// λmax(J Jᵀ at q0)]); otherwise simulate() refuses them with an rrnn::Error.
+  bool allow_unstable = false;
+  double lambda_margin = 1.25;  ///< λ(J Jᵀ) changes along a path; the check covers this much more
 };
 
 /// Statistics of one derivative order, per joint.
@@ -58,6 +62,8 @@ struct Trace {
 };
 
 /// Runs `controller` along `path` from rest at options.q0 with the controller's fixed step.
+/// A controller with gains (the cascade) is first checked by check_gains; proven-unstable gains
+/// are refused unless options.allow_unstable.
 /// Arrays are allocated once up front; the loop allocates nothing. Throws rrnn::Error for bad
 /// options; a controller error (e.g. a non-finite state) ends the run early with `result` set
 /// and the trace cut at the last finite sample.
