@@ -31,6 +31,8 @@ PAPER_SQUARE_GAINS = (100.0, 1000 * 100.0, 1500 * 100.0, 2000 * 100.0, 2500 * 10
 #: Ratio of consecutive tuned gains. For N = 5 the linear loop needs a ratio above ≈ 1.466;
 #: 2 leaves margin for λ(J Jᵀ) drifting along the path and for saturation.
 TUNED_RATIO = 2.0
+#: Tuned gains are designed for a step of at least this (s); smaller steps reuse them.
+TUNED_MIN_DT = 1e-3
 #: The gain check covers λ ∈ [0, LAMBDA_MARGIN · λmax(J Jᵀ at θ0)] because λ changes along a path.
 LAMBDA_MARGIN = 1.25
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
@@ -158,8 +160,12 @@ class Scenario:
         """k1..kN (1/s) for an N-order cascade."""
         if isinstance(self.gains, str):
             if self.gains == "tuned":
-                return np.asarray(_core.design_gains(orders, self.dt, TUNED_RATIO,
-                                                     self.lambda_max()))
+                # Designed for max(dt, TUNED_MIN_DT), not for dt itself: the static gain from the
+                # task error to the top order is Π k_i ∝ dt^−N, so below ~0.5 ms (N = 5) the
+                # float64 round-off of r alone (~1e-16 m) times Π k saturates the top bound and
+                # the cascade falls into its limit cycle (docs/method.md §9).
+                return np.asarray(_core.design_gains(orders, max(self.dt, TUNED_MIN_DT),
+                                                     TUNED_RATIO, self.lambda_max()))
             if self.gains == "paper":
                 if orders != 5:
                     raise ValueError(f"the paper gives gains for 5 orders only, not {orders}; "

@@ -619,3 +619,17 @@ def test_the_cpp_simulator_itself_refuses_proven_unstable_gains():
     raw = _core.simulate(ctl, sc.make_path(), sc.theta0, lower, upper, 1.0,
                          allow_unstable=True)
     assert raw["result"] == _core.Result.Finished
+
+
+@pytest.mark.parametrize("dt", [2e-4, 1e-4])
+def test_tuned_gains_do_not_depend_on_a_smaller_step(dt):
+    """Gains designed with k_N·dt = 1 at dt = 0.1 ms amplify the round-off of r by Π k ≈ 1e17 and
+    saturate the top order at t = 0; the tuned preset designs for max(dt, 1 ms) instead, so a
+    finer step tracks as well as 1 ms does and holds every bound."""
+    coarse = run("circle")
+    fine = run("circle", dt=dt)
+    np.testing.assert_allclose(fine.metrics["gains"], coarse.metrics["gains"], rtol=1e-15)
+    assert fine.metrics["max_error_m"] < 10e-3
+    assert abs(fine.metrics["max_error_m"] - coarse.metrics["max_error_m"]) < 0.1e-3
+    assert fine.metrics["within_bounds_states"]
+    assert fine.metrics["within_bounds_finite_differences"]
