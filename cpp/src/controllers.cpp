@@ -99,9 +99,9 @@ class ProjectionRnn final : public Controller {
     const Limits& L = c_.limits;
     for (int j = 0; j < n_; ++j) {
       const double theta = s.derivatives(0, j), w = s.derivatives(1, j);
-      const double a = L.lower[1](j), b = L.upper[1](j);
-      const double lo = std::min(std::max(a, c_.kappa * (L.lower[0](j) - theta)), b);
-      const double hi = std::max(std::min(b, c_.kappa * (L.upper[0](j) - theta)), a);
+      double lo, hi;
+      velocity_box(theta, L.lower[0](j), L.upper[0](j), L.lower[1](j), L.upper[1](j), c_.kappa,
+                   lo, hi);
       const double p = std::clamp(drive_(j), lo, hi);
       // Exact solution of ε w' = −w + p over the step, and of θ' = w.
       inc_(j) = c_.dt * p + (w - p) * c_.epsilon * (1.0 - decay_);

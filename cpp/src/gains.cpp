@@ -23,6 +23,7 @@
 #include <limits>
 #include <vector>
 
+#include "format.hpp"
 #include "rrnn/error.hpp"
 
 namespace rrnn {
@@ -37,17 +38,7 @@ constexpr double kRouthZero = 1e-10;
 // array, large enough that the 1/epsilon terms that follow stay far from overflow.
 constexpr double kRouthEpsilon = 1e-10;
 
-// Shortest decimal that reads back to the same double, so a rejected value can be pasted back.
-std::string fmt(double v) {
-  if (std::isnan(v)) return "nan";
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buf[32];
-  for (int precision = 1; precision <= 17; ++precision) {
-    std::snprintf(buf, sizeof buf, "%.*g", precision, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  return buf;
-}
+using detail::fmt;
 
 std::string fmt4(double v, bool sign = false) {
   if (std::isinf(v)) return v > 0 ? "+inf" : "-inf";

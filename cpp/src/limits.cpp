@@ -8,6 +8,7 @@
 #include <limits>
 #include <sstream>
 
+#include "format.hpp"
 #include "rrnn/error.hpp"
 
 namespace rrnn {
@@ -16,18 +17,7 @@ namespace {
 
 constexpr int kNamedOrders = 128;  // order_name() needs static storage for every name it returns
 
-// Shortest decimal that reads back to the same double, so a bound in a message or in
-// to_string() can be pasted back unchanged (0.1 prints as "0.1", not 0.10000000000000001).
-std::string fmt(double v) {
-  if (std::isnan(v)) return "nan";
-  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
-  char buf[32];
-  for (int precision = 1; precision <= 17; ++precision) {
-    std::snprintf(buf, sizeof buf, "%.*g", precision, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  return buf;
-}
+using detail::fmt;
 
 std::string order_label(int k) {
   return "order " + std::to_string(k) + " (" + order_name(k) + ")";

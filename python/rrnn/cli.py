@@ -22,6 +22,7 @@ import click
 import numpy as np
 
 import rrnn
+from rrnn.jsonutil import json_safe
 from rrnn.robot import IIWA14_HOME, Robot
 from rrnn.scenarios import MAX_ORDERS, METHODS, PATHS, SECONDS_PER_METRE, TIMINGS, Scenario
 
@@ -326,21 +327,6 @@ def summary_text(trace) -> str:
     return "\n".join(lines)
 
 
-def _json_ready(value):
-    """Plain JSON types; non-finite floats become null."""
-    if isinstance(value, dict):
-        return {str(k): _json_ready(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _json_ready(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def _status(message: str, quiet: bool) -> None:
@@ -557,7 +543,7 @@ def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration
     if figures_dir is not None:
         files += _save_figures([trace], figures_dir, "--figures")
     if as_json:
-        click.echo(json.dumps(_json_ready(trace.metrics), indent=2))
+        click.echo(json.dumps(json_safe(trace.metrics), indent=2, allow_nan=False))
     elif not quiet:
         click.echo(summary_text(trace))
     for f in files:

@@ -42,6 +42,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from rrnn import _core
+from rrnn.jsonutil import json_safe as _json_safe
 from rrnn.robot import Robot
 from rrnn.scenarios import Scenario
 from rrnn.simulate import Trace
@@ -421,21 +422,6 @@ def _finite_or_none(values) -> list:
 def _json_values(d: dict) -> dict:
     """MCAP metadata values are strings: each one is JSON text."""
     return {k: json.dumps(_json_safe(v), allow_nan=False) for k, v in d.items()}
-
-
-def _json_safe(value):
-    """Plain JSON types; non-finite floats become null, since JSON has no NaN or infinity."""
-    if isinstance(value, dict):
-        return {str(k): _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 # ------------------------------------------------------------------------------------- schemas

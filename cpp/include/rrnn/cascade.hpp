@@ -94,11 +94,8 @@ class Cascade final : public Controller {
     const double kappa = config_.kappa;
     for (int j = 0; j < n_; ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
-      // Ω1: the velocity box ∩ the angle box converted by κ. Outside the angle box the two can be
-      // disjoint; the velocity bound is physical, so it wins and the joint returns at full speed.
-      const double a = lower_(1, j), b = upper_(1, j);
-      const double lo = std::min(std::max(a, kappa * (lower_(0, j) - x(0))), b);
-      const double hi = std::max(std::min(b, kappa * (upper_(0, j) - x(0))), a);
+      double lo, hi;
+      velocity_box(x(0), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
       double w = std::clamp(drive_(j), lo, hi);
       for (int i = 1; i < N; ++i) {
         w = std::clamp(-gains_(i) * (x(i) - w), lower_(i + 1, j), upper_(i + 1, j));

@@ -1,4 +1,5 @@
 #pragma once
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -39,6 +40,16 @@ struct Limits {
   /// pasted into a test or a config without losing a bit.
   std::string to_string() const;
 };
+
+/// The paper's Ω1 for one joint (rad/s): the velocity box [lo1, hi1] intersected with the angle
+/// box [lo0, hi0] converted by κ (1/s) into [κ(lo0 − θ), κ(hi0 − θ)]. Outside the angle box the
+/// two can be disjoint; the velocity bound is physical, so it wins and the joint returns to the
+/// box at full speed.
+inline void velocity_box(double theta, double lo0, double hi0, double lo1, double hi1,
+                         double kappa, double& lo, double& hi) {
+  lo = std::min(std::max(lo1, kappa * (lo0 - theta)), hi1);
+  hi = std::max(std::min(hi1, kappa * (hi0 - theta)), lo1);
+}
 
 /// "angle", "velocity", "acceleration", "jerk", "snap", "crackle", "pop", then "order 7", ...
 /// The pointer is to static storage (valid for the whole program); k < 0 gives
