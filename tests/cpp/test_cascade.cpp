@@ -23,48 +23,17 @@
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/robot_model.hpp"
+#include "support.hpp"
 
 namespace {
+
+using namespace rrnn_test;
 
 using ::testing::HasSubstr;
 using ::testing::Not;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kEps = std::numeric_limits<double>::epsilon();
-
-const rrnn::RobotModel& iiwa() {
-  static const rrnn::RobotModel model =
-      rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
-  return model;
-}
-
-Eigen::VectorXd theta0() {
-  Eigen::VectorXd q(7);
-  q << 0, 0.6, 0, -1.2, 0, 0.8, 0;
-  return q;
-}
-
-Eigen::Vector3d tip_at(const Eigen::VectorXd& q) {
-  rrnn::Kinematics kin(iiwa());
-  Eigen::Vector3d r;
-  kin.tip_position(q, r);
-  return r;
-}
-
-// Largest eigenvalue of J Jᵀ (position rows) at q.
-double lambda_max_at(const Eigen::VectorXd& q) {
-  rrnn::Kinematics kin(iiwa());
-  rrnn::Matrix6Xd J(6, 7);
-  kin.jacobian(q, J);
-  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
-}
-
-// ±(2, 0.2, 0.1, 0.1, 0.2, 0.2) for orders 0..5, then `extra` for orders 6..8.
-rrnn::Limits box_limits(int orders, double extra = kInf) {
-  const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, extra, extra, extra};
-  return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
-}
 
 rrnn::RrnnConfig tuned_config(int orders) {
   rrnn::RrnnConfig c;

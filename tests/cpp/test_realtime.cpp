@@ -31,6 +31,7 @@
 #include "rrnn/limits.hpp"
 #include "rrnn/path.hpp"
 #include "rrnn/robot_model.hpp"
+#include "support.hpp"
 
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer) || __has_feature(memory_sanitizer) || \
@@ -46,6 +47,8 @@
 #endif
 
 namespace {
+
+using namespace rrnn_test;
 
 // Constant-initialised, so access needs no TLS wrapper and is safe from inside malloc.
 thread_local bool g_armed = false;
@@ -182,37 +185,11 @@ int posix_memalign(void** out, std::size_t align, std::size_t size) {
 
 namespace {
 
-const rrnn::RobotModel& iiwa() {
-  static const rrnn::RobotModel model =
-      rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
-  return model;
-}
-
-Eigen::VectorXd theta0() {
-  Eigen::VectorXd q(7);
-  q << 0, 0.6, 0, -1.2, 0, 0.8, 0;
-  return q;
-}
-
 Eigen::Vector3d start_tip() {
   rrnn::Kinematics kin(iiwa());
   Eigen::Vector3d r;
   kin.tip_position(theta0(), r);
   return r;
-}
-
-double lambda_max() {
-  rrnn::Kinematics kin(iiwa());
-  rrnn::Matrix6Xd J(6, 7);
-  kin.jacobian(theta0(), J);
-  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
-}
-
-rrnn::Limits box_limits(int orders) {
-  const double inf = std::numeric_limits<double>::infinity();
-  const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, inf, inf, inf};
-  return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
 }
 
 // Runs `steps` control periods along a circle, the first one (warm-up) unarmed; returns the

@@ -26,8 +26,11 @@
 #include "rrnn/path.hpp"
 #include "rrnn/robot_model.hpp"
 #include "rrnn/simulator.hpp"
+#include "support.hpp"
 
 namespace {
+
+using namespace rrnn_test;
 
 using ::testing::HasSubstr;
 
@@ -35,44 +38,10 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kDt = 1e-3;
 constexpr double kH = 0.01;  // the default fd_spacing
 
-const rrnn::RobotModel& iiwa() {
-  static const rrnn::RobotModel model =
-      rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
-  return model;
-}
-
-Eigen::VectorXd theta0() {
-  Eigen::VectorXd q(7);
-  q << 0, 0.6, 0, -1.2, 0, 0.8, 0;
-  return q;
-}
-
-Eigen::Vector3d tip_at(const Eigen::VectorXd& q) {
-  rrnn::Kinematics kin(iiwa());
-  Eigen::Vector3d r;
-  kin.tip_position(q, r);
-  return r;
-}
-
-double lambda_max() {
-  rrnn::Kinematics kin(iiwa());
-  rrnn::Matrix6Xd J(6, 7);
-  kin.jacobian(theta0(), J);
-  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
-}
-
 const rrnn::Path& circle() {
   static const rrnn::Path path =
       rrnn::Path::circle(tip_at(theta0()), 0.15, 30.0, rrnn::Timing::Smooth);
   return path;
-}
-
-// ±(2, 0.2, 0.1, 0.1, 0.2, 0.2) for orders 0..5; orders 6..8 (N > 5 only) unbounded, as the
-// scenario names no bound for them.
-rrnn::Limits box_limits(int orders) {
-  const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, kInf, kInf, kInf};
-  return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
 }
 
 rrnn::RrnnConfig tuned(int orders) {

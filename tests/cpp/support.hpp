@@ -1,0 +1,51 @@
+#pragma once
+// Fixtures shared by the C++ test files: the iiwa 14, the paper's start pose and bounds.
+#include <Eigen/Eigenvalues>
+#include <limits>
+#include <vector>
+
+#include "rrnn/kinematics.hpp"
+#include "rrnn/limits.hpp"
+#include "rrnn/robot_model.hpp"
+
+namespace rrnn_test {
+
+inline const rrnn::RobotModel& iiwa() {
+  static const rrnn::RobotModel model =
+      rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
+  return model;
+}
+
+/// The default start θ0 (rad): flange at ≈ (0.69, 0, 0.51) m.
+inline Eigen::VectorXd theta0() {
+  Eigen::VectorXd q(7);
+  q << 0, 0.6, 0, -1.2, 0, 0.8, 0;
+  return q;
+}
+
+inline Eigen::Vector3d tip_at(const Eigen::VectorXd& q) {
+  rrnn::Kinematics kin(iiwa());
+  Eigen::Vector3d r;
+  kin.tip_position(q, r);
+  return r;
+}
+
+/// Largest eigenvalue of J Jᵀ (position rows) at q, m²/rad².
+inline double lambda_max_at(const Eigen::VectorXd& q) {
+  rrnn::Kinematics kin(iiwa());
+  rrnn::Matrix6Xd J(6, 7);
+  kin.jacobian(q, J);
+  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
+  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
+}
+
+inline double lambda_max() { return lambda_max_at(theta0()); }
+
+/// The paper's circle bounds ±(2, 0.2, 0.1, 0.1, 0.2, 0.2) for orders 0..5, then `extra`.
+inline rrnn::Limits box_limits(int orders,
+                               double extra = std::numeric_limits<double>::infinity()) {
+  const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, extra, extra, extra};
+  return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
+}
+
+}  // namespace rrnn_test
