@@ -368,13 +368,14 @@ TEST(DesignedGains, RatioTwoAndOneAndAHalfAreStable) {
     EXPECT_EQ(r.routh_sign_changes, 0);
     EXPECT_NE(r.to_string().find("stable."), std::string::npos) << r.to_string();
   }
-  // Measured: the slowest mode sits at the smallest grid lambda, z ~ 1 - k1 lambda dt.
-  const rrnn::GainReport r2 =
-      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 2.0, kLambdaMax), 1e-3, kLambdaMax);
-  EXPECT_NEAR(r2.spectral_radius, 0.999016, 1e-5);
-  const rrnn::GainReport r15 =
-      rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.5, kLambdaMax), 1e-3, kLambdaMax);
-  EXPECT_NEAR(r15.spectral_radius, 0.996886, 1e-5);
+  // The slowest mode is the task loop at the smallest grid lambda (lambda_max / 64), which the
+  // fast levels follow almost statically: z ~ 1 - k1 lambda dt, to a few per cent.
+  for (double ratio : {2.0, 1.5}) {
+    const Eigen::VectorXd k = rrnn::design_gains(5, 1e-3, ratio, kLambdaMax);
+    const rrnn::GainReport r = rrnn::check_gains(k, 1e-3, kLambdaMax);
+    const double slow = k(0) * (kLambdaMax / 64) * 1e-3;
+    EXPECT_NEAR(1.0 - r.spectral_radius, slow, 0.05 * slow) << "ratio " << ratio;
+  }
 }
 
 TEST(DesignedGains, RatioOnePointTwoIsUnstable) {
@@ -382,9 +383,22 @@ TEST(DesignedGains, RatioOnePointTwoIsUnstable) {
       rrnn::check_gains(rrnn::design_gains(5, 1e-3, 1.2, kLambdaMax), 1e-3, kLambdaMax);
   EXPECT_FALSE(r.continuous_stable);
   EXPECT_FALSE(r.discrete_stable);
-  EXPECT_NEAR(r.max_real_part, 226.4, 1.0);     // 1/s
-  EXPECT_NEAR(r.spectral_radius, 1.2973, 1e-3);
+  EXPECT_GT(r.max_real_part, 0.0);
+  EXPECT_GT(r.spectral_radius, 1.0);
   EXPECT_EQ(r.routh_sign_changes, 2);
+  // The reported real part is that of the roots of D_5 at the worst lambda, built here from the
+  // gains directly and solved as a companion matrix in s / k5, where its entries are O(1) (the
+  // unscaled closed-loop matrix spans 1..1e14 and Eigen's solver, which does not balance, is off
+  // by 50 % on it).
+  const Eigen::VectorXd k = rrnn::design_gains(5, 1e-3, 1.2, kLambdaMax);
+  const double c[6] = {1, k(4), k(4) * k(3), k(4) * k(3) * k(2), k(4) * k(3) * k(2) * k(1),
+                       k(4) * k(3) * k(2) * k(1) * k(0) * r.worst_lambda};
+  const double rho = k(4);
+  Eigen::Matrix<double, 5, 5> companion = Eigen::Matrix<double, 5, 5>::Zero();
+  for (int i = 0; i < 5; ++i) companion(0, i) = -c[i + 1] / std::pow(rho, i + 1);
+  for (int i = 1; i < 5; ++i) companion(i, i - 1) = 1.0;
+  const double re = rho * companion.eigenvalues().real().maxCoeff();
+  EXPECT_NEAR(r.max_real_part, re, 1e-6 * r.max_real_part);
 }
 
 TEST(DesignedGains, SqrtTwoIsTheThresholdForFourOrdersOnly) {
