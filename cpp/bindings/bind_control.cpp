@@ -1,6 +1,7 @@
 // Controllers, paths, gains and the simulator. The simulation loop runs in C++ with the GIL
 // released; Python gets plain arrays and a JSON-ready metrics dict.
 #include <pybind11/eigen.h>
+#include <atomic>
 #include <pybind11/stl.h>
 
 #include "common.hpp"
@@ -13,6 +14,12 @@
 
 namespace rrnn::py_bind {
 namespace {
+
+/// Steps done by a running simulate(), readable from another Python thread (the loop releases
+/// the GIL).
+struct PyProgress {
+  std::atomic<long> steps{0};
+};
 
 struct PyController {
   std::shared_ptr<const RobotModel> model;  // outlives the controller
@@ -243,11 +250,16 @@ void bind_control(py::module_& m) {
            py::arg("state"), py::arg("position"), py::arg("velocity"))
       .def("__repr__", [](const PyController& p) { return p.controller->to_string(); });
 
+  py::class_<PyProgress>(m, "Progress", "Control steps done by a running simulate().")
+      .def(py::init<>())
+      .def_property_readonly("steps",
+                             [](const PyProgress& p) { return p.steps.load(std::memory_order_relaxed); });
+
   m.def(
       "simulate",
       [](PyController& p, const Path& path, const Eigen::VectorXd& q0, const Eigen::MatrixXd& lower,
          const Eigen::MatrixXd& upper, double duration, int record_every, double fd_spacing,
-         double tolerance, bool allow_unstable, double lambda_margin) {
+         double tolerance, bool allow_unstable, double lambda_margin, PyProgress* progress) {
         SimulationOptions o;
         o.q0 = q0;
         o.limits = limits_from(lower, upper);
@@ -257,6 +269,10 @@ void bind_control(py::module_& m) {
         o.tolerance = tolerance;
         o.allow_unstable = allow_unstable;
         o.lambda_margin = lambda_margin;
+        if (progress != nullptr) {
+          progress->steps.store(0);
+          o.progress = &progress->steps;
+        }
         Trace tr;
         {
           py::gil_scoped_release release;
@@ -288,7 +304,7 @@ void bind_control(py::module_& m) {
       py::arg("controller"), py::arg("path"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
       py::arg("duration") = 0.0, py::arg("record_every") = 1, py::arg("fd_spacing") = 0.01,
       py::arg("tolerance") = 1e-9, py::arg("allow_unstable") = false,
-      py::arg("lambda_margin") = 1.25);
+      py::arg("lambda_margin") = 1.25, py::arg("progress") = nullptr);
 }
 
 }  // namespace rrnn::py_bind

@@ -12,6 +12,9 @@
 namespace rrnn {
 namespace {
 
+constexpr double kMaxSteps = 2e9;        // below the range of the int step counters
+constexpr double kMaxTraceBytes = 8e9;   // a third of the 24 GiB machines this runs on
+
 /// Online max / ratio / violation counting for one order.
 struct StatsAccumulator {
   OrderStats s;
@@ -95,7 +98,17 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   }
   const double H = fd_every * dt;
   JointState state = controller.initial_state(o.q0);
-  const long steps = std::lround(duration / dt);
+  // A run is bounded by what one process can step and hold: refuse more than kMaxSteps steps or
+  // a trace larger than kMaxTraceBytes with a message, instead of overflowing the step count or
+  // dying in the allocator.
+  const double step_count = duration / dt;
+  if (!(step_count < kMaxSteps)) {
+    std::ostringstream m;
+    m << "simulate: duration " << duration << " s at dt = " << dt << " s is " << step_count
+      << " steps; at most " << kMaxSteps << " are supported";
+    throw Error(m.str());
+  }
+  const long steps = std::lround(step_count);
   if (steps < 1) {
     std::ostringstream m;
     m << "simulate: duration " << duration << " s is shorter than one step (dt = " << dt << " s)";
@@ -120,6 +133,13 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   }
 
   const long samples = (steps + o.record_every - 1) / o.record_every;
+  const double trace_bytes = 8.0 * samples * (1.0 + n * (nc + 2.0) + 7.0);
+  if (trace_bytes > kMaxTraceBytes) {
+    std::ostringstream m;
+    m << "simulate: the trace would hold " << samples << " samples (" << trace_bytes / 1e9
+      << " GB, at most " << kMaxTraceBytes / 1e9 << " GB); raise record_every";
+    throw Error(m.str());
+  }
   Trace tr;
   tr.dt = dt;
   tr.t.resize(samples);
@@ -223,7 +243,9 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
       }
     }
     tr.steps = static_cast<int>(i + 1);
+    if (o.progress != nullptr && (i & 1023) == 0) o.progress->store(i, std::memory_order_relaxed);
   }
+  if (o.progress != nullptr) o.progress->store(tr.steps, std::memory_order_relaxed);
   if (!is_error(tr.result)) {
     // The state reached at the end counts too.
     for (int k = 0; k < std::min(nc, N + 1); ++k) {

@@ -1,6 +1,6 @@
 """Type stubs of the compiled core (cpp/bindings). Units: m, s, rad, rad/s^k."""
 
-from typing import Any, Dict, List, Tuple
+from typing import Any, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -86,4 +86,9 @@ def timing_derivative(timing: str, tau: float, k: int) -> float: ...
 def simulate(controller: Controller, path: Path, q0: np.ndarray, lower: np.ndarray,
              upper: np.ndarray, duration: float = 0.0, record_every: int = 1,
              fd_spacing: float = 0.01, tolerance: float = 1e-9, allow_unstable: bool = False,
-             lambda_margin: float = 1.25) -> Dict[str, Any]: ...
+             lambda_margin: float = 1.25,
+             progress: Optional["Progress"] = None) -> Dict[str, Any]: ...
+
+class Progress:
+    def __init__(self) -> None: ...
+    steps: int

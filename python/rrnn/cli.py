@@ -11,6 +11,7 @@ import json
 import math
 import os
 import random
+import signal
 import sys
 import tempfile
 import threading
@@ -28,6 +29,7 @@ from rrnn.scenarios import MAX_ORDERS, METHODS, PATHS, SECONDS_PER_METRE, TIMING
 
 #: Runs shorter than this show no progress indicator (s).
 PROGRESS_DELAY_S = 1.0
+PROGRESS_BAR_WIDTH = 30
 SPINNER = "|/-\\"
 
 
@@ -213,14 +215,15 @@ def _progress_enabled(quiet: bool) -> bool:
 
 
 def run_with_progress(fn, label: str, enabled: bool, stream=None, delay: float = PROGRESS_DELAY_S,
-                      interval: float = 0.1):
+                      interval: float = 0.1, fraction=None):
     """Return `fn()`; if it takes longer than `delay` seconds and `enabled`, a spinner with the
     elapsed time runs on `stream` (default stderr) meanwhile and is erased at the end.
 
     `fn` runs in the calling thread (so Ctrl-C and the atomic writers' clean-up behave as
     usual); the spinner runs in a daemon thread, which keeps turning while the C++ loop runs
-    because the loop releases the GIL. The loop is one C++ call, so there is no fraction done
-    to show: the indicator says the run is alive and how long it has taken."""
+    because the loop releases the GIL. With `fraction` (a callable giving 0..1, e.g. from the
+    simulator's step counter) it is a progress bar; without, it says the run is alive and how
+    long it has taken."""
     if not enabled:
         return fn()
     stream = stream if stream is not None else sys.stderr
@@ -232,8 +235,14 @@ def run_with_progress(fn, label: str, enabled: bool, stream=None, delay: float =
             return
         tick, width = 0, 0
         while True:
-            text = f"\r{SPINNER[tick % len(SPINNER)]} {label}: " \
-                   f"{time.monotonic() - start:.1f} s elapsed"
+            elapsed = time.monotonic() - start
+            if fraction is not None:
+                done = min(max(float(fraction()), 0.0), 1.0)
+                filled = int(round(done * PROGRESS_BAR_WIDTH))
+                bar = "#" * filled + "." * (PROGRESS_BAR_WIDTH - filled)
+                text = f"\r{label} [{bar}] {done * 100:3.0f} %  {elapsed:.1f} s"
+            else:
+                text = f"\r{SPINNER[tick % len(SPINNER)]} {label}: {elapsed:.1f} s elapsed"
             width = max(width, len(text))
             stream.write(text)
             stream.flush()
@@ -256,8 +265,11 @@ def _simulate(scenario: Scenario, method: str, orders: int, quiet: bool, seed=No
     label = f"simulating {scenario.path} with {method}, N = {orders}, " \
             f"{scenario.duration:g} s at dt = {scenario.dt * 1e3:g} ms"
     try:
-        trace = run_with_progress(lambda: rrnn.simulate(scenario, method, orders), label,
-                                  _progress_enabled(quiet))
+        progress = rrnn._core.Progress()
+        total = max(1, round(scenario.duration / scenario.dt))
+        trace = run_with_progress(lambda: rrnn.simulate(scenario, method, orders, progress),
+                                  label, _progress_enabled(quiet),
+                                  fraction=lambda: progress.steps / total)
     except (ValueError, rrnn.RrnnError) as exc:
         _fail(_library_message(exc))
     if seed is not None:
@@ -305,8 +317,14 @@ def summary_text(trace) -> str:
             joint = f" j{j + 1}" if len(names) > 1 else ""
             cells.append(f"{st['max_abs'][j]:.4g}{joint}")
             ratio = st["max_ratio"]
-            cells.append("inf" if ratio is None else
-                         (f"{ratio:.2f}" if ratio < 100 else f"{ratio:.3g}"))
+            if ratio is None:
+                unbounded = all(v is None for v in o["lower"] + o["upper"])
+                cell = "—" if unbounded else "inf"
+            else:
+                cell = f"{ratio:.2f}" if ratio < 100 else f"{ratio:.3g}"
+                if st["violations_total"] and float(cell) <= 1.0:
+                    cell = f"{ratio:.10g}"  # a violation must not read as "1.00"
+            cells.append(cell)
             if st["violations_total"]:
                 flags.append(f"{tag}: {st['violations_total']} samples, "
                              f"{max(st['violation_time_s']):.3g} s")
@@ -359,6 +377,10 @@ def _write_text_atomic(path: Path, text: str) -> None:
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
+def _on_sigterm(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 @click.group(cls=_Group, context_settings=CONTEXT)
 @click.version_option(rrnn.__version__, prog_name="rrnn")
 def main() -> None:
@@ -368,6 +390,10 @@ def main() -> None:
     a KUKA LBR iiwa 14, measures every order against its bounds, and draws the paper's figures.
     Units: m, s, rad, rad/s^k; errors are reported in mm; gains in 1/s.
     """
+    # SIGTERM unwinds like Ctrl-C, through the writers' clean-up, so a killed run leaves no
+    # temporary or partial file behind.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def _load_robot(urdf):
@@ -386,7 +412,8 @@ def info(urdf) -> None:
     robot = _load_robot(urdf)
     pos = robot.position_limits
     vel = robot.velocity_limits
-    click.echo(f"robot {robot.name}: {robot.n_joints} joints, base {robot.base_link}, "
+    joints = "1 joint" if robot.n_joints == 1 else f"{robot.n_joints} joints"
+    click.echo(f"robot {robot.name}: {joints}, base {robot.base_link}, "
                f"tip {robot.tip_link}")
     click.echo(f"{'joint':<16}{'lower (rad)':>12}{'upper (rad)':>12}{'|vel| (rad/s)':>15}")
     for j, name in enumerate(robot.joint_names):
@@ -394,7 +421,9 @@ def info(urdf) -> None:
     q0 = IIWA14_HOME if robot.n_joints == 7 else np.zeros(robot.n_joints)
     tip = robot.forward_kinematics(q0)
     click.echo(f"θ0 (rad): {np.array2string(q0, precision=3)}")
-    click.echo(f"tip at θ0 (m): {np.array2string(tip[:3, 3], precision=4)}")
+    # Round-off of the kinematics (~1e-17 m) is not a position worth printing.
+    position = np.where(np.abs(tip[:3, 3]) < 1e-12, 0.0, tip[:3, 3])
+    click.echo(f"tip at θ0 (m): {np.array2string(position, precision=4)}")
     click.echo("")
     click.echo(_scenario_summary(robot, q0))
 

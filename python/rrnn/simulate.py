@@ -47,11 +47,13 @@ class Trace:
         return self.q.shape[1]
 
 
-def simulate(scenario: Scenario, method: str = "rrnn", orders: Optional[int] = None) -> Trace:
+def simulate(scenario: Scenario, method: str = "rrnn", orders: Optional[int] = None,
+             progress: Optional[_core.Progress] = None) -> Trace:
     """Run `method` ("rrnn", "pinv" or "rnn") on `scenario` with N = `orders` (default
     scenario.orders). The control loop runs in C++.
 
-    The bounds of orders 0..N are enforced by the RRNN (orders 0 and 1 by the RNN, none by the
+    `progress`, an `rrnn._core.Progress`, counts the control steps done while the loop runs
+    (read it from another thread). The bounds of orders 0..N are enforced by the RRNN (orders 0 and 1 by the RNN, none by the
     pseudoinverse) and measured for every method. Raises ValueError / rrnn.RrnnError for bad
     input, including RRNN gains that check_gains proves unstable unless
     scenario.allow_unstable; raises RrnnError if the run produced a non-finite state.
@@ -96,7 +98,7 @@ def simulate(scenario: Scenario, method: str = "rrnn", orders: Optional[int] = N
     # checks again for C++ users, with the same margin.
     raw = _core.simulate(controller, path, theta0, lower, upper, scenario.duration,
                          record_every, scenario.fd_spacing, 1e-9, scenario.allow_unstable,
-                         LAMBDA_MARGIN)
+                         LAMBDA_MARGIN, progress)
     if raw["result"] != _core.Result.Finished:
         raise _core.RrnnError(f"rrnn: {raw['message']}")
 
@@ -118,8 +120,9 @@ def _metrics(trace: Trace, raw: dict, report: Optional[dict], controller) -> dic
             "unit": _core.order_unit(k),
             "lower": _finite_or_none(trace.lower[k]),
             "upper": _finite_or_none(trace.upper[k]),
-            "states": _stats(m["states"][k]),
-            "finite_differences": _stats(m["finite_differences"][k]),
+            "states": _stats(m["states"][k], trace.lower[k], trace.upper[k]),
+            "finite_differences": _stats(m["finite_differences"][k], trace.lower[k],
+                                         trace.upper[k]),
         }
         per_order.append(entry)
 
@@ -143,16 +146,21 @@ def _metrics(trace: Trace, raw: dict, report: Optional[dict], controller) -> dic
     }
 
 
-def _stats(s: dict) -> dict:
+def _stats(s: dict, lower, upper) -> dict:
+    """Per joint: `ratio` is None where the joint has no bound at that order (and where a zero
+    bound was left, an infinite ratio, which JSON cannot hold; its violations still count);
+    `max_ratio` is None when no joint has a bound, or when some ratio is infinite."""
     if not s["available"]:
         return {"available": False}
-    ratio = [None if not math.isfinite(r) else r for r in s["ratio"]]
+    bounded = [math.isfinite(lo) or math.isfinite(hi) for lo, hi in zip(lower, upper)]
+    ratio = [r if (b and math.isfinite(r)) else None for r, b in zip(s["ratio"], bounded)]
+    infinite = any(b and not math.isfinite(r) for r, b in zip(s["ratio"], bounded))
     finite = [r for r in ratio if r is not None]
     return {
         "available": True,
         "max_abs": list(s["max_abs"]),
         "ratio": ratio,
-        "max_ratio": (max(finite) if len(finite) == len(ratio) else None) if finite else 0.0,
+        "max_ratio": max(finite) if finite and not infinite else None,
         "violations": list(s["violations"]),
         "violations_total": int(sum(s["violations"])),
         "violation_time_s": list(s["violation_time"]),

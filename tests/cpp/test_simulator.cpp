@@ -573,6 +573,16 @@ TEST(SimulatorOptions, DurationShorterThanOneStepIsRefused) {
   EXPECT_THAT(msg, HasSubstr("shorter than one step")) << msg;
 }
 
+TEST(SimulatorOptions, RunsTooLongToStepOrHoldAreRefused) {
+  rrnn::SimulationOptions o = options(box_limits(5));
+  o.duration = 1e300;  // would overflow the step count
+  EXPECT_THAT(simulate_error(o), HasSubstr("steps; at most"));
+  o.duration = 1e6;  // 1e9 steps: steppable, but the trace would not fit
+  const std::string msg = simulate_error(o);
+  EXPECT_THAT(msg, HasSubstr("GB")) << msg;
+  EXPECT_THAT(msg, HasSubstr("record_every")) << msg;
+}
+
 TEST(SimulatorOptions, RecordEveryMustBeAtLeastOne) {
   for (int every : {0, -3}) {
     rrnn::SimulationOptions o = options(box_limits(5));

@@ -4,6 +4,7 @@ import io
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import time
@@ -433,6 +434,59 @@ def test_progress_indicator_is_silent_when_off_or_fast():
     with pytest.raises(ValueError, match="boom"):
         cli.run_with_progress(lambda: (_ for _ in ()).throw(ValueError("boom")), "x", True,
                               stream=stream, delay=0)
+
+
+def test_progress_bar_follows_the_simulators_step_counter():
+    """A real run, a real counter: the C++ loop stores its step count, the bar reads it."""
+    scenario = Scenario.preset("circle", duration=30.0)
+    progress = rrnn._core.Progress()
+    total = round(scenario.duration / scenario.dt)
+    stream = io.StringIO()
+    trace = cli.run_with_progress(lambda: rrnn.simulate(scenario, "rrnn", 5, progress),
+                                  "simulating", True, stream=stream, delay=0.0, interval=0.001,
+                                  fraction=lambda: progress.steps / total)
+    assert progress.steps == total == len(trace.t)
+    text = stream.getvalue()
+    assert "simulating [" in text and "%" in text
+    assert "s elapsed" not in text  # a bar, not the spinner
+
+
+def test_sigterm_during_the_log_write_leaves_no_file(tmp_path):
+    """SIGTERM unwinds through the atomic writer like Ctrl-C: no temporary, no partial log."""
+    import signal
+
+    exe = Path(sys.executable).with_name("rrnn")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "rrnn.cli"]
+    proc = subprocess.Popen(cmd + ["simulate", "--path", "square", "--orders", "5", "--quiet",
+                                   "--out", "run.mcap"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if any(p.name.endswith(".tmp") for p in tmp_path.iterdir()):
+            break
+        time.sleep(0.01)
+    assert proc.poll() is None, "the run ended before its log write could be interrupted"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one():
+    result = invoke(["simulate", *QUICK, "--orders", "6", "--out", os.devnull])
+    assert result.exit_code == 0, result.output
+    row6 = [line for line in result.output.splitlines() if line.startswith("6 ")][0]
+    assert "—" in row6 and "0.00" not in row6
+    paper = invoke(["simulate", "--path", "circle", "--gains", "paper", "--allow-unstable",
+                    "--out", os.devnull])
+    assert paper.exit_code == 0, paper.output
+    rows = [line for line in paper.output.splitlines() if "<-- VIOLATED" in line]
+    assert rows
+    for line in rows:
+        cells = line.split("<--")[0].split()
+        # each /bound cell follows the "jN" that names the joint of the max
+        ratios = [float(cells[i + 1]) for i, c in enumerate(cells) if re.fullmatch(r"j\d+", c)]
+        assert max(ratios) > 1.0, line
 
 
 def test_progress_is_off_when_not_a_terminal():

@@ -85,9 +85,9 @@ def describe(tr):
              f"H = {tr.metrics['fd_spacing_s']} s"]
     for o in tr.metrics["per_order"]:
         s, f = o["states"], o["finite_differences"]
-        st = f"{s['max_ratio']:.6g}/{s['violations_total']}" if s["available"] else "-"
+        st = f"{s['max_ratio']}/{s['violations_total']}" if s["available"] else "-"
         lines.append(f"  order {o['order']}: states {st}, FD "
-                     f"{f['max_ratio']:.6g}/{f['violations_total']}")
+                     f"{f['max_ratio']}/{f['violations_total']}")
     return "\n".join(lines)
 
 
@@ -100,6 +100,9 @@ def assert_all_within(tr, kinds=("states", "finite_differences"), orders=None):
             if not s["available"]:
                 continue
             assert s["violations_total"] == 0, f"{kind} order {k}\n{describe(tr)}"
+            if all(b is None for b in order(tr, k)["lower"] + order(tr, k)["upper"]):
+                assert s["max_ratio"] is None  # no bound at this order: nothing to compare
+                continue
             assert s["max_ratio"] is not None and s["max_ratio"] <= 1 + TOL, \
                 f"{kind} order {k}\n{describe(tr)}"
 

@@ -154,5 +154,11 @@ def test_missing_file(tmp_path):
     assert issubclass(rrnn.RrnnError, ValueError)
 
 
-def test_version():
-    assert rrnn.__version__.count(".") == 2
+def test_version_is_the_one_in_cmakelists():
+    """One version, stated once: CMakeLists.txt's project() is what the package reports."""
+    import re
+    from pathlib import Path
+
+    cmake = (Path(__file__).resolve().parents[2] / "CMakeLists.txt").read_text()
+    stated = re.search(r"project\(rrnn VERSION ([0-9.]+)", cmake).group(1)
+    assert rrnn.__version__ == stated

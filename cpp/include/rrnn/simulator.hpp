@@ -1,5 +1,6 @@
 #pragma once
 #include <Eigen/Core>
+#include <atomic>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,9 @@ struct SimulationOptions {
   /// λmax(J Jᵀ at q0)]); otherwise simulate() refuses them with an rrnn::Error.
   bool allow_unstable = false;
   double lambda_margin = 1.25;  ///< λ(J Jᵀ) changes along a path; the check covers this much more
+  /// If set, the number of control steps done so far is stored here every 1024 steps (relaxed
+  /// atomic), so another thread can show progress while the loop runs.
+  std::atomic<long>* progress = nullptr;
 };
 
 /// Statistics of one derivative order, per joint.
