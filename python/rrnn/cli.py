@@ -169,7 +169,11 @@ def _build_scenario(path, *, method, orders, timing, dt, duration, size, gains, 
             pts = lf.load_waypoints(waypoints_file)
             overrides["waypoints"] = pts
             if duration is None:
-                overrides["duration"] = SECONDS_PER_METRE * lf.polyline_length(pts)
+                length = lf.polyline_length(pts)
+                if not length > 0:
+                    raise ValueError(f"--waypoints {waypoints_file}: the polyline through the "
+                                     f"start and its {len(pts)} points has zero length (m)")
+                overrides["duration"] = SECONDS_PER_METRE * length
         scenario = Scenario.preset(path, **overrides)
         if limits_file is not None:
             robot = scenario.robot

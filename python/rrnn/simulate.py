@@ -101,6 +101,9 @@ def simulate(scenario: Scenario, method: str = "rrnn", orders: Optional[int] = N
                          LAMBDA_MARGIN, progress)
     if raw["result"] != _core.Result.Finished:
         raise _core.RrnnError(f"rrnn: {raw['message']}")
+    if not (math.isfinite(raw["metrics"]["max_error"]) and np.isfinite(raw["ee_desired"]).all()):
+        raise _core.RrnnError("rrnn: the tool-point error is not finite: the path (size "
+                              f"{scenario.size} m) leaves the range of floating point")
 
     trace = Trace(scenario=scenario, method=method, orders=n_orders, dt=scenario.dt,
                   t=raw["t"], q=raw["q"], derivatives=np.stack(raw["derivatives"]),
