@@ -1,7 +1,7 @@
 """The method itself: the cascade step against an independent numpy oracle, the paper's gains,
 the tuned presets, the baselines, what the bounds do and do not guarantee, and randomized
 invariants. Numbers in comments are what these runs measured; the assertions are the claims
-(or, where the paper's claim is false, the honest finding; see /work/shared/METHOD-NOTES.md).
+(or, where the paper's claim is false, the honest finding; see the shared METHOD-NOTES.md, §1–5).
 
 Two measures of "order k is within its bound" are used, as the simulator reports them:
 - states: the cascade's own states, the exact derivatives of the commanded piecewise polynomial;
