@@ -17,7 +17,7 @@ Absolute times are printed for reference only: the machine is shared and noisy, 
 ratios. Standard library and numpy only.
 
 Usage:
-    python3 benchmarks/step_cost.py [BINARY_OR_DIR ...] [--python /tmp/venvtest/bin/python]
+    python3 benchmarks/step_cost.py [BINARY_OR_DIR ...] [--python .venv/bin/python]
 
 Without a binary it takes the newest bench_controllers under build/.
 """
@@ -47,7 +47,9 @@ SIMULATE_TO_STEP = {
     "BM_Simulate_Rrnn": "BM_Step_Rrnn/N:5/ff:0",
 }
 CIRCLE_STEPS = 30_000
-DEFAULT_PYTHON = "/tmp/venvtest/bin/python"
+# The project's venv (scripts/setup.sh), else whatever runs this script.
+_VENV_PYTHON = Path(__file__).resolve().parents[1] / ".venv" / "bin" / "python"
+DEFAULT_PYTHON = str(_VENV_PYTHON) if _VENV_PYTHON.exists() else sys.executable
 UNIT_NS = {"ns": 1.0, "us": 1e3, "ms": 1e6, "s": 1e9}
 
 # A persistent child with the venv's interpreter. After one warm-up it answers each "sim" or
