@@ -116,6 +116,11 @@ def _probe_directory(directory: Path, option: str, shown) -> None:
 def _check_output_file(path: Path, option: str) -> None:
     if path.is_dir():
         _fail(f"{option} {path}: is a directory; give a file name such as run.mcap")
+    if os.path.lexists(path) and not path.is_file():
+        # Outputs are renamed into place when complete; that would replace a device such as
+        # /dev/null or a pipe with a regular file.
+        _fail(f"{option} {path}: exists and is not a regular file (a device, pipe or socket); "
+              "give a file name such as run.mcap")
     _probe_directory(path.parent if str(path.parent) else Path("."), option, path)
 
 

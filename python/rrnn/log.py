@@ -94,6 +94,11 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None) -> pathlib.Pat
                          "is not writable")
     if target.is_dir():
         raise ValueError(f"cannot write log {str(target)!r}: it is a directory")
+    if os.path.lexists(target) and not target.is_file():
+        # The finished log is renamed into place: that would replace a device such as
+        # /dev/null or a pipe with a regular file, for every program on the machine.
+        raise ValueError(f"cannot write log {str(target)!r}: it exists and is not a regular "
+                         "file (a device, pipe or socket); give a file name")
 
     n_samples = len(trace.t)
     if n_samples == 0:

@@ -472,13 +472,13 @@ def test_sigterm_during_the_log_write_leaves_no_file(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one():
-    result = invoke(["simulate", *QUICK, "--orders", "6", "--out", os.devnull])
+def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one(tmp_path):
+    result = invoke(["simulate", *QUICK, "--orders", "6", "--out", str(tmp_path / "a.mcap")])
     assert result.exit_code == 0, result.output
     row6 = [line for line in result.output.splitlines() if line.startswith("6 ")][0]
     assert "—" in row6 and "0.00" not in row6
     paper = invoke(["simulate", "--path", "circle", "--gains", "paper", "--allow-unstable",
-                    "--out", os.devnull])
+                    "--log-rate", "10", "--out", str(tmp_path / "b.mcap")])
     assert paper.exit_code == 0, paper.output
     rows = [line for line in paper.output.splitlines() if "<-- VIOLATED" in line]
     assert rows
@@ -487,6 +487,21 @@ def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one():
         # each /bound cell follows the "jN" that names the joint of the max
         ratios = [float(cells[i + 1]) for i, c in enumerate(cells) if re.fullmatch(r"j\d+", c)]
         assert max(ratios) > 1.0, line
+
+
+def test_an_output_that_is_not_a_regular_file_is_refused_not_replaced(tmp_path):
+    """Logs are renamed into place when complete; over a device or a pipe that rename would put
+    a regular file where /dev/null was. A FIFO stands in for the device here."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    result = invoke(["simulate", *QUICK, "--out", str(fifo)])
+    assert result.exit_code == 2
+    assert "not a regular file" in result.stderr
+    assert fifo.is_fifo()
+    trace = rrnn.simulate(Scenario.preset("line", size=0.02, duration=0.5))
+    with pytest.raises(ValueError, match="not a regular file"):
+        log.write(trace, fifo)
+    assert fifo.is_fifo()
 
 
 def test_progress_is_off_when_not_a_terminal():
