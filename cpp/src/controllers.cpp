@@ -1,6 +1,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/error.hpp"
@@ -16,125 +17,6 @@ void require_positive(double value, const char* what) {
     throw Error(o.str());
   }
 }
-
-double kahan_add(double theta, double delta, double& compensation) {
-  const double y = delta - compensation;
-  const double t = theta + y;
-  compensation = (t - theta) - y;
-  return t;
-}
-
-bool state_fits(const JointState& s, int orders, int n) {
-  return s.derivatives.rows() == orders + 1 && s.derivatives.cols() == n &&
-         s.compensation.size() == n && s.increment.size() == n;
-}
-
-class Pseudoinverse final : public Controller {
- public:
-  Pseudoinverse(const RobotModel& model, const PseudoinverseConfig& c)
-      : c_(c), task_(model), n_(model.n_joints()), q_(n_), qd_(n_) {}
-  int orders() const override { return 1; }
-  const char* name() const override { return "pinv"; }
-  double dt() const override { return c_.dt; }
-  const RobotModel& model() const override { return task_.model(); }
-
-  Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (!state_fits(s, 1, n_) || !ref.position.allFinite() || !ref.velocity.allFinite()) {
-      return Result::ErrorInvalidInput;
-    }
-    q_ = s.derivatives.row(0).transpose();
-    task_.update(q_);
-    task_.update_pseudoinverse(c_.sigma0, c_.max_damping);
-    const Eigen::Vector3d e = task_.position() - ref.position;
-    qd_.noalias() = task_.pseudoinverse() * (ref.velocity - c_.gain * e);
-    if (!qd_.allFinite()) return Result::ErrorNonFinite;
-    for (int j = 0; j < n_; ++j) {
-      const double delta = c_.dt * qd_(j);
-      s.derivatives(0, j) = kahan_add(s.derivatives(0, j), delta, s.compensation(j));
-      s.derivatives(1, j) = qd_(j);
-      s.increment(j) = delta;
-    }
-    s.tip_position = task_.position();
-    s.task_error = e;
-    s.time += c_.dt;
-    return Result::Working;
-  }
-
-  std::string to_string() const override {
-    std::ostringstream o;
-    o << "Pseudoinverse(gain=" << c_.gain << " 1/s, dt=" << c_.dt << " s, sigma0=" << c_.sigma0
-      << " m, max_damping=" << c_.max_damping << " m)";
-    return o.str();
-  }
-
- private:
-  PseudoinverseConfig c_;
-  TaskSpace task_;
-  int n_;
-  Eigen::VectorXd q_, qd_;
-};
-
-class ProjectionRnn final : public Controller {
- public:
-  ProjectionRnn(const RobotModel& model, const ProjectionRnnConfig& c)
-      : c_(c), task_(model), n_(model.n_joints()), q_(n_), drive_(n_), next_(2, n_), inc_(n_),
-        decay_(std::exp(-c.dt / c.epsilon)) {}
-  int orders() const override { return 1; }
-  const char* name() const override { return "rnn"; }
-  double dt() const override { return c_.dt; }
-  const RobotModel& model() const override { return task_.model(); }
-
-  Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (!state_fits(s, 1, n_) || !ref.position.allFinite() || !ref.velocity.allFinite()) {
-      return Result::ErrorInvalidInput;
-    }
-    q_ = s.derivatives.row(0).transpose();
-    task_.update(q_);
-    const Eigen::Vector3d e = task_.position() - ref.position;
-    drive_.noalias() = -c_.gain * (task_.jacobian().transpose() * e);
-    if (c_.feedforward) {
-      task_.update_pseudoinverse(1e-3, 1e-3);
-      drive_.noalias() += task_.pseudoinverse() * ref.velocity;
-    }
-    const Limits& L = c_.limits;
-    for (int j = 0; j < n_; ++j) {
-      const double theta = s.derivatives(0, j), w = s.derivatives(1, j);
-      double lo, hi;
-      velocity_box(theta, L.lower[0](j), L.upper[0](j), L.lower[1](j), L.upper[1](j), c_.kappa,
-                   lo, hi);
-      const double p = std::clamp(drive_(j), lo, hi);
-      // Exact solution of ε w' = −w + p over the step, and of θ' = w.
-      inc_(j) = c_.dt * p + (w - p) * c_.epsilon * (1.0 - decay_);
-      next_(1, j) = p + (w - p) * decay_;
-    }
-    if (!next_.row(1).allFinite() || !inc_.allFinite()) return Result::ErrorNonFinite;
-    for (int j = 0; j < n_; ++j) {
-      s.derivatives(0, j) = kahan_add(s.derivatives(0, j), inc_(j), s.compensation(j));
-      s.derivatives(1, j) = next_(1, j);
-    }
-    s.increment = inc_;
-    s.tip_position = task_.position();
-    s.task_error = e;
-    s.time += c_.dt;
-    return Result::Working;
-  }
-
-  std::string to_string() const override {
-    std::ostringstream o;
-    o << "ProjectionRnn(gain=" << c_.gain << " 1/s, epsilon=" << c_.epsilon
-      << " s, kappa=" << c_.kappa << " 1/s, dt=" << c_.dt << " s)";
-    return o.str();
-  }
-
- private:
-  ProjectionRnnConfig c_;
-  TaskSpace task_;
-  int n_;
-  Eigen::VectorXd q_, drive_;
-  Eigen::MatrixXd next_;
-  Eigen::VectorXd inc_;
-  double decay_;
-};
 
 template <int N>
 std::unique_ptr<Controller> cascade(const RobotModel& m, const RrnnConfig& c) {
@@ -192,17 +74,21 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
   }
 }
 
-std::unique_ptr<Controller> make_pseudoinverse(const RobotModel& model,
-                                               const PseudoinverseConfig& c) {
+PseudoinverseConfig Pseudoinverse::validated(const PseudoinverseConfig& c) {
   require_positive(c.gain, "pinv: gain K (1/s)");
   require_positive(c.dt, "pinv: dt (s)");
   require_positive(c.sigma0, "pinv: sigma0 (m)");
   require_positive(c.max_damping, "pinv: max_damping (m)");
+  return c;
+}
+
+std::unique_ptr<Controller> make_pseudoinverse(const RobotModel& model,
+                                               const PseudoinverseConfig& c) {
   return std::make_unique<Pseudoinverse>(model, c);
 }
 
-std::unique_ptr<Controller> make_projection_rnn(const RobotModel& model,
-                                                const ProjectionRnnConfig& c) {
+ProjectionRnnConfig ProjectionRnn::validated(const RobotModel& model,
+                                             const ProjectionRnnConfig& c) {
   require_positive(c.gain, "rnn: gain k (1/s)");
   require_positive(c.epsilon, "rnn: epsilon (s)");
   require_positive(c.kappa, "rnn: kappa (1/s)");
@@ -210,6 +96,11 @@ std::unique_ptr<Controller> make_projection_rnn(const RobotModel& model,
   const int orders = c.limits.orders();
   if (orders < 1) throw Error("rnn: limits must give orders 0 and 1 (angle and velocity)");
   c.limits.validate(model.n_joints(), orders, model.joint_names());
+  return c;
+}
+
+std::unique_ptr<Controller> make_projection_rnn(const RobotModel& model,
+                                                const ProjectionRnnConfig& c) {
   return std::make_unique<ProjectionRnn>(model, c);
 }
 

@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/error.hpp"
@@ -745,6 +746,33 @@ TEST(CascadeStep, OverflowIsNonFiniteAndLeavesTheStateAlone) {
     EXPECT_EQ(ctl->step(ref, s), rrnn::Result::ErrorNonFinite) << "N = " << n;
     EXPECT_TRUE(same_state(s, copy)) << "N = " << n;
   }
+}
+
+}  // namespace
+
+namespace {
+
+using namespace rrnn_test;
+
+// The baselines are public classes too (for embedding without the factory), and their
+// constructors validate like the factories.
+TEST(Baselines, ConstructDirectlyAndValidate) {
+  rrnn::PseudoinverseConfig pc;
+  rrnn::Pseudoinverse pinv(iiwa(), pc);
+  rrnn::JointState s = pinv.initial_state(theta0());
+  rrnn::TaskReference ref;
+  ref.position = tip_at(theta0()) + Eigen::Vector3d(0, 1e-3, 0);
+  ASSERT_EQ(pinv.step(ref, s), rrnn::Result::Working);
+  EXPECT_GT(s.derivatives.row(1).norm(), 0.0);
+  pc.gain = -1;
+  EXPECT_THROW(rrnn::Pseudoinverse(iiwa(), pc), rrnn::Error);
+
+  rrnn::ProjectionRnnConfig rc;
+  rc.limits = box_limits(1);
+  rrnn::ProjectionRnn rnn(iiwa(), rc);
+  EXPECT_EQ(rnn.orders(), 1);
+  rc.epsilon = 0;
+  EXPECT_THROW(rrnn::ProjectionRnn(iiwa(), rc), rrnn::Error);
 }
 
 }  // namespace
