@@ -1,9 +1,12 @@
 #pragma once
 // Fixtures shared by the C++ test files: the iiwa 14, the paper's start pose and bounds.
 #include <Eigen/Eigenvalues>
+#include <functional>
+#include <string>
 #include <limits>
 #include <vector>
 
+#include "rrnn/error.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/robot_model.hpp"
@@ -46,6 +49,18 @@ inline rrnn::Limits box_limits(int orders,
                                double extra = std::numeric_limits<double>::infinity()) {
   const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, extra, extra, extra};
   return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
+}
+
+/// The message of the rrnn::Error that `f` throws ("no exception" if none), for substring checks.
+inline std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const rrnn::Error& e) {
+    return e.what();
+  } catch (const std::exception& e) {
+    return std::string("a non-rrnn exception: ") + e.what();
+  }
+  return "no exception";
 }
 
 }  // namespace rrnn_test

@@ -45,17 +45,6 @@ rrnn::RrnnConfig tuned_config(int orders) {
   return c;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const rrnn::Error& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("a non-rrnn exception: ") + e.what();
-  }
-  return "no exception";
-}
-
 long double factorial(int m) {
   long double f = 1;
   for (int i = 2; i <= m; ++i) f *= i;

@@ -62,17 +62,6 @@ rrnn::SimulationOptions options(const rrnn::Limits& limits, int record_every = 1
   return o;
 }
 
-std::string error_of(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const rrnn::Error& e) {
-    return e.what();
-  } catch (const std::exception& e) {
-    return std::string("a non-rrnn exception: ") + e.what();
-  }
-  return "no exception";
-}
-
 bool all_finite(const rrnn::Trace& tr) {
   bool ok = tr.t.allFinite() && tr.q.allFinite() && tr.ee.allFinite() &&
             tr.ee_desired.allFinite() && tr.error.allFinite() &&
