@@ -37,6 +37,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from rrnn import _core
 from rrnn.scenarios import MAX_ORDERS
 
 
@@ -136,7 +137,9 @@ def _bound(value, k: int, n: int, names, fail):
         hi = np.broadcast_to(upper, (n,)).astype(float)
         for j in range(n):
             if lo[j] > hi[j]:
-                fail(f"{where}, joint {j + 1} ({names[j]}): lower {lo[j]:g} > upper {hi[j]:g}")
+                unit = _core.order_unit(k)
+                fail(f"{where} ({_core.order_name(k)}), joint {j + 1} ({names[j]}): lower bound "
+                     f"{lo[j]:g} {unit} is above the upper bound {hi[j]:g} {unit}")
         return np.stack([lo, hi])
     b = _values(value, where, n, fail, signed=False)
     return float(b) if np.ndim(b) == 0 else b

@@ -322,8 +322,9 @@ BAD = [
     (["simulate", "--limits", "{in}/bad_yaml"], "not valid YAML or JSON"),
     (["simulate", "--limits", "{in}/bad_json.json"], "not valid JSON"),
     (["simulate", "--limits", "{in}/count.yaml"], "order 1: 3 values for 7 joints"),
-    (["simulate", "--limits", "{in}/lohi.json"], "order 2, joint 1 (iiwa_joint_1): lower 0.5 > "
-                                                 "upper 0.1"),
+    (["simulate", "--limits", "{in}/lohi.json"],
+     "order 2 (acceleration), joint 1 (iiwa_joint_1): lower bound 0.5 rad/s^2 is above the upper "
+     "bound 0.1 rad/s^2"),
     (["simulate", "--limits", "{in}/scalar.yaml"], "expected a mapping"),
     (["simulate", "--limits", "{in}/negative.yaml"], "needs b >= 0"),
     (["simulate", "--limits", "{in}/key.yaml"], "order 'zero' is not an integer"),
