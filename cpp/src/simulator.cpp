@@ -52,13 +52,6 @@ struct StatsAccumulator {
   }
 };
 
-void kahan_add(double& sum, double& compensation, double value) {
-  const double y = value - compensation;
-  const double t = sum + y;
-  compensation = (t - sum) - y;
-  sum = t;
-}
-
 double binomial(int n, int k) {
   double r = 1;
   for (int i = 1; i <= k; ++i) r = r * (n - k + i) / i;
@@ -216,8 +209,8 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     }
     for (int j = 0; j < n; ++j) {
       if (nc <= N) st[nc].add(j, state.derivatives(nc, j));
-      kahan_add(p(j), pc(j), state.increment(j));
-      kahan_add(window(j), wc(j), state.increment(j));
+      p(j) = detail::kahan_add(p(j), state.increment(j), pc(j));
+      window(j) = detail::kahan_add(window(j), state.increment(j), wc(j));
       window_abs(j) += std::abs(state.increment(j));
     }
     if ((i + 1) % fd_every == 0) {

@@ -11,22 +11,6 @@
 #include "rrnn/task_space.hpp"
 
 namespace rrnn {
-namespace detail {
-
-inline double kahan_add(double theta, double delta, double& compensation) {
-  const double y = delta - compensation;
-  const double t = theta + y;
-  compensation = (t - theta) - y;
-  return t;
-}
-
-inline bool state_fits(const JointState& s, int orders, int n) {
-  return s.derivatives.rows() == orders + 1 && s.derivatives.cols() == n &&
-         s.compensation.size() == n && s.increment.size() == n;
-}
-
-}  // namespace detail
-
 /// θ̇ = J⁺(ṙ_d + K(r_d − r)), J⁺ damped near singularities (PseudoinverseConfig); no limits.
 class Pseudoinverse final : public Controller {
  public:
@@ -54,9 +38,7 @@ class Pseudoinverse final : public Controller {
       s.derivatives(1, j) = qd_(j);
       s.increment(j) = delta;
     }
-    s.tip_position = task_.position();
-    s.task_error = e;
-    s.time += c_.dt;
+    detail::finish_step(s, task_.position(), e, c_.dt);
     return Result::Working;
   }
 
@@ -116,9 +98,7 @@ class ProjectionRnn final : public Controller {
       s.derivatives(1, j) = next_(1, j);
     }
     s.increment = inc_;
-    s.tip_position = task_.position();
-    s.task_error = e;
-    s.time += c_.dt;
+    detail::finish_step(s, task_.position(), e, c_.dt);
     return Result::Working;
   }
 

@@ -78,9 +78,8 @@ class Cascade final : public Controller {
   Eigen::VectorXd gains() const override { return gains_; }
 
   Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (s.derivatives.rows() != N + 1 || s.derivatives.cols() != n_ ||
-        s.compensation.size() != n_ || s.increment.size() != n_ ||
-        !ref.position.allFinite() || !ref.velocity.allFinite()) {
+    if (!detail::state_fits(s, N, n_) || !ref.position.allFinite() ||
+        !ref.velocity.allFinite()) {
       return Result::ErrorInvalidInput;
     }
     q_ = s.derivatives.row(0).transpose();
@@ -103,11 +102,9 @@ class Cascade final : public Controller {
       const double u = w;
       const double delta = chain_.increment(x, u);
       const Vec y = chain_.phi * x + chain_.gamma * u;
-      // Kahan summation of θ += δ.
-      const double yk = delta - s.compensation(j);
-      const double t = x(0) + yk;
-      compensation_(j) = (t - x(0)) - yk;
-      next_(0, j) = t;
+      // Compensated θ += δ, kept aside until the whole step is known to be finite.
+      compensation_(j) = s.compensation(j);
+      next_(0, j) = detail::kahan_add(x(0), delta, compensation_(j));
       for (int i = 1; i < N; ++i) next_(i, j) = y(i);
       next_(N, j) = u;
       increment_(j) = delta;
@@ -116,9 +113,7 @@ class Cascade final : public Controller {
     s.derivatives = next_;
     s.increment = increment_;
     s.compensation = compensation_;
-    s.tip_position = task_.position();
-    s.task_error = e;
-    s.time += config_.dt;
+    detail::finish_step(s, task_.position(), e, config_.dt);
     return Result::Working;
   }
 

@@ -39,6 +39,32 @@ struct JointState {
   Eigen::VectorXd position() const { return derivatives.row(0).transpose(); }
 };
 
+namespace detail {
+
+/// Compensated (Kahan) sum + value; `compensation` carries the rounding of earlier additions.
+inline double kahan_add(double sum, double value, double& compensation) {
+  const double y = value - compensation;
+  const double t = sum + y;
+  compensation = (t - sum) - y;
+  return t;
+}
+
+/// The state has the shape a controller of `orders` orders for `n` joints writes into.
+inline bool state_fits(const JointState& s, int orders, int n) {
+  return s.derivatives.rows() == orders + 1 && s.derivatives.cols() == n &&
+         s.compensation.size() == n && s.increment.size() == n;
+}
+
+/// What every controller records after its step: tip and task error at the step's start (m).
+inline void finish_step(JointState& s, const Eigen::Vector3d& tip, const Eigen::Vector3d& error,
+                        double dt) {
+  s.tip_position = tip;
+  s.task_error = error;
+  s.time += dt;
+}
+
+}  // namespace detail
+
 /// One interface for the RRNN and both baselines. A controller is built for a fixed step dt (its
 /// discrete-time matrices are precomputed) and owns a kinematics workspace; it is not
 /// thread-safe, one per thread.
