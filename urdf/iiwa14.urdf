@@ -1,4 +1,5 @@
 <?xml version="1.0"?>
+<!-- rrnn:home 0 0.6 0 -1.2 0 0.8 0 -->
 <!-- KUKA LBR iiwa 14 R820, kinematic model written from its public data sheet:
      modified-DH alpha = {0, -pi/2, pi/2, pi/2, -pi/2, -pi/2, pi/2} rad, d = {0.36, 0, 0.42, 0, 0.40, 0, 0.126} m,
      a = 0. Each MDH step RotX(alpha) TransZ(d) RotZ(theta) is a URDF joint with

@@ -17,6 +17,8 @@
 #include <string>
 #include <vector>
 
+#include "rrnn/baselines.hpp"
+#include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/kinematics.hpp"
@@ -109,9 +111,10 @@ struct CircleCheck {
 CircleCheck check_circle(rrnn::Controller& controller) {
   CircleCheck c;
   rrnn::JointState s = controller.initial_state(home());
+  rrnn::StepOutput out = controller.make_output();
   for (const auto& r : references()) {
-    if (rrnn::is_error(controller.step(r, s))) return {INFINITY, INFINITY};
-    c.max_error_m = std::max(c.max_error_m, s.task_error.norm());
+    if (rrnn::is_error(controller.step(r, s, out))) return {INFINITY, INFINITY};
+    c.max_error_m = std::max(c.max_error_m, out.task_error.norm());
     const double angle = s.derivatives.row(0).cwiseAbs().maxCoeff();
     c.angle_ratio = std::max(c.angle_ratio, angle / kAngleBound);
   }
@@ -130,10 +133,11 @@ void run_steps(benchmark::State& state, rrnn::Controller& controller, const std:
 
   const std::vector<rrnn::TaskReference>& refs = references();
   rrnn::JointState s = controller.initial_state(home());
+  rrnn::StepOutput out = controller.make_output();
   std::size_t k = 0;
   long errors = 0;
   for (auto _ : state) {
-    const rrnn::Result r = controller.step(refs[k], s);
+    const rrnn::Result r = controller.step(refs[k], s, out);
     benchmark::DoNotOptimize(r);
     benchmark::DoNotOptimize(s.derivatives.data());
     errors += rrnn::is_error(r);
@@ -197,11 +201,12 @@ const std::vector<Eigen::VectorXd>& joint_path() {
   static const std::vector<Eigen::VectorXd> qs = [] {
     auto c = make_pinv();
     rrnn::JointState s = c->initial_state(home());
+    rrnn::StepOutput out = c->make_output();
     std::vector<Eigen::VectorXd> q;
     q.reserve(references().size());
     for (const auto& r : references()) {
-      q.push_back(s.position());
-      c->step(r, s);
+      q.push_back(s.position().transpose());
+      c->step(r, s, out);
     }
     return q;
   }();

@@ -6,6 +6,7 @@ const char* to_string(Result r) {
   switch (r) {
     case Result::Working: return "Working";
     case Result::Finished: return "Finished";
+    case Result::Cancelled: return "Cancelled";
     case Result::ErrorInvalidInput: return "ErrorInvalidInput";
     case Result::ErrorNonFinite: return "ErrorNonFinite";
   }

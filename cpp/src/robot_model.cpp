@@ -4,9 +4,12 @@
 #include <urdf_parser/urdf_parser.h>
 
 #include <algorithm>
+#include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <limits>
 #include <mutex>
+#include <regex>
 #include <sstream>
 
 #include "rrnn/error.hpp"
@@ -28,6 +31,37 @@ class CapturingHandler : public console_bridge::OutputHandler {
   }
   std::string messages;
 };
+
+/// `<!-- rrnn:NAME v1 v2 ... -->` comments: named configurations of the moving joints.
+std::map<std::string, Eigen::VectorXd> parse_reference_configurations(const std::string& xml,
+                                                               const std::string& source,
+                                                               int n_joints) {
+  std::map<std::string, Eigen::VectorXd> out;
+  static const std::regex comment(R"(<!--\s*rrnn:([A-Za-z0-9_]+)\s+([^<>]*?)\s*-->)");
+  for (auto it = std::sregex_iterator(xml.begin(), xml.end(), comment);
+       it != std::sregex_iterator(); ++it) {
+    const std::string name = (*it)[1];
+    std::istringstream values((*it)[2]);
+    std::vector<double> q;
+    std::string token;
+    while (values >> token) {
+      char* end = nullptr;
+      const double v = std::strtod(token.c_str(), &end);
+      if (end == token.c_str() || *end != '\0' || !std::isfinite(v)) {
+        throw Error(source + ": reference configuration '" + name + "': '" + token +
+                    "' is not a finite number");
+      }
+      q.push_back(v);
+    }
+    if (static_cast<int>(q.size()) != n_joints) {
+      throw Error(source + ": reference configuration '" + name + "' has " +
+                  std::to_string(q.size()) + " values, the chain has " + std::to_string(n_joints) +
+                  " moving joints");
+    }
+    out[name] = Eigen::Map<Eigen::VectorXd>(q.data(), n_joints);
+  }
+  return out;
+}
 
 std::mutex& parse_mutex() {
   static std::mutex m;
@@ -172,7 +206,11 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
             }
           }
           // URDF has no way to say "unlimited"; a zero velocity would freeze the joint, so it is
-          // read as "not given".
+          // read as "not given". A negative one is a typo, not a wish.
+          if (!(j->limits->velocity >= 0)) {
+            throw Error(source + ": joint '" + j->name + "' has velocity limit " +
+                        std::to_string(j->limits->velocity) + " rad/s (or m/s); it must be >= 0");
+          }
           if (j->limits->velocity > 0) velocity = j->limits->velocity;
         }
         lo.push_back(lower);
@@ -195,6 +233,15 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
   m.position_lower_ = Eigen::Map<Eigen::VectorXd>(lo.data(), lo.size());
   m.position_upper_ = Eigen::Map<Eigen::VectorXd>(hi.data(), hi.size());
   m.velocity_limit_ = Eigen::Map<Eigen::VectorXd>(vel.data(), vel.size());
+  m.reference_configurations_ = parse_reference_configurations(xml, source, m.n_joints());
+  if (m.reference_configurations_.count("home") == 0) {
+    Eigen::VectorXd home(m.n_joints());
+    for (int j = 0; j < m.n_joints(); ++j) {
+      const bool bounded = std::isfinite(lo[j]) && std::isfinite(hi[j]);
+      home(j) = bounded ? 0.5 * (lo[j] + hi[j]) : 0.0;
+    }
+    m.reference_configurations_["home"] = home;
+  }
   return m;
 }
 

@@ -4,13 +4,13 @@
 #include <limits>
 #include <sstream>
 
-#include <Eigen/Eigenvalues>
-
+#include "format.hpp"
 #include "rrnn/error.hpp"
-#include "rrnn/gains.hpp"
 
 namespace rrnn {
 namespace {
+
+using detail::fmt;
 
 constexpr double kMaxSteps = 2e9;        // below the range of the int step counters
 constexpr double kMaxTraceBytes = 8e9;   // a third of the 24 GiB machines this runs on
@@ -68,11 +68,15 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   // 0 means "the path's duration"; anything else must be a real, positive time.
   if (o.duration != 0.0 && !(std::isfinite(o.duration) && o.duration > 0)) {
     throw Error("simulate: duration must be > 0 s (or 0 for the path's duration), got " +
-                std::to_string(o.duration));
+                fmt(o.duration));
   }
   const double duration = o.duration > 0 ? o.duration : path.duration();
   if (o.record_every < 1) {
-    throw Error("simulate: record_every must be >= 1, got " + std::to_string(o.record_every));
+    throw Error("simulate: record_every (samples kept per control step) must be >= 1, got " +
+                std::to_string(o.record_every));
+  }
+  if (!(std::isfinite(o.tolerance) && o.tolerance >= 0)) {
+    throw Error("simulate: tolerance must be finite and >= 0, got " + fmt(o.tolerance));
   }
   const int N = o.limits.orders();
   if (N < std::max(1, nc)) {
@@ -84,10 +88,8 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   const long fd_every = std::lround(o.fd_spacing / dt);
   if (!(o.fd_spacing > 0) || fd_every < 1 ||
       std::abs(fd_every * dt - o.fd_spacing) > 1e-9 * o.fd_spacing) {
-    std::ostringstream m;
-    m << "simulate: finite-difference spacing H = " << o.fd_spacing
-      << " s must be a positive multiple of dt = " << dt << " s";
-    throw Error(m.str());
+    throw Error("simulate: finite-difference spacing H = " + fmt(o.fd_spacing) +
+                " s must be a positive multiple of dt = " + fmt(dt) + " s");
   }
   const double H = fd_every * dt;
   JointState state = controller.initial_state(o.q0);
@@ -96,42 +98,21 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   // dying in the allocator.
   const double step_count = duration / dt;
   if (!(step_count < kMaxSteps)) {
-    std::ostringstream m;
-    m << "simulate: duration " << duration << " s at dt = " << dt << " s is " << step_count
-      << " steps; at most " << kMaxSteps << " are supported";
-    throw Error(m.str());
+    throw Error("simulate: duration " + fmt(duration) + " s at dt = " + fmt(dt) + " s is " +
+                fmt(step_count) + " steps; at most " + fmt(kMaxSteps) + " are supported");
   }
   const long steps = std::lround(step_count);
   if (steps < 1) {
-    std::ostringstream m;
-    m << "simulate: duration " << duration << " s is shorter than one step (dt = " << dt << " s)";
-    throw Error(m.str());
-  }
-
-  const Eigen::VectorXd gains = controller.gains();
-  if (gains.size() > 0 && !o.allow_unstable) {
-    Kinematics kin(model);
-    Matrix6Xd J(6, n);
-    kin.jacobian(o.q0, J);
-    const Eigen::Matrix3d JJt = J.topRows<3>() * J.topRows<3>().transpose();
-    const double lambda_max =
-        Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(JJt, Eigen::EigenvaluesOnly).eigenvalues()(2);
-    if (lambda_max > 0) {
-      const GainReport report = check_gains(gains, dt, o.lambda_margin * lambda_max);
-      if (!report.stable()) {
-        throw Error("simulate: gains proven unstable (set allow_unstable to run them anyway): " +
-                    report.to_string());
-      }
-    }
+    throw Error("simulate: duration " + fmt(duration) + " s is shorter than one step (dt = " +
+                fmt(dt) + " s)");
   }
 
   const long samples = (steps + o.record_every - 1) / o.record_every;
   const double trace_bytes = 8.0 * samples * (1.0 + n * (nc + 2.0) + 7.0);
   if (trace_bytes > kMaxTraceBytes) {
-    std::ostringstream m;
-    m << "simulate: the trace would hold " << samples << " samples (" << trace_bytes / 1e9
-      << " GB, at most " << kMaxTraceBytes / 1e9 << " GB); raise record_every";
-    throw Error(m.str());
+    throw Error("simulate: the trace would hold " + std::to_string(samples) + " samples (" +
+                fmt(trace_bytes / 1e9) + " GB, at most " + fmt(kMaxTraceBytes / 1e9) +
+                " GB); record fewer samples (record_every) or a shorter run");
   }
   Trace tr;
   tr.dt = dt;
@@ -169,6 +150,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   double sum_sq = 0.0, max_err = 0.0;
   long err_count = 0;
   TaskReference ref;
+  StepOutput out = controller.make_output();
   Eigen::Vector3d r_d, rd_dot;
   long recorded = 0;
   for (long i = 0; i < steps; ++i) {
@@ -187,31 +169,37 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     path.sample(t, r_d, rd_dot);
     ref.position = r_d;
     ref.velocity = rd_dot;
-    const Result res = controller.step(ref, state);
-    if (is_error(res)) {
-      tr.result = res;
-      std::ostringstream m;
-      m << "controller " << controller.name() << " stopped at t = " << t << " s: " << to_string(res)
-        << (res == Result::ErrorNonFinite ? " (a state left the finite range: unstable gains?)" : "");
-      tr.message = m.str();
+    if (o.cancel != nullptr && (i & 255) == 0 && o.cancel->load(std::memory_order_relaxed)) {
+      tr.result = Result::Cancelled;
+      tr.message = "cancelled at t = " + fmt(t) + " s";
       break;
     }
-    const double err = state.task_error.norm();
+    const Result res = controller.step(ref, state, out);
+    if (is_error(res)) {
+      tr.result = res;
+      tr.message = std::string("controller ") + controller.name() + " stopped at t = " + fmt(t) +
+                   " s: " + to_string(res) +
+                   (res == Result::ErrorNonFinite ? " (a state left the finite range: unstable gains?)"
+                                                  : "");
+      break;
+    }
+    const double err = out.task_error.norm();
+    tr.bound_active_steps += out.bound_active ? 1 : 0;
     sum_sq += err * err;
     max_err = std::max(max_err, err);
     ++err_count;
     if (record) {
       tr.derivatives[nc].row(recorded) = state.derivatives.row(nc);
-      tr.ee.row(recorded) = state.tip_position.transpose();
+      tr.ee.row(recorded) = out.tip_position.transpose();
       tr.ee_desired.row(recorded) = r_d.transpose();
       tr.error(recorded) = err;
       ++recorded;
     }
     for (int j = 0; j < n; ++j) {
       if (nc <= N) st[nc].add(j, state.derivatives(nc, j));
-      p(j) = detail::kahan_add(p(j), state.increment(j), pc(j));
-      window(j) = detail::kahan_add(window(j), state.increment(j), wc(j));
-      window_abs(j) += std::abs(state.increment(j));
+      p(j) = detail::kahan_add(p(j), out.increment(j), pc(j));
+      window(j) = detail::kahan_add(window(j), out.increment(j), wc(j));
+      window_abs(j) += std::abs(out.increment(j));
     }
     if ((i + 1) % fd_every == 0) {
       for (int r = static_cast<int>(v.rows()) - 1; r > 0; --r) {
@@ -239,13 +227,13 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     if (o.progress != nullptr && (i & 1023) == 0) o.progress->store(i, std::memory_order_relaxed);
   }
   if (o.progress != nullptr) o.progress->store(tr.steps, std::memory_order_relaxed);
-  if (!is_error(tr.result)) {
+  if (tr.result == Result::Working) {
     // The state reached at the end counts too.
     for (int k = 0; k < std::min(nc, N + 1); ++k) {
       for (int j = 0; j < n; ++j) st[k].add(j, state.derivatives(k, j));
     }
   }
-  if (!is_error(tr.result)) tr.result = Result::Finished;
+  if (tr.result == Result::Working) tr.result = Result::Finished;
   tr.t.conservativeResize(recorded);
   tr.q.conservativeResize(recorded, n);
   for (auto& d : tr.derivatives) d.conservativeResize(recorded, n);

@@ -6,10 +6,12 @@
 #include <limits>
 #include <vector>
 
+#include "rrnn/controller.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/robot_model.hpp"
+#include "rrnn/task_lambda.hpp"
 
 namespace rrnn_test {
 
@@ -34,12 +36,13 @@ inline Eigen::Vector3d tip_at(const Eigen::VectorXd& q) {
 }
 
 /// Largest eigenvalue of J Jᵀ (position rows) at q, m²/rad².
-inline double lambda_max_at(const Eigen::VectorXd& q) {
-  rrnn::Kinematics kin(iiwa());
-  rrnn::Matrix6Xd J(6, 7);
-  kin.jacobian(q, J);
-  const Eigen::Matrix3d A = J.topRows<3>() * J.topRows<3>().transpose();
-  return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(2);
+inline double lambda_max_at(const Eigen::VectorXd& q) { return rrnn::task_lambda_max(iiwa(), q); }
+
+/// A step output for tests that do not look at it; resized only when the joint count changes.
+inline rrnn::StepOutput& scratch_output(const rrnn::Controller& c) {
+  static thread_local rrnn::StepOutput out;
+  if (out.increment.size() != c.model().n_joints()) out = c.make_output();
+  return out;
 }
 
 inline double lambda_max() { return lambda_max_at(theta0()); }

@@ -219,6 +219,7 @@ void check_compensated_theta(int orders) {
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   const Eigen::VectorXd q0 = Eigen::VectorXd::Constant(7, 1e6);
   rrnn::JointState s = ctl->initial_state(q0);
+  rrnn::StepOutput out = ctl->make_output();
   rrnn::TaskReference ref;
   ref.position = tip_at(q0) + Eigen::Vector3d(0.3, 0.3, 0.3);  // far: the velocity box saturates
 
@@ -226,10 +227,10 @@ void check_compensated_theta(int orders) {
   std::vector<long double> sum(7, 0.0L);
   std::vector<double> plain(q0.data(), q0.data() + 7);
   for (int m = 0; m < steps; ++m) {
-    ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working) << "step " << m;
+    ASSERT_EQ(ctl->step(ref, s, out), rrnn::Result::Working) << "step " << m;
     for (int j = 0; j < 7; ++j) {
-      sum[j] += s.increment(j);
-      plain[j] += s.increment(j);
+      sum[j] += out.increment(j);
+      plain[j] += out.increment(j);
     }
   }
   const double ulp = std::nextafter(1e6, kInf) - 1e6;
@@ -274,13 +275,41 @@ TEST(CascadeValidation, RejectsOrdersOutsideOneToEight) {
 }
 
 TEST(CascadeValidation, RejectsWrongGainCount) {
-  for (int count : {0, 4, 6}) {
+  for (int count : {1, 4, 6}) {
     rrnn::RrnnConfig c = tuned_config(5);
     c.gains = Eigen::VectorXd::Constant(count, 10.0);
     const std::string msg = error_of([&] { rrnn::make_rrnn(iiwa(), c); });
     EXPECT_THAT(msg, HasSubstr("5 gains")) << msg;
     EXPECT_THAT(msg, HasSubstr("got " + std::to_string(count))) << msg;
   }
+}
+
+// No gains given: make_rrnn designs them (design_gains at the model's home λmax) and the
+// controller runs exactly those.
+TEST(CascadeValidation, EmptyGainsAreDesigned) {
+  rrnn::RrnnConfig c = tuned_config(5);
+  c.gains.resize(0);
+  c.lambda_max = 0.0;
+  const rrnn::ResolvedGains r = rrnn::resolve_gains(iiwa(), c);
+  EXPECT_TRUE(r.designed);
+  EXPECT_DOUBLE_EQ(r.lambda_max, lambda_max_at(iiwa().home()));
+  const Eigen::VectorXd expected = rrnn::design_gains(5, 1e-3, 2.0, r.lambda_max);
+  EXPECT_EQ(r.gains, expected);
+  EXPECT_TRUE(r.report.stable());
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  EXPECT_EQ(dynamic_cast<rrnn::Cascade<5>&>(*ctl).config().gains, expected);
+}
+
+// The stability gate lives in the cascade's construction: proven-unstable gains are refused with
+// a message naming them, unless allow_unstable.
+TEST(CascadeValidation, RefusesProvenUnstableGainsUnlessAllowed) {
+  rrnn::RrnnConfig c = tuned_config(5);
+  c.gains = (Eigen::VectorXd(5) << 100, 1e4, 2e4, 2e4, 2e4).finished();  // the paper's circle
+  const std::string msg = error_of([&] { rrnn::make_rrnn(iiwa(), c); });
+  EXPECT_THAT(msg, HasSubstr("proven unstable")) << msg;
+  EXPECT_THAT(msg, HasSubstr("[100, 10000, 20000, 20000, 20000]")) << msg;
+  c.allow_unstable = true;
+  EXPECT_NO_THROW(rrnn::make_rrnn(iiwa(), c));
 }
 
 TEST(CascadeValidation, RejectsNonPositiveGainNamingItsIndex) {
@@ -445,7 +474,7 @@ void check_active_bounds(int orders) {
   for (int m = 0; m < steps; ++m) {
     const rrnn::JointState before = s;
     const Eigen::VectorXd u_ref = refc.top(before, ref, targets, saturated);
-    ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working) << "step " << m;
+    ASSERT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::Working) << "step " << m;
     for (int i = 0; i < N; ++i) saturated_steps(i) += saturated.row(i).any() ? 1 : 0;
     for (int j = 0; j < 7; ++j) {
       const double u = s.derivatives(N, j);
@@ -493,12 +522,12 @@ TEST(CascadeStep, StateAdvancesByTheZeroOrderHold) {
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   const rrnn::ZohChain<5> chain(c.dt);
   rrnn::JointState s = ctl->initial_state(theta0());
+  rrnn::StepOutput out = ctl->make_output();
   rrnn::TaskReference ref;
   ref.position = tip_at(theta0()) + Eigen::Vector3d(0.0, 0.02, 0.01);
   for (int m = 0; m < 500; ++m) {
     const rrnn::JointState before = s;
-    ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working);
-    EXPECT_NEAR(s.time, (m + 1) * c.dt, 1e-12);
+    ASSERT_EQ(ctl->step(ref, s, out), rrnn::Result::Working);
     for (int j = 0; j < 7; ++j) {
       const Eigen::Matrix<double, 5, 1> x = before.derivatives.col(j).head<5>();
       const double u = s.derivatives(5, j);
@@ -507,13 +536,13 @@ TEST(CascadeStep, StateAdvancesByTheZeroOrderHold) {
         ASSERT_NEAR(s.derivatives(i, j), y(i), 1e-15 + 1e-13 * std::abs(y(i)))
             << "step " << m << ", joint " << j + 1 << ", order " << i;
       }
-      ASSERT_EQ(s.increment(j), chain.increment(x, u));
-      ASSERT_NEAR(s.derivatives(0, j), x(0) + s.increment(j), 1e-15);  // θ = O(1) rad
+      ASSERT_EQ(out.increment(j), chain.increment(x, u));
+      ASSERT_NEAR(s.derivatives(0, j), x(0) + out.increment(j), 1e-15);  // θ = O(1) rad
     }
     // The task quantities are those at the start of the step.
     const Eigen::Vector3d r = tip_at(before.derivatives.row(0).transpose());
-    ASSERT_LT((s.tip_position - r).norm(), 1e-14);
-    ASSERT_LT((s.task_error - (r - ref.position)).norm(), 1e-14);
+    ASSERT_LT((out.tip_position - r).norm(), 1e-14);
+    ASSERT_LT((out.task_error - (r - ref.position)).norm(), 1e-14);
   }
 }
 
@@ -529,6 +558,7 @@ TEST(CascadeOmega1, OutsideTheAngleBoxTheJointReturnsAtTheVelocityBound) {
   for (double k1 : {1e-300, 1.0, 1e3}) {  // k1 must be > 0; 1e-300 makes the drive vanish
     for (double upper : {0.3, 0.0, 0.5}) {
       rrnn::RrnnConfig c = tuned_config(1);
+      c.allow_unstable = true;  // k1 = 1e-300 leaves the θ mode marginal (radius 1)
       c.gains(0) = k1;
       c.limits.upper[0](1) = upper;
       auto ctl = rrnn::make_rrnn(iiwa(), c);
@@ -540,7 +570,8 @@ TEST(CascadeOmega1, OutsideTheAngleBoxTheJointReturnsAtTheVelocityBound) {
         rrnn::JointState st = s;
         rrnn::TaskReference ref;
         ref.position = tip_at(theta0()) + offset;
-        ASSERT_EQ(ctl->step(ref, st), rrnn::Result::Working);
+        rrnn::StepOutput out = ctl->make_output();
+        ASSERT_EQ(ctl->step(ref, st, out), rrnn::Result::Working);
         const double v = st.derivatives(1, 1);
         const std::string where = "k1 = " + std::to_string(k1) + ", box end " +
                                   std::to_string(upper) + " rad, offset " +
@@ -580,7 +611,7 @@ TEST(CascadeOmega1, FifthOrderPinsTheFirstTargetAndMovesBack) {
   for (int m = 0; m < 10000 && first_inside < 0; ++m) {
     const Eigen::VectorXd u_ref = refc.top(s, ref, targets, saturated);
     const bool far_outside = s.derivatives(0, 1) - 0.0 > 0.2 / c.kappa;
-    ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working) << "step " << m;
+    ASSERT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::Working) << "step " << m;
     worst_u = std::max(worst_u, std::abs(s.derivatives(5, 1) - u_ref(1)));
     if (far_outside) {
       ASSERT_EQ(targets(0, 1), -0.2) << "step " << m << ": w1 of joint 2 is not the bound";
@@ -589,7 +620,7 @@ TEST(CascadeOmega1, FifthOrderPinsTheFirstTargetAndMovesBack) {
     const double th = s.derivatives(0, 1);
     ASSERT_LE(th, prev) << "step " << m << ": θ2 moved outward while outside";
     prev = th;
-    if (th <= 0.0) first_inside = s.time;
+    if (th <= 0.0) first_inside = (m + 1) * c.dt;
   }
   EXPECT_LE(worst_u, 1e-6 * 0.2);
   EXPECT_GT(pinned_steps, 1000);
@@ -613,7 +644,7 @@ TEST(CascadeOmega1, FifthOrderVelocityStateOvershootsItsBoundFinding) {
   ref.position = tip_at(theta0());
   double min_velocity = 0, min_theta = s.derivatives(0, 1);
   for (int m = 0; m < 12000; ++m) {
-    ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working) << "step " << m;
+    ASSERT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::Working) << "step " << m;
     ASSERT_GE(s.derivatives(5, 1), -0.2);  // the top order is the one order held
     ASSERT_LE(s.derivatives(5, 1), 0.2);
     min_velocity = std::min(min_velocity, s.derivatives(1, 1));
@@ -636,9 +667,7 @@ bool same_state(const rrnn::JointState& a, const rrnn::JointState& b) {
     }
     return true;
   };
-  return same(a.derivatives, b.derivatives) && same(a.increment, b.increment) &&
-         same(a.compensation, b.compensation) && same(a.tip_position, b.tip_position) &&
-         same(a.task_error, b.task_error) && a.time == b.time;
+  return same(a.derivatives, b.derivatives) && same(a.compensation, b.compensation);
 }
 
 std::vector<std::unique_ptr<rrnn::Controller>> controllers_under_test() {
@@ -662,7 +691,7 @@ TEST(CascadeStep, WrongShapeIsInvalidInputAndLeavesTheStateAlone) {
     rrnn::TaskReference ref;
     ref.position = tip_at(theta0()) + Eigen::Vector3d(0, 0.01, 0);
     rrnn::JointState good = ctl->initial_state(theta0());
-    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ref, good), rrnn::Result::Working);
+    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ref, good, scratch_output(*ctl)), rrnn::Result::Working);
 
     std::vector<std::pair<std::string, rrnn::JointState>> bad;
     auto with = [&](const std::string& what, const std::function<void(rrnn::JointState&)>& f) {
@@ -680,7 +709,6 @@ TEST(CascadeStep, WrongShapeIsInvalidInputAndLeavesTheStateAlone) {
     with("6 columns", [&](rrnn::JointState& s) {
       s.derivatives.conservativeResize(Eigen::NoChange, 6);
     });
-    with("increment of 6", [&](rrnn::JointState& s) { s.increment.conservativeResize(6); });
     with("compensation of 8", [&](rrnn::JointState& s) {
       s.compensation.conservativeResize(8);
       s.compensation(7) = 0;
@@ -688,7 +716,7 @@ TEST(CascadeStep, WrongShapeIsInvalidInputAndLeavesTheStateAlone) {
     with("empty", [&](rrnn::JointState& s) { s = rrnn::JointState(); });
     for (auto& [what, s] : bad) {
       const rrnn::JointState copy = s;
-      EXPECT_EQ(ctl->step(ref, s), rrnn::Result::ErrorInvalidInput)
+      EXPECT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::ErrorInvalidInput)
           << ctl->to_string() << ": " << what;
       EXPECT_TRUE(same_state(s, copy)) << ctl->to_string() << ": " << what;
     }
@@ -701,14 +729,14 @@ TEST(CascadeStep, NonFiniteReferenceIsInvalidInputAndLeavesTheStateAlone) {
     rrnn::JointState s = ctl->initial_state(theta0());
     rrnn::TaskReference ok;
     ok.position = tip_at(theta0()) + Eigen::Vector3d(0, 0.01, 0);
-    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ok, s), rrnn::Result::Working);
+    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ok, s, scratch_output(*ctl)), rrnn::Result::Working);
     for (int axis = 0; axis < 3; ++axis) {
       for (double v : {nan, kInf, -kInf}) {
         for (bool in_velocity : {false, true}) {
           rrnn::TaskReference ref = ok;
           (in_velocity ? ref.velocity : ref.position)(axis) = v;
           const rrnn::JointState copy = s;
-          EXPECT_EQ(ctl->step(ref, s), rrnn::Result::ErrorInvalidInput)
+          EXPECT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::ErrorInvalidInput)
               << ctl->to_string() << ": " << (in_velocity ? "velocity" : "position") << "("
               << axis << ") = " << v;
           EXPECT_TRUE(same_state(s, copy)) << ctl->to_string();
@@ -716,7 +744,7 @@ TEST(CascadeStep, NonFiniteReferenceIsInvalidInputAndLeavesTheStateAlone) {
       }
     }
     // Still usable afterwards.
-    EXPECT_EQ(ctl->step(ok, s), rrnn::Result::Working) << ctl->to_string();
+    EXPECT_EQ(ctl->step(ok, s, scratch_output(*ctl)), rrnn::Result::Working) << ctl->to_string();
   }
 }
 
@@ -727,12 +755,13 @@ TEST(CascadeStep, OverflowIsNonFiniteAndLeavesTheStateAlone) {
     rrnn::RrnnConfig c = tuned_config(n);
     c.limits = rrnn::Limits(7, n);  // every bound infinite
     c.gains(0) = 1e10;
+    c.allow_unstable = true;  // proven unstable: this test wants the overflow
     auto ctl = rrnn::make_rrnn(iiwa(), c);
     rrnn::JointState s = ctl->initial_state(theta0());
     rrnn::TaskReference ref;
     ref.position = Eigen::Vector3d(1e300, -1e300, 1e300);
     const rrnn::JointState copy = s;
-    EXPECT_EQ(ctl->step(ref, s), rrnn::Result::ErrorNonFinite) << "N = " << n;
+    EXPECT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::ErrorNonFinite) << "N = " << n;
     EXPECT_TRUE(same_state(s, copy)) << "N = " << n;
   }
 }
@@ -749,9 +778,10 @@ TEST(Baselines, ConstructDirectlyAndValidate) {
   rrnn::PseudoinverseConfig pc;
   rrnn::Pseudoinverse pinv(iiwa(), pc);
   rrnn::JointState s = pinv.initial_state(theta0());
+  rrnn::StepOutput out = pinv.make_output();
   rrnn::TaskReference ref;
   ref.position = tip_at(theta0()) + Eigen::Vector3d(0, 1e-3, 0);
-  ASSERT_EQ(pinv.step(ref, s), rrnn::Result::Working);
+  ASSERT_EQ(pinv.step(ref, s, out), rrnn::Result::Working);
   EXPECT_GT(s.derivatives.row(1).norm(), 0.0);
   pc.gain = -1;
   EXPECT_THROW(rrnn::Pseudoinverse(iiwa(), pc), rrnn::Error);

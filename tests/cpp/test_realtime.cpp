@@ -25,6 +25,8 @@
 #include <string>
 #include <vector>
 
+#include "rrnn/baselines.hpp"
+#include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/kinematics.hpp"
@@ -201,15 +203,16 @@ struct StepRun {
 StepRun run_steps(rrnn::Controller& ctl, int steps = 200) {
   const rrnn::Path path = rrnn::Path::circle(start_tip(), 0.15, 1.0, rrnn::Timing::Sin2);
   rrnn::JointState s = ctl.initial_state(theta0());
+  rrnn::StepOutput step_out = ctl.make_output();
   rrnn::TaskReference ref;
   path.sample(0.0, ref.position, ref.velocity);
   StepRun out;
-  if (rrnn::is_error(ctl.step(ref, s))) ++out.errors;  // warm-up
+  if (rrnn::is_error(ctl.step(ref, s, step_out))) ++out.errors;  // warm-up
   {
     AllocationCounter counter;
     for (int m = 1; m < steps; ++m) {
       path.sample(m * ctl.dt(), ref.position, ref.velocity);
-      if (rrnn::is_error(ctl.step(ref, s))) ++out.errors;
+      if (rrnn::is_error(ctl.step(ref, s, step_out))) ++out.errors;
     }
     counter.stop();
     out.new_count = counter.operator_new();
@@ -268,10 +271,10 @@ class AllocatingController final : public rrnn::Controller {
   const char* name() const override { return "allocating"; }
   double dt() const override { return 1e-3; }
   const rrnn::RobotModel& model() const override { return iiwa(); }
-  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s) noexcept override {
+  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s,
+                    rrnn::StepOutput&) noexcept override {
     const Eigen::VectorXd q = s.derivatives.row(0).transpose();  // heap, via std::malloc
     s.derivatives.row(0) = q.transpose();
-    s.time += dt();
     return rrnn::Result::Working;
   }
   std::string to_string() const override { return "AllocatingController"; }
@@ -283,9 +286,10 @@ class NewingController final : public rrnn::Controller {
   const char* name() const override { return "newing"; }
   double dt() const override { return 1e-3; }
   const rrnn::RobotModel& model() const override { return iiwa(); }
-  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s) noexcept override {
-    const std::unique_ptr<double> box(new (std::nothrow) double(s.time));
-    s.time = (box ? *box : s.time) + dt();
+  rrnn::Result step(const rrnn::TaskReference&, rrnn::JointState& s,
+                    rrnn::StepOutput&) noexcept override {
+    const std::unique_ptr<double> box(new (std::nothrow) double(s.derivatives(0, 0)));
+    s.derivatives(0, 0) = box ? *box : 0.0;
     return rrnn::Result::Working;
   }
   std::string to_string() const override { return "NewingController"; }
@@ -357,15 +361,16 @@ TEST(RealtimeStep, InvalidInputDoesNotAllocate) {
   wrong.derivatives.conservativeResize(3, Eigen::NoChange);
   rrnn::TaskReference ref;
   ref.position = start_tip();
-  ASSERT_EQ(ctl->step(ref, s), rrnn::Result::Working);
+  rrnn::StepOutput out = ctl->make_output();
+  ASSERT_EQ(ctl->step(ref, s, out), rrnn::Result::Working);
   rrnn::TaskReference nan_ref = ref;
   nan_ref.position.x() = std::nan("");
   rrnn::Result a, b;
   long count;
   {
     AllocationCounter counter;
-    a = ctl->step(nan_ref, s);
-    b = ctl->step(ref, wrong);
+    a = ctl->step(nan_ref, s, out);
+    b = ctl->step(ref, wrong, out);
     counter.stop();
     count = counter.total();
   }

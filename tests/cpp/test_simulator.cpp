@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/error.hpp"
@@ -50,6 +51,7 @@ rrnn::RrnnConfig tuned(int orders) {
   c.gains = rrnn::design_gains(orders, kDt, 2.0, lambda_max());
   c.limits = box_limits(orders);
   c.dt = kDt;
+  c.lambda_max = lambda_max();
   return c;
 }
 
@@ -352,7 +354,8 @@ class CubicMotion final : public rrnn::Controller {
   const char* name() const override { return "cubic"; }
   double dt() const override { return dt_; }
   const rrnn::RobotModel& model() const override { return iiwa(); }
-  rrnn::Result step(const rrnn::TaskReference& ref, rrnn::JointState& s) noexcept override {
+  rrnn::Result step(const rrnn::TaskReference& ref, rrnn::JointState& s,
+                    rrnn::StepOutput& out) noexcept override {
     if (step_ == fail_at_) return rrnn::Result::ErrorNonFinite;
     const long double t0 = static_cast<long double>(dt_) * step_, t1 = t0 + dt_;
     for (int j = 0; j < 7; ++j) {
@@ -364,11 +367,10 @@ class CubicMotion final : public rrnn::Controller {
       s.compensation(j) = (t - s.derivatives(0, j)) - y;
       s.derivatives(0, j) = t;
       s.derivatives(1, j) = delta / dt_;
-      s.increment(j) = delta;
+      out.increment(j) = delta;
     }
-    s.tip_position = ref.position;
-    s.task_error.setZero();
-    s.time = static_cast<double>(t1);
+    out.tip_position = ref.position;
+    out.task_error.setZero();
     ++step_;
     return rrnn::Result::Working;
   }
@@ -470,9 +472,9 @@ TEST(SimulatorErrors, UnboundedPaperGainsStopWithNonFinite) {
   rrnn::RrnnConfig c = tuned(5);
   c.gains = (Eigen::VectorXd(5) << 100, 1e4, 2e4, 2e4, 2e4).finished();
   c.limits = rrnn::Limits(7, 5);
+  c.allow_unstable = true;
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   rrnn::SimulationOptions o = options(box_limits(5));
-  o.allow_unstable = true;
   const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), o);
   EXPECT_EQ(tr.result, rrnn::Result::ErrorNonFinite) << tr.message;
   EXPECT_THAT(tr.message, HasSubstr("unstable gains"));
@@ -639,13 +641,13 @@ TEST(SimulatorPaperGains, CircleFinishesButFailsHonestly) {
   rrnn::RrnnConfig c = tuned(5);
   c.gains = (Eigen::VectorXd(5) << 100, 1e4, 2e4, 2e4, 2e4).finished();
   EXPECT_FALSE(rrnn::check_gains(c.gains, kDt, lambda_max()).stable());
-  auto ctl = rrnn::make_rrnn(iiwa(), c);
   // Refused unless asked for: check_gains proves these gains unstable.
-  const std::string refused = error_of([&] { rrnn::simulate(*ctl, circle(), options(c.limits)); });
-  EXPECT_THAT(refused, HasSubstr("gains proven unstable"));
+  const std::string refused = error_of([&] { rrnn::make_rrnn(iiwa(), c); });
+  EXPECT_THAT(refused, HasSubstr("proven unstable"));
   EXPECT_THAT(refused, HasSubstr("allow_unstable"));
+  c.allow_unstable = true;
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
   rrnn::SimulationOptions o = options(c.limits, 10);
-  o.allow_unstable = true;
   const rrnn::Trace tr = rrnn::simulate(*ctl, circle(), o);
   ASSERT_EQ(tr.result, rrnn::Result::Finished) << tr.message;
   EXPECT_EQ(tr.steps, 30000);

@@ -1,16 +1,50 @@
 #pragma once
 // The two methods the paper compares against (its Figs. 4, 5, 7, 8), behind the same Controller
-// interface as the cascade. Their configs and make_* factories are in controller.hpp.
+// interface as the cascade, each with its config (every default stated once, here) and factory.
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
-#include <sstream>
+#include <memory>
+#include <string>
 
 #include "rrnn/controller.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/task_space.hpp"
 
 namespace rrnn {
+
+/// Baseline 1: θ̇ = J⁺(ṙ_d + K(r_d − r)), no joint limits at all (the paper's comparison).
+/// J⁺ is damped least squares with damping that switches on only near a singularity:
+/// μ² = μ_max² (1 − (σ_min/σ_0)²) when σ_min < σ_0, else 0 (Maciejewski & Klein).
+struct PseudoinverseConfig {
+  double gain = 100.0;        ///< K (1/s); explicit Euler of the task loop needs K·dt < 2
+  double dt = 1e-3;           ///< s
+  double sigma0 = 0.05;       ///< m: σ_0, where damping starts
+  double max_damping = 0.05;  ///< m: μ_max
+  std::string to_string() const;
+};
+/// Throws rrnn::Error for a gain, dt or damping that is not finite and > 0, or K·dt ≥ 2.
+std::unique_ptr<Controller> make_pseudoinverse(const RobotModel& model,
+                                               const PseudoinverseConfig& config);
+
+/// Baseline 2: the conventional projection RNN of the paper's eq. 2–3,
+/// ε ẇ = −w + P_Ω0(−k Jᵀ(r − r_d)), θ̇ = w, with Ω0 = velocity box ∩ κ-converted angle box.
+/// The filter is integrated exactly with P held over the step: w⁺ = P + (w − P) e^(−dt/ε), and θ
+/// by the exact integral of w, so it is stable for any ε (explicit Euler needs dt < 2ε).
+struct ProjectionRnnConfig {
+  double gain = 100.0;    ///< k (1/s per unit of λ(J Jᵀ)), the paper's κ in front of Jᵀ
+  double epsilon = 1e-4;  ///< ε (s), the paper's ε1
+  double kappa = 1.0;     ///< 1/s, angle box conversion
+  double dt = 1e-3;       ///< s
+  Limits limits;          ///< orders 0 and 1 used (more may be given; they are ignored)
+  bool feedforward = false;          ///< add J⁺ ṙ_d inside the projection
+  double feedforward_damping = 1e-3; ///< m: singular-value threshold of that damped J⁺
+  std::string to_string() const;
+};
+/// Throws rrnn::Error for a bad gain, ε, κ or dt, or limits without orders 0 and 1.
+std::unique_ptr<Controller> make_projection_rnn(const RobotModel& model,
+                                                const ProjectionRnnConfig& config);
+
 /// θ̇ = J⁺(ṙ_d + K(r_d − r)), J⁺ damped near singularities (PseudoinverseConfig); no limits.
 class Pseudoinverse final : public Controller {
  public:
@@ -22,8 +56,8 @@ class Pseudoinverse final : public Controller {
   double dt() const override { return c_.dt; }
   const RobotModel& model() const override { return task_.model(); }
 
-  Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (!detail::state_fits(s, 1, n_) || !ref.position.allFinite() || !ref.velocity.allFinite()) {
+  Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
+    if (!detail::shapes_fit(s, out, 1, n_) || !detail::reference_finite(ref)) {
       return Result::ErrorInvalidInput;
     }
     q_ = s.derivatives.row(0).transpose();
@@ -36,18 +70,15 @@ class Pseudoinverse final : public Controller {
       const double delta = c_.dt * qd_(j);
       s.derivatives(0, j) = detail::kahan_add(s.derivatives(0, j), delta, s.compensation(j));
       s.derivatives(1, j) = qd_(j);
-      s.increment(j) = delta;
+      out.increment(j) = delta;
     }
-    detail::finish_step(s, task_.position(), e, c_.dt);
+    out.tip_position = task_.position();
+    out.task_error = e;
+    out.bound_active = false;
     return Result::Working;
   }
 
-  std::string to_string() const override {
-    std::ostringstream o;
-    o << "Pseudoinverse(gain=" << c_.gain << " 1/s, dt=" << c_.dt << " s, sigma0=" << c_.sigma0
-      << " m, max_damping=" << c_.max_damping << " m)";
-    return o.str();
-  }
+  std::string to_string() const override { return "Pseudoinverse(" + c_.to_string() + ")"; }
 
  private:
   static PseudoinverseConfig validated(const PseudoinverseConfig& c);
@@ -69,8 +100,8 @@ class ProjectionRnn final : public Controller {
   double dt() const override { return c_.dt; }
   const RobotModel& model() const override { return task_.model(); }
 
-  Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (!detail::state_fits(s, 1, n_) || !ref.position.allFinite() || !ref.velocity.allFinite()) {
+  Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
+    if (!detail::shapes_fit(s, out, 1, n_) || !detail::reference_finite(ref)) {
       return Result::ErrorInvalidInput;
     }
     q_ = s.derivatives.row(0).transpose();
@@ -78,16 +109,18 @@ class ProjectionRnn final : public Controller {
     const Eigen::Vector3d e = task_.position() - ref.position;
     drive_.noalias() = -c_.gain * (task_.jacobian().transpose() * e);
     if (c_.feedforward) {
-      task_.update_pseudoinverse(1e-3, 1e-3);
+      task_.update_pseudoinverse(c_.feedforward_damping, c_.feedforward_damping);
       drive_.noalias() += task_.pseudoinverse() * ref.velocity;
     }
     const Limits& L = c_.limits;
+    bool active = false;
     for (int j = 0; j < n_; ++j) {
       const double theta = s.derivatives(0, j), w = s.derivatives(1, j);
       double lo, hi;
       velocity_box(theta, L.lower[0](j), L.upper[0](j), L.lower[1](j), L.upper[1](j), c_.kappa,
                    lo, hi);
       const double p = std::clamp(drive_(j), lo, hi);
+      active |= p != drive_(j);
       // Exact solution of ε w' = −w + p over the step, and of θ' = w.
       inc_(j) = c_.dt * p + (w - p) * c_.epsilon * (1.0 - decay_);
       next_(1, j) = p + (w - p) * decay_;
@@ -97,17 +130,14 @@ class ProjectionRnn final : public Controller {
       s.derivatives(0, j) = detail::kahan_add(s.derivatives(0, j), inc_(j), s.compensation(j));
       s.derivatives(1, j) = next_(1, j);
     }
-    s.increment = inc_;
-    detail::finish_step(s, task_.position(), e, c_.dt);
+    out.increment = inc_;
+    out.tip_position = task_.position();
+    out.task_error = e;
+    out.bound_active = active;
     return Result::Working;
   }
 
-  std::string to_string() const override {
-    std::ostringstream o;
-    o << "ProjectionRnn(gain=" << c_.gain << " 1/s, epsilon=" << c_.epsilon
-      << " s, kappa=" << c_.kappa << " 1/s, dt=" << c_.dt << " s)";
-    return o.str();
-  }
+  std::string to_string() const override { return "ProjectionRnn(" + c_.to_string() + ")"; }
 
  private:
   static ProjectionRnnConfig validated(const RobotModel& model, const ProjectionRnnConfig& c);

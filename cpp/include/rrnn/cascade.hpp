@@ -5,12 +5,57 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <sstream>
 
 #include "rrnn/controller.hpp"
+#include "rrnn/gains.hpp"
+#include "rrnn/limits.hpp"
 #include "rrnn/task_space.hpp"
 
 namespace rrnn {
+
+/// The paper's cascade (eq. 5–8, 10): targets w1 = P_Ω1(−k1 Jᵀ(r − r_d) [+ J⁺ ṙ_d]),
+/// w(i+1) = P_Ω(i+1)(−k(i+1)(x_i − w_i)), top derivative u = w_N, chain integrated exactly under a
+/// zero-order hold of u. Every default of the cascade is stated here and nowhere else.
+struct RrnnConfig {
+  int orders = 5;            ///< N, 1..8
+  /// k1..kN (1/s; k1 in 1/s per unit of λ(J Jᵀ)). Empty: designed by design_gains for
+  /// max(dt, design_min_dt) with `design_ratio` and λmax at the model's home configuration.
+  Eigen::VectorXd gains;
+  Limits limits;             ///< orders 0..N
+  double dt = 1e-3;          ///< s
+  double kappa = 1.0;        ///< 1/s: angle box → velocity box, Ω1 ∩ [κ(θ⁻ − θ), κ(θ⁺ − θ)]
+  bool feedforward = false;  ///< add J⁺ ṙ_d inside the first target
+  double damping = 1e-3;     ///< m: singular-value threshold of the damped J⁺ (feed-forward only)
+  /// Ratio of consecutive designed gains: N = 5 needs more than ≈ 1.466 for the linear loop; 2
+  /// leaves margin for λ(J Jᵀ) drifting along the path.
+  double design_ratio = 2.0;
+  /// s: designed gains use max(dt, this). Π k ∝ dt^−N, so below ~0.5 ms (N = 5) the float64
+  /// round-off of r alone times Π k saturates the top bound (docs/method.md §9).
+  double design_min_dt = 1e-3;
+  /// λmax(J Jᵀ) the gains are designed and checked for; 0: at the model's home configuration.
+  double lambda_max = 0.0;
+  /// The stability check covers λ ∈ [0, lambda_margin · lambda_max]: λ changes along a path.
+  double lambda_margin = 1.25;
+  /// Build even if check_gains proves the gains unstable (to reproduce the paper's gains).
+  bool allow_unstable = false;
+  /// Paste-able C++ (`RrnnConfig{orders=5, …}` style) with round-trip numbers.
+  std::string to_string() const;
+};
+
+/// Validates `config` (rrnn::Error naming the field, value and bound), designs the gains if none
+/// are given, and refuses gains check_gains proves unstable unless config.allow_unstable.
+std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig& config);
+
+/// The gains make_rrnn would run (designed or given) and their check: for reports.
+struct ResolvedGains {
+  Eigen::VectorXd gains;       ///< k1..kN (1/s)
+  double lambda_max = 0.0;     ///< λmax(J Jᵀ) used (m²/rad²)
+  GainReport report;           ///< over λ ∈ [0, lambda_margin · lambda_max]
+  bool designed = false;       ///< design_gains made them
+};
+ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& config);
 
 /// Exact integration of the chain x0' = x1, …, x(N−1)' = u with u held over a step of h seconds:
 /// x⁺ = Φ x + Γ u, Φ_ij = h^(j−i)/(j−i)!, Γ_i = h^(N−i)/(N−i)!. Every state is then the exact
@@ -51,6 +96,7 @@ class Cascade final : public Controller {
  public:
   using Vec = Eigen::Matrix<double, N, 1>;
 
+  /// `config` as make_rrnn resolved it (gains set, validated).
   Cascade(const RobotModel& model, const RrnnConfig& config)
       : config_(config),
         task_(model),
@@ -63,6 +109,7 @@ class Cascade final : public Controller {
         next_(N + 1, n_),
         increment_(n_),
         compensation_(n_) {
+    static_assert(N >= 1 && N <= 8, "the cascade supports 1..8 orders");
     for (int i = 0; i < N; ++i) gains_(i) = config.gains(i);
     for (int k = 0; k <= N; ++k) {
       lower_.row(k) = config.limits.lower[k].transpose();
@@ -75,13 +122,13 @@ class Cascade final : public Controller {
   double dt() const override { return config_.dt; }
   const RobotModel& model() const override { return task_.model(); }
   const ZohChain<N>& chain() const { return chain_; }
-  Eigen::VectorXd gains() const override { return gains_; }
+  const RrnnConfig& config() const { return config_; }
 
-  Result step(const TaskReference& ref, JointState& s) noexcept override {
-    if (!detail::state_fits(s, N, n_) || !ref.position.allFinite() ||
-        !ref.velocity.allFinite()) {
+  Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
+    if (!detail::shapes_fit(s, out, N, n_) || !detail::reference_finite(ref)) {
       return Result::ErrorInvalidInput;
     }
+    bool active = false;
     q_ = s.derivatives.row(0).transpose();
     task_.update(q_);
     const Eigen::Vector3d e = task_.position() - ref.position;
@@ -96,8 +143,11 @@ class Cascade final : public Controller {
       double lo, hi;
       velocity_box(x(0), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
       double w = std::clamp(drive_(j), lo, hi);
+      active |= w != drive_(j);
       for (int i = 1; i < N; ++i) {
-        w = std::clamp(-gains_(i) * (x(i) - w), lower_(i + 1, j), upper_(i + 1, j));
+        const double target = -gains_(i) * (x(i) - w);
+        w = std::clamp(target, lower_(i + 1, j), upper_(i + 1, j));
+        active |= w != target;
       }
       const double u = w;
       const double delta = chain_.increment(x, u);
@@ -111,21 +161,16 @@ class Cascade final : public Controller {
     }
     if (!next_.allFinite()) return Result::ErrorNonFinite;
     s.derivatives = next_;
-    s.increment = increment_;
     s.compensation = compensation_;
-    detail::finish_step(s, task_.position(), e, config_.dt);
+    out.increment = increment_;
+    out.tip_position = task_.position();
+    out.task_error = e;
+    out.bound_active = active;
     return Result::Working;
   }
 
-  std::string to_string() const override {
-    std::ostringstream o;
-    o.precision(17);
-    o << "Cascade<" << N << ">(gains=[";
-    for (int i = 0; i < N; ++i) o << (i ? ", " : "") << gains_(i);
-    o << "], dt=" << config_.dt << " s, kappa=" << config_.kappa
-      << " 1/s, feedforward=" << (config_.feedforward ? "true" : "false") << ")";
-    return o.str();
-  }
+  std::string to_string() const override { return "Cascade<" + std::to_string(N) + ">(" +
+                                                   config_.to_string() + ")"; }
 
  private:
   RrnnConfig config_;

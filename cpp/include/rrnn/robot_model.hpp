@@ -1,6 +1,7 @@
 #pragma once
 #include <Eigen/Core>
 #include <kdl/chain.hpp>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,15 @@ class RobotModel {
   const KDL::Chain& chain() const { return chain_; }
   /// The URDF text the model was built from (stored so logs can embed the exact robot).
   const std::string& urdf() const { return urdf_; }
+  /// Named joint configurations shipped with the model (pinocchio's referenceConfigurations),
+  /// read from URDF comments of the form `<!-- rrnn:NAME q1 q2 ... -->` (rad or m, one value per
+  /// moving joint). Always holds "home": from the URDF if given there, else each joint at the
+  /// middle of its position limits (0 where a joint is unbounded).
+  const std::map<std::string, Eigen::VectorXd>& reference_configurations() const {
+    return reference_configurations_;
+  }
+  /// reference_configurations().at("home").
+  const Eigen::VectorXd& home() const { return reference_configurations_.at("home"); }
   std::string to_string() const;
 
  private:
@@ -44,6 +54,7 @@ class RobotModel {
   std::vector<std::string> joint_names_, link_names_;
   Eigen::VectorXd position_lower_, position_upper_, velocity_limit_;
   KDL::Chain chain_;
+  std::map<std::string, Eigen::VectorXd> reference_configurations_;
 };
 
 }  // namespace rrnn

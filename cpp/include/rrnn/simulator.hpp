@@ -17,13 +17,12 @@ struct SimulationOptions {
   double tolerance = 1e-9;      ///< relative: |x| > bound (1 + tol) counts as a violation
   Limits limits;                ///< bounds the metrics compare against, orders 0..N
   Eigen::VectorXd q0;           ///< start (rad), at rest
-  /// Run cascade gains that check_gains proves unstable at this dt (over λ ∈ [0, lambda_margin ·
-  /// λmax(J Jᵀ at q0)]); otherwise simulate() refuses them with an rrnn::Error.
-  bool allow_unstable = false;
-  double lambda_margin = 1.25;  ///< λ(J Jᵀ) changes along a path; the check covers this much more
   /// If set, the number of control steps done so far is stored here every 1024 steps (relaxed
   /// atomic), so another thread can show progress while the loop runs.
   std::atomic<long>* progress = nullptr;
+  /// If set, polled every 256 steps (< 1 ms of computing at 1 kHz): once true, the run stops
+  /// with result Cancelled (a signal handler on another thread sets it).
+  const std::atomic<bool>* cancel = nullptr;
 };
 
 /// Statistics of one derivative order, per joint.
@@ -62,12 +61,11 @@ struct Trace {
   std::vector<Eigen::MatrixXd> derivatives;
   Eigen::MatrixXd ee, ee_desired;   ///< m, (T × 3)
   Eigen::VectorXd error;            ///< m, |ee − ee_desired|, (T)
+  long bound_active_steps = 0;      ///< steps in which some clamp of the controller acted
   Metrics metrics;
 };
 
 /// Runs `controller` along `path` from rest at options.q0 with the controller's fixed step.
-/// A controller with gains (the cascade) is first checked by check_gains; proven-unstable gains
-/// are refused unless options.allow_unstable.
 /// Arrays are allocated once up front; the loop allocates nothing. Throws rrnn::Error for bad
 /// options; a controller error (e.g. a non-finite state) ends the run early with `result` set
 /// and the trace cut at the last finite sample.
