@@ -1,0 +1,628 @@
+"""The messages of an rrnn run, as Foxglove reads them: schemas, encoders and the 3D entities.
+
+Shared by the MCAP log (`rrnn.log`) and the live view (`rrnn.live`), so a file and a live session
+carry the same channels and bytes.
+
+Every message is protobuf. The rrnn.* schemas are described here (one FileDescriptorSet, package
+`rrnn`); the foxglove.* ones are Foxglove's own, taken from the foxglove-sdk (`foxglove.messages`).
+Why protobuf and not JSON: formatting 2.9 M floats as JSON text costs ~0.3 s even from C++ and
+~10 s from Python, and the text is twice the size of the binary doubles. The rrnn.* messages have
+every field present at a fixed size, so T of them are one numpy structured array: encoding and
+decoding are column copies, not a Python loop over values.
+
+Times are SIMULATED: log time = round(t · 1e9) ns, so a run starts at the epoch in Foxglove's
+timeline.
+
+Channels (topic: schema):
+
+    /joint_state   rrnn.JointState           every logged sample: t (s) and, per derivative order
+                                             k = 0..K, a field named after it (position (rad),
+                                             velocity (rad/s), acceleration, jerk, snap, crackle,
+                                             d6, d7, d8 (rad/s^k)), one value per joint.
+                                             /joint_state.velocity[3] is a plot path.
+    /tool          rrnn.ToolPoint            every logged sample: t (s), actual and desired tool
+                                             point ({x, y, z}, m), error_norm = |actual − desired|
+                                             (m). (The error vector is one subtraction away and
+                                             would add ~1 MB to a 40 s log.)
+    /bounds        rrnn.Bounds               joint names and, per order k = 0..N, <order>_lower
+                                             and <order>_upper (rad/s^k; ±inf = none), once per
+                                             BOUNDS_PERIOD_S and at the end, so a plot draws a line.
+    /metrics       rrnn.Metrics              at the end: Trace.metrics as JSON text and the gains
+                                             (1/s; empty for the baselines).
+    /tf            foxglove.FrameTransforms  one transform per link (parent link → link), at most
+                                             TF_MAX_RATE_HZ.
+    /path/desired  foxglove.PosesInFrame     at the start: the whole desired tool path.
+    /path/actual   foxglove.PosesInFrame     the tool path so far, once per PATH_PERIOD_S, and
+                                             whole at the end.
+    /scene         foxglove.SceneUpdate      at the start: the desired path as a line and a stick
+                                             figure of the arm (one frame-locked segment per
+                                             link); at the end: the actual path.
+
+In Foxglove: a 3D panel with display frame = the robot's base link shows the arm (/tf, /scene)
+and the paths; a Plot panel takes /joint_state.<order>[j] against /bounds.<order>_upper[j].
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from typing import List, Optional
+
+import numpy as np
+
+from rrnn import _core
+from rrnn.jsonutil import json_safe as _json_safe
+
+#: Field name of derivative order k in /joint_state and (with _lower / _upper) in /bounds.
+ORDER_FIELDS = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "d6", "d7",
+                "d8")
+#: /tf is written at most this often (Hz): smooth in a 3D view, and at 100 Hz it was 1 MB of a
+#: 40 s log.
+TF_MAX_RATE_HZ = 50.0
+#: Period (s) of the growing /path/actual messages and of the repeated /bounds.
+PATH_PERIOD_S = 1.0
+BOUNDS_PERIOD_S = 1.0
+#: Paths (/path/*, /scene lines) are subsampled to at most this many points: a 0.15 m circle drawn
+#: with 1000 points is smooth, and a growing path stays small.
+MAX_PATH_POINTS = 1000
+
+JOINT_STATE, TOOL_POINT, BOUNDS, METRICS = ("rrnn.JointState", "rrnn.ToolPoint", "rrnn.Bounds",
+                                            "rrnn.Metrics")
+
+_NS = 1_000_000_000
+
+
+# ------------------------------------------------------------------------ protobuf wire format
+# https://protobuf.dev/programming-guides/encoding/ : a key is varint(field << 3 | wire type);
+# wire type 1 = 8 bytes little-endian (double), 2 = varint length + bytes (strings, messages,
+# packed repeated scalars).
+_FIXED64, _LEN = 1, 2
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        low, n = n & 0x7F, n >> 7
+        if n:
+            out.append(low | 0x80)
+        else:
+            out.append(low)
+            return bytes(out)
+
+
+def _key(number: int, wire: int) -> bytes:
+    return _varint(number << 3 | wire)
+
+
+def _len_field(number: int, payload: bytes) -> bytes:
+    return _key(number, _LEN) + _varint(len(payload)) + payload
+
+
+def _str_field(number: int, text: str) -> bytes:
+    return _len_field(number, text.encode())
+
+
+def _int_field(number: int, value: int) -> bytes:
+    return _key(number, 0) + _varint(value)
+
+
+def _packed_doubles(number: int, values) -> bytes:
+    return _len_field(number, np.asarray(values, dtype="<f8").tobytes())
+
+
+def parse_fields(data: bytes) -> list:
+    """Top-level fields of a protobuf message: [(number, wire type, value)], value an int
+    (varint), 8 bytes (fixed64), 4 bytes (fixed32) or bytes (length-delimited). Raises ValueError
+    on a malformed message."""
+    out = []
+    pos, end = 0, len(data)
+    while pos < end:
+        key, pos = _read_varint(data, pos)
+        number, wire = key >> 3, key & 7
+        if wire == 0:
+            value, pos = _read_varint(data, pos)
+        elif wire == 1:
+            value, pos = data[pos:pos + 8], pos + 8
+        elif wire == 5:
+            value, pos = data[pos:pos + 4], pos + 4
+        elif wire == 2:
+            size, pos = _read_varint(data, pos)
+            value, pos = data[pos:pos + size], pos + size
+        else:
+            raise ValueError(f"unsupported protobuf wire type {wire} at byte {pos}")
+        if pos > end or number == 0:
+            raise ValueError("protobuf message ends inside a field")
+        out.append((number, wire, value))
+    return out
+
+
+def _read_varint(data: bytes, pos: int):
+    value = shift = 0
+    while True:
+        if pos >= len(data) or shift > 63:
+            raise ValueError("protobuf varint runs past the end of the message")
+        byte = data[pos]
+        pos += 1
+        value |= (byte & 0x7F) << shift
+        if byte < 0x80:
+            return value, pos
+        shift += 7
+
+
+# ----------------------------------------------------------------- rrnn.* schema (descriptors)
+# google/protobuf/descriptor.proto, written by hand so that no protobuf runtime is needed:
+# FileDescriptorSet.file = 1; FileDescriptorProto: name 1, package 2, message_type 4, syntax 12;
+# DescriptorProto: name 1, field 2; FieldDescriptorProto: name 1, number 3, label 4, type 5,
+# type_name 6, json_name 10.
+_TYPE_DOUBLE, _TYPE_STRING, _TYPE_MESSAGE = 1, 9, 11
+_LABEL_OPTIONAL, _LABEL_REPEATED = 1, 3
+
+
+def _field_descriptor(name: str, number: int, type_: int, repeated: bool = False,
+                      type_name: Optional[str] = None) -> bytes:
+    out = (_str_field(1, name) + _int_field(3, number)
+           + _int_field(4, _LABEL_REPEATED if repeated else _LABEL_OPTIONAL)
+           + _int_field(5, type_))
+    if type_name is not None:
+        out += _str_field(6, type_name)
+    return out + _str_field(10, name)  # json_name = name: Foxglove shows the snake_case name
+
+
+def _message_descriptor(name: str, fields: list) -> bytes:
+    return _str_field(1, name) + b"".join(_len_field(2, f) for f in fields)
+
+
+def _bounds_fields(top: int) -> list:
+    names = []
+    for k in range(top + 1):
+        names += [f"{ORDER_FIELDS[k]}_lower", f"{ORDER_FIELDS[k]}_upper"]
+    return names
+
+
+def _descriptor_set() -> bytes:
+    """All rrnn.* messages in one file, rrnn/rrnn.proto (proto3: repeated doubles are packed).
+    Every order's field exists in the schema; a log fills those of its orders."""
+    vector = _message_descriptor("Vector3", [
+        _field_descriptor(a, i + 1, _TYPE_DOUBLE) for i, a in enumerate("xyz")])
+    joint_state = _message_descriptor("JointState", [
+        _field_descriptor("t", 1, _TYPE_DOUBLE),
+        *(_field_descriptor(name, k + 2, _TYPE_DOUBLE, repeated=True)
+          for k, name in enumerate(ORDER_FIELDS))])
+    tool = _message_descriptor("ToolPoint", [
+        _field_descriptor("t", 1, _TYPE_DOUBLE),
+        *(_field_descriptor(name, i + 2, _TYPE_MESSAGE, type_name=".rrnn.Vector3")
+          for i, name in enumerate(("actual", "desired"))),
+        _field_descriptor("error_norm", 5, _TYPE_DOUBLE)])
+    bounds = _message_descriptor("Bounds", [
+        _field_descriptor("joint_names", 1, _TYPE_STRING, repeated=True),
+        *(_field_descriptor(name, i + 2, _TYPE_DOUBLE, repeated=True)
+          for i, name in enumerate(_bounds_fields(len(ORDER_FIELDS) - 1)))])
+    metrics = _message_descriptor("Metrics", [
+        _field_descriptor("metrics_json", 1, _TYPE_STRING),
+        _field_descriptor("gains", 2, _TYPE_DOUBLE, repeated=True)])
+    file = (_str_field(1, "rrnn/rrnn.proto") + _str_field(2, "rrnn")
+            + b"".join(_len_field(4, m) for m in (vector, joint_state, tool, bounds, metrics))
+            + _str_field(12, "proto3"))
+    return _len_field(1, file)
+
+
+#: The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf").
+DESCRIPTOR_SET = _descriptor_set()
+
+
+@dataclass(frozen=True)
+class SchemaSpec:
+    """A channel's schema as MCAP stores it."""
+
+    name: str
+    encoding: str
+    data: bytes
+
+
+def rrnn_schema(name: str) -> SchemaSpec:
+    return SchemaSpec(name, "protobuf", DESCRIPTOR_SET)
+
+
+def foxglove_schema(name: str) -> SchemaSpec:
+    """Foxglove's own schema of foxglove.<name>, as the SDK ships it."""
+    from foxglove import messages
+
+    schema = getattr(messages, name).get_schema()
+    return SchemaSpec(schema.name, schema.encoding, bytes(schema.data))
+
+
+# --------------------------------------------------------------- fixed-layout rrnn.* messages
+class Layout:
+    """A protobuf message in which every field is present with a fixed size, as a numpy
+    structured dtype: key and length bytes are constant columns, values are float64 columns.
+
+    items: (name, field number, count) for a double (count None) or a packed repeated double
+    (count values), or (name, field number, [sub-items]) for an embedded message.
+    """
+
+    def __init__(self, items: list):
+        self.columns: list = []      # (column name, numpy dtype)
+        self.constants: dict = {}    # column name -> its bytes
+        self.values: list = []       # value column names, in order
+        self._add(items, "")
+        self.dtype = np.dtype(self.columns)  # packed: no alignment padding
+        self.size = self.dtype.itemsize
+
+    def _add(self, items: list, prefix: str) -> int:
+        size = 0
+        for name, number, kind in items:
+            full = prefix + name
+            if isinstance(kind, list):
+                sub = Layout(kind)
+                head = _key(number, _LEN) + _varint(sub.size)
+                size += self._constant(f"{full}#", head)
+                self._add(kind, full + ".")
+                size += sub.size
+            elif kind is None:
+                size += self._constant(f"{full}#", _key(number, _FIXED64))
+                self.columns.append((full, "<f8"))
+                self.values.append(full)
+                size += 8
+            else:
+                size += self._constant(f"{full}#", _key(number, _LEN) + _varint(8 * kind))
+                self.columns.append((full, "<f8", (kind,)))
+                self.values.append(full)
+                size += 8 * kind
+        return size
+
+    def _constant(self, column: str, data: bytes) -> int:
+        self.columns.append((column, "u1", (len(data),)))
+        self.constants[column] = np.frombuffer(data, dtype=np.uint8)
+        return len(data)
+
+    def encode(self, count: int, values: dict) -> List[bytes]:
+        """`count` messages; values maps each value column to an array of leading size count."""
+        table = np.empty(count, dtype=self.dtype)
+        for column, data in self.constants.items():
+            table[column] = data
+        for column in self.values:
+            table[column] = values[column]
+        buffer = table.tobytes()
+        size = self.size
+        return [buffer[i:i + size] for i in range(0, count * size, size)]
+
+    def decode(self, payloads: List[bytes]) -> np.ndarray:
+        """The structured array of `payloads`; raises ValueError naming the first message that
+        does not have this layout."""
+        sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=len(payloads))
+        wrong = np.flatnonzero(sizes != self.size)
+        if wrong.size:
+            raise ValueError(f"message {wrong[0]} has {sizes[wrong[0]]} bytes, not the "
+                             f"{self.size} of this layout")
+        table = np.frombuffer(b"".join(payloads), dtype=self.dtype)
+        for column, data in self.constants.items():
+            bad = np.flatnonzero((table[column] != data).any(axis=1))
+            if bad.size:
+                raise ValueError(f"message {bad[0]} has other field keys than this layout "
+                                 f"(at field {column[:-1]!r})")
+        return table
+
+
+_VECTOR3 = [("x", 1, None), ("y", 2, None), ("z", 3, None)]
+
+
+def joint_state_layout(top: int, n_joints: int) -> Layout:
+    """rrnn.JointState with orders 0..top of n_joints joints."""
+    return Layout([("t", 1, None)]
+                  + [(ORDER_FIELDS[k], k + 2, n_joints) for k in range(top + 1)])
+
+
+TOOL_LAYOUT = Layout([("t", 1, None), ("actual", 2, _VECTOR3), ("desired", 3, _VECTOR3),
+                      ("error_norm", 5, None)])
+
+
+def encode_joint_states(t: np.ndarray, derivatives: np.ndarray) -> List[bytes]:
+    """t (T,) s, derivatives (K + 1, T, n) rad/s^k → T rrnn.JointState messages."""
+    layout = joint_state_layout(derivatives.shape[0] - 1, derivatives.shape[2])
+    values = {"t": t, **{ORDER_FIELDS[k]: derivatives[k] for k in range(derivatives.shape[0])}}
+    return layout.encode(len(t), values)
+
+
+def encode_tool_points(t: np.ndarray, ee: np.ndarray, ee_desired: np.ndarray,
+                       error: np.ndarray) -> List[bytes]:
+    """t (T,) s, ee, ee_desired (T, 3) m, error (T,) m → T rrnn.ToolPoint messages."""
+    values = {"t": t, "error_norm": error}
+    for name, points in (("actual", ee), ("desired", ee_desired)):
+        for i, axis in enumerate("xyz"):
+            values[f"{name}.{axis}"] = points[:, i]
+    return TOOL_LAYOUT.encode(len(t), values)
+
+
+def encode_bounds(joint_names: list, lower: np.ndarray, upper: np.ndarray) -> bytes:
+    """lower, upper (N + 1, n) rad/s^k, ±inf = none (protobuf doubles carry ±inf exactly)."""
+    out = b"".join(_str_field(1, name) for name in joint_names)
+    for k in range(len(lower)):
+        out += _packed_doubles(2 + 2 * k, lower[k]) + _packed_doubles(3 + 2 * k, upper[k])
+    return out
+
+
+def decode_bounds(data: bytes, top: int, n_joints: int):
+    """(joint names, lower (top + 1, n), upper (top + 1, n)) of an rrnn.Bounds message."""
+    names, rows = [], {}
+    for number, wire, value in parse_fields(data):
+        if number == 1 and wire == _LEN:
+            names.append(value.decode())
+        elif wire == _LEN and 2 <= number < 2 + 2 * len(ORDER_FIELDS):
+            rows[number] = np.frombuffer(value, dtype="<f8").copy()
+    lower = np.empty((top + 1, n_joints))
+    upper = np.empty((top + 1, n_joints))
+    for k in range(top + 1):
+        for number, out in ((2 + 2 * k, lower), (3 + 2 * k, upper)):
+            row = rows.get(number)
+            if row is None or row.shape != (n_joints,):
+                raise ValueError(f"field {_bounds_fields(top)[number - 2]!r} is missing or has "
+                                 f"{0 if row is None else row.size} values, not {n_joints}")
+            out[k] = row
+    return names, lower, upper
+
+
+def encode_metrics(metrics: dict, gains) -> bytes:
+    text = json.dumps(_json_safe(metrics), allow_nan=False, separators=(",", ":"))
+    out = _str_field(1, text)
+    if gains is not None:
+        out += _packed_doubles(2, gains)
+    return out
+
+
+def decode_metrics(data: bytes):
+    """(metrics dict, gains array or None) of an rrnn.Metrics message."""
+    metrics, gains = None, None
+    for number, wire, value in parse_fields(data):
+        if number == 1 and wire == _LEN:
+            metrics = json.loads(value.decode())
+        elif number == 2 and wire == _LEN:
+            gains = np.frombuffer(value, dtype="<f8").copy()
+    if metrics is None:
+        raise ValueError("no metrics_json field")
+    return metrics, gains
+
+
+# ----------------------------------------------------------------------- what a run publishes
+@dataclass
+class Stream:
+    """The messages of one channel: payloads[i] at log time times_ns[i] (ns of simulated time).
+    `latched`: one-off messages a viewer that connects later still needs (the live view repeats
+    the latest one to each new subscriber)."""
+
+    topic: str
+    schema: SchemaSpec
+    times_ns: np.ndarray
+    payloads: List[bytes]
+    latched: bool = False
+
+
+def robot_of(trace):
+    """The robot a trace ran on (`trace.robot` where the Trace has it)."""
+    robot = getattr(trace, "robot", None)
+    return robot if robot is not None else trace.scenario.robot
+
+
+def sample_stride(trace, rate_hz: Optional[float]) -> int:
+    """Every stride-th sample of the trace is logged; rate_hz None = every sample."""
+    if rate_hz is None:
+        return 1
+    if isinstance(rate_hz, bool) or not (isinstance(rate_hz, (int, float))
+                                         and math.isfinite(rate_hz) and rate_hz > 0):
+        raise _core.RrnnError(f"rate_hz (Hz) must be a finite number > 0, got {rate_hz!r}")
+    return max(1, round(1.0 / (rate_hz * sample_period(trace))))
+
+
+def sample_period(trace) -> float:
+    """Spacing (s) of the trace's samples."""
+    t = trace.t
+    return float(np.median(np.diff(t))) if len(t) > 1 else float(trace.dt)
+
+
+def streams(trace, stride: int = 1) -> List[Stream]:
+    """Every message of the run, channel by channel, logging every stride-th sample."""
+    from foxglove import messages as fm
+
+    robot = robot_of(trace)
+    base = robot.base_link
+    n_samples = len(trace.t)
+    if n_samples == 0:
+        raise _core.RrnnError("cannot log an empty trace (no samples)")
+    logged = np.arange(0, n_samples, stride)
+    t = np.asarray(trace.t, dtype=float)
+    ns = np.round(t * 1e9).astype(np.int64)
+    dt_logged = stride * sample_period(trace)
+    # The 1e-9 keeps an exact ratio (10.000000000000002) from rounding up to one more.
+    tf_every = max(1, math.ceil(1.0 / (TF_MAX_RATE_HZ * dt_logged) - 1e-9))
+    t0_ns, end_ns = int(ns[logged[0]]), int(ns[-1])
+    out = []
+
+    def add(topic, schema, times, payloads, latched=False):
+        out.append(Stream(topic, schema, np.asarray(times, dtype=np.int64), payloads, latched))
+
+    add("/joint_state", rrnn_schema(JOINT_STATE), ns[logged],
+        encode_joint_states(t[logged], trace.derivatives[:, logged]))
+    add("/tool", rrnn_schema(TOOL_POINT), ns[logged],
+        encode_tool_points(t[logged], trace.ee[logged], trace.ee_desired[logged],
+                           trace.error[logged]))
+    bounds = encode_bounds(robot.joint_names, np.asarray(trace.lower, dtype=float),
+                           np.asarray(trace.upper, dtype=float))
+    bound_times = _periodic(ns[logged], BOUNDS_PERIOD_S)
+    add("/bounds", rrnn_schema(BOUNDS), bound_times, [bounds] * len(bound_times), latched=True)
+
+    tf_idx = logged[::tf_every]
+    add("/tf", foxglove_schema("FrameTransforms"), ns[tf_idx],
+        frame_transforms(fm, robot, ns[tf_idx], trace.q[tf_idx]))
+
+    path_idx = _subsample(logged, MAX_PATH_POINTS)
+    desired_xyz = trace.ee_desired[path_idx].tolist()
+    actual_xyz = trace.ee[path_idx].tolist()
+    identity = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+    add("/path/desired", foxglove_schema("PosesInFrame"), [t0_ns], [fm.PosesInFrame(
+        timestamp=_stamp(fm, t0_ns), frame_id=base,
+        poses=[fm.Pose(position=fm.Vector3(x=x, y=y, z=z), orientation=identity)
+               for x, y, z in desired_xyz]).encode()], latched=True)
+
+    # Positions as in /tool; the orientation of the tip shows how the redundancy is used.
+    tips = np.asarray(robot.forward_kinematics(trace.q[path_idx])).reshape(-1, 4, 4)
+    quats = quaternions(tips[:, :3, :3])
+    actual = [fm.Pose(position=fm.Vector3(x=x, y=y, z=z),
+                      orientation=fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
+              for (x, y, z), q in zip(actual_xyz, quats.tolist())]
+    path_times = [int(x) for x in _periodic(ns[logged], PATH_PERIOD_S)[1:-1]] + [end_ns]
+    path_payloads = []
+    for when in path_times:
+        done = int(np.searchsorted(ns[path_idx], when, side="right"))
+        path_payloads.append(fm.PosesInFrame(timestamp=_stamp(fm, when), frame_id=base,
+                                             poses=actual[:done]).encode())
+    add("/path/actual", foxglove_schema("PosesInFrame"), path_times, path_payloads)
+
+    scene_start = fm.SceneUpdate(entities=[
+        _line_entity(fm, t0_ns, base, "desired_path", _points(fm, desired_xyz),
+                     (0.2, 0.6, 1.0, 1.0)),
+        *arm_entities(fm, robot, t0_ns, trace.q[logged[0]])]).encode()
+    scene_end = fm.SceneUpdate(entities=[_line_entity(
+        fm, end_ns, base, "actual_path", _points(fm, actual_xyz), (1.0, 0.45, 0.1, 1.0))]).encode()
+    add("/scene", foxglove_schema("SceneUpdate"), [t0_ns, end_ns], [scene_start, scene_end],
+        latched=True)
+
+    add("/metrics", rrnn_schema(METRICS), [end_ns], [encode_metrics(trace.metrics, trace.gains)],
+        latched=True)
+    return out
+
+
+def _periodic(times_ns: np.ndarray, period_s: float) -> np.ndarray:
+    """The first time, one per period after it and the last time."""
+    start, end = int(times_ns[0]), int(times_ns[-1])
+    step = int(round(period_s * _NS))
+    picks = np.arange(start, end, step, dtype=np.int64)
+    return np.append(picks, end)
+
+
+def _subsample(indices: np.ndarray, limit: int) -> np.ndarray:
+    """At most `limit` + 1 of `indices`, evenly spaced, always with the last one."""
+    step = max(1, math.ceil(len(indices) / limit))
+    picked = indices[::step]
+    return picked if picked[-1] == indices[-1] else np.append(picked, indices[-1])
+
+
+def _points(fm, xyz: list) -> list:
+    return [fm.Point3(x=x, y=y, z=z) for x, y, z in xyz]
+
+
+def _stamp(fm, ns: int):
+    sec, nsec = divmod(int(ns), _NS)
+    return fm.Timestamp(sec, nsec)
+
+
+# ------------------------------------------------------------------------- kinematics for /tf
+def link_poses_batch(robot, q: np.ndarray) -> np.ndarray:
+    """(m, L, 4, 4): the pose of every link at each of the m configurations q (m, n) rad.
+    Uses the robot's batched call where it exists; otherwise one C++ call per configuration
+    (4000 calls for 40 s at 100 Hz take ~15 ms)."""
+    batch = getattr(robot, "link_poses_batch", None)
+    if batch is not None:
+        return np.asarray(batch(q))
+    core = getattr(robot, "_core", None)
+    if core is not None:
+        return np.array([np.asarray(core.link_poses(row)) for row in q])
+    return np.array([list(robot.link_poses(row).values()) for row in q])
+
+
+def relative(parent: np.ndarray, child: np.ndarray) -> np.ndarray:
+    """parent⁻¹ · child of stacks (..., 4, 4) of rigid transforms; Rᵀ inverts an orthonormal R."""
+    R = np.swapaxes(parent[..., :3, :3], -1, -2)
+    out = np.zeros(np.broadcast_shapes(parent.shape, child.shape))
+    out[..., :3, :3] = R @ child[..., :3, :3]
+    out[..., :3, 3] = (R @ (child[..., :3, 3] - parent[..., :3, 3])[..., None])[..., 0]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def quaternions(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4) as x, y, z, w of rotation matrices (..., 3, 3). Shepperd: pivot
+    on the largest of w², x², y², z², so no square root is of a small, cancellation-prone
+    number."""
+    R = np.asarray(R, dtype=float)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    squares = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+                        1 - m00 - m11 + m22], axis=-1)  # 4w², 4x², 4y², 4z²
+    pivot = np.argmax(squares, axis=-1)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(squares, pivot[..., None], -1)[..., 0],
+                                 1e-300))
+    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], \
+        R[..., 1, 0] - R[..., 0, 1]
+    s01, s02, s12 = R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0], \
+        R[..., 1, 2] + R[..., 2, 1]
+    candidates = np.stack([
+        np.stack([d21 / s, d02 / s, d10 / s, 0.25 * s], -1),   # pivot w
+        np.stack([0.25 * s, s01 / s, s02 / s, d21 / s], -1),   # pivot x
+        np.stack([s01 / s, 0.25 * s, s12 / s, d02 / s], -1),   # pivot y
+        np.stack([s02 / s, s12 / s, 0.25 * s, d10 / s], -1),   # pivot z
+    ], axis=-2)
+    q = np.take_along_axis(candidates, pivot[..., None, None], -2)[..., 0, :]
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def frame_transforms(fm, robot, times_ns: np.ndarray, q: np.ndarray) -> List[bytes]:
+    """One foxglove.FrameTransforms per configuration: each link after the base in its parent
+    link's frame (the base link is the root frame, so it has no transform of its own)."""
+    names = robot.link_names
+    poses = link_poses_batch(robot, q)                       # (m, L, 4, 4)
+    rel = relative(poses[:, :-1], poses[:, 1:])              # (m, L - 1, 4, 4)
+    trans = rel[..., :3, 3].tolist()
+    quats = quaternions(rel[..., :3, :3]).tolist()
+    out = []
+    for when, tr, qu in zip(times_ns.tolist(), trans, quats):
+        stamp = _stamp(fm, when)
+        out.append(fm.FrameTransforms(transforms=[
+            fm.FrameTransform(timestamp=stamp, parent_frame_id=names[i],
+                              child_frame_id=names[i + 1],
+                              translation=fm.Vector3(x=p[0], y=p[1], z=p[2]),
+                              rotation=fm.Quaternion(x=r[0], y=r[1], z=r[2], w=r[3]))
+            for i, (p, r) in enumerate(zip(tr, qu))]).encode())
+    return out
+
+
+def arm_entities(fm, robot, when_ns: int, q: np.ndarray) -> list:
+    """A stick figure: in each link's frame, a segment to the next link's origin. For revolute
+    joints that offset is constant in the parent frame, so one frame-locked message follows the
+    arm through /tf for the whole run."""
+    poses = link_poses_batch(robot, np.asarray(q, dtype=float)[None])[0]
+    names = robot.link_names
+    offsets = relative(poses[:-1], poses[1:])[:, :3, 3]
+    entities = []
+    for name, offset in zip(names, offsets):
+        if np.linalg.norm(offset) < 1e-9:
+            continue
+        points = _points(fm, [[0.0, 0.0, 0.0], offset.tolist()])
+        entities.append(_line_entity(fm, when_ns, name, f"arm/{name}", points,
+                                     (0.8, 0.8, 0.8, 1.0), thickness=0.02,
+                                     scale_invariant=False, frame_locked=True))
+    return entities
+
+
+def _line_entity(fm, when_ns: int, frame: str, entity_id: str, points: list, rgba: tuple, *,
+                 thickness: float = 3.0,
+                 scale_invariant: bool = True, frame_locked: bool = False):
+    # thickness is in px when scale_invariant, else in m.
+    line = fm.LinePrimitive(
+        type=fm.LinePrimitiveLineType.LineStrip,
+        pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
+                     orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
+        thickness=thickness, scale_invariant=scale_invariant, points=points,
+        color=fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
+    return fm.SceneEntity(timestamp=_stamp(fm, when_ns), frame_id=frame,
+                          id=entity_id, lifetime=fm.Duration(0, 0),
+                          frame_locked=frame_locked, lines=[line])
+
+
+def merged_order(all_streams: List[Stream]):
+    """(stream index, message index, log time) of every message in log-time order; messages of
+    one instant keep the channel order of `all_streams` (joint state before tool before /tf)."""
+    times = np.concatenate([s.times_ns for s in all_streams])
+    which = np.concatenate([np.full(len(s.times_ns), i) for i, s in enumerate(all_streams)])
+    index = np.concatenate([np.arange(len(s.times_ns)) for s in all_streams])
+    order = np.argsort(times, kind="stable")
+    return which[order], index[order], times[order]
+
