@@ -1,21 +1,35 @@
-"""MCAP logs: round trip, Foxglove-readable channels, metadata, atomic writes and errors."""
+"""MCAP logs: round trip, Foxglove-readable channels and paths, metadata, atomic writes, verified
+reads of damaged files.
+
+The files are read here with independent tools where that is possible: the `mcap` package for
+the container and `google.protobuf` (loading the schemas stored in the file) for the messages.
+"""
 
 import dataclasses
 import json
 import math
 import os
+import pathlib
+import re
+import struct
+import time
 
 import numpy as np
 import pytest
+from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
 
 import rrnn
+from rrnn import foxglove as fg
 from rrnn import log
 
 ARRAYS = ("t", "q", "derivatives", "ee", "ee_desired", "error", "lower", "upper")
 FOXGLOVE = {"/tf": "foxglove.FrameTransforms", "/path/desired": "foxglove.PosesInFrame",
             "/path/actual": "foxglove.PosesInFrame", "/scene": "foxglove.SceneUpdate"}
+RRNN = {"/joint_state": "rrnn.JointState", "/tool": "rrnn.ToolPoint", "/bounds": "rrnn.Bounds",
+        "/metrics": "rrnn.Metrics"}
+README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 
 @pytest.fixture(scope="module")
@@ -28,11 +42,44 @@ def circle_log(circle, tmp_path_factory):
     return log.write(circle, tmp_path_factory.mktemp("log") / "circle.mcap")
 
 
-def _messages(path, topic=None):
-    """[(schema, channel, message, decoded JSON)] in log-time order."""
+@pytest.fixture(scope="module")
+def short_log(tmp_path_factory):
+    """A small log for the damage tests: each read costs little, so many can run."""
+    trace = rrnn.simulate(rrnn.Scenario.preset("circle", duration=0.3), "rrnn", 3)
+    path = log.write(trace, tmp_path_factory.mktemp("short") / "short.mcap")
+    return path, log.read(path)
+
+
+# ------------------------------------------------------------------------ independent decoding
+def _summary(path):
     with open(path, "rb") as f:
-        return [(s, c, m, json.loads(m.data))
-                for s, c, m in make_reader(f).iter_messages(topics=topic)]
+        return make_reader(f).get_summary()
+
+
+def _decoder(schema):
+    """Message class for `schema` (a stored MCAP schema), built by google.protobuf from the
+    FileDescriptorSet in the file: what Foxglove does with a protobuf channel."""
+    files = list(descriptor_pb2.FileDescriptorSet.FromString(schema.data).file)
+    pool = descriptor_pool.DescriptorPool()
+    added = set()
+    while files:  # dependencies first
+        ready = [f for f in files if set(f.dependency) <= added]
+        assert ready, f"unresolvable dependencies in the schema of {schema.name}"
+        for f in ready:
+            pool.Add(f)
+            added.add(f.name)
+            files.remove(f)
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+
+
+def _messages(path, topic):
+    """[(mcap message, decoded protobuf)] of `topic`, in log-time order."""
+    with open(path, "rb") as f:
+        out, classes = [], {}
+        for schema, _, message in make_reader(f).iter_messages(topics=[topic]):
+            cls = classes.setdefault(schema.id, _decoder(schema))
+            out.append((message, cls.FromString(message.data)))
+    return out
 
 
 def _assert_same_trace(back, trace):
@@ -64,6 +111,7 @@ def _assert_same_scenario(back, scenario):
             assert a == b, f.name
 
 
+# ----------------------------------------------------------------------------------- round trip
 def test_round_trip_rrnn(circle, circle_log):
     back = log.read(circle_log)
     _assert_same_trace(back, circle)
@@ -72,8 +120,8 @@ def test_round_trip_rrnn(circle, circle_log):
 
 
 def test_round_trip_baseline_with_array_fields(tmp_path):
-    # Waypoints, (2, n) bounds, explicit gains and unbounded orders: every kind of field, and ±inf
-    # bounds that must come back from JSON null.
+    # Waypoints, (2, n) bounds, explicit gains and unbounded orders: every kind of field, and
+    # ±inf bounds that must come back as ±inf.
     n = 7
     scenario = rrnn.Scenario.preset(
         "waypoints", duration=0.5, gains=[3.0, 4.0, 5.0],
@@ -86,70 +134,188 @@ def test_round_trip_baseline_with_array_fields(tmp_path):
     assert back.gains is None
 
 
-def test_json_has_no_nan_or_infinity(tmp_path):
-    trace = rrnn.simulate(rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2)), "pinv")
-    path = log.write(trace, tmp_path / "line.mcap")
-    for _, _, message, _ in _messages(path):
-        # strict parsing: Python's json accepts NaN/Infinity unless told otherwise
-        json.loads(message.data, parse_constant=lambda c: pytest.fail(f"{c} in JSON"))
-    (_, _, _, bounds), = _messages(path, "/bounds")
-    assert bounds["upper"][2] == [None] * 7 and bounds["lower"][1] == [-0.2] * 7
+def test_rate_hz_subsamples(circle, tmp_path):
+    back = log.read(log.write(circle, tmp_path / "c100.mcap", rate_hz=100))
+    assert len(back.t) == 200  # 1/10 of the 2000 samples
+    for name in ("t", "q", "ee", "ee_desired", "error"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name)[::10])
+    np.testing.assert_array_equal(back.derivatives, circle.derivatives[:, ::10])
+    assert back.metrics == circle.metrics
+    assert len(_messages(tmp_path / "c100.mcap", "/tf")) == 100  # 50 Hz at most
 
 
+@pytest.mark.parametrize("rate", [0, -5.0, math.nan, math.inf, "100", True])
+def test_bad_rate_raises(circle, tmp_path, rate):
+    with pytest.raises(rrnn.RrnnError, match="rate_hz") as info:
+        log.write(circle, tmp_path / "x.mcap", rate_hz=rate)
+    assert isinstance(info.value, log.LogError)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_progress_reaches_one(circle, tmp_path):
+    seen = []
+    log.write(circle, tmp_path / "p.mcap", progress=seen.append)
+    assert len(seen) >= 3  # 2000 + 2000 + ... messages: at least two intermediate reports
+    assert all(0 < a < b for a, b in zip(seen, seen[1:]))
+    assert seen[-1] == 1.0
+
+
+# ------------------------------------------------------------------------- channels and schemas
 def test_channels_schemas_and_encodings(circle_log):
-    with open(circle_log, "rb") as f:
-        summary = make_reader(f).get_summary()
+    from foxglove import messages
+
+    summary = _summary(circle_log)
     by_topic = {c.topic: c for c in summary.channels.values()}
-    assert set(by_topic) == {"/joint_state", "/tool", "/bounds", "/metrics", *FOXGLOVE}
-    for topic, channel in by_topic.items():
+    assert set(by_topic) == {*RRNN, *FOXGLOVE}
+    for topic, name in {**RRNN, **FOXGLOVE}.items():
+        channel = by_topic[topic]
         schema = summary.schemas[channel.schema_id]
-        assert channel.message_encoding == "json", topic
-        assert schema.encoding == "jsonschema", topic
-        assert json.loads(schema.data)["title"] == schema.name, topic
-    for topic, name in FOXGLOVE.items():
-        assert summary.schemas[by_topic[topic].schema_id].name == name
-    # each schema and channel registered once
-    assert len(summary.channels) == 8 and len(summary.schemas) == 7
+        assert (channel.message_encoding, schema.encoding, schema.name) == \
+            ("protobuf", "protobuf", name), topic
+        if name.startswith("foxglove."):
+            # Foxglove's own schema, byte for byte as the SDK ships it: the 3D panel knows it.
+            official = getattr(messages, name.split(".")[1]).get_schema()
+            assert schema.data == bytes(official.data), topic
+        else:
+            assert schema.data == fg.DESCRIPTOR_SET, topic
     counts = summary.statistics.channel_message_counts
     ids = {t: c.id for t, c in by_topic.items()}
-    assert counts[ids["/bounds"]] == counts[ids["/metrics"]] == counts[ids["/path/desired"]] == 1
+    assert counts[ids["/metrics"]] == counts[ids["/path/desired"]] == 1
+    assert counts[ids["/scene"]] == 2
     assert counts[ids["/joint_state"]] == counts[ids["/tool"]] == 2000
+    assert counts[ids["/tf"]] == 100  # 1 kHz samples, /tf at 50 Hz
+    assert counts[ids["/bounds"]] == 3  # t = 0, 1 s and the end: a line in a plot
 
 
-def test_times_are_simulated_nanoseconds(circle, circle_log):
+def test_joint_state_fields_decode_to_the_trace(circle, circle_log):
     msgs = _messages(circle_log, "/joint_state")
-    for (_, _, m, d), t in zip(msgs, circle.t):
-        assert m.log_time == m.publish_time == round(t * 1e9)
-        assert d["timestamp"]["sec"] * 10**9 + d["timestamp"]["nsec"] == m.log_time
-        assert 0 <= d["timestamp"]["nsec"] < 10**9
-    assert msgs[-1][3]["timestamp"] == {"sec": 1, "nsec": 999000000}
-    np.testing.assert_array_equal(msgs[7][3]["top_derivative"], circle.derivatives[-1, 7])
-    assert len(msgs[7][3]["derivatives"]) == 6
+    fields = [f.name for f in msgs[0][1].DESCRIPTOR.fields]
+    assert fields == ["t", *fg.ORDER_FIELDS]
+    times = np.round(circle.t * 1e9).astype(np.int64)
+    for i, (message, decoded) in enumerate(msgs):
+        assert message.log_time == message.publish_time == times[i]
+        assert decoded.t == circle.t[i]
+        for k, name in enumerate(fg.ORDER_FIELDS[:6]):
+            np.testing.assert_array_equal(getattr(decoded, name), circle.derivatives[k, i])
+        assert list(decoded.d6) == []  # orders above the run's top order stay empty
+    tool = _messages(circle_log, "/tool")
+    for i in (0, 777, 1999):
+        d = tool[i][1]
+        np.testing.assert_array_equal([d.actual.x, d.actual.y, d.actual.z], circle.ee[i])
+        np.testing.assert_array_equal([d.desired.x, d.desired.y, d.desired.z],
+                                      circle.ee_desired[i])
+        assert d.error_norm == circle.error[i]
 
 
+def test_bounds_per_order_fields(tmp_path):
+    trace = rrnn.simulate(rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2)), "pinv")
+    path = log.write(trace, tmp_path / "line.mcap")
+    (_, first), *_ = _messages(path, "/bounds")
+    assert list(first.joint_names) == trace.scenario.robot.joint_names
+    assert list(first.velocity_lower) == [-0.2] * 7 and list(first.position_upper) == [2.0] * 7
+    assert list(first.acceleration_upper) == [math.inf] * 7  # unbounded order: ±inf
+    assert list(first.acceleration_lower) == [-math.inf] * 7
+
+
+def test_metrics_message(circle, circle_log):
+    (_, metrics), = _messages(circle_log, "/metrics")
+    assert json.loads(metrics.metrics_json) == circle.metrics
+    np.testing.assert_array_equal(metrics.gains, circle.gains)
+
+
+# ----------------------------------------------------- message paths: Foxglove's grammar + schema
+# Foxglove's message path syntax (https://docs.foxglove.dev/docs/visualization/message-path-syntax):
+# a topic name, then a chain of `.field` (drill into a nested field) and `[index]` (index into an
+# array, negative from the end), one level per step. Slices, filters and math modifiers exist
+# too; the paths rrnn documents use none of them, so the check below rejects them.
+_TOPIC = r"/[A-Za-z0-9_]+(?:/[A-Za-z0-9_]+)*"
+_STEP = r"\.[A-Za-z_][A-Za-z0-9_]*|\[-?[0-9]+\]"
+_PATH = re.compile(rf"({_TOPIC})((?:{_STEP})*)")
+
+
+def _check_path(path: str, schemas: dict, n_joints: int) -> None:
+    match = _PATH.fullmatch(path)
+    assert match, f"{path!r} is not a Foxglove message path (topic, then .field / [index])"
+    topic, rest = match.groups()
+    assert topic in schemas, f"{path!r}: no channel {topic}"
+    descriptor = schemas[topic].DESCRIPTOR
+    repeated = False
+    for step in re.findall(_STEP, rest):
+        if step.startswith("."):
+            assert descriptor is not None and not repeated, \
+                f"{path!r}: {step} applied to a value without fields"
+            field = descriptor.fields_by_name.get(step[1:])
+            assert field is not None, f"{path!r}: {descriptor.full_name} has no field {step[1:]}"
+            repeated = field.is_repeated
+            descriptor = field.message_type
+        else:
+            assert repeated, f"{path!r}: {step} indexes a value that is not an array"
+            assert -n_joints <= int(step[1:-1]) < n_joints, f"{path!r}: index out of range"
+            repeated = False
+
+
+def _documented_paths(text: str) -> list:
+    """Every `...` span of `text` that starts with / and is not a file path."""
+    spans = re.findall(r"`(/[^`\s]*)`", text)
+    return [s for s in spans if not re.search(r"\.(md|py|sh|cpp|hpp|urdf|mcap)$", s)]
+
+
+@pytest.fixture(scope="module")
+def schemas(circle_log):
+    summary = _summary(circle_log)
+    return {c.topic: _decoder(summary.schemas[c.schema_id]) for c in summary.channels.values()}
+
+
+def test_message_path_check_rejects_bad_paths(schemas):
+    for bad in ("/joint_state.derivatives[1][3]", "/joint_state.velocity.x", "/nope.x",
+                "/joint_state.velocity[7]", "/tool[0]", "joint_state.velocity[0]",
+                "/joint_state.velocity[1:3]"):
+        with pytest.raises(AssertionError):
+            _check_path(bad, schemas, 7)
+    for good in ("/joint_state.velocity[3]", "/joint_state.crackle[-1]", "/tool.actual.x",
+                 "/bounds.jerk_upper[0]", "/tf.transforms[2].translation.z", "/scene"):
+        _check_path(good, schemas, 7)
+
+
+def test_module_documented_paths_are_plottable(schemas):
+    paths = re.findall(r"(/[a-z_/]+(?:\.[a-z_]+|\[[0-9]+\])+)", fg.__doc__)
+    assert "/joint_state.velocity[3]" in paths
+    for path in paths:
+        _check_path(path, schemas, 7)
+
+
+def test_readme_paths_are_plottable(schemas):
+    paths = _documented_paths(README.read_text())
+    assert any("." in p for p in paths), "README shows no plot path"
+    for path in paths:
+        _check_path(path, schemas, 7)
+
+
+# ------------------------------------------------------------------- foxglove.* message content
 def _to_matrix(tf):
-    x, y, z, w = (tf["rotation"][k] for k in "xyzw")
+    x, y, z, w = tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w
     R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                   [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
                   [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
     T = np.eye(4)
     T[:3, :3] = R
-    T[:3, 3] = [tf["translation"][k] for k in "xyz"]
+    T[:3, 3] = [tf.translation.x, tf.translation.y, tf.translation.z]
     return T
 
 
 def test_tf_chains_to_forward_kinematics(circle, circle_log):
     robot = circle.scenario.robot
     msgs = _messages(circle_log, "/tf")
-    assert len(msgs) == 200  # 1 kHz samples, /tf decimated to 100 Hz
     times_ns = np.round(circle.t * 1e9).astype(np.int64)
-    for _, _, message, d in msgs[::37] + [msgs[-1]]:
-        transforms = d["transforms"]
+    for message, d in msgs[::17] + [msgs[-1]]:
+        transforms = list(d.transforms)
         # One transform per link; the base link is the root frame, not a child of anything.
-        assert [tf["child_frame_id"] for tf in transforms] == robot.link_names[1:]
-        assert [tf["parent_frame_id"] for tf in transforms] == robot.link_names[:-1]
+        assert [tf.child_frame_id for tf in transforms] == robot.link_names[1:]
+        assert [tf.parent_frame_id for tf in transforms] == robot.link_names[:-1]
         i = int(np.searchsorted(times_ns, message.log_time))
         assert times_ns[i] == message.log_time
+        stamp = transforms[0].timestamp
+        assert stamp.seconds * 10**9 + stamp.nanos == message.log_time
         T = np.eye(4)
         for tf, (name, pose) in zip(transforms, list(robot.link_poses(circle.q[i]).items())[1:]):
             T = T @ _to_matrix(tf)
@@ -157,27 +323,46 @@ def test_tf_chains_to_forward_kinematics(circle, circle_log):
         np.testing.assert_allclose(T, robot.forward_kinematics(circle.q[i]), atol=1e-9)
 
 
+def test_quaternions_of_every_pivot():
+    # Rotations by π and near π about each axis exercise all four branches of Shepperd's method.
+    rng = np.random.default_rng(3)
+    axes = np.vstack([np.eye(3), rng.normal(size=(50, 3))])
+    angles = np.concatenate([[math.pi] * 3, rng.uniform(-math.pi, math.pi, 50)])
+    for axis, angle in zip(axes, angles):
+        axis = axis / np.linalg.norm(axis)
+        K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
+        x, y, z, w = fg.quaternions(R)
+        expected = np.append(axis * math.sin(angle / 2), math.cos(angle / 2))
+        assert min(np.abs(np.array([x, y, z, w]) - expected).max(),
+                   np.abs(np.array([x, y, z, w]) + expected).max()) < 1e-12
+
+
 def test_paths_and_scene(circle, circle_log):
     base = circle.scenario.robot.base_link
-    (_, _, _, desired), = _messages(circle_log, "/path/desired")
-    assert desired["frame_id"] == base
-    pts = np.array([[p["position"][k] for k in "xyz"] for p in desired["poses"]])
+    (_, desired), = _messages(circle_log, "/path/desired")
+    assert desired.frame_id == base
+    pts = np.array([[p.position.x, p.position.y, p.position.z] for p in desired.poses])
     np.testing.assert_array_equal(pts[0], circle.ee_desired[0])
     np.testing.assert_array_equal(pts[-1], circle.ee_desired[-1])
     actual = _messages(circle_log, "/path/actual")
-    assert len(actual) >= 2 and all(d["frame_id"] == base for *_, d in actual)
-    assert len(actual[-1][3]["poses"]) == len(desired["poses"])  # full path at the end
+    assert len(actual) >= 2 and all(d.frame_id == base for _, d in actual)
+    assert len(actual[-1][1].poses) == len(desired.poses)  # full path at the end
+    sizes = [len(d.poses) for _, d in actual]
+    assert sizes == sorted(sizes)  # the path grows
 
-    first, last = (d for *_, d in _messages(circle_log, "/scene"))
-    ids = [e["id"] for e in first["entities"]]
+    (_, first), (_, last) = _messages(circle_log, "/scene")
+    ids = [e.id for e in first.entities]
     assert "desired_path" in ids and any(i.startswith("arm/") for i in ids)
-    line = first["entities"][ids.index("desired_path")]["lines"][0]
-    assert line["type"] == 0 and len(line["points"]) == len(desired["poses"])
-    assert [e["id"] for e in last["entities"]] == ["actual_path"]
-    end = last["entities"][0]["lines"][0]["points"][-1]
-    np.testing.assert_allclose([end[k] for k in "xyz"], circle.ee[-1], atol=1e-12)
+    assert all(e.frame_locked for e in first.entities if e.id.startswith("arm/"))
+    line = first.entities[ids.index("desired_path")].lines[0]
+    assert line.type == 0 and len(line.points) == len(desired.poses)  # LINE_STRIP
+    assert [e.id for e in last.entities] == ["actual_path"]
+    end = last.entities[0].lines[0].points[-1]
+    np.testing.assert_array_equal([end.x, end.y, end.z], circle.ee[-1])
 
 
+# ------------------------------------------------------------------------ metadata, attachment
 def test_metadata(circle, circle_log):
     with open(circle_log, "rb") as f:
         metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
@@ -187,6 +372,9 @@ def test_metadata(circle, circle_log):
     run = {k: json.loads(v) for k, v in metadata["rrnn.run"].items()}
     assert run["rrnn_version"] == rrnn.__version__
     assert (run["method"], run["orders"], run["dt"]) == ("rrnn", 5, circle.dt)
+    import hashlib
+
+    assert run["urdf_sha256"] == hashlib.sha256(circle.scenario.robot.urdf.encode()).hexdigest()
 
 
 def test_urdf_attachment(circle, circle_log):
@@ -196,63 +384,83 @@ def test_urdf_attachment(circle, circle_log):
     assert attachments[0].data.decode() == circle.scenario.robot.urdf
 
 
-def test_rate_hz_subsamples(circle, tmp_path):
-    back = log.read(log.write(circle, tmp_path / "c100.mcap", rate_hz=100))
-    assert len(back.t) == 200  # 1/10 of the 2000 samples
-    for name in ("t", "q", "ee", "ee_desired", "error"):
-        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name)[::10])
-    np.testing.assert_array_equal(back.derivatives, circle.derivatives[:, ::10])
-    assert back.metrics == circle.metrics
-    assert len(_messages(tmp_path / "c100.mcap", "/tf")) == 200
+# ------------------------------------------------------------------------------- atomic writes
+def test_failed_write_leaves_nothing(circle, tmp_path, monkeypatch):
+    # Interrupted midway: the file already holds chunks of messages.
+    monkeypatch.setattr(log, "_PROGRESS_EVERY", 100)
+    for error in (RuntimeError("boom"), KeyboardInterrupt()):
+        seen = []
+
+        def interrupt(fraction):
+            seen.append(fraction)
+            if fraction > 0.5:
+                raise error
+
+        with pytest.raises(type(error)):
+            log.write(circle, tmp_path / "run.mcap", progress=interrupt)
+        assert 0.5 < seen[-1] < 1.0
+        assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("rate", [0, -5.0, math.nan, math.inf, "100"])
-def test_bad_rate_raises(circle, tmp_path, rate):
-    with pytest.raises(ValueError, match="rate_hz"):
-        log.write(circle, tmp_path / "x.mcap", rate_hz=rate)
-    assert list(tmp_path.iterdir()) == []
-
-
-@pytest.mark.parametrize("error", [RuntimeError("boom"), KeyboardInterrupt()])
-def test_failed_write_leaves_nothing(circle, tmp_path, monkeypatch, error):
-    calls = []
-    real = log._frame_transforms
-
-    def failing(*args):
-        calls.append(1)
-        if len(calls) == 50:  # midway: the file already holds chunks of messages
-            raise error
-        return real(*args)
-
-    monkeypatch.setattr(log, "_frame_transforms", failing)
-    with pytest.raises(type(error)):
-        log.write(circle, tmp_path / "run.mcap")
-    assert len(calls) == 50
-    assert list(tmp_path.iterdir()) == []
-
-
-def test_failed_write_keeps_existing_file(circle, tmp_path, monkeypatch):
+def test_failed_write_keeps_existing_file(circle, tmp_path):
     target = tmp_path / "run.mcap"
     target.write_bytes(b"previous")
 
-    def failing(*args):
+    def failing(fraction):
         raise RuntimeError("boom")
 
-    monkeypatch.setattr(log, "_arm_entities", failing)
     with pytest.raises(RuntimeError):
-        log.write(circle, target)
+        log.write(circle, target, progress=failing)
     assert target.read_bytes() == b"previous"
     assert [p.name for p in tmp_path.iterdir()] == ["run.mcap"]
 
 
+def test_temp_name_is_short_and_hidden(circle, tmp_path, monkeypatch):
+    names = []
+    real = log._create_temp
+
+    def spy(target):
+        tmp, fd = real(target)
+        names.append(tmp.name)
+        return tmp, fd
+
+    monkeypatch.setattr(log, "_create_temp", spy)
+    longest = tmp_path / ("x" * (os.pathconf(tmp_path, "PC_NAME_MAX") - 5) + ".mcap")
+    log.write(circle, longest)  # a legal name stays legal: the temp name does not derive from it
+    assert longest.is_file()
+    assert re.fullmatch(r"\.rrnn-[0-9a-f]{8}\.tmp", names[0])
+
+
+def test_stale_temps_are_removed(circle, tmp_path):
+    old = time.time() - 2 * log.STALE_TEMP_AGE_S
+    stale = tmp_path / ".rrnn-0123abcd.tmp"
+    fresh = tmp_path / ".rrnn-89abcdef.tmp"  # another writer may be filling it right now
+    other = tmp_path / ".rrnn-notours.tmp"
+    for p in (stale, fresh, other):
+        p.write_bytes(b"partial")
+    os.utime(stale, (old, old))
+    os.utime(other, (old, old))
+    log.write(circle, tmp_path / "run.mcap")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        [fresh.name, other.name, "run.mcap"])
+
+
+def test_refuses_pipe(circle, tmp_path):
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    with pytest.raises(log.LogError, match="not a regular file"):
+        log.write(circle, fifo)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
+
+
 def test_missing_directory_raises(circle, tmp_path):
     missing = tmp_path / "no" / "such"
-    with pytest.raises(ValueError, match="does not exist") as info:
+    with pytest.raises(rrnn.RrnnError, match="does not exist") as info:
         log.write(circle, missing / "run.mcap")
     assert str(missing) in str(info.value)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
-    with pytest.raises(ValueError, match="does not exist") as info:
+    with pytest.raises(rrnn.RrnnError, match="does not exist") as info:
         log.write(circle, a_file / "run.mcap")
     assert str(a_file) in str(info.value)
 
@@ -267,7 +475,7 @@ def test_unwritable_directory_raises(circle, tmp_path, monkeypatch):
             real_access = os.access
             monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if str(p) == str(locked)
                                 else real_access(p, mode, **kw))
-        with pytest.raises(ValueError, match="not writable") as info:
+        with pytest.raises(rrnn.RrnnError, match="not writable") as info:
             log.write(circle, locked / "run.mcap")
         assert str(locked) in str(info.value)
         assert list(locked.iterdir()) == []
@@ -275,13 +483,131 @@ def test_unwritable_directory_raises(circle, tmp_path, monkeypatch):
         locked.chmod(0o700)
 
 
-def test_read_rejects_other_files(tmp_path, circle_log):
+# ------------------------------------------------------------------------------ verified reads
+def _same(a, b) -> bool:
+    try:
+        _assert_same_trace(a, b)
+        _assert_same_scenario(a.scenario, b.scenario)
+        return True
+    except AssertionError:
+        return False
+
+
+def _record_starts(data: bytes) -> list:
+    """Offsets of the top-level MCAP records (opcode u8, length u64, body)."""
+    out, pos = [], 8
+    while pos + 9 <= len(data) - 8:
+        out.append(pos)
+        pos += 9 + struct.unpack_from("<Q", data, pos + 1)[0]
+    return out
+
+
+def _expect_clean_failure(path, where):
+    with pytest.raises(log.LogError) as info:
+        log.read(path)
+    message = str(info.value)
+    assert str(path) in message, where
+    assert "not an rrnn" not in message, f"{where}: a damaged rrnn log called foreign: {message}"
+    return message
+
+
+def test_flipped_bytes_fail_cleanly_or_change_nothing(short_log, tmp_path):
+    path, original = short_log
+    data = path.read_bytes()
+    rng = np.random.default_rng(20250610)
+    # Seeded positions all over the file, plus each record's opcode and length and the
+    # first/last byte of each record body: headers, chunks, CRC fields, footer, magic.
+    positions = set(rng.integers(0, len(data), 300).tolist())
+    for start in _record_starts(data):
+        positions |= {start, start + 1, start + 8, start + 9}
+    positions |= {0, 7, len(data) - 1, len(data) - 8, len(data) - 9}
+    damaged = tmp_path / "damaged.mcap"
+    failures = 0
+    for pos in sorted(p for p in positions if 0 <= p < len(data)):
+        broken = bytearray(data)
+        broken[pos] ^= int(rng.integers(1, 256))
+        damaged.write_bytes(bytes(broken))
+        try:
+            back = log.read(damaged)
+        except log.LogError as exc:
+            message = str(exc)
+            assert str(damaged) in message, pos
+            assert "not an rrnn" not in message, (pos, message)
+            failures += 1
+            continue
+        assert _same(back, original), f"byte {pos} flipped: read returned different data"
+    assert failures == len(positions)  # every byte of a log is under some CRC
+
+
+def test_chunk_damage_names_the_chunk(short_log, tmp_path):
+    path, _ = short_log
+    data = bytearray(path.read_bytes())
+    chunk = next(p for p in _record_starts(bytes(data)) if data[p] == 0x06)
+    data[chunk + 9 + 8 * 3 + 4 + 4 + 4 + 8 + 30] ^= 0x55  # inside the compressed records
+    damaged = tmp_path / "d.mcap"
+    damaged.write_bytes(bytes(data))
+    message = _expect_clean_failure(damaged, "chunk")
+    assert f"chunk at byte {chunk}" in message
+    assert "CRC" in message or "decompress" in message
+
+
+def test_truncated_logs_fail_cleanly(short_log, tmp_path):
+    path, _ = short_log
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    for length in (0, 5, 8, 12, 100, 1000, len(data) // 3, len(data) // 2, len(data) - 30,
+                   len(data) - 9, len(data) - 1):
+        cut.write_bytes(data[:length])
+        message = _expect_clean_failure(cut, length)
+        assert ("truncated" in message or "MCAP magic" in message or "damaged" in message), \
+            message
+
+
+def _rewrite(source, target, urdf: bytes):
+    """A copy of `source` with another URDF attachment and valid CRCs throughout."""
+    with open(source, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metadata = list(reader.iter_metadata())
+        attachments = list(reader.iter_attachments())
+        messages = list(reader.iter_messages())
+    with open(target, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        schema_ids = {s.id: writer.register_schema(s.name, s.encoding, s.data)
+                      for s in summary.schemas.values()}
+        channel_ids = {c.id: writer.register_channel(c.topic, c.message_encoding,
+                                                     schema_ids[c.schema_id])
+                       for c in summary.channels.values()}
+        for m in metadata:
+            writer.add_metadata(m.name, m.metadata)
+        for a in attachments:
+            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, urdf)
+        for _, channel, message in messages:
+            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
+                               message.publish_time)
+        writer.finish()
+
+
+def test_edited_urdf_attachment_is_refused(short_log, tmp_path):
+    path, original = short_log
+    urdf = original.scenario.robot.urdf
+    copy = tmp_path / "copy.mcap"
+    _rewrite(path, copy, urdf.encode())
+    assert _same(log.read(copy), original)  # the rewrite itself is faithful
+    edited = tmp_path / "edited.mcap"
+    _rewrite(path, edited, urdf.replace('lower="-2.9670597283903604"', 'lower="-1.0"', 1).encode())
+    assert edited.read_bytes() != copy.read_bytes()
+    message = _expect_clean_failure(edited, "urdf")
+    assert "robot.urdf" in message and "SHA-256" in message
+
+
+def test_read_rejects_other_files(tmp_path):
     text = tmp_path / "notes.txt"
     text.write_text("not an MCAP file\n")
-    truncated = tmp_path / "truncated.mcap"
-    truncated.write_bytes(circle_log.read_bytes()[:5000])
-    empty = tmp_path / "empty.mcap"
-    empty.write_bytes(b"")
+    with pytest.raises(log.LogError, match="MCAP magic") as info:
+        log.read(text)
+    assert str(text) in str(info.value)
     foreign = tmp_path / "foreign.mcap"  # a valid MCAP, but not one of ours
     with open(foreign, "wb") as f:
         writer = Writer(f)
@@ -290,10 +616,9 @@ def test_read_rejects_other_files(tmp_path, circle_log):
         channel = writer.register_channel("/x", "json", schema)
         writer.add_message(channel, 0, b"{}", 0)
         writer.finish()
-    for path in (text, truncated, empty, foreign):
-        with pytest.raises(ValueError, match="not an rrnn MCAP log") as info:
-            log.read(path)
-        assert str(path) in str(info.value)
-    with pytest.raises(ValueError, match="cannot read") as info:
+    with pytest.raises(log.LogError, match="not an rrnn log") as info:
+        log.read(foreign)
+    assert str(foreign) in str(info.value)
+    with pytest.raises(log.LogError, match="cannot read") as info:
         log.read(tmp_path / "absent.mcap")
     assert "absent.mcap" in str(info.value)
