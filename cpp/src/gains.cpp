@@ -25,6 +25,7 @@
 
 #include "format.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/limits.hpp"
 
 namespace rrnn {
 
@@ -381,6 +382,186 @@ std::string GainReport::to_string() const {
   s += " Discrete loop (zero-order hold): spectral radius " + fmt4(spectral_radius) +
        (orders > 1 ? ", inner loop " + fmt4(inner_spectral_radius) : std::string()) +
        " (stable below 1).";
+  return s;
+}
+
+Eigen::VectorXd pole_placement_gains(int orders, double p) {
+  const std::string who = "pole_placement_gains";
+  check_orders(orders, who);
+  check_positive(p, who, "pole p", " 1/s");
+  Eigen::VectorXd k(orders);
+  for (int j = 1; j <= orders; ++j) k(j - 1) = static_cast<double>(j) / (orders - j + 1) * p;
+  return k;
+}
+
+Eigen::VectorXd joint_characteristic_polynomial(const Eigen::VectorXd& gains) {
+  const std::string who = "joint_characteristic_polynomial";
+  check_gain_vector(gains, who);
+  const int n = static_cast<int>(gains.size());
+  Eigen::VectorXd poly(n + 1);
+  poly(0) = 1;
+  // Coefficient of s^(N-m) is the product of the m outermost gains kN...k(N-m+1).
+  for (int m = 1; m <= n; ++m) poly(m) = poly(m - 1) * gains(n - m);
+  return poly;
+}
+
+namespace {
+
+// |e^(k)(t)| / (p^k e0) at x = p t for the all-poles-at--p response from rest. With
+// g(x) = exp(-x) sum_{m<N} x^m / m! one has g'(x) = -x^(N-1) exp(-x) / (N-1)!, so
+// g^(k) = -exp(-x) P_k(x) / (N-1)! with P_k = exp(x) d^(k-1)/dx^(k-1) [x^(N-1) exp(-x)]
+//       = sum_i C(k-1, i) (-1)^(k-1-i) (N-1)! / (N-1-i)! x^(N-1-i)   (Leibniz rule).
+class ResponseDerivative {
+ public:
+  ResponseDerivative(int orders, int k) : coefficients_(orders, 0.0) {
+    const int n = orders - 1, j = k - 1;
+    double binom = 1;  // C(j, i)
+    for (int i = 0; i <= std::min(j, n); ++i) {
+      if (i > 0) binom = binom * (j - i + 1) / i;
+      const double sign = ((j - i) % 2) ? -1.0 : 1.0;
+      coefficients_[n - i] = sign * binom / factorial(n - i);  // the (N-1)! cancels
+    }
+  }
+  double operator()(double x) const {
+    double sum = 0;
+    for (std::size_t i = coefficients_.size(); i-- > 0;) sum = sum * x + coefficients_[i];
+    return std::abs(std::exp(-x) * sum);
+  }
+
+ private:
+  std::vector<double> coefficients_;  // of x^0 .. x^(N-1)
+};
+
+}  // namespace
+
+Eigen::VectorXd pole_response_peaks(int orders) {
+  check_orders(orders, "pole_response_peaks");
+  Eigen::VectorXd c(orders);
+  // Beyond x = 8 N + 60, exp(-x) x^(N-1) is below 1e-20 of its peak. Every local maximum on the
+  // grid is refined by golden section inside its two cells, so a peak narrower than a cell
+  // (there are none: the polynomial has degree < 8) is the only way to miss the largest.
+  const double x_end = 8.0 * orders + 60.0;
+  constexpr double kCell = 1e-2;
+  const int cells = static_cast<int>(x_end / kCell);
+  const double golden = 0.5 * (std::sqrt(5.0) - 1.0);
+  std::vector<double> v(static_cast<std::size_t>(cells) + 2);
+  for (int k = 1; k <= orders; ++k) {
+    const ResponseDerivative f(orders, k);
+    for (int i = 0; i <= cells + 1; ++i) v[static_cast<std::size_t>(i)] = f(i * kCell);
+    double best = v[0];
+    for (int i = 1; i <= cells; ++i) {
+      const std::size_t u = static_cast<std::size_t>(i);
+      if (!(v[u] >= v[u - 1] && v[u] >= v[u + 1])) continue;
+      double lo = (i - 1) * kCell, hi = (i + 1) * kCell;
+      for (int it = 0; it < 60; ++it) {
+        const double a = hi - golden * (hi - lo), b = lo + golden * (hi - lo);
+        if (f(a) < f(b))
+          lo = a;
+        else
+          hi = b;
+      }
+      best = std::max({best, v[u], f(0.5 * (lo + hi))});
+    }
+    c(k - 1) = best;
+  }
+  return c;
+}
+
+PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& shares, double dt_s,
+                       double e0_rad, double p_max) {
+  const std::string who = "choose_pole";
+  const int n = static_cast<int>(bounds.size());
+  check_orders(n, who + " (bounds b_1..b_N)");
+  if (shares.size() != bounds.size())
+    throw Error(who + ": " + std::to_string(shares.size()) + " shares s_k given for " +
+                std::to_string(n) + " bounds b_k; need one share per order 1.." +
+                std::to_string(n));
+  for (int k = 1; k <= n; ++k) {
+    const double b = bounds(k - 1), s = shares(k - 1);
+    const std::string order = "order " + std::to_string(k) + " (" + order_name(k) + ")";
+    if (!(b > 0))
+      throw Error(who + ": bound b_" + std::to_string(k) + " of " + order + " is " + fmt(b) + " " +
+                  order_unit(k) + ", must be > 0 (+inf for no bound)");
+    if (!(std::isfinite(s) && s >= 0))
+      throw Error(who + ": share s_" + std::to_string(k) + " of " + order + " is " + fmt(s) +
+                  ", must be finite and >= 0 (max|theta_d^(k)| / b_k)");
+  }
+  check_positive(dt_s, who, "dt", " s");
+  check_positive(e0_rad, who, "start error e0", " rad");
+  check_positive(p_max, who, "p_max", " 1/s");
+
+  PoleChoice c;
+  c.orders = n;
+  c.e0 = e0_rad;
+  c.dt_s = dt_s;
+  c.p_max = p_max;
+  c.p_dt = 0.1 / dt_s;
+  c.bounds = bounds;
+  c.shares = shares;
+  c.peaks = pole_response_peaks(n);
+  c.order_limit = Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());
+  c.p_lin = std::numeric_limits<double>::infinity();
+  for (int k = 1; k <= n; ++k) {
+    const double s = shares(k - 1);
+    if (s >= 1) {
+      c.exceeded_orders.push_back(k);
+      continue;
+    }
+    const double limit = std::pow((1 - s) * bounds(k - 1) / (c.peaks(k - 1) * e0_rad), 1.0 / k);
+    c.order_limit(k - 1) = limit;
+    if (limit < c.p_lin) {
+      c.p_lin = limit;
+      c.lin_order = k;
+    }
+  }
+  c.p = p_max;
+  c.binding = "p_max";
+  if (c.p_dt < c.p) {
+    c.p = c.p_dt;
+    c.binding = "dt";
+  }
+  if (c.p_lin < c.p) {
+    c.p = c.p_lin;
+    c.binding = "order " + std::to_string(c.lin_order);
+    c.binding_order = c.lin_order;
+  }
+  return c;
+}
+
+std::string PoleChoice::to_string() const {
+  std::string s = "p = " + fmt4(p) + " 1/s, bound by ";
+  if (binding_order > 0) {
+    const int k = binding_order;
+    s += "order " + std::to_string(k) + " (" + order_name(k) + "): c_" + std::to_string(k) + " p^" +
+         std::to_string(k) + " e0 <= (1 - s_" + std::to_string(k) + ") b_" + std::to_string(k) +
+         " with c = " + fmt4(peaks(k - 1)) + ", e0 = " + fmt4(e0) +
+         " rad, s = " + fmt4(shares(k - 1)) + ", b = " + fmt4(bounds(k - 1)) + " " + order_unit(k) +
+         ".";
+  } else if (binding == "dt") {
+    s += "the step: 0.1/dt = " + fmt4(p_dt) + " 1/s at dt = " + fmt4(dt_s) + " s.";
+  } else {
+    s += "the cap p_max = " + fmt4(p_max) + " 1/s.";
+  }
+  s += " Candidates: p_max = " + fmt4(p_max) + ", 0.1/dt = " + fmt4(p_dt) +
+       ", p_lin(e0 = " + fmt4(e0) + " rad) = " + fmt4(p_lin) + " 1/s" +
+       (lin_order > 0 ? " (from order " + std::to_string(lin_order) + ")" : std::string()) +
+       ". Per order k, ((1 - s_k) b_k / (c_k e0))^(1/k) in 1/s:";
+  for (int k = 1; k <= orders; ++k) {
+    s += " " + std::to_string(k) + ": ";
+    s += std::isnan(order_limit(k - 1)) ? std::string("none (s >= 1)") : fmt4(order_limit(k - 1));
+    s +=
+        " (c " + fmt4(peaks(k - 1)) + ", s " + fmt4(shares(k - 1)) + ")" + (k < orders ? ";" : ".");
+  }
+  if (!exceeded_orders.empty()) {
+    s += " WARNING: the reference alone reaches or exceeds the bound of order";
+    s += exceeded_orders.size() > 1 ? "s" : "";
+    for (std::size_t i = 0; i < exceeded_orders.size(); ++i) {
+      const int k = exceeded_orders[i];
+      s += (i ? ", " : " ") + std::to_string(k) + " (" + order_name(k) + ", s_" +
+           std::to_string(k) + " = " + fmt4(shares(k - 1)) + ")";
+    }
+    s += "; no pole keeps the feedback within it, and p_lin is taken over the other orders.";
+  }
   return s;
 }
 

@@ -18,6 +18,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -515,6 +516,231 @@ TEST(CheckGains, ValidatesArguments) {
             std::string::npos);
   EXPECT_NE(thrown([&] { rrnn::check_gains(k, 1e-3, 1, 0); }).find("grid 0"), std::string::npos);
   for (int n = 1; n <= 8; ++n) EXPECT_NO_THROW(rrnn::check_gains(VectorXd::Ones(n), 1e-3, 1, 4));
+}
+
+// ------------------------------------------------------------------------------- pole placement
+
+double binomial(int n, int m) {
+  double c = 1;
+  for (int i = 1; i <= m; ++i) c = c * (n - m + i) / i;
+  return c;
+}
+
+TEST(PolePlacement, FiveOrdersArePOverFiveToFiveP) {
+  const double p = 1.7;
+  const VectorXd k = rrnn::pole_placement_gains(5, p);
+  ASSERT_EQ(k.size(), 5);
+  EXPECT_DOUBLE_EQ(k(0), p / 5);
+  EXPECT_DOUBLE_EQ(k(1), p / 2);
+  EXPECT_DOUBLE_EQ(k(2), p);
+  EXPECT_DOUBLE_EQ(k(3), 2 * p);
+  EXPECT_DOUBLE_EQ(k(4), 5 * p);
+  for (int n = 1; n <= 8; ++n) {
+    const VectorXd kn = rrnn::pole_placement_gains(n, p);
+    EXPECT_NEAR(kn.prod(), std::pow(p, n), 1e-13 * std::pow(p, n)) << "N = " << n;
+  }
+}
+
+TEST(PolePlacement, JointPolynomialIsBinomialOfSPlusP) {
+  for (double p : {0.3, 1.0, 4.5}) {
+    for (int n = 1; n <= 8; ++n) {
+      const VectorXd poly = rrnn::joint_characteristic_polynomial(rrnn::pole_placement_gains(n, p));
+      ASSERT_EQ(poly.size(), n + 1);
+      for (int m = 0; m <= n; ++m) {
+        const double expected = binomial(n, m) * std::pow(p, m);  // coefficient of s^(N-m)
+        EXPECT_LE(std::abs(poly(m) - expected), 1e-12 * expected)
+            << "N = " << n << ", p = " << p << ", s^" << n - m;
+      }
+    }
+  }
+}
+
+TEST(PolePlacement, JointPolynomialIsTheCascadeWithUnitTaskGain) {
+  // The joint-space first stage is the task-space one with k1 lambda replaced by k1, so the two
+  // polynomials agree at lambda = 1 for any gains, and both match the cascade's own matrix.
+  std::mt19937 rng(11);
+  for (int n = 1; n <= 8; ++n) {
+    const VectorXd k = random_gains(rng, n);
+    const VectorXd joint = rrnn::joint_characteristic_polynomial(k);
+    const VectorXd task = rrnn::characteristic_polynomial(k, 1.0);
+    ASSERT_EQ(joint.size(), task.size());
+    for (int m = 0; m <= n; ++m) EXPECT_LE(std::abs(joint(m) - task(m)), 1e-14 * task(m));
+  }
+}
+
+TEST(PolePlacement, ValidatesArguments) {
+  EXPECT_NE(thrown([] { rrnn::pole_placement_gains(0, 1.0); }).find("orders 0"), std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::pole_placement_gains(9, 1.0); }).find("orders 9"), std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::pole_placement_gains(5, -1.0); }).find("pole p -1 1/s"),
+            std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::pole_placement_gains(5, std::nan("")); }).find("pole p nan"),
+            std::string::npos);
+  VectorXd bad = VectorXd::Ones(3);
+  bad(1) = 0;
+  EXPECT_NE(thrown([&] { rrnn::joint_characteristic_polynomial(bad); }).find("k2 (index 1) is 0"),
+            std::string::npos);
+}
+
+TEST(PoleResponsePeaks, FiveOrdersMatchTheDesignNote) {
+  // ROBUST-DESIGN.md section 2 quotes c = (0.195, 0.090, 0.077, 0.132, 1.000) to 3 decimals.
+  const VectorXd c = rrnn::pole_response_peaks(5);
+  ASSERT_EQ(c.size(), 5);
+  const double quoted[5] = {0.195, 0.090, 0.077, 0.132, 1.000};
+  for (int k = 0; k < 5; ++k) EXPECT_NEAR(c(k), quoted[k], 5e-4) << "order " << k + 1;
+}
+
+TEST(PoleResponsePeaks, FirstAndTopOrderInClosedForm) {
+  // e'(t) = -e0 p (pt)^(N-1) exp(-pt) / (N-1)!, largest at pt = N - 1; e^(N)(0) = -p^N e0.
+  for (int n = 1; n <= 8; ++n) {
+    const VectorXd c = rrnn::pole_response_peaks(n);
+    const int m = n - 1;
+    double fact = 1;
+    for (int i = 2; i <= m; ++i) fact *= i;
+    const double c1 = (m == 0 ? 1.0 : std::pow(m, m)) * std::exp(-m) / fact;
+    EXPECT_NEAR(c(0), c1, 1e-13) << "N = " << n;
+    EXPECT_NEAR(c(n - 1), 1.0, 1e-13) << "N = " << n;
+  }
+}
+
+TEST(PoleResponsePeaks, MatchASimulatedCascade) {
+  // The response of the pole-placed cascade's own matrix (A x with x = (e, e', ..., e^(N-1)),
+  // e^(N) = A.row(N-1) x), integrated by RK4 at p h = 2e-4 from rest at e0. The sampled maximum
+  // of a smooth peak differs from the true one by ~ (p h)^2 relative at most, RK4 by (p h)^4.
+  const double p = 2.0, e0 = 0.1;
+  for (int n : {2, 3, 5, 8}) {
+    const VectorXd c = rrnn::pole_response_peaks(n);
+    const Eigen::MatrixXd a = rrnn::continuous_closed_loop(rrnn::pole_placement_gains(n, p), 1.0);
+    VectorXd x = VectorXd::Zero(n);
+    x(0) = e0;
+    VectorXd peak = VectorXd::Zero(n);
+    const double h = 2e-4 / p;
+    for (int step = 0; step * h * p < 8.0 * n + 30; ++step) {
+      for (int k = 1; k < n; ++k) peak(k - 1) = std::max(peak(k - 1), std::abs(x(k)));
+      peak(n - 1) = std::max(peak(n - 1), std::abs(a.row(n - 1).dot(x)));
+      const VectorXd k1 = a * x, k2 = a * (x + 0.5 * h * k1), k3 = a * (x + 0.5 * h * k2),
+                     k4 = a * (x + h * k3);
+      x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
+    }
+    for (int k = 1; k <= n; ++k) {
+      const double predicted = c(k - 1) * std::pow(p, k) * e0;
+      EXPECT_NEAR(peak(k - 1), predicted, 1e-7 * predicted) << "N = " << n << ", order " << k;
+    }
+  }
+}
+
+// The shares and bounds of ROBUST-DESIGN.md section 2 (orders 1..5).
+VectorXd vec5(double a, double b, double c, double d, double e) {
+  VectorXd v(5);
+  v << a, b, c, d, e;
+  return v;
+}
+
+TEST(ChoosePole, DesignNotePLinForCircleAndSquare) {
+  const VectorXd circle_b = vec5(0.2, 0.1, 0.1, 0.2, 0.2);
+  const VectorXd circle_s = vec5(0.42, 0.46, 0.27, 0.11, 0.11);
+  const VectorXd square_b = vec5(0.1, 0.15, 0.2, 0.4, 0.5);
+  const VectorXd square_s = vec5(0.63, 0.20, 0.15, 0.08, 0.08);
+  const rrnn::PoleChoice circle = rrnn::choose_pole(circle_b, circle_s, 1e-3);
+  const rrnn::PoleChoice square = rrnn::choose_pole(square_b, square_s, 1e-3);
+  // The note quotes 1.12 and 1.36 with order 5 binding; shares are given to 2 decimals.
+  EXPECT_NEAR(circle.p_lin, 1.12, 5e-3) << circle.to_string();
+  EXPECT_NEAR(square.p_lin, 1.36, 5e-3) << square.to_string();
+  for (const rrnn::PoleChoice* c : {&circle, &square}) {
+    EXPECT_EQ(c->p, 1.0);  // p_max = 1 is below p_lin and 0.1/dt = 100
+    EXPECT_EQ(c->binding, "p_max");
+    EXPECT_EQ(c->binding_order, 0);
+    EXPECT_EQ(c->lin_order, 5);
+    EXPECT_DOUBLE_EQ(c->p_dt, 100.0);
+    EXPECT_TRUE(c->reference_within_bounds());
+    EXPECT_NE(c->to_string().find("cap p_max = 1"), std::string::npos) << c->to_string();
+  }
+  // Without the cap, order 5 binds and p = p_lin.
+  const rrnn::PoleChoice free = rrnn::choose_pole(circle_b, circle_s, 1e-3, 0.1, 10.0);
+  EXPECT_EQ(free.p, free.p_lin);
+  EXPECT_EQ(free.binding, "order 5");
+  EXPECT_EQ(free.binding_order, 5);
+  EXPECT_NE(free.to_string().find("order 5 (crackle)"), std::string::npos) << free.to_string();
+}
+
+TEST(ChoosePole, LinearResponseAtPLinUsesExactlyTheLeftOverBound) {
+  // At p_lin the binding order's peak equals the bound left by the reference; no other order
+  // exceeds its own. A larger e0 scales p_lin down.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> share(0.0, 0.9), bound(-2.0, 1.0);
+  for (int trial = 0; trial < 50; ++trial) {
+    const int n = 1 + trial % 8;
+    VectorXd b(n), s(n);
+    for (int k = 0; k < n; ++k) {
+      b(k) = std::pow(10.0, bound(rng));
+      s(k) = share(rng);
+    }
+    const double e0 = 0.05;
+    const rrnn::PoleChoice c = rrnn::choose_pole(b, s, 1e-6, e0, 1e6);
+    ASSERT_GE(c.binding_order, 1) << c.to_string();
+    const VectorXd peaks = rrnn::pole_response_peaks(n);
+    for (int k = 1; k <= n; ++k) {
+      const double used = peaks(k - 1) * std::pow(c.p, k) * e0, left = (1 - s(k - 1)) * b(k - 1);
+      if (k == c.binding_order)
+        EXPECT_NEAR(used, left, 1e-12 * left) << c.to_string();
+      else
+        EXPECT_LE(used, left * (1 + 1e-12)) << c.to_string();
+    }
+    const rrnn::PoleChoice larger = rrnn::choose_pole(b, s, 1e-6, 2 * e0, 1e6);
+    EXPECT_LT(larger.p, c.p);
+  }
+}
+
+TEST(ChoosePole, StepBindsAtCoarseSteps) {
+  const rrnn::PoleChoice c =
+      rrnn::choose_pole(vec5(1, 1, 1, 1, 1), vec5(0, 0, 0, 0, 0), 0.5, 0.1, 10.0);
+  EXPECT_DOUBLE_EQ(c.p, 0.2);
+  EXPECT_EQ(c.binding, "dt");
+  EXPECT_NE(c.to_string().find("0.1/dt = 0.2 1/s at dt = 0.5 s"), std::string::npos)
+      << c.to_string();
+}
+
+TEST(ChoosePole, UnboundedOrdersDoNotLimit) {
+  const double inf = std::numeric_limits<double>::infinity();
+  const rrnn::PoleChoice c = rrnn::choose_pole(vec5(inf, inf, inf, inf, inf),
+                                               vec5(0.5, 0.5, 0.5, 0.5, 0.5), 1e-3, 0.1, 3.0);
+  EXPECT_TRUE(std::isinf(c.p_lin));
+  EXPECT_EQ(c.p, 3.0);
+}
+
+TEST(ChoosePole, ReferenceBeyondABoundIsReportedNotTurnedIntoANegativePole) {
+  const rrnn::PoleChoice c = rrnn::choose_pole(vec5(0.2, 0.1, 0.1, 0.2, 0.2),
+                                               vec5(0.4, 1.3, 0.2, 1.0, 0.1), 1e-3, 0.1, 10.0);
+  ASSERT_EQ(c.exceeded_orders, (std::vector<int>{2, 4}));
+  EXPECT_FALSE(c.reference_within_bounds());
+  EXPECT_TRUE(std::isnan(c.order_limit(1)));
+  EXPECT_TRUE(std::isnan(c.order_limit(3)));
+  EXPECT_GT(c.p, 0);
+  EXPECT_EQ(c.p_lin, std::min({c.order_limit(0), c.order_limit(2), c.order_limit(4)}));
+  const std::string text = c.to_string();
+  EXPECT_NE(text.find("reference alone reaches or exceeds"), std::string::npos) << text;
+  EXPECT_NE(text.find("2 (acceleration, s_2 = 1.3)"), std::string::npos) << text;
+  EXPECT_NE(text.find("4 (snap, s_4 = 1)"), std::string::npos) << text;
+}
+
+TEST(ChoosePole, ValidatesArguments) {
+  const VectorXd b = vec5(0.2, 0.1, 0.1, 0.2, 0.2), s = vec5(0.4, 0.4, 0.2, 0.1, 0.1);
+  VectorXd bad = b;
+  bad(2) = -0.1;
+  std::string m = thrown([&] { rrnn::choose_pole(bad, s, 1e-3); });
+  EXPECT_NE(m.find("bound b_3 of order 3 (jerk) is -0.1 rad/s^3"), std::string::npos) << m;
+  bad = s;
+  bad(0) = -0.5;
+  m = thrown([&] { rrnn::choose_pole(b, bad, 1e-3); });
+  EXPECT_NE(m.find("share s_1 of order 1 (velocity) is -0.5"), std::string::npos) << m;
+  m = thrown([&] { rrnn::choose_pole(b, s.head(4), 1e-3); });
+  EXPECT_NE(m.find("4 shares s_k given for 5 bounds"), std::string::npos) << m;
+  m = thrown([&] { rrnn::choose_pole(VectorXd::Ones(9), VectorXd::Zero(9), 1e-3); });
+  EXPECT_NE(m.find("orders 9"), std::string::npos) << m;
+  EXPECT_NE(thrown([&] { rrnn::choose_pole(b, s, 0); }).find("dt 0 s"), std::string::npos);
+  EXPECT_NE(thrown([&] { rrnn::choose_pole(b, s, 1e-3, -1); }).find("start error e0 -1 rad"),
+            std::string::npos);
+  EXPECT_NE(thrown([&] { rrnn::choose_pole(b, s, 1e-3, 0.1, 0); }).find("p_max 0 1/s"),
+            std::string::npos);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #pragma once
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -70,5 +71,67 @@ Eigen::VectorXd characteristic_polynomial(const Eigen::VectorXd& gains, double l
 /// - an all-zero row (roots symmetric about the origin): replaced by the derivative of the
 ///   auxiliary polynomial of the row above. Roots on the imaginary axis are then not counted.
 int routh_hurwitz_rhp_roots(const Eigen::VectorXd& poly);
+
+// ---------------------------------------------------------------------------------------------
+// Pole placement for the joint-space cascade (ROBUST-DESIGN.md section 2).
+//
+// With a joint-space first stage w1 = theta_d' - k1 (theta - theta_d), the linear zone of one
+// joint's error e = theta - theta_d obeys
+//   e^(N) = -kN e^(N-1) - kN k(N-1) e^(N-2) - ... - kN...k1 e,
+// whose characteristic polynomial has no lambda (unlike D_N above, where k1 multiplies J^T J).
+
+/// Gains k1..kN (1/s, indices 0..N-1) with k_j = j / (N - j + 1) * p, which put every pole of the
+/// joint-space cascade at s = -p: kN...k(N-m+1) = C(N, m) p^m, so the polynomial is (s + p)^N.
+/// N = 5: p/5, p/2, p, 2p, 5p. Throws rrnn::Error unless N is in 1..8 and p (1/s) is finite > 0.
+Eigen::VectorXd pole_placement_gains(int orders, double p);
+
+/// Coefficients, highest power first (N + 1 entries, leading 1), of the joint-space polynomial
+///   s^N + kN s^(N-1) + kN k(N-1) s^(N-2) + ... + kN...k2 s + kN...k1.
+/// Throws rrnn::Error unless gains has 1..8 entries, all finite and > 0.
+Eigen::VectorXd joint_characteristic_polynomial(const Eigen::VectorXd& gains);
+
+/// c_k = max over t >= 0 of |e^(k)(t)| / (p^k e0), k = 1..N (index k - 1), for the linear response
+/// from rest (e(0) = e0, e'(0) = ... = e^(N-1)(0) = 0) of the loop with all N poles at -p:
+///   e(t) = e0 exp(-pt) sum_{m<N} (pt)^m / m!.
+/// Independent of p and e0 (time scales with 1/p). c_N = 1 (the peak is at t = 0). N = 5:
+/// about 0.195, 0.090, 0.077, 0.132, 1. Throws rrnn::Error unless N is in 1..8.
+Eigen::VectorXd pole_response_peaks(int orders);
+
+/// The pole p (1/s) for pole_placement_gains and why it has that value.
+struct PoleChoice {
+  int orders = 0;
+  double p = 0;      ///< 1/s: min(p_max, p_lin, p_dt)
+  double p_lin = 0;  ///< 1/s: largest p whose linear response from e0 uses only the bound
+                     ///< left over by the reference at every order (+inf if no order limits it)
+  double p_max = 0;  ///< 1/s: the cap asked for
+  double p_dt = 0;   ///< 1/s: 0.1 / dt, so p dt <= 0.1 and the zero-order hold (kN dt = N p dt)
+                     ///< stays a small perturbation of the continuous design
+  double e0 = 0;     ///< rad: start error the linear response is sized for
+  double dt_s = 0;   ///< s
+  /// "p_max", "dt" or "order k" (k = 1..N, the order whose bound gives p_lin), whichever is
+  /// smallest; ties go to the first in that list.
+  std::string binding;
+  int binding_order = 0;        ///< 1..N when an order binds, else 0
+  int lin_order = 0;            ///< 1..N: the order giving p_lin (0 if none limits p)
+  Eigen::VectorXd peaks;        ///< c_k, k = 1..N (index k - 1), from pole_response_peaks
+  Eigen::VectorXd bounds;       ///< b_k (rad/s^k), k = 1..N, as given
+  Eigen::VectorXd shares;       ///< s_k = max|theta_d^(k)| / b_k, as given
+  Eigen::VectorXd order_limit;  ///< 1/s: ((1 - s_k) b_k / (c_k e0))^(1/k); NaN where s_k >= 1
+  /// Orders k with s_k >= 1: the reference alone reaches or exceeds b_k, so no p keeps the
+  /// response within that bound. p_lin and p then come from the other orders only.
+  std::vector<int> exceeded_orders;
+  bool reference_within_bounds() const { return exceeded_orders.empty(); }
+  std::string to_string() const;  ///< which constraint bound p, with the numbers
+};
+
+/// p = min(p_max, p_lin(e0), 0.1 / dt) (ROBUST-DESIGN.md section 2), where p_lin is the largest p
+/// with c_k p^k e0 <= (1 - s_k) b_k for every order k = 1..N (c_k from pole_response_peaks).
+/// bounds: b_1..b_N (rad/s^k), for each order the smallest over the joints; +inf means no bound.
+/// shares: s_1..s_N, the fraction of each bound the reference itself uses. e0 (rad): start error;
+/// p_max (1/s): cap. Orders with s_k >= 1 are listed in exceeded_orders and left out of p_lin
+/// rather than giving p <= 0. Throws rrnn::Error unless bounds and shares have the same size
+/// 1..8, every b_k > 0 (not NaN), every s_k finite and >= 0, and dt_s, e0_rad, p_max finite > 0.
+PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& shares, double dt_s,
+                       double e0_rad = 0.1, double p_max = 1.0);
 
 }  // namespace rrnn
