@@ -617,6 +617,17 @@ def _line_entity(fm, when_ns: int, frame: str, entity_id: str, points: list, rgb
                           frame_locked=frame_locked, lines=[line])
 
 
+def open_channels(all_streams: List[Stream], context) -> list:
+    """One foxglove-sdk channel per stream, in `context` (a foxglove.Context: only the sinks
+    of that context, one MCAP file or one server, see them)."""
+    import foxglove
+
+    return [foxglove.Channel(s.topic, message_encoding=s.schema.encoding, context=context,
+                             schema=foxglove.Schema(name=s.schema.name, encoding=s.schema.encoding,
+                                                    data=s.schema.data))
+            for s in all_streams]
+
+
 def merged_order(all_streams: List[Stream]):
     """(stream index, message index, log time) of every message in log-time order; messages of
     one instant keep the channel order of `all_streams` (joint state before tool before /tf)."""

@@ -112,7 +112,7 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
                 # Times 0 keep the file a function of the trace alone (no wall clock).
                 writer.attach(log_time=0, create_time=0, name=URDF_ATTACHMENT,
                               media_type="application/xml", data=urdf)
-                publish(all_streams, open_channels(all_streams, context), progress)
+                publish(all_streams, fg.open_channels(all_streams, context), progress)
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, target)
@@ -126,20 +126,6 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
     if progress is not None:
         progress(1.0)
     return target
-
-
-def open_channels(all_streams: list, context) -> list:
-    """One SDK channel per stream, in `context`; returns their raw `log(bytes, log_time)`."""
-    import foxglove
-
-    out = []
-    for s in all_streams:
-        schema = foxglove.Schema(name=s.schema.name, encoding=s.schema.encoding,
-                                 data=s.schema.data)
-        channel = foxglove.Channel(s.topic, schema=schema, message_encoding="protobuf",
-                                   context=context)
-        out.append(channel)
-    return out
 
 
 def publish(all_streams: list, channels: list, progress=None) -> None:
