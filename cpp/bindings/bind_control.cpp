@@ -1,30 +1,45 @@
-// Controllers, paths, gains and the simulator. The simulation loop runs in C++ with the GIL
-// released; Python gets plain arrays and a JSON-ready metrics dict.
+// The real-time types (limits, reference, state, output, controller), paths, gains and the
+// simulator. The simulation loop runs in C++ with the GIL released.
 #include <pybind11/eigen.h>
-#include <atomic>
 #include <pybind11/stl.h>
 
+#include <atomic>
+
 #include "common.hpp"
-#include "rrnn/controller.hpp"
+#include "controller_binding.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/limits.hpp"
+#include "rrnn/paper.hpp"
 #include "rrnn/path.hpp"
 #include "rrnn/simulator.hpp"
+#include "rrnn/task_lambda.hpp"
+#include "structs.hpp"
 
 namespace rrnn::py_bind {
-namespace {
 
-/// Steps done by a running simulate(), readable from another Python thread (the loop releases
-/// the GIL).
-struct PyProgress {
-  std::atomic<long> steps{0};
-};
-
-struct PyController {
-  std::shared_ptr<const RobotModel> model;  // outlives the controller
-  std::unique_ptr<Controller> controller;
-};
+std::string py_literal(const py::handle& value) {
+  if (py::isinstance<py::bool_>(value)) return value.cast<bool>() ? "True" : "False";
+  if (py::isinstance<py::float_>(value)) {
+    const double x = value.cast<double>();
+    if (std::isnan(x)) return "float('nan')";
+    if (std::isinf(x)) return x > 0 ? "float('inf')" : "-float('inf')";
+    return py::repr(value);
+  }
+  if (py::hasattr(value, "tolist") && !py::isinstance<py::str>(value)) {
+    return py_literal(value.attr("tolist")());
+  }
+  if (py::isinstance<py::list>(value) || py::isinstance<py::tuple>(value)) {
+    std::string s = "[";
+    bool first = true;
+    for (const auto& item : value) {
+      s += (first ? "" : ", ") + py_literal(item);
+      first = false;
+    }
+    return s + "]";
+  }
+  return py::repr(value);
+}
 
 Limits limits_from(const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper) {
   if (lower.rows() != upper.rows() || lower.cols() != upper.cols()) {
@@ -40,28 +55,61 @@ Limits limits_from(const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper) {
   return L;
 }
 
-py::dict stats_dict(const OrderStats& s) {
+py::dict report_dict(const GainReport& r) {
   py::dict d;
-  d["available"] = s.available;
-  if (s.available) {
-    d["max_abs"] = std::vector<double>(s.max_abs.data(), s.max_abs.data() + s.max_abs.size());
-    d["ratio"] = std::vector<double>(s.ratio.data(), s.ratio.data() + s.ratio.size());
-    d["violations"] =
-        std::vector<int>(s.violations.data(), s.violations.data() + s.violations.size());
-    d["violation_time"] = std::vector<double>(s.violation_time.data(),
-                                              s.violation_time.data() + s.violation_time.size());
-    d["resolution"] =
-        std::vector<double>(s.resolution.data(), s.resolution.data() + s.resolution.size());
-  }
+  d["orders"] = r.orders;
+  d["stable"] = r.stable();
+  d["continuous_stable"] = r.continuous_stable;
+  d["discrete_stable"] = r.discrete_stable;
+  d["max_real_part"] = r.max_real_part;
+  d["inner_max_real_part"] = r.inner_max_real_part;
+  d["spectral_radius"] = r.spectral_radius;
+  d["inner_spectral_radius"] = r.inner_spectral_radius;
+  d["worst_lambda"] = r.worst_lambda;
+  d["routh_sign_changes"] = r.routh_sign_changes;
+  d["dt"] = r.dt_s;
+  d["lambda_max"] = r.lambda_max;
+  d["summary"] = r.to_string();
   return d;
+}
+
+namespace {
+
+/// Steps done by a running simulate(), readable from another Python thread.
+struct PyProgress {
+  std::atomic<long> steps{0};
+};
+
+/// Set from a signal handler (or any thread) to stop a running simulate() within 256 steps.
+struct PyCancel {
+  std::atomic<bool> requested{false};
+};
+
+Eigen::MatrixXd stack(const std::vector<Eigen::VectorXd>& rows, int n) {
+  Eigen::MatrixXd m(rows.size(), n);
+  for (size_t k = 0; k < rows.size(); ++k) m.row(k) = rows[k].transpose();
+  return m;
 }
 
 Eigen::Vector3d vec3(const Eigen::VectorXd& v, const char* name) {
   if (v.size() != 3) {
-    throw py::value_error(std::string(name) + " must have shape (3,), got (" +
-                          std::to_string(v.size()) + ",)");
+    throw Error(std::string(name) + " must have 3 entries (x, y, z in m), got " +
+                std::to_string(v.size()));
   }
   return v;
+}
+
+py::dict stats_dict(const OrderStats& s) {
+  py::dict d;
+  d["available"] = s.available;
+  if (s.available) {
+    d["max_abs"] = s.max_abs;
+    d["ratio"] = s.ratio;
+    d["violations"] = s.violations;
+    d["violation_time"] = s.violation_time;
+    d["resolution"] = s.resolution;
+  }
+  return d;
 }
 
 }  // namespace
@@ -70,61 +118,124 @@ void bind_control(py::module_& m) {
   py::enum_<Result>(m, "Result")
       .value("Working", Result::Working)
       .value("Finished", Result::Finished)
+      .value("Cancelled", Result::Cancelled)
       .value("ErrorInvalidInput", Result::ErrorInvalidInput)
       .value("ErrorNonFinite", Result::ErrorNonFinite);
 
-  m.def(
-      "validate_limits",
-      [](const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper, int n_joints,
-         const std::vector<std::string>& names) {
-        limits_from(lower, upper).validate(n_joints, static_cast<int>(lower.rows()) - 1, names);
-      },
-      py::arg("lower"), py::arg("upper"), py::arg("n_joints"), py::arg("joint_names"));
+  py::class_<Limits>(m, "Limits",
+                     "Bounds of orders k = 0..N: lower[k], upper[k] per joint (rad/s^k); "
+                     "+-inf = none.")
+      .def(py::init([](const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper) {
+             return limits_from(lower, upper);
+           }),
+           py::arg("lower"), py::arg("upper"))
+      .def(py::init<>())
+      .def_static("symmetric", &Limits::symmetric, py::arg("n_joints"), py::arg("bounds"),
+                  "+-bounds[k] for every joint at order k.")
+      .def_property_readonly(
+          "lower", [](const Limits& L) { return stack(L.lower, L.n_joints()); },
+          "(N + 1, n) lower bounds")
+      .def_property_readonly(
+          "upper", [](const Limits& L) { return stack(L.upper, L.n_joints()); },
+          "(N + 1, n) upper bounds")
+      .def_property_readonly("orders", &Limits::orders)
+      .def_property_readonly("n_joints", &Limits::n_joints)
+      .def("validate", &Limits::validate, py::arg("n_joints"), py::arg("orders"),
+           py::arg("joint_names") = std::vector<std::string>{})
+      .def("__eq__",
+           [](const Limits& a, const Limits& b) { return a.lower == b.lower && a.upper == b.upper; })
+      .def("__repr__", [](const Limits& L) {
+        const py::object lower = py::cast(stack(L.lower, L.n_joints()));
+        const py::object upper = py::cast(stack(L.upper, L.n_joints()));
+        return "rrnn.Limits(lower=" + py_literal(lower) + ", upper=" + py_literal(upper) + ")";
+      });
+
+  StructBinder<TaskReference>(m, "TaskReference",
+                              "Tool-point reference: position (m) and velocity (m/s).")
+      .field("position", &TaskReference::position, "(3,) m")
+      .field("velocity", &TaskReference::velocity, "(3,) m/s")
+      .finish();
+  StructBinder<JointState>(m, "JointState",
+                           "What a controller integrates: row k of derivatives = theta^(k).")
+      .field("derivatives", &JointState::derivatives, "(N + 1, n) rad/s^k")
+      .field("compensation", &JointState::compensation, "(n,) rad, Kahan residual of theta")
+      .finish();
+  StructBinder<StepOutput>(m, "StepOutput", "What one step reported.")
+      .field("increment", &StepOutput::increment, "(n,) theta(t + dt) - theta(t), rad")
+      .field("tip_position", &StepOutput::tip_position, "(3,) m, at the step's start")
+      .field("task_error", &StepOutput::task_error, "(3,) r - r_d, m")
+      .field("bound_active", &StepOutput::bound_active, "some clamp acted")
+      .finish();
+
+  m.attr("CONTROLLERS") = py::dict();
+  py::class_<PyController>(m, "Controller", "A controller built by <Config>.make(robot).")
+      .def_property_readonly("orders", [](const PyController& p) { return p.controller->orders(); })
+      .def_property_readonly("name",
+                             [](const PyController& p) { return std::string(p.controller->name()); })
+      .def_property_readonly("dt", [](const PyController& p) { return p.controller->dt(); })
+      .def_property_readonly("info", [](const PyController& p) { return p.info; })
+      .def("initial_state",
+           [](const PyController& p, const Eigen::VectorXd& q0) {
+             return p.controller->initial_state(q0);
+           },
+           py::arg("q0"), "At rest at q0 (rad).")
+      .def(
+          "step",
+          [](PyController& p, const TaskReference& ref, JointState& s) -> const StepOutput& {
+            const Result r = p.controller->step(ref, s, p.output);
+            if (is_error(r)) throw Error(std::string("step: ") + to_string(r));
+            return p.output;
+          },
+          py::arg("reference"), py::arg("state"), py::return_value_policy::copy,
+          "One control period: advances `state` in place, returns what the step reported; "
+          "raises RrnnError for a wrong shape, a non-finite reference or a non-finite result.")
+      .def("__repr__", [](const PyController& p) { return p.controller->to_string(); });
+
   m.def("order_name", &order_name, py::arg("k"));
   m.def("order_unit", &order_unit, py::arg("k"));
-
   m.def("design_gains", &design_gains, py::arg("orders"), py::arg("dt"), py::arg("ratio") = 2.0,
         py::arg("lambda_max") = 1.0);
   m.def(
       "check_gains",
       [](const Eigen::VectorXd& gains, double dt, double lambda_max, int grid) {
-        const GainReport r = check_gains(gains, dt, lambda_max, grid);
-        py::dict d;
-        d["orders"] = r.orders;
-        d["stable"] = r.stable();
-        d["continuous_stable"] = r.continuous_stable;
-        d["discrete_stable"] = r.discrete_stable;
-        d["max_real_part"] = r.max_real_part;
-        d["inner_max_real_part"] = r.inner_max_real_part;
-        d["spectral_radius"] = r.spectral_radius;
-        d["inner_spectral_radius"] = r.inner_spectral_radius;
-        d["worst_lambda"] = r.worst_lambda;
-        d["routh_sign_changes"] = r.routh_sign_changes;
-        d["dt"] = r.dt_s;
-        d["lambda_max"] = r.lambda_max;
-        d["summary"] = r.to_string();
-        return d;
+        return report_dict(check_gains(gains, dt, lambda_max, grid));
       },
       py::arg("gains"), py::arg("dt"), py::arg("lambda_max"), py::arg("grid") = 64);
   m.def("characteristic_polynomial", &characteristic_polynomial, py::arg("gains"),
         py::arg("lambda_"));
-
+  m.def(
+      "task_lambda_max",
+      [](const py::object& robot, const Eigen::VectorXd& q) {
+        return task_lambda_max(*shared_model_of(robot), q);
+      },
+      py::arg("robot"), py::arg("q"), "lambda_max(J J^T) of the position Jacobian at q.");
   m.def("timing_derivative",
         [](const std::string& timing, double tau, int k) {
           return timing_derivative(timing_from_string(timing), tau, k);
         },
         py::arg("timing"), py::arg("tau"), py::arg("k"));
 
-  py::class_<Path>(m, "Path", "Desired tool-point path with analytic position (m) and velocity (m/s).")
+  py::module_ paper = m.def_submodule("paper", "The numbers of the paper's section 5.1.");
+  paper.attr("circle_bounds") = paper::circle_bounds();
+  paper.attr("square_bounds") = paper::square_bounds();
+  paper.attr("circle_gains") = paper::circle_gains();
+  paper.attr("square_gains") = paper::square_gains();
+  paper.attr("circle_radius_m") = paper::circle_radius_m;
+  paper.attr("circle_duration_s") = paper::circle_duration_s;
+  paper.attr("square_side_m") = paper::square_side_m;
+  paper.attr("square_duration_s") = paper::square_duration_s;
+
+  py::class_<Path>(m, "Path",
+                   "Desired tool-point path with analytic position (m) and velocity (m/s).")
       .def_static(
           "circle",
-          [](const Eigen::VectorXd& start, double radius, double duration, const std::string& timing,
-             const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
+          [](const Eigen::VectorXd& start, double radius, double duration,
+             const std::string& timing, const Eigen::VectorXd& u, const Eigen::VectorXd& v) {
             return Path::circle(vec3(start, "start"), radius, duration, timing_from_string(timing),
                                 vec3(u, "u"), vec3(v, "v"));
           },
-          py::arg("start"), py::arg("radius"), py::arg("duration"), py::arg("timing"),
-          py::arg("u"), py::arg("v"))
+          py::arg("start"), py::arg("radius"), py::arg("duration"), py::arg("timing") = "smooth",
+          py::arg("u") = Eigen::Vector3d::UnitY(), py::arg("v") = Eigen::Vector3d::UnitZ())
       .def_static(
           "square",
           [](const Eigen::VectorXd& start, double side, double duration, const std::string& timing,
@@ -132,8 +243,8 @@ void bind_control(py::module_& m) {
             return Path::square(vec3(start, "start"), side, duration, timing_from_string(timing),
                                 vec3(u, "u"), vec3(v, "v"));
           },
-          py::arg("start"), py::arg("side"), py::arg("duration"), py::arg("timing"),
-          py::arg("u"), py::arg("v"))
+          py::arg("start"), py::arg("side"), py::arg("duration"), py::arg("timing") = "smooth",
+          py::arg("u") = Eigen::Vector3d::UnitY(), py::arg("v") = Eigen::Vector3d::UnitZ())
       .def_static(
           "line",
           [](const Eigen::VectorXd& start, const Eigen::VectorXd& end, double duration,
@@ -141,20 +252,20 @@ void bind_control(py::module_& m) {
             return Path::line(vec3(start, "start"), vec3(end, "end"), duration,
                               timing_from_string(timing));
           },
-          py::arg("start"), py::arg("end"), py::arg("duration"), py::arg("timing"))
+          py::arg("start"), py::arg("end"), py::arg("duration"), py::arg("timing") = "smooth")
       .def_static(
           "waypoints",
           [](const Eigen::MatrixXd& points, double duration, const std::string& timing) {
             if (points.cols() != 3) {
-              throw py::value_error("waypoints must have shape (m, 3), got (" +
-                                    std::to_string(points.rows()) + ", " +
-                                    std::to_string(points.cols()) + ")");
+              throw Error("waypoints must have shape (m, 3) (m), got (" +
+                          std::to_string(points.rows()) + ", " + std::to_string(points.cols()) +
+                          ")");
             }
             std::vector<Eigen::Vector3d> p;
             for (int i = 0; i < points.rows(); ++i) p.push_back(points.row(i).transpose());
             return Path::waypoints(p, duration, timing_from_string(timing));
           },
-          py::arg("points"), py::arg("duration"), py::arg("timing"))
+          py::arg("points"), py::arg("duration"), py::arg("timing") = "smooth")
       .def("sample",
            [](const Path& p, double t) {
              Eigen::Vector3d r, v;
@@ -162,6 +273,13 @@ void bind_control(py::module_& m) {
              return py::make_tuple(r, v);
            },
            py::arg("t"))
+      .def("reference",
+           [](const Path& p, double t) {
+             TaskReference ref;
+             p.sample(t, ref.position, ref.velocity);
+             return ref;
+           },
+           py::arg("t"), "The TaskReference at t (s).")
       .def_property_readonly("duration", &Path::duration)
       .def_property_readonly("kind", [](const Path& p) { return std::string(to_string(p.kind())); })
       .def_property_readonly("timing",
@@ -175,120 +293,40 @@ void bind_control(py::module_& m) {
                              })
       .def("__repr__", &Path::to_string);
 
-  py::class_<JointState>(m, "JointState", "Joint state of every order (row k = θ^(k), rad/s^k).")
-      .def_readwrite("derivatives", &JointState::derivatives)
-      .def_readwrite("increment", &JointState::increment)
-      .def_readwrite("compensation", &JointState::compensation)
-      .def_readonly("tip_position", &JointState::tip_position)
-      .def_readonly("task_error", &JointState::task_error)
-      .def_readwrite("time", &JointState::time);
-
-  py::class_<PyController>(m, "Controller")
-      .def_static(
-          "rrnn",
-          [](const py::object& robot, int orders, const Eigen::VectorXd& gains,
-             const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper, double dt, double kappa,
-             bool feedforward) {
-            RrnnConfig c;
-            c.orders = orders;
-            c.gains = gains;
-            c.limits = limits_from(lower, upper);
-            c.dt = dt;
-            c.kappa = kappa;
-            c.feedforward = feedforward;
-            PyController p{shared_model_of(robot), nullptr};
-            p.controller = make_rrnn(*p.model, c);
-            return p;
-          },
-          py::arg("robot"), py::arg("orders"), py::arg("gains"), py::arg("lower"),
-          py::arg("upper"), py::arg("dt"), py::arg("kappa") = 1.0, py::arg("feedforward") = false)
-      .def_static(
-          "pinv",
-          [](const py::object& robot, double gain, double dt) {
-            PseudoinverseConfig c;
-            c.gain = gain;
-            c.dt = dt;
-            PyController p{shared_model_of(robot), nullptr};
-            p.controller = make_pseudoinverse(*p.model, c);
-            return p;
-          },
-          py::arg("robot"), py::arg("gain"), py::arg("dt"))
-      .def_static(
-          "rnn",
-          [](const py::object& robot, double gain, double epsilon, const Eigen::MatrixXd& lower,
-             const Eigen::MatrixXd& upper, double dt, double kappa, bool feedforward) {
-            ProjectionRnnConfig c;
-            c.gain = gain;
-            c.epsilon = epsilon;
-            c.limits = limits_from(lower, upper);
-            c.dt = dt;
-            c.kappa = kappa;
-            c.feedforward = feedforward;
-            PyController p{shared_model_of(robot), nullptr};
-            p.controller = make_projection_rnn(*p.model, c);
-            return p;
-          },
-          py::arg("robot"), py::arg("gain"), py::arg("epsilon"), py::arg("lower"),
-          py::arg("upper"), py::arg("dt"), py::arg("kappa") = 1.0, py::arg("feedforward") = false)
-      .def_property_readonly("orders", [](const PyController& p) { return p.controller->orders(); })
-      .def_property_readonly("name",
-                             [](const PyController& p) { return std::string(p.controller->name()); })
-      .def_property_readonly("dt", [](const PyController& p) { return p.controller->dt(); })
-      .def("initial_state",
-           [](const PyController& p, const Eigen::VectorXd& q0) {
-             return p.controller->initial_state(q0);
-           },
-           py::arg("q0"))
-      .def("step",
-           [](PyController& p, JointState& s, const Eigen::VectorXd& position,
-              const Eigen::VectorXd& velocity) {
-             TaskReference ref;
-             ref.position = vec3(position, "position");
-             ref.velocity = vec3(velocity, "velocity");
-             return p.controller->step(ref, s);
-           },
-           py::arg("state"), py::arg("position"), py::arg("velocity"))
-      .def("__repr__", [](const PyController& p) { return p.controller->to_string(); });
+  StructBinder<SimulationOptions>(m, "SimulationOptions", "How simulate() runs and measures.")
+      .field("duration", &SimulationOptions::duration, "s; 0: the path's duration")
+      .field("record_every", &SimulationOptions::record_every,
+             "keep every k-th control step in the trace")
+      .field("fd_spacing", &SimulationOptions::fd_spacing,
+             "H (s) of the finite-difference metrics, a multiple of dt")
+      .field("tolerance", &SimulationOptions::tolerance,
+             "relative: |x| > bound (1 + tol) counts as a violation")
+      .field("limits", &SimulationOptions::limits, "bounds the metrics compare against")
+      .field("q0", &SimulationOptions::q0, "(n,) start at rest (rad)")
+      .finish();
 
   py::class_<PyProgress>(m, "Progress", "Control steps done by a running simulate().")
       .def(py::init<>())
-      .def_property_readonly("steps",
-                             [](const PyProgress& p) { return p.steps.load(std::memory_order_relaxed); });
+      .def_property_readonly(
+          "steps", [](const PyProgress& p) { return p.steps.load(std::memory_order_relaxed); });
+  py::class_<PyCancel>(m, "Cancel", "Set to stop a running simulate() (within 256 steps).")
+      .def(py::init<>())
+      .def("set", [](PyCancel& c) { c.requested.store(true); })
+      .def_property_readonly("is_set", [](const PyCancel& c) { return c.requested.load(); });
 
-  m.def(
-      "simulate",
-      [](PyController& p, const Path& path, const Eigen::VectorXd& q0, const Eigen::MatrixXd& lower,
-         const Eigen::MatrixXd& upper, double duration, int record_every, double fd_spacing,
-         double tolerance, bool allow_unstable, double lambda_margin, PyProgress* progress) {
-        SimulationOptions o;
-        o.q0 = q0;
-        o.limits = limits_from(lower, upper);
-        o.duration = duration;
-        o.record_every = record_every;
-        o.fd_spacing = fd_spacing;
-        o.tolerance = tolerance;
-        o.allow_unstable = allow_unstable;
-        o.lambda_margin = lambda_margin;
-        if (progress != nullptr) {
-          progress->steps.store(0);
-          o.progress = &progress->steps;
-        }
-        Trace tr;
-        {
-          py::gil_scoped_release release;
-          tr = simulate(*p.controller, path, o);
-        }
-        py::dict out;
-        out["result"] = tr.result;
-        out["message"] = tr.message;
-        out["dt"] = tr.dt;
-        out["steps"] = tr.steps;
-        out["t"] = tr.t;
-        out["q"] = tr.q;
-        out["derivatives"] = tr.derivatives;
-        out["ee"] = tr.ee;
-        out["ee_desired"] = tr.ee_desired;
-        out["error"] = tr.error;
+  py::class_<Trace>(m, "RawTrace", "What rrnn::simulate returned, as arrays.")
+      .def_readonly("result", &Trace::result)
+      .def_readonly("message", &Trace::message)
+      .def_readonly("dt", &Trace::dt)
+      .def_readonly("steps", &Trace::steps)
+      .def_readonly("t", &Trace::t)
+      .def_readonly("q", &Trace::q)
+      .def_readonly("derivatives", &Trace::derivatives)
+      .def_readonly("ee", &Trace::ee)
+      .def_readonly("ee_desired", &Trace::ee_desired)
+      .def_readonly("error", &Trace::error)
+      .def_readonly("bound_active_steps", &Trace::bound_active_steps)
+      .def_property_readonly("metrics", [](const Trace& tr) {
         py::dict metrics;
         metrics["max_error"] = tr.metrics.max_error;
         metrics["rms_error"] = tr.metrics.rms_error;
@@ -298,13 +336,24 @@ void bind_control(py::module_& m) {
         for (const auto& s : tr.metrics.finite_differences) fds.append(stats_dict(s));
         metrics["states"] = states;
         metrics["finite_differences"] = fds;
-        out["metrics"] = metrics;
-        return out;
+        return metrics;
+      });
+
+  m.def(
+      "simulate",
+      [](PyController& p, const Path& path, const SimulationOptions& options, PyProgress* progress,
+         PyCancel* cancel) {
+        SimulationOptions o = options;
+        if (progress != nullptr) {
+          progress->steps.store(0);
+          o.progress = &progress->steps;
+        }
+        if (cancel != nullptr) o.cancel = &cancel->requested;
+        py::gil_scoped_release release;
+        return simulate(*p.controller, path, o);
       },
-      py::arg("controller"), py::arg("path"), py::arg("q0"), py::arg("lower"), py::arg("upper"),
-      py::arg("duration") = 0.0, py::arg("record_every") = 1, py::arg("fd_spacing") = 0.01,
-      py::arg("tolerance") = 1e-9, py::arg("allow_unstable") = false,
-      py::arg("lambda_margin") = 1.25, py::arg("progress") = nullptr);
+      py::arg("controller"), py::arg("path"), py::arg("options"), py::arg("progress") = nullptr,
+      py::arg("cancel") = nullptr);
 }
 
 }  // namespace rrnn::py_bind

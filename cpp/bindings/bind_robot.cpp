@@ -4,6 +4,7 @@
 #include <memory>
 
 #include "common.hpp"
+#include "rrnn/error.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/robot_model.hpp"
 
@@ -25,7 +26,7 @@ py::ssize_t check_q(const PyRobot& r, const Array& q) {
   const bool single = q.ndim() == 1 && q.shape(0) == n;
   const bool batch = q.ndim() == 2 && q.shape(1) == n;
   if (!single && !batch) {
-    throw py::value_error("q must have shape (" + std::to_string(n) + ",) or (m, " +
+    throw Error("q must have shape (" + std::to_string(n) + ",) or (m, " +
                           std::to_string(n) + "), got " + shape_of(q));
   }
   require_finite(q, "q");
@@ -62,7 +63,7 @@ py::array jacobian(PyRobot& r, const Array& q) {
 }
 
 py::array link_poses(PyRobot& r, const Array& q) {
-  if (check_q(r, q) >= 0) throw py::value_error("link_poses takes one configuration of shape (n,)");
+  if (check_q(r, q) >= 0) throw Error("link_poses takes one configuration of shape (n,)");
   std::vector<Eigen::Isometry3d> poses;
   r.kin->resize_link_poses(poses);
   r.kin->link_poses(Eigen::Map<const Eigen::VectorXd>(q.data(), q.shape(0)), poses);
@@ -110,6 +111,12 @@ void bind_robot(py::module_& m) {
       .def_property_readonly("tip_link", [](const PyRobot& r) { return r.model->tip_link(); })
       .def_property_readonly("source", [](const PyRobot& r) { return r.model->source(); })
       .def_property_readonly("urdf", [](const PyRobot& r) { return r.model->urdf(); })
+      .def_property_readonly("home", [](const PyRobot& r) { return r.model->home(); },
+                             "(n,) the model's home configuration (rad)")
+      .def_property_readonly(
+          "reference_configurations",
+          [](const PyRobot& r) { return r.model->reference_configurations(); },
+          "named configurations shipped with the model (rad)")
       .def_property_readonly("position_limits",
                              [](const PyRobot& r) {
                                return two_rows(r.model->position_lower(), r.model->position_upper());

@@ -6,6 +6,8 @@
 #include <cmath>
 #include <string>
 
+#include "rrnn/error.hpp"
+
 namespace rrnn::py_bind {
 
 namespace py = pybind11;
@@ -22,7 +24,7 @@ inline void require_finite(const Array& a, const char* name) {
   const double* p = a.data();
   for (py::ssize_t i = 0; i < a.size(); ++i) {
     if (!std::isfinite(p[i])) {
-      throw py::value_error(std::string(name) + " must be finite: entry " + std::to_string(i) +
+      throw rrnn::Error(std::string(name) + " must be finite: entry " + std::to_string(i) +
                             " is " + std::to_string(p[i]));
     }
   }

@@ -7,6 +7,8 @@ namespace py = pybind11;
 namespace rrnn::py_bind {
 void bind_robot(py::module_& m);
 void bind_control(py::module_& m);
+void bind_cascade(py::module_& m);
+void bind_baselines(py::module_& m);
 }  // namespace rrnn::py_bind
 
 PYBIND11_MODULE(_core, m) {
@@ -16,4 +18,6 @@ PYBIND11_MODULE(_core, m) {
   py::register_exception<rrnn::Error>(m, "RrnnError", PyExc_ValueError);
   rrnn::py_bind::bind_robot(m);
   rrnn::py_bind::bind_control(m);
+  rrnn::py_bind::bind_cascade(m);
+  rrnn::py_bind::bind_baselines(m);
 }
