@@ -10,6 +10,7 @@
 
 #include "format.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/taylor.hpp"
 
 namespace rrnn {
 namespace {
@@ -100,25 +101,57 @@ void law(Timing timing, double tau, double& s, double& ds) noexcept {
   ds = 0.0;
 }
 
-/// k-th derivative on tau already in [0,1], k already in 0..5.
-double derivative_in_range(Timing timing, double tau, int k) noexcept {
-  double s = 0.0;
-  double ds = 0.0;
-  law(timing, tau, s, ds);
-  if (k == 0) return s;
-  if (k == 1) return ds;
+/// d^k s / d tau^k for k >= 6 of the degree-11 smoothstep, s' = 2772 tau^5 (1 - tau)^5, by the
+/// Leibniz rule on that product: every term keeps its tau^a (1 - tau)^b factors, so the values
+/// near the ends do not come from cancelling large monomial coefficients.
+double smooth_high_derivative(double tau, int k) noexcept {
+  const int j = k - 1;  // order of the derivative of tau^5 (1 - tau)^5
+  if (j > 10) return 0.0;
+  const double m = 1.0 - tau;
+  static constexpr double kFalling[6] = {1.0, 5.0, 20.0, 60.0, 120.0, 120.0};  // 5!/(5-q)!
+  double sum = 0.0;
+  double binom = 1.0;  // C(j, i), updated as i grows
+  for (int i = 0; i <= j; ++i) {
+    if (i > 0) binom = binom * (j - i + 1) / i;
+    const int q = j - i;  // derivatives falling on (1 - tau)^5
+    if (i > 5 || q > 5) continue;
+    const double sign = (q % 2) ? -1.0 : 1.0;
+    sum += sign * binom * kFalling[i] * std::pow(tau, 5 - i) * kFalling[q] * std::pow(m, 5 - q);
+  }
+  return 2772.0 * sum;
+}
+
+/// s^(k)(tau) for k = 0..order into d[0..order]; tau already in [0,1], order in 1..kMaxPathOrder
+/// (d must hold at least 2 entries). Orders 0..5 use the closed forms this file has always used.
+void derivatives_in_range(Timing timing, double tau, int order, double* d) noexcept {
+  law(timing, tau, d[0], d[1]);
   switch (timing) {
     case Timing::Smooth: {
-      // With w = tau (1 - tau) every derivative is a polynomial in w times (1 - 2 tau)^{0 or 1}
-      // (use (1 - 2 tau)^2 = 1 - 4 w); the w factors make the zeros at both ends exact.
+      // With w = tau (1 - tau) every derivative up to 5 is a polynomial in w times
+      // (1 - 2 tau)^{0 or 1} (use (1 - 2 tau)^2 = 1 - 4 w); the w factors make the zeros at both
+      // ends exact.
       const double w = tau * (1.0 - tau);
-      const double d = 1.0 - 2.0 * tau;
-      switch (k) {
-        case 2: return 13860.0 * (w * w) * (w * w) * d;
-        case 3: return 27720.0 * (w * w * w) * (2.0 - 9.0 * w);
-        case 4: return 166320.0 * (w * w) * (1.0 - 6.0 * w) * d;
-        default: return 332640.0 * w * (1.0 - 14.0 * w + 42.0 * w * w);
+      const double dd = 1.0 - 2.0 * tau;
+      for (int k = 2; k <= order; ++k) {
+        switch (k) {
+          case 2:
+            d[k] = 13860.0 * (w * w) * (w * w) * dd;
+            break;
+          case 3:
+            d[k] = 27720.0 * (w * w * w) * (2.0 - 9.0 * w);
+            break;
+          case 4:
+            d[k] = 166320.0 * (w * w) * (1.0 - 6.0 * w) * dd;
+            break;
+          case 5:
+            d[k] = 332640.0 * w * (1.0 - 14.0 * w + 42.0 * w * w);
+            break;
+          default:
+            d[k] = smooth_high_derivative(tau, k);
+            break;
+        }
       }
+      return;
     }
     case Timing::Sin2: {
       // s^(k) = -(pi^k / 2) cos(pi tau + k pi / 2); evaluated on the reflected argument for the
@@ -127,18 +160,30 @@ double derivative_in_range(Timing timing, double tau, int k) noexcept {
       const double x = kPi * (reflect ? 1.0 - tau : tau);
       const double sin_pt = std::sin(x);                          // sin(pi tau)
       const double cos_pt = reflect ? -std::cos(x) : std::cos(x);  // cos(pi tau)
-      const double pk = 0.5 * std::pow(kPi, k);
-      switch (k) {
-        case 2: return pk * cos_pt;
-        case 3: return -pk * sin_pt;
-        case 4: return -pk * cos_pt;
-        default: return pk * sin_pt;
+      for (int k = 2; k <= order; ++k) {
+        const double pk = 0.5 * std::pow(kPi, k);
+        switch (k % 4) {
+          case 2:
+            d[k] = pk * cos_pt;
+            break;
+          case 3:
+            d[k] = -pk * sin_pt;
+            break;
+          case 0:
+            d[k] = -pk * cos_pt;
+            break;
+          default:
+            d[k] = pk * sin_pt;
+            break;
+        }
       }
+      return;
     }
     case Timing::Const:
-      return 0.0;
+      for (int k = 2; k <= order; ++k) d[k] = 0.0;
+      return;
   }
-  return 0.0;
+  for (int k = 2; k <= order; ++k) d[k] = 0.0;  // unreachable for valid enum values
 }
 
 }  // namespace
@@ -170,13 +215,16 @@ const char* to_string(PathKind kind) {
 }
 
 double timing_derivative(Timing timing, double tau, int k) {
-  if (k < 0 || k > 5) {
-    throw Error("timing derivative: order k must be in 0..5, got " + std::to_string(k));
+  if (k < 0 || k > kMaxPathOrder) {
+    throw Error("timing derivative: order k must be in 0.." + std::to_string(kMaxPathOrder) +
+                ", got " + std::to_string(k));
   }
   if (!std::isfinite(tau)) throw Error("timing derivative: tau must be finite, got " + fmt(tau));
   if (tau < 0.0) return 0.0;  // s = 0 held before the start
   if (tau > 1.0) return k == 0 ? 1.0 : 0.0;  // s = 1 held after the end
-  return derivative_in_range(timing, tau, k);
+  double d[kMaxPathOrder + 1];
+  derivatives_in_range(timing, tau, std::max(k, 1), d);
+  return d[k];
 }
 
 Path::Path(PathKind kind, Timing timing, double duration_s)
@@ -329,6 +377,65 @@ void Path::sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity
   // (1 - s) from + s to is exact at both ends, so corners and waypoints are hit bit for bit.
   position = (1.0 - s) * seg.from + s * seg.to;
   velocity = (ds * seg.inv_duration) * seg.delta;
+}
+
+void Path::sample_derivatives(
+    double t, int order, Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept {
+  if (std::isnan(t) || order < 0 || order > kMaxPathOrder || out.cols() < order + 1) {
+    out.setConstant(std::numeric_limits<double>::quiet_NaN());
+    return;
+  }
+  auto cols = out.leftCols(order + 1);
+  cols.setZero();
+  if (t < 0.0) {
+    cols.col(0) = start_;
+    return;
+  }
+  if (t >= duration_) {
+    cols.col(0) = end_;
+    return;
+  }
+  double d[kMaxPathOrder + 1];  // s^(k)(tau)
+  if (kind_ == PathKind::Circle) {
+    derivatives_in_range(timing_, t / duration_, std::max(order, 1), d);
+    // phi(t + h) = sum_m phi_m h^m with phi_m = 2 pi s^(m) / (T^m m!); cos and sin of that series
+    // give r = c + R (cos phi u + sin phi v) term by term.
+    double phi[kMaxPathOrder + 1];
+    double sn[kMaxPathOrder + 1];
+    double cs[kMaxPathOrder + 1];
+    const double inv_t = 1.0 / duration_;
+    double scale = 1.0;  // 1 / (T^m m!)
+    for (int m = 0; m <= order; ++m) {
+      if (m > 0) scale *= inv_t / m;
+      phi[m] = m == 0 ? kTwoPi * d[0] : kTwoPi * d[m] * scale;
+      taylor::sincos(phi, sn, cs, m);
+    }
+    // Orders 0 and 1 exactly as sample() forms them.
+    cols.col(0) = centre_ + cs[0] * radius_u_ + sn[0] * radius_v_;
+    if (order >= 1) {
+      const double phi_dot = kTwoPi * d[1] / duration_;  // rad/s
+      cols.col(1) = phi_dot * (cs[0] * radius_v_ - sn[0] * radius_u_);
+    }
+    double factorial = 1.0;
+    for (int m = 2; m <= order; ++m) {
+      factorial *= m;
+      cols.col(m) = factorial * (cs[m] * radius_u_ + sn[m] * radius_v_);
+    }
+    return;
+  }
+  const auto after =
+      std::upper_bound(segments_.begin(), segments_.end(), t,
+                       [](double time, const Segment& segment) { return time < segment.t_begin; });
+  const Segment& seg = *(after - 1);
+  const double tau = std::min(1.0, (t - seg.t_begin) * seg.inv_duration);
+  derivatives_in_range(timing_, tau, std::max(order, 1), d);
+  cols.col(0) = (1.0 - d[0]) * seg.from + d[0] * seg.to;
+  if (order >= 1) cols.col(1) = (d[1] * seg.inv_duration) * seg.delta;
+  double rate = seg.inv_duration;  // (1/duration)^m, 1/s^m
+  for (int m = 2; m <= order; ++m) {
+    rate *= seg.inv_duration;
+    cols.col(m) = (d[m] * rate) * seg.delta;
+  }
 }
 
 double Path::duration() const noexcept { return duration_; }

@@ -8,6 +8,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -172,7 +173,8 @@ TEST(PathTiming, SmoothIsSymmetricToRoundoffNearTheEnd) {
 }
 
 TEST(PathTiming, InvalidArgumentsThrow) {
-  EXPECT_TRUE(throws_error_with([] { timing_derivative(Timing::Smooth, 0.5, 6); }, {"k", "6"}));
+  EXPECT_TRUE(
+      throws_error_with([] { timing_derivative(Timing::Smooth, 0.5, 13); }, {"k", "0..12", "13"}));
   EXPECT_TRUE(throws_error_with([] { timing_derivative(Timing::Sin2, 0.5, -1); }, {"k", "-1"}));
   EXPECT_TRUE(throws_error_with(
       [] { timing_derivative(Timing::Smooth, std::numeric_limits<double>::quiet_NaN(), 0); },
@@ -527,6 +529,280 @@ TEST(PathAccessors, ToStringIsPasteable) {
                 .to_string()
                 .find("radius=0.123456789012345 m"),
             std::string::npos);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Derivatives of every order
+
+/// max over tau in [0,1] of |s^(j)(tau)|, from 20001 samples plus 10 %: these are polynomials or
+/// sinusoids with a handful of extrema, so the grid maximum is within far less than 10 %.
+double sampled_bound(Timing timing, int j) {
+  double m = 0.0;
+  for (int i = 0; i <= 20000; ++i) m = std::max(m, std::abs(timing_derivative(timing, i / 2e4, j)));
+  return 1.1 * m + 1e-300;
+}
+
+TEST(PathTiming, HighOrdersMatchFiniteDifferences) {
+  // As DerivativesMatchFiniteDifferences, orders 6..10 (the order k + 2 in the truncation bound
+  // stays within 12). Rounding of s^(k-1) is taken as 64 ulp: its terms are up to 1e9.
+  constexpr double h = 1e-5;
+  std::mt19937_64 rng(20261216);
+  std::uniform_real_distribution<double> tau_dist(2 * h, 1.0 - 2 * h);
+  for (Timing timing : kAllTimings) {
+    for (int k = 6; k <= 10; ++k) {
+      SCOPED_TRACE(std::string(to_string(timing)) + " k=" + std::to_string(k));
+      const double tolerance = 2.0 * (h * h / 6.0 * sampled_bound(timing, k + 2) +
+                                      64.0 * kEps * sampled_bound(timing, k - 1) / h);
+      for (int i = 0; i < 200; ++i) {
+        const double tau = tau_dist(rng);
+        const auto lower = [&](double x) {
+          return Eigen::Matrix<double, 1, 1>(timing_derivative(timing, x, k - 1));
+        };
+        const double fd = central_difference(lower, tau, h)(0);
+        ASSERT_NEAR(timing_derivative(timing, tau, k), fd, tolerance) << "tau=" << tau;
+      }
+    }
+  }
+}
+
+TEST(PathTiming, SmoothHighOrdersInClosedForm) {
+  // s^(6) = 332640 (1 - 28 w + 126 w^2)(1 - 2 tau), s^(7) = -9979200 (1 - 14 w + 42 w^2) with
+  // w = tau (1 - tau); s^(11) = -2772 * 10! (s' = 2772 tau^5 (1 - tau)^5 has leading term
+  // -2772 tau^10); s^(12) = 0.
+  std::mt19937_64 rng(99);
+  std::uniform_real_distribution<double> tau_dist(0.0, 1.0);
+  for (int i = 0; i < 500; ++i) {
+    const double tau = i == 0 ? 0.0 : i == 1 ? 1.0 : tau_dist(rng);
+    const double w = tau * (1 - tau);
+    const double s6 = 332640.0 * (1 - 28 * w + 126 * w * w) * (1 - 2 * tau);
+    const double s7 = -9979200.0 * (1 - 14 * w + 42 * w * w);
+    ASSERT_NEAR(timing_derivative(Timing::Smooth, tau, 6), s6, 1e-12 * 332640.0) << tau;
+    ASSERT_NEAR(timing_derivative(Timing::Smooth, tau, 7), s7, 1e-12 * 9979200.0) << tau;
+    ASSERT_NEAR(timing_derivative(Timing::Smooth, tau, 11), -2772.0 * 3628800.0, 1e-3) << tau;
+    ASSERT_EQ(timing_derivative(Timing::Smooth, tau, 12), 0.0) << tau;
+  }
+  // Not C^infinity at the ends: the 6th derivative jumps from 0 (held still) to 332640.
+  EXPECT_EQ(timing_derivative(Timing::Smooth, -1e-12, 6), 0.0);
+  EXPECT_NEAR(timing_derivative(Timing::Smooth, 0.0, 6), 332640.0, 1e-9);
+}
+
+TEST(PathTiming, Sin2HighOrdersInClosedForm) {
+  std::mt19937_64 rng(100);
+  std::uniform_real_distribution<double> tau_dist(0.0, 1.0);
+  const long double pi = 3.141592653589793238462643383279502884L;
+  for (int k = 1; k <= kMaxPathOrder; ++k) {
+    const long double amplitude = 0.5L * std::pow(pi, static_cast<long double>(k));
+    for (int i = 0; i < 200; ++i) {
+      const double tau = tau_dist(rng);
+      const long double exact = -amplitude * std::cos(pi * tau + k * pi / 2);
+      ASSERT_NEAR(timing_derivative(Timing::Sin2, tau, k), static_cast<double>(exact),
+                  1e-14 * static_cast<double>(amplitude))
+          << "k=" << k << " tau=" << tau;
+    }
+  }
+}
+
+// noexcept is part of the function type in C++17 (a call expression would also test the
+// conversion to Eigen::Ref, which Eigen does not declare noexcept).
+static_assert(
+    std::is_same_v<decltype(&Path::sample_derivatives),
+                   void (Path::*)(double, int, Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>>)
+                       const noexcept>,
+    "sample_derivatives() runs in the control step and must not throw");
+
+using Derivatives = Eigen::Matrix<double, 3, kMaxPathOrder + 1>;
+
+Derivatives derivatives_at(const Path& path, double t, int order = kMaxPathOrder) {
+  Derivatives d;
+  d.setConstant(-12345.0);  // columns past `order` must stay untouched
+  path.sample_derivatives(t, order, d);
+  return d;
+}
+
+/// Times where a segment starts or ends (0, corners/waypoints, T): derivatives jump there.
+std::vector<double> boundaries(const Case& c) {
+  std::vector<double> b = c.kink_times;
+  b.push_back(0.0);
+  b.push_back(c.path.duration());
+  return b;
+}
+
+/// The cases of all_cases with duration T instead of 2 s (kink times scaled with it).
+std::vector<Case> cases_with_duration(Timing timing, double T) {
+  std::vector<Case> cases = all_cases(timing);
+  for (Case& c : cases) {
+    const double scale = T / c.path.duration();
+    for (double& k : c.kink_times) k *= scale;
+    if (c.name == "circle") {
+      c.path = Path::circle(c.start, 0.15, T, timing, kTiltedU, kTiltedV);
+    } else if (c.name == "square") {
+      c.path = Path::square(c.start, 0.2, T, timing);
+    } else if (c.name == "line") {
+      c.path = Path::line(c.start, c.end, T, timing);
+    } else {
+      c.path = Path::waypoints(c.path.vertices(), T, timing);
+    }
+  }
+  return cases;
+}
+
+TEST(PathDerivatives, OrdersZeroAndOneAreSampleBitForBit) {
+  std::mt19937_64 rng(17);
+  for (Timing timing : kAllTimings) {
+    for (const Case& c : all_cases(timing)) {
+      SCOPED_TRACE(c.name + " " + to_string(timing));
+      const double T = c.path.duration();
+      std::uniform_real_distribution<double> time(-0.1 * T, 1.1 * T);
+      std::vector<double> times = boundaries(c);
+      for (int i = 0; i < 500; ++i) times.push_back(time(rng));
+      for (double t : times) {
+        Eigen::Vector3d p, v;
+        c.path.sample(t, p, v);
+        for (int order : {1, 5, kMaxPathOrder}) {
+          const Derivatives d = derivatives_at(c.path, t, order);
+          ASSERT_EQ(Eigen::Vector3d(d.col(0)), p) << "t=" << t;
+          ASSERT_EQ(Eigen::Vector3d(d.col(1)), v) << "t=" << t;
+          if (order < kMaxPathOrder) {
+            ASSERT_EQ(d(0, order + 1), -12345.0);
+          }
+        }
+        Eigen::Matrix<double, 3, 1> only(0, 0, 0);
+        c.path.sample_derivatives(t, 0, only);
+        ASSERT_EQ(Eigen::Vector3d(only), p) << "t=" << t;
+      }
+    }
+  }
+}
+
+TEST(PathDerivatives, EachOrderIsTheDerivativeOfTheOneBelow) {
+  // Central difference, formed in long double, of the computed r^(k-1) against r^(k), k = 1..9,
+  // at interior points at least 2h from every segment boundary. Error bound as for the timing
+  // laws: truncation h^2/6 M_(k+2) plus rounding 64 eps M_(k-1)/h, with M_j the largest |r^(j)|
+  // over the path (sampled, plus 10 %); twice that as tolerance. With h = 1e-5 T this is a small
+  // fraction of M_k in every case, against O(1) for a wrong chain-rule term. Order 0 is anchored
+  // to sample() above, so by induction every order is the derivative of the position.
+  std::mt19937_64 rng(23);
+  for (double duration : {2.0, 30.0}) {
+    for (Timing timing : kAllTimings) {
+      for (const Case& c : cases_with_duration(timing, duration)) {
+        SCOPED_TRACE(c.name + " " + to_string(timing) + " T=" + std::to_string(duration));
+        const double T = c.path.duration();
+        Eigen::Matrix<double, kMaxPathOrder + 1, 1> M;
+        M.setZero();
+        for (int i = 0; i < 20000; ++i) {
+          const Derivatives d = derivatives_at(c.path, T * i / 20000.0);
+          for (int j = 0; j <= kMaxPathOrder; ++j) M(j) = std::max(M(j), d.col(j).norm());
+        }
+        M = (1.1 * M.array() + 1e-300).matrix();
+        const double h = 1e-5 * T;
+        const std::vector<double> kinks = boundaries(c);
+        std::uniform_real_distribution<double> time(0.0, T);
+        int checked = 0;
+        while (checked < 100) {
+          const double t = time(rng);
+          if (std::any_of(kinks.begin(), kinks.end(),
+                          [&](double k) { return std::abs(t - k) < 2 * h; }))
+            continue;
+          const double tp = t + h, tm = t - h;
+          const Derivatives d = derivatives_at(c.path, t);
+          const Derivatives dp = derivatives_at(c.path, tp);
+          const Derivatives dm = derivatives_at(c.path, tm);
+          for (int k = 1; k <= 9; ++k) {
+            const double tolerance = 2.0 * (h * h / 6.0 * M(k + 2) + 64.0 * kEps * M(k - 1) / h);
+            for (int axis = 0; axis < 3; ++axis) {
+              const long double fd = (static_cast<long double>(dp(axis, k - 1)) - dm(axis, k - 1)) /
+                                     (static_cast<long double>(tp) - tm);
+              ASSERT_NEAR(d(axis, k), static_cast<double>(fd), tolerance)
+                  << "t=" << t << " k=" << k << " axis=" << axis << " M_k=" << M(k);
+            }
+          }
+          ++checked;
+        }
+      }
+    }
+  }
+}
+
+TEST(PathDerivatives, CircleSecondAndThirdOrderInClosedForm) {
+  // r = c + R e with e = cos(phi) u + sin(phi) v and e_perp = -sin(phi) u + cos(phi) v:
+  //   second derivative R (phi2 e_perp - phi1^2 e),
+  //   third derivative  R ((phi3 - phi1^3) e_perp - 3 phi1 phi2 e),
+  // phi_k the k-th time derivative of phi.
+  constexpr double R = 0.15, T = 3.0;
+  const Eigen::Vector3d start(0.4, -0.1, 0.5);
+  std::mt19937_64 rng(31);
+  std::uniform_real_distribution<double> time(0.0, T);
+  for (Timing timing : kAllTimings) {
+    SCOPED_TRACE(to_string(timing));
+    const Path path = Path::circle(start, R, T, timing, kTiltedU, kTiltedV);
+    for (int i = 0; i < 300; ++i) {
+      const double t = time(rng), tau = t / T;
+      const double phi = 2 * kPi * timing_derivative(timing, tau, 0);
+      const double p1 = 2 * kPi * timing_derivative(timing, tau, 1) / T;
+      const double p2 = 2 * kPi * timing_derivative(timing, tau, 2) / (T * T);
+      const double p3 = 2 * kPi * timing_derivative(timing, tau, 3) / (T * T * T);
+      const Eigen::Vector3d e = std::cos(phi) * kTiltedU + std::sin(phi) * kTiltedV;
+      const Eigen::Vector3d ep = -std::sin(phi) * kTiltedU + std::cos(phi) * kTiltedV;
+      const Eigen::Vector3d r2 = R * (p2 * ep - p1 * p1 * e);
+      const Eigen::Vector3d r3 = R * ((p3 - p1 * p1 * p1) * ep - 3 * p1 * p2 * e);
+      const Derivatives d = derivatives_at(path, t, 3);
+      ASSERT_LE((Eigen::Vector3d(d.col(2)) - r2).norm(), 1e-14 * (1 + r2.norm())) << t;
+      ASSERT_LE((Eigen::Vector3d(d.col(3)) - r3).norm(), 1e-14 * (1 + r3.norm())) << t;
+    }
+  }
+}
+
+TEST(PathDerivatives, CornersAreOneSidedFromTheNextSegment) {
+  // At a square corner the derivatives are those of the side that starts there. For smooth
+  // timing orders 1..5 vanish and order 6 is the first non-zero one: 332640 / T_side^6 * side.
+  constexpr double L = 0.2, T = 8.0;
+  const Eigen::Vector3d start(0.3, 0.1, 0.4);
+  const Path path = Path::square(start, L, T, Timing::Smooth);
+  const Eigen::Vector3d sides[4] = {L * Eigen::Vector3d::UnitY(), L * Eigen::Vector3d::UnitZ(),
+                                    -L * Eigen::Vector3d::UnitY(), -L * Eigen::Vector3d::UnitZ()};
+  const double t_side = T / 4;
+  for (int corner = 0; corner < 4; ++corner) {
+    const Derivatives d = derivatives_at(path, corner * t_side);
+    for (int k = 1; k <= 5; ++k) EXPECT_LE(d.col(k).norm(), 1e-12) << corner << " k=" << k;
+    const Eigen::Vector3d expected = 332640.0 / std::pow(t_side, 6) * sides[corner];
+    EXPECT_LE((Eigen::Vector3d(d.col(6)) - expected).norm(), 1e-12 * expected.norm()) << corner;
+    // Just before the corner the previous side ends with s^(6)(1) = -332640 along its own
+    // direction.
+    if (corner > 0) {
+      const Derivatives before = derivatives_at(path, std::nextafter(corner * t_side, 0.0));
+      const Eigen::Vector3d previous = -332640.0 / std::pow(t_side, 6) * sides[corner - 1];
+      EXPECT_LE((Eigen::Vector3d(before.col(6)) - previous).norm(), 1e-6 * previous.norm());
+    }
+  }
+}
+
+TEST(PathDerivatives, RestBeforeAndAfterAndInvalidRequests) {
+  const double inf = std::numeric_limits<double>::infinity();
+  for (Timing timing : kAllTimings) {
+    for (const Case& c : all_cases(timing)) {
+      SCOPED_TRACE(c.name + " " + to_string(timing));
+      const double T = c.path.duration();
+      for (double t : {-1.0, -1e-300, T, T + 1.0, inf}) {
+        const Derivatives d = derivatives_at(c.path, t);
+        EXPECT_EQ(Eigen::Vector3d(d.col(0)), t < 0 ? c.start : c.end) << t;
+        EXPECT_EQ(d.rightCols(kMaxPathOrder).norm(), 0.0) << t;
+      }
+      EXPECT_TRUE(derivatives_at(c.path, std::nan("")).array().isNaN().all());
+      EXPECT_TRUE(derivatives_at(c.path, 0.5, -1).array().isNaN().all());
+      Eigen::Matrix<double, 3, kMaxPathOrder + 2> big;
+      c.path.sample_derivatives(0.5, kMaxPathOrder + 1, big);
+      EXPECT_TRUE(big.array().isNaN().all());
+      Eigen::Matrix3Xd narrow(3, 3);
+      c.path.sample_derivatives(0.5, 3, narrow);  // needs 4 columns
+      EXPECT_TRUE(narrow.array().isNaN().all());
+      // A block of a larger matrix works as the output.
+      Eigen::Matrix<double, 3, 8> wide = Eigen::Matrix<double, 3, 8>::Constant(7.0);
+      c.path.sample_derivatives(0.5, 3, wide.middleCols(2, 4));
+      EXPECT_EQ(Eigen::Vector3d(wide.col(2)), position_at(c.path, 0.5));
+      EXPECT_EQ(wide(0, 1), 7.0);
+      EXPECT_EQ(wide(0, 6), 7.0);
+    }
+  }
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -18,7 +18,10 @@ Timing timing_from_string(const std::string& name);
 /// The name timing_from_string accepts; "unknown" for a value outside the enum.
 const char* to_string(Timing timing);
 
-/// d^k s / d tau^k of the timing law s(tau), k = 0..5.
+/// Highest derivative order that timing_derivative and Path::sample_derivatives provide.
+constexpr int kMaxPathOrder = 12;
+
+/// d^k s / d tau^k of the timing law s(tau), k = 0..kMaxPathOrder.
 /// Smooth: degree-11 smoothstep s(tau) = tau^6 * sum_{k=0..5} C(5+k,k) (1-tau)^k, whose derivatives
 ///   1..5 vanish at both ends.
 /// Sin2: s = sin^2(pi tau / 2)  (velocity zero at ends, acceleration jumps at tau = 0).
@@ -27,7 +30,11 @@ const char* to_string(Timing timing);
 /// that the caller sees the same rest state Path::sample reports before the start and after the
 /// end. At tau = 0 and tau = 1 themselves the one-sided derivative from inside [0,1] is returned
 /// (e.g. Const gives 1, Sin2 gives pi^2/2 for k = 2 at tau = 0).
-/// Throws Error for k outside 0..5 or non-finite tau.
+/// Every order is analytic: smooth is a polynomial of degree 11 (orders >= 12 are 0), sin2 a
+/// sinusoid, const linear. Orders 0..5 are evaluated as before this function went beyond 5.
+/// Note that smooth is C^5, not C^infinity, at tau = 0 and 1: s^(6) = 332640 there, so from
+/// order 6 on the derivatives of a path jump at its start, end, corners and waypoints.
+/// Throws Error for k outside 0..kMaxPathOrder or non-finite tau.
 double timing_derivative(Timing timing, double tau, int k);
 
 enum class PathKind { Circle, Square, Line, Waypoints };
@@ -62,6 +69,17 @@ class Path {
   /// NaN outputs, so the caller's finiteness check reports it instead of a silent hold.
   /// No heap allocation, noexcept: this runs inside a 1 kHz control step.
   void sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity) const noexcept;
+  /// Derivatives r_d^(k)(t) for k = 0..order into columns 0..order of `out` (k = 0 in m, order
+  /// k in m/s^k), analytically for every path kind and timing law (chain rule through the timing
+  /// law; for the circle through cos and sin of phi(t) by power-series composition, exact in
+  /// real arithmetic). Columns 0 and 1 are bit for bit what sample() gives. Same conventions as
+  /// sample(): motion on [0, duration), start at rest before, end at rest from duration on (every
+  /// k >= 1 zero); a segment boundary (square corner, waypoint) belongs to the segment it starts,
+  /// so derivatives there are one-sided from the right. A NaN t, an order outside
+  /// 0..kMaxPathOrder or fewer than order + 1 columns in `out` fill all of `out` with NaN.
+  /// No heap allocation, noexcept.
+  void sample_derivatives(double t, int order,
+                          Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept;
   /// Total duration T (s).
   double duration() const noexcept;
   PathKind kind() const noexcept;
