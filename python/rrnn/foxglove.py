@@ -47,7 +47,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass
-from typing import List, Optional
+from typing import Optional
 
 import numpy as np
 
@@ -276,7 +276,7 @@ class Layout:
         self.constants[column] = np.frombuffer(data, dtype=np.uint8)
         return len(data)
 
-    def encode(self, count: int, values: dict) -> List[bytes]:
+    def encode(self, count: int, values: dict) -> list[bytes]:
         """`count` messages; values maps each value column to an array of leading size count."""
         table = np.empty(count, dtype=self.dtype)
         for column, data in self.constants.items():
@@ -287,7 +287,7 @@ class Layout:
         size = self.size
         return [buffer[i:i + size] for i in range(0, count * size, size)]
 
-    def decode(self, payloads: List[bytes]) -> np.ndarray:
+    def decode(self, payloads: list[bytes]) -> np.ndarray:
         """The structured array of `payloads`; raises ValueError naming the first message that
         does not have this layout."""
         sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=len(payloads))
@@ -317,7 +317,7 @@ TOOL_LAYOUT = Layout([("t", 1, None), ("actual", 2, _VECTOR3), ("desired", 3, _V
                       ("error_norm", 5, None)])
 
 
-def encode_joint_states(t: np.ndarray, derivatives: np.ndarray) -> List[bytes]:
+def encode_joint_states(t: np.ndarray, derivatives: np.ndarray) -> list[bytes]:
     """t (T,) s, derivatives (K + 1, T, n) rad/s^k → T rrnn.JointState messages."""
     layout = joint_state_layout(derivatives.shape[0] - 1, derivatives.shape[2])
     values = {"t": t, **{ORDER_FIELDS[k]: derivatives[k] for k in range(derivatives.shape[0])}}
@@ -325,7 +325,7 @@ def encode_joint_states(t: np.ndarray, derivatives: np.ndarray) -> List[bytes]:
 
 
 def encode_tool_points(t: np.ndarray, ee: np.ndarray, ee_desired: np.ndarray,
-                       error: np.ndarray) -> List[bytes]:
+                       error: np.ndarray) -> list[bytes]:
     """t (T,) s, ee, ee_desired (T, 3) m, error (T,) m → T rrnn.ToolPoint messages."""
     values = {"t": t, "error_norm": error}
     for name, points in (("actual", ee), ("desired", ee_desired)):
@@ -393,7 +393,7 @@ class Stream:
     topic: str
     schema: SchemaSpec
     times_ns: np.ndarray
-    payloads: List[bytes]
+    payloads: list[bytes]
     latched: bool = False
 
 
@@ -419,7 +419,7 @@ def sample_period(trace) -> float:
     return float(np.median(np.diff(t))) if len(t) > 1 else float(trace.dt)
 
 
-def streams(trace, stride: int = 1) -> List[Stream]:
+def streams(trace, stride: int = 1) -> list[Stream]:
     """Every message of the run, channel by channel, logging every stride-th sample."""
     from foxglove import messages as fm
 
@@ -494,7 +494,7 @@ def streams(trace, stride: int = 1) -> List[Stream]:
 def _periodic(times_ns: np.ndarray, period_s: float) -> np.ndarray:
     """The first time, one per period after it and the last time."""
     start, end = int(times_ns[0]), int(times_ns[-1])
-    step = int(round(period_s * _NS))
+    step = round(period_s * _NS)
     picks = np.arange(start, end, step, dtype=np.int64)
     return np.append(picks, end)
 
@@ -564,7 +564,7 @@ def quaternions(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def frame_transforms(fm, robot, times_ns: np.ndarray, q: np.ndarray) -> List[bytes]:
+def frame_transforms(fm, robot, times_ns: np.ndarray, q: np.ndarray) -> list[bytes]:
     """One foxglove.FrameTransforms per configuration: each link after the base in its parent
     link's frame (the base link is the root frame, so it has no transform of its own)."""
     names = robot.link_names
@@ -617,7 +617,7 @@ def _line_entity(fm, when_ns: int, frame: str, entity_id: str, points: list, rgb
                           frame_locked=frame_locked, lines=[line])
 
 
-def open_channels(all_streams: List[Stream], context) -> list:
+def open_channels(all_streams: list[Stream], context) -> list:
     """One foxglove-sdk channel per stream, in `context` (a foxglove.Context: only the sinks
     of that context, one MCAP file or one server, see them)."""
     import foxglove
@@ -628,7 +628,7 @@ def open_channels(all_streams: List[Stream], context) -> list:
             for s in all_streams]
 
 
-def merged_order(all_streams: List[Stream]):
+def merged_order(all_streams: list[Stream]):
     """(stream index, message index, log time) of every message in log-time order; messages of
     one instant keep the channel order of `all_streams` (joint state before tool before /tf)."""
     times = np.concatenate([s.times_ns for s in all_streams])

@@ -134,10 +134,8 @@ def publish(all_streams: list, channels: list, progress=None) -> None:
     logs = [c.base.log for c in channels]
     payloads = [s.payloads for s in all_streams]
     total = len(times)
-    done = 0
-    for w, i, ns in zip(which.tolist(), index.tolist(), times.tolist()):
+    for done, (w, i, ns) in enumerate(zip(which.tolist(), index.tolist(), times.tolist()), 1):
         logs[w](payloads[w][i], ns)
-        done += 1
         if progress is not None and done % _PROGRESS_EVERY == 0:
             progress(done / total)
 
@@ -288,7 +286,7 @@ def _scenario(params: dict, robot: Robot) -> Scenario:
     return Scenario(robot=robot, **params)
 
 
-def _decode(mcap: "_Mcap", where: str, topic: str, layout: fg.Layout) -> np.ndarray:
+def _decode(mcap: _Mcap, where: str, topic: str, layout: fg.Layout) -> np.ndarray:
     payloads = mcap.messages_of(topic)
     if not payloads:
         raise LogError(f"{where}: no {topic} messages")
@@ -298,7 +296,7 @@ def _decode(mcap: "_Mcap", where: str, topic: str, layout: fg.Layout) -> np.ndar
         raise LogError(f"{where}: {topic}: {exc}") from None
 
 
-def _first(mcap: "_Mcap", where: str, topic: str, last: bool = False) -> bytes:
+def _first(mcap: _Mcap, where: str, topic: str, last: bool = False) -> bytes:
     payloads = mcap.messages_of(topic)
     if not payloads:
         raise LogError(f"{where}: no {topic} message")
@@ -334,9 +332,19 @@ class _Mcap:
         self.channels: dict = {}   # id -> topic
         self._messages: dict = {}  # channel id -> [payload]
         size = len(data)
+        if size == 0:
+            raise LogError(f"{where} is empty (0 bytes): no log was written to it, or it was "
+                           "truncated to nothing")
+        if size < 8 and _MAGIC.startswith(data):
+            raise LogError(f"{where} is truncated at byte {size}: it ends inside the MCAP magic")
         if data[:8] != _MAGIC:
-            raise LogError(f"{where} does not start with the MCAP magic bytes: it is not an MCAP "
-                           "file, or its first 8 bytes are damaged")
+            # Tell a damaged log (its closing magic or header record still there, or a magic
+            # off by a byte or two) from a file that never was MCAP.
+            near = len(data) >= 8 and sum(a != b for a, b in zip(data[:8], _MAGIC)) <= 2
+            if near or data[-8:] == _MAGIC or (len(data) > 8 and data[8] == _HEADER):
+                raise LogError(f"{where} is damaged: its first 8 bytes are not the MCAP magic")
+            raise LogError(f"{where} is not an rrnn MCAP log: it is not an MCAP file (it does "
+                           "not start with the MCAP magic bytes)")
         pos, in_data, summary_start = 8, True, None
         while True:
             if pos + 9 > size:

@@ -14,9 +14,8 @@ import threading
 
 import numpy as np
 import pytest
-import websockets
-
 import rrnn
+import websockets
 from rrnn import foxglove as fg
 from rrnn import live
 
@@ -118,7 +117,7 @@ def test_playback_is_paced(trace):
     import time
 
     started = time.monotonic()
-    port, thread, stop, result = _start(trace, speed=3.0)
+    _, thread, _, result = _start(trace, speed=3.0)
     thread.join(TIMEOUT_S)
     elapsed = time.monotonic() - started
     assert not thread.is_alive() and "error" not in result

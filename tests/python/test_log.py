@@ -16,11 +16,10 @@ import time
 
 import numpy as np
 import pytest
+import rrnn
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
-
-import rrnn
 from rrnn import foxglove as fg
 from rrnn import log
 
@@ -391,7 +390,7 @@ def test_failed_write_leaves_nothing(circle, tmp_path, monkeypatch):
     for error in (RuntimeError("boom"), KeyboardInterrupt()):
         seen = []
 
-        def interrupt(fraction):
+        def interrupt(fraction, seen=seen, error=error):
             seen.append(fraction)
             if fraction > 0.5:
                 raise error
@@ -605,7 +604,7 @@ def test_edited_urdf_attachment_is_refused(short_log, tmp_path):
 def test_read_rejects_other_files(tmp_path):
     text = tmp_path / "notes.txt"
     text.write_text("not an MCAP file\n")
-    with pytest.raises(log.LogError, match="MCAP magic") as info:
+    with pytest.raises(log.LogError, match="not an rrnn MCAP log: it is not an MCAP file") as info:
         log.read(text)
     assert str(text) in str(info.value)
     foreign = tmp_path / "foreign.mcap"  # a valid MCAP, but not one of ours
