@@ -1,0 +1,203 @@
+#pragma once
+// The strict viability filter: per joint, the admissible θ^(N) closest to a nominal one such that
+// the chain of orders 0..N stays inside its bounds at every sample, for ever (recursively
+// feasible). See docs/viability.md for the construction, the guarantees and the measurements.
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "rrnn/limits.hpp"
+
+namespace rrnn {
+
+/// The bounds of one joint's chain x = (θ, θ̇, …, θ^(N−1)) driven by u = θ^(N) held over dt.
+///
+/// Only symmetric bounds are supported for orders >= 1: from_limits() takes the conservative
+/// symmetric box min(−lower_k, upper_k). The angle box may be asymmetric and either side may be
+/// infinite.
+struct ViabilityBounds {
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  int orders = 1;              ///< N, 1..8: u = θ^(N) is the filtered input
+  double dt = 1e-3;            ///< s, the zero-order-hold step h
+  double angle_lower = -kInf;  ///< rad
+  double angle_upper = kInf;   ///< rad
+  /// b_1..b_N (rad/s^k), size N, each > 0; b_k = +inf (k < N) means order k is unbounded.
+  /// b_N must be finite.
+  Eigen::VectorXd rate;
+
+  /// Joint `joint` (0-based) of `limits`, orders 1..limits.orders(): |x_k| <= min(−lower, upper).
+  static ViabilityBounds from_limits(const Limits& limits, int joint, double dt);
+  /// Throws rrnn::Error naming the quantity, order, value and bound when the bounds are unusable.
+  void validate() const;
+  /// Paste-able reproduction, every double in its shortest exact form.
+  std::string to_string() const;
+};
+
+/// Construction parameters; they enter the table's key.
+struct ViabilityOptions {
+  /// Every row is tightened to (1 − tightening) of its bound, so that round-off in x⁺ = Φx + Γu
+  /// cannot carry a sample past the true bound.
+  double tightening = 1e-6;
+  /// Margin of the single "final resting angle" row (x_0 + G_∞ z), as a fraction of the angle
+  /// scale (half the angle range when both sides are finite). Position rows whose distance to the
+  /// G_∞ row is below the margin are dropped; a smaller margin means more rows, a larger one a
+  /// smaller set.
+  double position_margin = 1e-4;
+  /// Brake family: R = factor · ρ* for each factor, ρ* maximising the smallest bound fraction
+  /// the brake can reach along each order's axis.
+  std::vector<double> rho_factors = {1.0, 1e-2, 1e-4};
+  /// Rows per leaf of the search tree.
+  int block_rows = 16;
+  /// Longest allowed horizon (steps) of one output-admissible set; beyond it build() throws.
+  long max_horizon = 4000000;
+};
+
+/// One joint's tables: for each brake u = −K_i z (z = (x_1..x_{N−1})), the maximal
+/// output-admissible set S_i (Gilbert–Tan) made finite, as rows lo <= w·ŷ <= hi on the scaled
+/// state ŷ, arranged in a tree of row blocks. Immutable once built; share one table between the
+/// joints with equal bounds (std::shared_ptr<const ViabilityTable>).
+class ViabilityTable {
+ public:
+  struct Node {
+    int first;  ///< leaf: first row; inner: first child node
+    int count;  ///< leaf: number of rows; inner: number of children (2 or 1)
+    bool leaf;
+  };
+  struct Set {
+    Eigen::VectorXd gain;             ///< K (physical), u = −Σ_k gain(k−1)·x_k, k = 1..N−1
+    double rho = 0;                   ///< R of the LQR in bound-scaled coordinates
+    long horizon = 0;                 ///< steps n of the rows kept (box/input rows)
+    long position_horizon = 0;        ///< steps n of the position rows before the G_∞ row
+    std::vector<double> w;            ///< rows × N coefficients on ŷ
+    std::vector<double> lo, hi;       ///< rows bounds on w·ŷ
+    std::vector<std::int32_t> step;   ///< n of the row (−1: the G_∞ row)
+    std::vector<std::uint8_t> order;  ///< 0: angle, k: order k, N: input of the brake
+    std::vector<Node> nodes;          ///< nodes[0] is the root
+    std::vector<double> centre, radius;    ///< nodes × N: box bound on the rows below a node
+    std::vector<double> node_lo, node_hi;  ///< max lo, min hi below a node
+    int depth = 0;
+    long rows() const { return static_cast<long>(lo.size()); }
+  };
+
+  /// Builds the tables (seconds at 1 ms for N = 5). progress(fraction in [0, 1]) is called from
+  /// the building thread now and then. Throws rrnn::Error for invalid bounds or options.
+  static std::shared_ptr<const ViabilityTable> build(
+      const ViabilityBounds& bounds, const ViabilityOptions& options = {},
+      const std::function<void(double)>& progress = {});
+  /// Reads a table written by save(). Throws rrnn::Error when the file is missing, truncated, of
+  /// another format version, or its key is not expected_key.
+  static std::shared_ptr<const ViabilityTable> load(const std::string& path,
+                                                    std::uint64_t expected_key);
+  /// The key build(bounds, options) would give: a hash of the format version, N, h, every bound
+  /// and every construction parameter (bit patterns, so equal keys mean equal inputs).
+  static std::uint64_t key_for(const ViabilityBounds& bounds, const ViabilityOptions& options = {});
+
+  /// Binary file: magic, format version, key, bounds, options, then every set. Throws
+  /// rrnn::Error when the file cannot be written.
+  void save(const std::string& path) const;
+
+  std::uint64_t key() const { return key_; }
+  /// Memory held by the rows and the tree, bytes.
+  std::size_t bytes() const;
+  int orders() const { return bounds_.orders; }
+  double dt() const { return bounds_.dt; }
+  const ViabilityBounds& bounds() const { return bounds_; }
+  const ViabilityOptions& options() const { return options_; }
+  int sets() const { return static_cast<int>(sets_.size()); }
+  const Set& set(int i) const { return sets_[i]; }
+  long rows() const;
+  /// Seconds build() took (0 for a loaded table).
+  double build_seconds() const { return build_seconds_; }
+
+  /// x has N entries (θ in rad, then θ^(k) in rad/s^k). True when x lies in some S_i.
+  bool contains(const double* x) const;
+  bool contains(const Eigen::VectorXd& x) const;
+  /// Index of a set containing x, −1 if none.
+  int set_containing(const double* x) const;
+  /// Throws rrnn::Error unless contains(x); the message names joint (1-based), the order, value
+  /// and bound that are broken, or, inside the box, the row of the least violated set.
+  void require_viable(const double* x, int joint) const;
+  /// The brake of set i at x (rad/s^N), not clamped.
+  double brake(int i, const double* x) const;
+
+  // Scaling ŷ_k = (x_k − offset_k) / scale_k used by every row (offset only for k = 0).
+  const Eigen::VectorXd& scale() const { return scale_; }
+  double offset() const { return offset_; }
+  /// An unbounded order k < N gets the virtual bound |x_k| <= scale()(k) (rad/s^k). False for
+  /// the trivial tables (N = 1, or no finite bound below order N), where the filter is a clamp.
+  bool has_sets() const { return !sets_.empty(); }
+  std::string to_string() const;
+
+ private:
+  friend class ViabilityFilter;
+  ViabilityTable() = default;
+  ViabilityBounds bounds_;
+  ViabilityOptions options_;
+  std::uint64_t key_ = 0;
+  Eigen::VectorXd scale_;  // N entries
+  double offset_ = 0;      // rad, subtracted from θ
+  std::vector<Set> sets_;
+  double build_seconds_ = 0;
+};
+
+enum class FilterOutcome : std::uint8_t {
+  Passed,      ///< u = nominal, bit-identical: x⁺ stays in a set
+  Clamped,     ///< u = the admissible value closest to the nominal
+  Brake,       ///< u = the current set's brake (node budget spent, or an interval empty only by
+               ///< round-off); admissible in exact arithmetic
+  Infeasible,  ///< x is outside every set by more than round-off: the brake, no guarantee
+};
+const char* to_string(FilterOutcome outcome);
+
+/// Per-joint workspace of the filter: warm-start rows, the set the state is in, a search stack.
+/// Allocates only in its constructor; filter() is noexcept and allocation-free.
+class ViabilityFilter {
+ public:
+  explicit ViabilityFilter(std::shared_ptr<const ViabilityTable> table);
+
+  /// Finds the set containing x (N entries). False when x is outside every set.
+  bool reset(const double* x) noexcept;
+  /// x: the current state (N entries, inside the viable set); u_nominal: θ^(N) wanted
+  /// (rad/s^N); u: the admissible θ^(N) to hold over the next step.
+  FilterOutcome filter(const double* x, double u_nominal, double& u) noexcept;
+  /// The same answer by a flat scan of every row (reference for tests; slow).
+  FilterOutcome filter_flat(const double* x, double u_nominal, double& u) noexcept;
+
+  /// Tree nodes plus rows tested by the last filter() call.
+  long visited() const { return visited_; }
+  int current_set() const { return current_; }
+  /// Budget of visited() per call; beyond it filter() returns the current set's brake.
+  void set_budget(long budget) { budget_ = budget; }
+  long budget() const { return budget_; }
+  const ViabilityTable& table() const { return *table_; }
+
+ private:
+  // Row test at ŷ; returns the index of a violated row or −1; −2 when the budget ran out.
+  int first_violated(int set, const double* y) noexcept;
+  int first_violated_flat(int set, const double* y) noexcept;
+  template <bool Flat>
+  FilterOutcome run(const double* x, double u_nominal, double& u) noexcept;
+  template <bool Flat>
+  bool clamp_in_set(int set, double lo, double hi, double u_nom, double& best) noexcept;
+  int tighten(int set, int row, double un, double& lo, double& hi, double& uc) noexcept;
+  void scaled_parts(const double* x) noexcept;
+
+  std::shared_ptr<const ViabilityTable> table_;
+  int n_ = 1;
+  int current_ = -1;
+  long visited_ = 0;
+  long budget_ = 200000;
+  bool over_budget_ = false;
+  double gap_ = 0;    // how empty (in units of b_N) the last set's interval came out
+  double u_max_ = 0;  // b_N, rad/s^N
+  std::vector<int> stack_;
+  std::vector<int> warm_;  // per set, the last binding row (−1: none)
+  std::array<double, 8> y0_{}, gamma_{}, y_{};
+};
+
+}  // namespace rrnn

@@ -1,0 +1,427 @@
+// The online part of the viability filter: every row of a set is affine in the scalar u, so the
+// admissible u of a set is an interval, found by clamping the nominal and moving it onto each row
+// that the tree search reports violated; the union over the sets gives the closest admissible u.
+#include <algorithm>
+#include <climits>
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "format.hpp"
+#include "rrnn/error.hpp"
+#include "rrnn/viability.hpp"
+
+namespace rrnn {
+
+using detail::fmt;
+
+namespace {
+
+using Set = ViabilityTable::Set;
+
+// Rows are tightened by 1e-6 of their bound; a row counts as violated only beyond this (relative
+// to the size of ŷ), so a u placed exactly on a row by the interval formula is not rejected for
+// the last bit of round-off.
+inline double tolerance(const double* y, int n) {
+  double s = 1;
+  for (int k = 0; k < n; ++k) s += std::abs(y[k]);
+  return 1e-12 * s;
+}
+
+inline double dot(const double* w, const double* y, int n) {
+  double v = 0;
+  for (int k = 0; k < n; ++k) v += w[k] * y[k];
+  return v;
+}
+
+inline bool row_violated(const Set& S, int i, const double* y, int n, double tol) {
+  const double v = dot(&S.w[static_cast<std::size_t>(i) * n], y, n);
+  return !(v <= S.hi[i] + tol && v >= S.lo[i] - tol);
+}
+
+// Depth-first search for a violated row: a node whose box bound |(w − c)·ŷ| <= Σ r_k|ŷ_k| keeps
+// every row below it inside [max lo, min hi] is skipped. −1: none; −2: budget spent.
+int tree_violated(const Set& S, int n, const double* y, double tol, int* stack, long& visited,
+                  long budget) {
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const int id = stack[--top];
+    if (++visited > budget) return -2;
+    const double* c = &S.centre[static_cast<std::size_t>(id) * n];
+    const double* r = &S.radius[static_cast<std::size_t>(id) * n];
+    double v = 0, spread = 0;
+    for (int k = 0; k < n; ++k) {
+      v += c[k] * y[k];
+      spread += r[k] * std::abs(y[k]);
+    }
+    if (v + spread <= S.node_hi[id] && v - spread >= S.node_lo[id]) continue;
+    const ViabilityTable::Node& nd = S.nodes[id];
+    if (nd.leaf) {
+      for (int i = nd.first; i < nd.first + nd.count; ++i) {
+        ++visited;
+        if (row_violated(S, i, y, n, tol)) return i;
+      }
+    } else {
+      for (int j = nd.count - 1; j >= 0; --j) stack[top++] = nd.first + j;
+    }
+  }
+  return -1;
+}
+
+int flat_violated(const Set& S, int n, const double* y, double tol, long& visited) {
+  const int rows = static_cast<int>(S.lo.size());
+  for (int i = 0; i < rows; ++i) {
+    ++visited;
+    if (row_violated(S, i, y, n, tol)) return i;
+  }
+  return -1;
+}
+
+void scaled_state(const ViabilityTable& T, const double* x, double* y) {
+  const int n = T.orders();
+  y[0] = (x[0] - T.offset()) / T.scale()(0);
+  for (int k = 1; k < n; ++k) y[k] = x[k] / T.scale()(k);
+}
+
+}  // namespace
+
+// ---- membership (throwing API side, may allocate) ---------------------------------------------
+
+int ViabilityTable::set_containing(const double* x) const {
+  const int n = bounds_.orders;
+  for (int k = 0; k < n; ++k)
+    if (!std::isfinite(x[k])) return -1;
+  if (sets_.empty()) {
+    // Trivial tables: only the angle box (N = 1) or nothing below order N.
+    return x[0] >= bounds_.angle_lower && x[0] <= bounds_.angle_upper ? 0 : -1;
+  }
+  double y[8];
+  scaled_state(*this, x, y);
+  const double tol = tolerance(y, n);
+  for (int i = 0; i < sets(); ++i) {
+    std::vector<int> stack(sets_[i].depth + 2);
+    long visited = 0;
+    if (tree_violated(sets_[i], n, y, tol, stack.data(), visited, LONG_MAX) == -1) return i;
+  }
+  return -1;
+}
+
+bool ViabilityTable::contains(const double* x) const { return set_containing(x) >= 0; }
+
+bool ViabilityTable::contains(const Eigen::VectorXd& x) const {
+  if (x.size() != bounds_.orders)
+    throw Error("viability: a state needs " + std::to_string(bounds_.orders) + " entries, got " +
+                std::to_string(x.size()));
+  return contains(x.data());
+}
+
+void ViabilityTable::require_viable(const double* x, int joint) const {
+  const int n = bounds_.orders;
+  const std::string who = "viability: joint " + std::to_string(joint + 1) + " ";
+  auto label = [](int k) { return "order " + std::to_string(k) + " (" + order_name(k) + ")"; };
+  for (int k = 0; k < n; ++k)
+    if (!std::isfinite(x[k]))
+      throw Error(who + label(k) + " value " + fmt(x[k]) + " is not finite");
+  if (x[0] < bounds_.angle_lower || x[0] > bounds_.angle_upper)
+    throw Error(who + label(0) + " value " + fmt(x[0]) + " rad is outside its bounds [" +
+                fmt(bounds_.angle_lower) + ", " + fmt(bounds_.angle_upper) + "] rad");
+  for (int k = 1; k < n; ++k) {
+    const double b = bounds_.rate(k - 1);
+    if (std::abs(x[k]) > b)
+      throw Error(who + label(k) + " value " + fmt(x[k]) + " " + order_unit(k) +
+                  " exceeds its bound " + fmt(b) + " " + order_unit(k));
+    if (!sets_.empty() && !std::isfinite(b) && std::abs(x[k]) > scale_(k))
+      throw Error(who + label(k) + " value " + fmt(x[k]) + " " + order_unit(k) +
+                  " exceeds the virtual bound " + fmt(scale_(k)) + " " + order_unit(k) +
+                  " the filter assumes for an unbounded order");
+  }
+  if (contains(x)) return;
+  // Inside the box but in no set: report the least violated set's worst row.
+  double y[8];
+  scaled_state(*this, x, y);
+  double best = INFINITY;
+  int best_set = -1, best_row = -1;
+  for (int i = 0; i < sets(); ++i) {
+    const Set& S = sets_[i];
+    double worst = 0;
+    int row = -1;
+    for (long r = 0; r < S.rows(); ++r) {
+      const double v = dot(&S.w[r * n], y, n);
+      const double excess = std::max(v - S.hi[r], S.lo[r] - v);
+      if (excess > worst) worst = excess, row = static_cast<int>(r);
+    }
+    if (row >= 0 && worst < best) best = worst, best_set = i, best_row = row;
+  }
+  std::string state;
+  for (int k = 0; k < n; ++k) state += (k ? ", " : "") + fmt(x[k]);
+  std::string what = "a bound";
+  if (best_row >= 0) {
+    const Set& S = sets_[best_set];
+    const int o = S.order[best_row];
+    const std::string quantity =
+        o == n
+            ? "the brake's " + label(n) + " bound " + fmt(bounds_.rate(n - 1)) + " " + order_unit(n)
+        : o == 0 ? "the " + label(0) + " bounds [" + fmt(bounds_.angle_lower) + ", " +
+                       fmt(bounds_.angle_upper) + "] rad"
+                 : "the " + label(o) + " bound " + fmt(bounds_.rate(o - 1)) + " " + order_unit(o);
+    what = quantity +
+           (S.step[best_row] < 0 ? " where the brake comes to rest"
+                                 : " " + std::to_string(S.step[best_row]) + " steps ahead") +
+           " (by " + fmt(best) + " of the bound, brake " + std::to_string(best_set + 1) + ")";
+  }
+  throw Error(who + "state [" + state + "] (orders 0.." + std::to_string(n - 1) +
+              ") is inside the bounds but not viable: braking from it would break " + what);
+}
+
+// ---- the filter -------------------------------------------------------------------------------
+
+ViabilityFilter::ViabilityFilter(std::shared_ptr<const ViabilityTable> table)
+    : table_(std::move(table)) {
+  if (!table_) throw Error("viability: the filter needs a table");
+  const ViabilityTable& T = *table_;
+  n_ = T.orders();
+  u_max_ = T.bounds().rate(n_ - 1);
+  int depth = 1;
+  for (int i = 0; i < T.sets(); ++i) depth = std::max(depth, T.set(i).depth);
+  stack_.assign(depth + 2, 0);
+  warm_.assign(std::max(1, T.sets()), -1);
+  double p[9];
+  p[0] = 1;
+  for (int m = 1; m <= n_; ++m) p[m] = p[m - 1] * T.dt() / m;
+  for (int i = 0; i < n_; ++i) gamma_[i] = p[n_ - i] * u_max_ / T.scale()(i);
+}
+
+bool ViabilityFilter::reset(const double* x) noexcept {
+  const ViabilityTable& T = *table_;
+  for (int k = 0; k < n_; ++k)
+    if (!std::isfinite(x[k])) return current_ = -1, false;
+  std::fill(warm_.begin(), warm_.end(), -1);
+  if (T.sets_.empty()) {
+    current_ = 0;
+    return x[0] >= T.bounds().angle_lower && x[0] <= T.bounds().angle_upper;
+  }
+  double y[8];
+  scaled_state(T, x, y);
+  const double tol = tolerance(y, n_);
+  for (int i = 0; i < T.sets(); ++i) {
+    long visited = 0;
+    if (tree_violated(T.sets_[i], n_, y, tol, stack_.data(), visited, LONG_MAX) == -1) {
+      current_ = i;
+      return true;
+    }
+  }
+  current_ = -1;
+  return false;
+}
+
+void ViabilityFilter::scaled_parts(const double* x) noexcept {
+  const ViabilityTable& T = *table_;
+  const double h = T.dt();
+  // ŷ(u) = scaled(Φx) + û γ̂: the part without u, θ first taken relative to the offset so the
+  // increments keep their precision.
+  double p[9];
+  p[0] = 1;
+  for (int m = 1; m <= n_; ++m) p[m] = p[m - 1] * h / m;
+  for (int i = 0; i < n_; ++i) {
+    double v = 0;
+    for (int j = n_ - 1; j > i; --j) v += p[j - i] * x[j];
+    v += i == 0 ? x[0] - T.offset() : x[i];
+    y0_[i] = v / T.scale()(i);
+  }
+}
+
+int ViabilityFilter::first_violated(int set, const double* y) noexcept {
+  return tree_violated(table_->sets_[set], n_, y, tolerance(y, n_), stack_.data(), visited_,
+                       budget_);
+}
+
+int ViabilityFilter::first_violated_flat(int set, const double* y) noexcept {
+  return flat_violated(table_->sets_[set], n_, y, tolerance(y, n_), visited_);
+}
+
+namespace {
+constexpr double kRoundoffGap = 1e-9;  // of b_N: an interval this nearly non-empty is round-off
+}
+
+// Moves uc onto row v (uc = clamp(un, [lo, hi] ∩ row's interval)). 0: moved, 1: the interval is
+// empty (gap_ says by how much), 2: no progress, i.e. the row is violated only by the round-off of
+// the interval formula, and counts as held.
+int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
+                             double& uc) noexcept {
+  const Set& S = table_->sets_[set];
+  const double* w = &S.w[static_cast<std::size_t>(v) * n_];
+  const double alpha = dot(w, y0_.data(), n_), beta = dot(w, gamma_.data(), n_);
+  if (!(std::abs(beta) > 0)) {
+    gap_ = std::max(alpha - S.hi[v], S.lo[v] - alpha);
+    return 1;
+  }
+  double a = (S.lo[v] - alpha) / beta, b = (S.hi[v] - alpha) / beta;
+  if (beta < 0) std::swap(a, b);
+  lo = std::max(lo, a);
+  hi = std::min(hi, b);
+  if (lo > hi) {
+    gap_ = lo - hi;
+    return 1;
+  }
+  const double next = std::clamp(un, lo, hi);
+  if (next == uc) return 2;
+  uc = next;
+  for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + uc * gamma_[k];
+  return 0;
+}
+
+// The admissible u of one set closest to un within [lo, hi]. Every row's admissible u is an
+// interval containing the set's interval I, and uc only moves from the nominal towards I, so a row
+// that held at an earlier uc still holds: one pass over the rows, moving uc on each violated row,
+// finds the answer, and a second pass without a move proves it (or finds I empty).
+template <bool Flat>
+bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un,
+                                   double& best) noexcept {
+  const Set& S = table_->sets_[set];
+  if (lo > hi) return false;
+  double uc = std::clamp(un, lo, hi);
+  for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + uc * gamma_[k];
+  if (!Flat && warm_[set] >= 0) {
+    ++visited_;
+    if (row_violated(S, warm_[set], y_.data(), n_, tolerance(y_.data(), n_)) &&
+        tighten(set, warm_[set], un, lo, hi, uc) == 1)
+      return false;
+  }
+  const int rows = static_cast<int>(S.lo.size());
+  for (int pass = 0; pass < 16; ++pass) {
+    bool moved = false;
+    double tol = tolerance(y_.data(), n_);
+    auto on_row = [&](int i) {  // false: the set's interval is empty
+      ++visited_;
+      if (!row_violated(S, i, y_.data(), n_, tol)) return true;
+      const int r = tighten(set, i, un, lo, hi, uc);
+      if (r == 1) return false;
+      if (r == 0) {
+        moved = true;
+        if (!Flat) warm_[set] = i;
+        tol = tolerance(y_.data(), n_);
+      }
+      return true;
+    };
+    if (Flat) {
+      for (int i = 0; i < rows; ++i)
+        if (!on_row(i)) return false;
+    } else {
+      int top = 0;
+      int* stack = stack_.data();
+      stack[top++] = 0;
+      while (top > 0) {
+        const int id = stack[--top];
+        if (++visited_ > budget_) return over_budget_ = true, false;
+        const double* c = &S.centre[static_cast<std::size_t>(id) * n_];
+        const double* r = &S.radius[static_cast<std::size_t>(id) * n_];
+        double v = 0, spread = 0;
+        for (int k = 0; k < n_; ++k) {
+          v += c[k] * y_[k];
+          spread += r[k] * std::abs(y_[k]);
+        }
+        if (v + spread <= S.node_hi[id] && v - spread >= S.node_lo[id]) continue;
+        const ViabilityTable::Node& nd = S.nodes[id];
+        if (nd.leaf) {
+          for (int i = nd.first; i < nd.first + nd.count; ++i)
+            if (!on_row(i)) return false;
+        } else {
+          for (int j = nd.count - 1; j >= 0; --j) stack[top++] = nd.first + j;
+        }
+      }
+    }
+    if (!moved) {
+      best = uc;
+      return true;
+    }
+  }
+  gap_ = 0;
+  return false;
+}
+
+template <bool Flat>
+FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u) noexcept {
+  const ViabilityTable& T = *table_;
+  visited_ = 0;
+  over_budget_ = false;
+  const double bn = u_max_;
+  bool finite = true;
+  for (int k = 0; k < n_; ++k) finite = finite && std::isfinite(x[k]);
+  if (!finite) {
+    u = 0;
+    return FilterOutcome::Infeasible;
+  }
+  const double nominal = std::isnan(u_nominal) ? 0.0 : u_nominal;
+  if (T.sets_.empty()) {
+    double lo = -bn, hi = bn;
+    if (n_ == 1) {
+      const double h = T.dt(), t = T.options().tightening * T.scale()(0);
+      if (std::isfinite(T.bounds().angle_lower))
+        lo = std::max(lo, (T.bounds().angle_lower + t - x[0]) / h);
+      if (std::isfinite(T.bounds().angle_upper))
+        hi = std::min(hi, (T.bounds().angle_upper - t - x[0]) / h);
+    }
+    if (lo > hi) {
+      u = lo > bn ? bn : -bn;  // outside the angle box: back at full speed
+      return FilterOutcome::Infeasible;
+    }
+    u = std::clamp(nominal, lo, hi);
+    return u == u_nominal ? FilterOutcome::Passed : FilterOutcome::Clamped;
+  }
+  if (current_ < 0) reset(x);
+  scaled_parts(x);
+  const int sets = T.sets();
+  const int first = current_ >= 0 ? current_ : 0;
+  auto order = [&](int i) { return i == 0 ? first : (i <= first ? i - 1 : i); };
+  auto brake = [&](FilterOutcome outcome) {
+    u = std::clamp(T.brake(first, x), -bn, bn);
+    return outcome;
+  };
+  const double un = nominal / bn;
+  if (std::abs(un) <= 1) {
+    for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + un * gamma_[k];
+    for (int i = 0; i < sets; ++i) {
+      const int s = order(i);
+      const int v = Flat ? first_violated_flat(s, y_.data()) : first_violated(s, y_.data());
+      if (v == -2) return brake(FilterOutcome::Brake);
+      if (v == -1) {
+        u = u_nominal;
+        current_ = s;
+        return FilterOutcome::Passed;
+      }
+    }
+  }
+  double best_d = INFINITY, best_u = 0;
+  int best_set = -1;
+  double first_gap = INFINITY;
+  for (int i = 0; i < sets; ++i) {
+    const int s = order(i);
+    const double lo = std::max(-1.0, un - best_d), hi = std::min(1.0, un + best_d);
+    gap_ = INFINITY;
+    double cand;
+    const bool ok = clamp_in_set<Flat>(s, lo, hi, un, cand);
+    if (over_budget_) return brake(FilterOutcome::Brake);
+    if (i == 0 && !ok) first_gap = gap_;
+    if (ok && (best_set < 0 || std::abs(cand - un) < best_d)) {
+      best_d = std::abs(cand - un), best_u = cand, best_set = s;
+    }
+  }
+  if (best_set >= 0) {
+    u = std::clamp(best_u * bn, -bn, bn);
+    current_ = best_set;
+    return FilterOutcome::Clamped;
+  }
+  return brake(current_ >= 0 && first_gap < kRoundoffGap ? FilterOutcome::Brake
+                                                         : FilterOutcome::Infeasible);
+}
+
+FilterOutcome ViabilityFilter::filter(const double* x, double u_nominal, double& u) noexcept {
+  return run<false>(x, u_nominal, u);
+}
+
+FilterOutcome ViabilityFilter::filter_flat(const double* x, double u_nominal, double& u) noexcept {
+  return run<true>(x, u_nominal, u);
+}
+
+}  // namespace rrnn
