@@ -1,14 +1,22 @@
 """rrnn: kinematic control of redundant robot arms under joint limits of every derivative order.
 
 The compiled core (``rrnn._core``) holds the kinematics, the controllers and the simulation loop;
-this package re-exports it with NumPy-friendly wrappers.
+the parameter objects below are its C++ structs, so every default is stated once, in C++.
 """
 
-from rrnn._core import Path, RrnnError, __version__, check_gains, design_gains
-from rrnn.robot import IIWA14_HOME, Robot
-from rrnn.scenarios import Scenario
-from rrnn.simulate import Trace, simulate
+from rrnn._core import (Cancel, JointState, Limits, Path, Progress, ProjectionRnn, Pseudoinverse,
+                        Rrnn, SimulationOptions, StepOutput, TaskReference, __version__,
+                        check_gains, design_gains, paper)
+from rrnn.errors import InputFileError, RrnnError
+from rrnn.robot import Robot
+from rrnn.scenarios import Scenario, Setup, methods
+from rrnn.simulate import Trace, make_controller, simulate
 from rrnn import log  # noqa: E402  (after simulate: log builds on Trace)
 
-__all__ = ["IIWA14_HOME", "Path", "log", "Robot", "RrnnError", "Scenario", "Trace", "__version__",
-           "check_gains", "design_gains", "simulate"]
+#: The iiwa 14's home configuration (rad), read from its URDF.
+IIWA14_HOME = Robot.iiwa14().home
+
+__all__ = ["Cancel", "IIWA14_HOME", "InputFileError", "JointState", "Limits", "Path", "Progress",
+           "ProjectionRnn", "Pseudoinverse", "Robot", "Rrnn", "RrnnError", "Scenario", "Setup",
+           "SimulationOptions", "StepOutput", "TaskReference", "Trace", "__version__",
+           "check_gains", "design_gains", "log", "make_controller", "methods", "paper", "simulate"]

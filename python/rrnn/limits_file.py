@@ -41,8 +41,7 @@ from rrnn import _core
 from rrnn.scenarios import MAX_ORDERS
 
 
-class InputFileError(ValueError):
-    """An input file that cannot be used; the message is one line naming the file."""
+from rrnn.errors import InputFileError  # noqa: E402  (re-exported: limits_file.InputFileError)
 
 
 # ---------------------------------------------------------------------------------- limits

@@ -9,10 +9,7 @@ from typing import Optional
 import numpy as np
 
 from rrnn import _core
-
-#: Default joint configuration (rad) of the paper's scenarios: elbow bent, flange in front of the
-#: robot at about (0.69, 0, 0.51) m, well away from singularities.
-IIWA14_HOME = np.array([0.0, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+from rrnn.errors import RrnnError
 
 
 def urdf_path(name: str = "iiwa14.urdf") -> Path:
@@ -50,6 +47,22 @@ class Robot:
     @property
     def name(self) -> str:
         return self._core.name
+
+    @property
+    def home(self) -> np.ndarray:
+        """(n,) the model's home configuration (rad): from the URDF's `<!-- rrnn:home … -->`
+        comment, else the middle of each joint's limits."""
+        return np.asarray(self._core.home)
+
+    @property
+    def reference_configurations(self) -> dict:
+        """Named configurations shipped with the model (rad)."""
+        return {k: np.asarray(v) for k, v in self._core.reference_configurations.items()}
+
+    @property
+    def source(self) -> str:
+        """Where the model was read from (file path or a description)."""
+        return self._core.source
 
     @property
     def n_joints(self) -> int:
@@ -110,4 +123,4 @@ def _as_float_array(value, name: str) -> np.ndarray:
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be an array of numbers: {exc}") from None
+        raise RrnnError(f"{name} must be an array of numbers: {exc}") from None
