@@ -1,5 +1,6 @@
 #pragma once
 #include <Eigen/Core>
+#include <Eigen/LU>
 #include <algorithm>
 #include <cmath>
 
@@ -7,25 +8,48 @@
 
 namespace rrnn {
 
-/// Smallest eigenvalue of a symmetric 3×3 matrix A (only the lower triangle is read), in closed
-/// form (the trigonometric solution of the characteristic cubic, O. K. Smith, CACM 4(4) 1961):
-/// no iteration, so its cost is fixed. Absolute error ≈ a few ε·‖A‖, like an iterative solver's.
+/// Smallest eigenvalue of a symmetric 3×3 matrix A (only the lower triangle is read) without
+/// iteration, so its cost is fixed: the trigonometric solution of the characteristic cubic (O. K.
+/// Smith, CACM 4(4), 1961) where the smallest eigenvalue is well separated, and where it may be
+/// close to the middle one (where acos loses half the digits) the largest eigenvalue's vector is
+/// deflated away and the remaining 2×2 block solved by hypot. Absolute error ≈ a few ε·‖A‖, like
+/// an iterative solver's, repeated eigenvalues included.
 inline double symmetric3_min_eigenvalue(const Eigen::Matrix3d& A) {
-  const double a00 = A(0, 0), a11 = A(1, 1), a22 = A(2, 2);
-  const double a10 = A(1, 0), a20 = A(2, 0), a21 = A(2, 1);
-  const double off = a10 * a10 + a20 * a20 + a21 * a21;
-  const double m = (a00 + a11 + a22) / 3.0;
-  const double d0 = a00 - m, d1 = a11 - m, d2 = a22 - m;
-  const double p2 = (d0 * d0 + d1 * d1 + d2 * d2 + 2.0 * off) / 6.0;
-  if (!(p2 > 0.0)) return std::min(a00, std::min(a11, a22));  // A = m I (or NaN in A)
+  const double m = (A(0, 0) + A(1, 1) + A(2, 2)) / 3.0;
+  // S = A − m I has the eigenvalues of A minus m, and trace 0: better scaled for the cubic.
+  Eigen::Matrix3d S = A.selfadjointView<Eigen::Lower>();
+  S.diagonal().array() -= m;
+  const double p2 = S.squaredNorm() / 6.0;
+  if (p2 == 0.0) return A.diagonal().minCoeff();  // A = m I
   const double p = std::sqrt(p2);
-  // det(A − m I) / (2 p³) = cos(3φ), clamped against round-off.
-  const double det =
-      d0 * (d1 * d2 - a21 * a21) - a10 * (a10 * d2 - a21 * a20) + a20 * (a10 * a21 - d1 * a20);
-  const double r = std::max(-1.0, std::min(1.0, det / (2.0 * p2 * p)));
+  // Eigenvalues of S are 2p cos(φ + 2πk/3) with cos(3φ) = det(S) / (2 p³), φ ∈ [0, π/3].
+  const double r = std::max(-1.0, std::min(1.0, S.determinant() / (2.0 * p2 * p)));
   const double phi = std::acos(r) / 3.0;
-  // Eigenvalues m + 2p cos(φ + 2πk/3); k = 1 is the smallest for φ ∈ [0, π/3].
-  return m + 2.0 * p * std::cos(phi + 2.0943951023931954923);
+  const double kTwoThirdsPi = 2.0943951023931954923;
+  // φ ≥ π/6: the smallest eigenvalue is at least √3 p below the others and the formula is
+  // accurate (the error of acos near r = −1 is cancelled by the flat cosine there).
+  if (r <= 0.0) return m + 2.0 * p * std::cos(phi + kTwoThirdsPi);
+  // φ < π/6: the largest eigenvalue is isolated. Its eigenvector is the largest cross product
+  // of two rows of S − λ_max I (the columns of its adjugate); the other two eigenvalues are
+  // those of S restricted to the plane orthogonal to it.
+  Eigen::Matrix3d M = S;
+  M.diagonal().array() -= 2.0 * p * std::cos(phi);
+  const Eigen::Vector3d c[3] = {M.row(0).cross(M.row(1)).transpose(),
+                                M.row(0).cross(M.row(2)).transpose(),
+                                M.row(1).cross(M.row(2)).transpose()};
+  int best = 0;
+  for (int k = 1; k < 3; ++k) {
+    if (c[k].squaredNorm() > c[best].squaredNorm()) best = k;
+  }
+  if (!(c[best].squaredNorm() > 0.0)) return m + 2.0 * p * std::cos(phi + kTwoThirdsPi);
+  const Eigen::Vector3d v = c[best].normalized();
+  int k;
+  v.cwiseAbs().minCoeff(&k);
+  const Eigen::Vector3d u1 = Eigen::Vector3d::Unit(k).cross(v).normalized();
+  const Eigen::Vector3d u2 = v.cross(u1);
+  const Eigen::Vector3d Su1 = S * u1;
+  const double b00 = u1.dot(Su1), b01 = u2.dot(Su1), b11 = u2.dot(S * u2);
+  return m + 0.5 * (b00 + b11) - std::hypot(0.5 * (b00 - b11), b01);
 }
 
 /// The tool-point task (m = 3) at one configuration: position, 3×n position Jacobian and, on
