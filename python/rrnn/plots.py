@@ -14,54 +14,20 @@ Units: s, m (errors in mm on the plots), rad/s^k.
 from __future__ import annotations
 
 import math
-import os
-import uuid
 from pathlib import Path
 from typing import Iterable, Optional, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure  # matplotlib registers the "3d" projection itself
 
-METHOD_NAMES = {"rrnn": "RRNN", "pinv": "pseudoinverse", "rnn": "RNN"}
+from rrnn import files
+from rrnn.errors import RrnnError
+
 PANEL_LETTERS = "abcdefghijklmnop"
 
 
-# ------------------------------------------------------------------------------- labels
-
-
-def gains_kind(trace) -> Optional[str]:
-    """"tuned", "paper" or "custom" for the RRNN; None for the baselines."""
-    if trace.method != "rrnn":
-        return None
-    g = trace.scenario.gains
-    return g if isinstance(g, str) else "custom"
-
-
-def is_unstable(trace) -> bool:
-    """True if check_gains proved the run's gains unstable (it was run with allow_unstable)."""
-    check = (trace.metrics or {}).get("gain_check")
-    return bool(check) and check.get("stable") is False
-
-
-def trace_label(trace) -> str:
-    """A short human label: method, orders, gains, and UNSTABLE if check_gains says so."""
-    name = METHOD_NAMES.get(trace.method, trace.method)
-    if trace.method == "rrnn":
-        label = f"{name} N={trace.orders}, {gains_kind(trace)} gains"
-    else:
-        label = name
-    if is_unstable(trace):
-        label += " (UNSTABLE)"
-    return label
-
-
-def trace_stem(trace) -> str:
-    """A file-name stem: <path>-<method>-N<orders>[-<gains>] (gains when not tuned)."""
-    stem = f"{trace.scenario.path}-{trace.method}-N{trace.orders}"
-    kind = gains_kind(trace)
-    if kind not in (None, "tuned"):
-        stem += f"-{kind}"
-    return stem
+from rrnn.report import (METHOD_NAMES, fd_spacing, format_bound, gains_kind,  # noqa: F401
+                         is_unstable, metrics_table_markdown, order_unit, trace_label, trace_stem)
 
 
 def order_symbol(k: int) -> str:
@@ -75,33 +41,8 @@ def order_symbol(k: int) -> str:
     return rf"$\theta^{{({k})}}$"
 
 
-def order_unit(k: int) -> str:
-    return "rad" if k == 0 else ("rad/s" if k == 1 else f"rad/s^{k}")
-
-
 def _unit_tex(k: int) -> str:
     return "rad" if k == 0 else ("rad/s" if k == 1 else rf"rad/s$^{{{k}}}$")
-
-
-def format_bound(lower, upper) -> str:
-    """Bounds of one order over the joints, compactly: "±0.2", "[-0.1, 0.3]", "per joint",
-    "none"."""
-    lo = np.asarray([-math.inf if v is None else v for v in lower], dtype=float)
-    hi = np.asarray([math.inf if v is None else v for v in upper], dtype=float)
-    if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
-        return "none"
-    if np.all(lo == lo[0]) and np.all(hi == hi[0]):
-        if lo[0] == -hi[0]:
-            return f"±{hi[0]:g}"
-        return f"[{lo[0]:g}, {hi[0]:g}]"
-    return "per joint"
-
-
-def fd_spacing(trace) -> float:
-    """H (s) of the finite-difference metrics of the trace."""
-    m = trace.metrics or {}
-    h = m.get("fd_spacing_s")
-    return float(h) if h else float(trace.scenario.fd_spacing)
 
 
 # ------------------------------------------------------------------------ finite differences
@@ -119,7 +60,7 @@ def finite_differences(trace, order: int, spacing: Optional[float] = None):
     t = np.asarray(trace.t, dtype=float)
     q = np.asarray(trace.q, dtype=float)
     if order < 0:
-        raise ValueError(f"order must be >= 0, got {order}")
+        raise RrnnError(f"order must be >= 0, got {order}")
     rec = float(t[1] - t[0]) if len(t) > 1 else float(trace.dt)
     wanted = fd_spacing(trace) if spacing is None else float(spacing)
     step = max(1, int(round(wanted / rec)))
@@ -204,7 +145,7 @@ def joint_orders_figure(trace) -> Figure:
     fig = Figure(figsize=(6.2 * cols, 2.6 * rows + 0.8), layout="constrained")
     axes = [fig.add_subplot(rows, cols, k + 1) for k in range(n_panels)]
     n = trace.n_joints
-    names = list(trace.scenario.robot.joint_names) if trace.scenario.robot.n_joints == n else \
+    names = list(trace.robot.joint_names) if trace.robot.n_joints == n else \
         [f"joint {j + 1}" for j in range(n)]
     lines = []
     for k, ax in enumerate(axes):
@@ -239,16 +180,9 @@ def joint_orders_figure(trace) -> Figure:
 
 def save_figure(fig: Figure, path, dpi: int = 110) -> Path:
     """Save as PNG atomically: a temporary file in the same directory, then a rename."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "xb") as fh:
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    with files.atomic_output(path, "figure") as fh:
+        fig.savefig(fh, format="png", dpi=dpi)
+    return Path(path)
 
 
 def save_figures(traces, out_dir, dpi: int = 110) -> list:
@@ -260,12 +194,10 @@ def save_figures(traces, out_dir, dpi: int = 110) -> list:
     """
     traces = _as_list(traces)
     if not traces:
-        raise ValueError("save_figures needs at least one trace")
-    out = Path(out_dir)
-    if not out.is_dir():
-        raise ValueError(f"output directory {out} does not exist")
+        raise RrnnError("save_figures needs at least one trace")
+    out = files.check_directory(out_dir, "figure")
     stems = _unique([trace_stem(t) for t in traces])
-    paths_ = {t.scenario.path for t in traces}
+    paths_ = {t.scenario.path if t.scenario is not None else "run" for t in traces}
     track = f"tracking-{stems[0]}" if len(traces) == 1 else \
         f"tracking-{paths_.pop() if len(paths_) == 1 else 'all'}"
     written = [save_figure(tracking_figure(traces), out / f"{track}.png", dpi)]
@@ -282,79 +214,3 @@ def _unique(stems: Sequence[str]) -> list:
     return out
 
 
-# ------------------------------------------------------------------------------- metrics
-
-
-def _fmt(x, spec=".4g") -> str:
-    return "—" if x is None else format(x, spec)
-
-
-def _order_rows(trace) -> Iterable[dict]:
-    """Per order: bound text, max |state| and ratio, max |FD| and ratio, violation counts."""
-    for o in (trace.metrics or {}).get("per_order", []):
-        row = {"order": o["order"], "name": o["name"], "unit": o["unit"],
-               "bound": format_bound(o["lower"], o["upper"])}
-        for kind in ("states", "finite_differences"):
-            s = o[kind]
-            if s.get("available"):
-                row[kind] = (max(s["max_abs"]), s["max_ratio"], s["violations_total"],
-                             max(s.get("violation_time_s") or [0.0]))
-            else:
-                row[kind] = None
-        yield row
-
-
-def metrics_table_markdown(traces) -> str:
-    """Markdown: a summary table (one row per trace) and a per-order table of max |θ^(k)|
-    against its bound, for the states and for finite differences at H."""
-    traces = _as_list(traces)
-    out = []
-    if traces:
-        s = traces[0].scenario
-        out.append(f"# {s.path}: {traces[0].orders} orders, timing {s.timing}, "
-                   f"{s.duration:g} s, dt = {s.dt * 1e3:g} ms\n")
-    out.append("Ratio = max over joints and time of θ^(k) / bound on its side; above 1 is a "
-               "violation (**bold**). FD: finite differences of θ at spacing H.\n")
-    out.append("| run | gains (1/s) | stable | max error (mm) | RMS error (mm) | "
-               "within bounds (states) | within bounds (FD) |")
-    out.append("|---|---|---|---|---|---|---|")
-    for tr in traces:
-        m = tr.metrics or {}
-        gains = m.get("gains")
-        gtxt = "—" if not gains else ", ".join(f"{g:.4g}" for g in gains)
-        check = m.get("gain_check")
-        stable = "—" if not check else ("yes" if check.get("stable") else "**UNSTABLE**")
-        out.append(f"| {trace_label(tr)} | {gtxt} | {stable} | {_mm(m.get('max_error_m'))} | "
-                   f"{_mm(m.get('rms_error_m'))} | "
-                   f"{_yes(m.get('within_bounds_states'))} | "
-                   f"{_yes(m.get('within_bounds_finite_differences'))} |")
-    out.append("")
-    h = {f"{fd_spacing(tr) * 1e3:g} ms" for tr in traces}
-    out.append(f"FD spacing H = {', '.join(sorted(h))}.\n")
-    out.append("| run | order | bound | max \\|state\\| | ratio | violations | max \\|FD\\| | "
-               "ratio | violations |")
-    out.append("|---|---|---|---|---|---|---|---|---|")
-    for tr in traces:
-        for row in _order_rows(tr):
-            cells = [trace_label(tr), f"{row['order']} {row['name']} ({row['unit']})",
-                     row["bound"]]
-            for kind in ("states", "finite_differences"):
-                v = row[kind]
-                if v is None:
-                    cells += ["—", "—", "—"]
-                    continue
-                mx, ratio, nviol, _ = v
-                rtxt = "∞" if ratio is None else format(ratio, ".3g")
-                if nviol:
-                    rtxt = f"**{rtxt}**"
-                cells += [_fmt(mx), rtxt, f"**{nviol}**" if nviol else "0"]
-            out.append("| " + " | ".join(cells) + " |")
-    return "\n".join(out) + "\n"
-
-
-def _mm(metres) -> str:
-    return "—" if metres is None else format(metres * 1e3, ".4g")
-
-
-def _yes(v) -> str:
-    return "—" if v is None else ("yes" if v else "**no**")

@@ -1,0 +1,228 @@
+"""The one place numbers, ratios and labels of a run are formatted: the CLI summary, the
+`metrics.md` table of `rrnn compare` and benchmarks/reproduce.py all use it. No matplotlib here,
+so a text summary does not pay for importing it."""
+
+from __future__ import annotations
+
+import math
+from typing import Iterable, Optional
+
+import numpy as np
+
+METHOD_NAMES = {"rrnn": "RRNN", "pinv": "pseudoinverse", "rnn": "RNN"}
+#: What a value that does not exist (an unbounded order's ratio, a method's missing state) shows.
+NOT_AVAILABLE = "n/a"
+
+
+def format_ratio(ratio: Optional[float], violations: int = 0, unbounded: bool = False) -> str:
+    """max |θ^(k)|/bound as text: 3 significant digits, but a violated ratio never reads as 1
+    or below (1.000763 → "1.0008"); "n/a" for an order without a bound, "inf" for a zero bound
+    left."""
+    if ratio is None:
+        return NOT_AVAILABLE if unbounded else "inf"
+    text = f"{ratio:.3g}"
+    digits = 3
+    while violations and float(text) <= 1.0 and digits < 17:
+        digits += 1
+        text = f"{ratio:.{digits}g}"
+    return text
+
+
+# ------------------------------------------------------------------------------- labels
+
+
+def gains_kind(trace) -> Optional[str]:
+    """"tuned", "paper" or "custom" for the RRNN; None for the baselines."""
+    if trace.method != "rrnn":
+        return None
+    g = trace.scenario.gains if trace.scenario is not None else "custom"
+    return g if isinstance(g, str) else "custom"
+
+
+def is_unstable(trace) -> bool:
+    """True if check_gains proved the run's gains unstable (it was run with allow_unstable)."""
+    check = (trace.metrics or {}).get("gain_check")
+    return bool(check) and check.get("stable") is False
+
+
+def trace_label(trace) -> str:
+    """A short human label: method, orders, gains, and UNSTABLE if check_gains says so."""
+    name = METHOD_NAMES.get(trace.method, trace.method)
+    if trace.method == "rrnn":
+        label = f"{name} N={trace.orders}, {gains_kind(trace)} gains"
+    else:
+        label = name
+    if is_unstable(trace):
+        label += " (UNSTABLE)"
+    return label
+
+
+def trace_stem(trace) -> str:
+    """A file-name stem: <path>-<method>-N<orders>[-<gains>] (gains when not tuned)."""
+    task = trace.scenario.path if trace.scenario is not None else "run"
+    stem = f"{task}-{trace.method}-N{trace.orders}"
+    kind = gains_kind(trace)
+    if kind not in (None, "tuned"):
+        stem += f"-{kind}"
+    return stem
+
+
+def order_unit(k: int) -> str:
+    return "rad" if k == 0 else ("rad/s" if k == 1 else f"rad/s^{k}")
+
+
+def format_bound(lower, upper) -> str:
+    """Bounds of one order over the joints, compactly: "±0.2", "[-0.1, 0.3]", "per joint",
+    "none"."""
+    lo = np.asarray([-math.inf if v is None else v for v in lower], dtype=float)
+    hi = np.asarray([math.inf if v is None else v for v in upper], dtype=float)
+    if np.all(np.isinf(lo)) and np.all(np.isinf(hi)):
+        return "none"
+    if np.all(lo == lo[0]) and np.all(hi == hi[0]):
+        if lo[0] == -hi[0]:
+            return f"±{hi[0]:g}"
+        return f"[{lo[0]:g}, {hi[0]:g}]"
+    return "per joint"
+
+
+def fd_spacing(trace) -> float:
+    """H (s) of the finite-difference metrics of the trace."""
+    return float((trace.metrics or {})["fd_spacing_s"])
+
+
+# ------------------------------------------------------------------------------- metrics
+
+
+def _fmt(x, spec=".4g") -> str:
+    return NOT_AVAILABLE if x is None else format(x, spec)
+
+
+def _order_rows(trace) -> Iterable[dict]:
+    """Per order: bound text, max |state| and ratio, max |FD| and ratio, violation counts."""
+    for o in (trace.metrics or {}).get("per_order", []):
+        row = {"order": o["order"], "name": o["name"], "unit": o["unit"],
+               "bound": format_bound(o["lower"], o["upper"])}
+        for kind in ("states", "finite_differences"):
+            s = o[kind]
+            if s.get("available"):
+                row[kind] = (max(s["max_abs"]), s["max_ratio"], s["violations_total"],
+                             max(s.get("violation_time_s") or [0.0]))
+            else:
+                row[kind] = None
+        yield row
+
+
+def metrics_table_markdown(traces) -> str:
+    """Markdown: a summary table (one row per trace) and a per-order table of max |θ^(k)|
+    against its bound, for the states and for finite differences at H."""
+    traces = list(traces) if isinstance(traces, (list, tuple)) else [traces]
+    out = []
+    if traces:
+        s = traces[0].scenario
+        if s is not None:
+            out.append(f"# {s.path}: {traces[0].orders} orders, timing {s.timing}, "
+                       f"{s.duration:g} s, dt = {s.dt * 1e3:g} ms\n")
+    out.append("Ratio = max over joints and time of θ^(k) / bound on its side; above 1 is a "
+               "violation (**bold**). FD: finite differences of θ at spacing H.\n")
+    out.append("| run | gains (1/s) | stable | max error (mm) | RMS error (mm) | "
+               "within bounds (states) | within bounds (FD) |")
+    out.append("|---|---|---|---|---|---|---|")
+    for tr in traces:
+        m = tr.metrics or {}
+        gains = m.get("gains")
+        gtxt = NOT_AVAILABLE if not gains else ", ".join(f"{g:.4g}" for g in gains)
+        check = m.get("gain_check")
+        stable = NOT_AVAILABLE if not check else ("yes" if check.get("stable") else "**UNSTABLE**")
+        out.append(f"| {trace_label(tr)} | {gtxt} | {stable} | {_mm(m.get('max_error_m'))} | "
+                   f"{_mm(m.get('rms_error_m'))} | "
+                   f"{_yes(m.get('within_bounds_states'))} | "
+                   f"{_yes(m.get('within_bounds_finite_differences'))} |")
+    out.append("")
+    h = {f"{fd_spacing(tr) * 1e3:g} ms" for tr in traces}
+    out.append(f"FD spacing H = {', '.join(sorted(h))}.\n")
+    out.append("| run | order | bound | max \\|state\\| | ratio | violations | max \\|FD\\| | "
+               "ratio | violations |")
+    out.append("|---|---|---|---|---|---|---|---|---|")
+    for tr in traces:
+        for row in _order_rows(tr):
+            cells = [trace_label(tr), f"{row['order']} {row['name']} ({row['unit']})",
+                     row["bound"]]
+            for kind in ("states", "finite_differences"):
+                v = row[kind]
+                if v is None:
+                    cells += [NOT_AVAILABLE] * 3
+                    continue
+                mx, ratio, nviol, _ = v
+                rtxt = format_ratio(ratio, nviol, unbounded=row["bound"] == "none")
+                if nviol:
+                    rtxt = f"**{rtxt}**"
+                cells += [_fmt(mx), rtxt, f"**{nviol}**" if nviol else "0"]
+            out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out) + "\n"
+
+
+def _mm(metres) -> str:
+    return NOT_AVAILABLE if metres is None else format(metres * 1e3, ".4g")
+
+
+def _yes(v) -> str:
+    return NOT_AVAILABLE if v is None else ("yes" if v else "**no**")
+
+
+def summary_text(trace) -> str:
+    """A short table: max / RMS tool-point error (mm) and, per order k, max |θ^(k)| against its
+    bound, for the states and for finite differences at H; violations marked."""
+    m = trace.metrics
+    s = trace.scenario
+    H = fd_spacing(trace)
+    if s is not None:
+        name = f" ({s.name})" if s.name != s.path else ""
+        head = f"{s.path}{name}, {trace_label(trace)}, timing {s.timing}, " \
+               f"{m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
+    else:
+        head = f"{trace_label(trace)}, {m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
+    lines = [head, f"controller: {m['controller']}"]
+    if m.get("gains"):
+        check = m.get("gain_check") or {}
+        verdict = "stable" if check.get("stable") else "UNSTABLE (run with allow unstable)"
+        lines.append("gains k1..k{} (1/s): {}  [check_gains: {}]".format(
+            len(m["gains"]), ", ".join(f"{g:.4g}" for g in m["gains"]), verdict))
+    if m.get("seed") is not None:
+        lines.append(f"seed: {m['seed']} (nothing in this run is random)")
+    lines.append(f"tool-point error: max {m['max_error_m'] * 1e3:.4g} mm, "
+                 f"RMS {m['rms_error_m'] * 1e3:.4g} mm")
+    fd_head = f"max |FD| (H={H * 1e3:g} ms)"
+    rows = [("k", "variable", "unit", "bound", "max |state|", "/bound", fd_head, "/bound", "")]
+    names = list(trace.robot.joint_names) if trace.robot is not None else []
+    violated = []
+    for o in m["per_order"]:
+        bound = format_bound(o["lower"], o["upper"])
+        cells = [str(o["order"]), o["name"], o["unit"], bound]
+        flags = []
+        for kind, tag in (("states", "states"), ("finite_differences", "FD")):
+            st = o[kind]
+            if not st.get("available"):
+                cells += [NOT_AVAILABLE, ""]
+                continue
+            j = int(np.argmax(st["max_abs"]))
+            joint = f" j{j + 1}" if len(names) > 1 else ""
+            cells.append(f"{st['max_abs'][j]:.4g}{joint}")
+            cells.append(format_ratio(st["max_ratio"], st["violations_total"], bound == "none"))
+            if st["violations_total"]:
+                flags.append(f"{tag}: {st['violations_total']} samples, "
+                             f"{max(st['violation_time_s']):.3g} s")
+        if flags:
+            violated.append(o["order"])
+        cells.append(("<-- VIOLATED (" + "; ".join(flags) + ")") if flags else "")
+        rows.append(tuple(cells))
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    for r in rows:
+        text = "  ".join(c.rjust(w) if i in (4, 5, 6, 7) else c.ljust(w)
+                         for i, (c, w) in enumerate(zip(r, widths)))
+        lines.append((text + ("  " + r[-1] if r[-1] else "")).rstrip())
+    if violated:
+        lines.append("BOUNDS VIOLATED at order(s) " + ", ".join(map(str, violated))
+                     + " (/bound > 1)")
+    else:
+        lines.append(f"all bounds met (states, and finite differences at H = {H * 1e3:g} ms)")
+    return "\n".join(lines)
