@@ -7,7 +7,7 @@ targets: end to end simulate + log < 1 s, log <= 10 MB, read back < 1 s.
 
 Measured (median of --repeat rounds, each round times every variant once, interleaved):
 
-* simulate        rrnn.simulate(Scenario.preset("square"), "rrnn", 5)           the baseline
+* simulate        rrnn.simulate(Scenario.preset("square", orders=5))             the baseline
 * write           rrnn.log.write: protobuf messages through the foxglove-sdk's compiled MCAP writer
 * write (lz4)      the same with lz4 chunks
 * py-mcap writer  the same message bytes through the pure-Python `mcap` Writer (zstd chunks):
@@ -125,12 +125,12 @@ def main() -> None:
     from rrnn import log
 
     work = pathlib.Path(tempfile.mkdtemp(prefix="rrnn-logbench-"))
-    scenario = rrnn.Scenario.preset("square")
+    scenario = rrnn.Scenario.preset("square", method="rrnn", orders=5)
     python = VENV_BIN / "python" if (VENV_BIN / "python").exists() else pathlib.Path(
         sys.executable)
     cli = VENV_BIN / "rrnn"
     script = ("import rrnn; from rrnn import log; "
-              "t = rrnn.simulate(rrnn.Scenario.preset('square'), 'rrnn', 5); "
+              "t = rrnn.simulate(rrnn.Scenario.preset('square', orders=5)); "
               f"log.write(t, {str(work / 'script.mcap')!r})")
     rows = {}
 
@@ -140,7 +140,7 @@ def main() -> None:
     trace = None
     target = work / "square.mcap"
     for _ in range(args.repeat):
-        seconds, trace = _timed(lambda: rrnn.simulate(scenario, "rrnn", 5))
+        seconds, trace = _timed(lambda: rrnn.simulate(scenario))
         record("simulate", seconds)
         run = trace
         record("write", _timed(lambda run=run: log.write(run, target))[0])

@@ -77,7 +77,7 @@ _NS = 1_000_000_000
 # https://protobuf.dev/programming-guides/encoding/ : a key is varint(field << 3 | wire type);
 # wire type 1 = 8 bytes little-endian (double), 2 = varint length + bytes (strings, messages,
 # packed repeated scalars).
-_FIXED64, _LEN = 1, 2
+_FIXED64, _LEN, _FIXED32 = 1, 2, 5
 
 
 def _varint(n: int) -> bytes:
@@ -155,7 +155,7 @@ def _read_varint(data: bytes, pos: int):
 # FileDescriptorSet.file = 1; FileDescriptorProto: name 1, package 2, message_type 4, syntax 12;
 # DescriptorProto: name 1, field 2; FieldDescriptorProto: name 1, number 3, label 4, type 5,
 # type_name 6, json_name 10.
-_TYPE_DOUBLE, _TYPE_STRING, _TYPE_MESSAGE = 1, 9, 11
+_TYPE_DOUBLE, _TYPE_FLOAT, _TYPE_STRING, _TYPE_MESSAGE = 1, 2, 9, 11
 _LABEL_OPTIONAL, _LABEL_REPEATED = 1, 3
 
 
@@ -180,20 +180,26 @@ def _bounds_fields(top: int) -> list:
     return names
 
 
-def _descriptor_set() -> bytes:
+#: Value precision of /joint_state and /tool: "float64" (default) is exact; "float32" keeps ~7
+#: significant digits and halves those channels (t, bounds and metrics stay float64).
+PRECISIONS = {"float64": ("<f8", _TYPE_DOUBLE), "float32": ("<f4", _TYPE_FLOAT)}
+
+
+def _descriptor_set(precision: str) -> bytes:
     """All rrnn.* messages in one file, rrnn/rrnn.proto (proto3: repeated doubles are packed).
     Every order's field exists in the schema; a log fills those of its orders."""
+    real = PRECISIONS[precision][1]
     vector = _message_descriptor("Vector3", [
-        _field_descriptor(a, i + 1, _TYPE_DOUBLE) for i, a in enumerate("xyz")])
+        _field_descriptor(a, i + 1, real) for i, a in enumerate("xyz")])
     joint_state = _message_descriptor("JointState", [
         _field_descriptor("t", 1, _TYPE_DOUBLE),
-        *(_field_descriptor(name, k + 2, _TYPE_DOUBLE, repeated=True)
+        *(_field_descriptor(name, k + 2, real, repeated=True)
           for k, name in enumerate(ORDER_FIELDS))])
     tool = _message_descriptor("ToolPoint", [
         _field_descriptor("t", 1, _TYPE_DOUBLE),
         *(_field_descriptor(name, i + 2, _TYPE_MESSAGE, type_name=".rrnn.Vector3")
           for i, name in enumerate(("actual", "desired"))),
-        _field_descriptor("error_norm", 5, _TYPE_DOUBLE)])
+        _field_descriptor("error_norm", 5, real)])
     bounds = _message_descriptor("Bounds", [
         _field_descriptor("joint_names", 1, _TYPE_STRING, repeated=True),
         *(_field_descriptor(name, i + 2, _TYPE_DOUBLE, repeated=True)
@@ -207,8 +213,9 @@ def _descriptor_set() -> bytes:
     return _len_field(1, file)
 
 
-#: The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf").
-DESCRIPTOR_SET = _descriptor_set()
+#: The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf"), per precision.
+DESCRIPTOR_SETS = {p: _descriptor_set(p) for p in PRECISIONS}
+DESCRIPTOR_SET = DESCRIPTOR_SETS["float64"]
 
 
 @dataclass(frozen=True)
@@ -220,8 +227,8 @@ class SchemaSpec:
     data: bytes
 
 
-def rrnn_schema(name: str) -> SchemaSpec:
-    return SchemaSpec(name, "protobuf", DESCRIPTOR_SET)
+def rrnn_schema(name: str, precision: str = "float64") -> SchemaSpec:
+    return SchemaSpec(name, "protobuf", DESCRIPTOR_SETS[precision])
 
 
 def foxglove_schema(name: str) -> SchemaSpec:
@@ -235,13 +242,15 @@ def foxglove_schema(name: str) -> SchemaSpec:
 # --------------------------------------------------------------- fixed-layout rrnn.* messages
 class Layout:
     """A protobuf message in which every field is present with a fixed size, as a numpy
-    structured dtype: key and length bytes are constant columns, values are float64 columns.
+    structured dtype: key and length bytes are constant columns, values are float columns.
 
-    items: (name, field number, count) for a double (count None) or a packed repeated double
-    (count values), or (name, field number, [sub-items]) for an embedded message.
+    items: (name, field number, count) for a real (count None) or a packed repeated real (count
+    values), or (name, field number, [sub-items]) for an embedded message; a 4th element "<f8"
+    or "<f4" overrides `real`, the numpy type of the reals (double or float on the wire).
     """
 
-    def __init__(self, items: list):
+    def __init__(self, items: list, real: str = "<f8"):
+        self.real = real
         self.columns: list = []      # (column name, numpy dtype)
         self.constants: dict = {}    # column name -> its bytes
         self.values: list = []       # value column names, in order
@@ -251,24 +260,27 @@ class Layout:
 
     def _add(self, items: list, prefix: str) -> int:
         size = 0
-        for name, number, kind in items:
+        for name, number, kind, *override in items:
             full = prefix + name
+            real = override[0] if override else self.real
+            width = np.dtype(real).itemsize
             if isinstance(kind, list):
-                sub = Layout(kind)
+                sub = Layout(kind, self.real)
                 head = _key(number, _LEN) + _varint(sub.size)
                 size += self._constant(f"{full}#", head)
                 self._add(kind, full + ".")
                 size += sub.size
             elif kind is None:
-                size += self._constant(f"{full}#", _key(number, _FIXED64))
-                self.columns.append((full, "<f8"))
+                wire = _FIXED64 if width == 8 else _FIXED32
+                size += self._constant(f"{full}#", _key(number, wire))
+                self.columns.append((full, real))
                 self.values.append(full)
-                size += 8
+                size += width
             else:
-                size += self._constant(f"{full}#", _key(number, _LEN) + _varint(8 * kind))
-                self.columns.append((full, "<f8", (kind,)))
+                size += self._constant(f"{full}#", _key(number, _LEN) + _varint(width * kind))
+                self.columns.append((full, real, (kind,)))
                 self.values.append(full)
-                size += 8 * kind
+                size += width * kind
         return size
 
     def _constant(self, column: str, data: bytes) -> int:
@@ -307,31 +319,34 @@ class Layout:
 _VECTOR3 = [("x", 1, None), ("y", 2, None), ("z", 3, None)]
 
 
-def joint_state_layout(top: int, n_joints: int) -> Layout:
+def joint_state_layout(top: int, n_joints: int, precision: str = "float64") -> Layout:
     """rrnn.JointState with orders 0..top of n_joints joints."""
-    return Layout([("t", 1, None)]
-                  + [(ORDER_FIELDS[k], k + 2, n_joints) for k in range(top + 1)])
+    return Layout([("t", 1, None, "<f8")]
+                  + [(ORDER_FIELDS[k], k + 2, n_joints) for k in range(top + 1)],
+                  PRECISIONS[precision][0])
 
 
-TOOL_LAYOUT = Layout([("t", 1, None), ("actual", 2, _VECTOR3), ("desired", 3, _VECTOR3),
-                      ("error_norm", 5, None)])
+def tool_layout(precision: str = "float64") -> Layout:
+    return Layout([("t", 1, None, "<f8"), ("actual", 2, _VECTOR3), ("desired", 3, _VECTOR3),
+                   ("error_norm", 5, None)], PRECISIONS[precision][0])
 
 
-def encode_joint_states(t: np.ndarray, derivatives: np.ndarray) -> list[bytes]:
+def encode_joint_states(t: np.ndarray, derivatives: np.ndarray,
+                        precision: str = "float64") -> list[bytes]:
     """t (T,) s, derivatives (K + 1, T, n) rad/s^k → T rrnn.JointState messages."""
-    layout = joint_state_layout(derivatives.shape[0] - 1, derivatives.shape[2])
+    layout = joint_state_layout(derivatives.shape[0] - 1, derivatives.shape[2], precision)
     values = {"t": t, **{ORDER_FIELDS[k]: derivatives[k] for k in range(derivatives.shape[0])}}
     return layout.encode(len(t), values)
 
 
 def encode_tool_points(t: np.ndarray, ee: np.ndarray, ee_desired: np.ndarray,
-                       error: np.ndarray) -> list[bytes]:
+                       error: np.ndarray, precision: str = "float64") -> list[bytes]:
     """t (T,) s, ee, ee_desired (T, 3) m, error (T,) m → T rrnn.ToolPoint messages."""
     values = {"t": t, "error_norm": error}
     for name, points in (("actual", ee), ("desired", ee_desired)):
         for i, axis in enumerate("xyz"):
             values[f"{name}.{axis}"] = points[:, i]
-    return TOOL_LAYOUT.encode(len(t), values)
+    return tool_layout(precision).encode(len(t), values)
 
 
 def encode_bounds(joint_names: list, lower: np.ndarray, upper: np.ndarray) -> bytes:
@@ -419,8 +434,12 @@ def sample_period(trace) -> float:
     return float(np.median(np.diff(t))) if len(t) > 1 else float(trace.dt)
 
 
-def streams(trace, stride: int = 1) -> list[Stream]:
-    """Every message of the run, channel by channel, logging every stride-th sample."""
+def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
+    """Every message of the run, channel by channel, logging every stride-th sample; the
+    /joint_state and /tool values in `precision` (see PRECISIONS)."""
+    if precision not in PRECISIONS:
+        raise _core.RrnnError(f"precision must be one of {', '.join(PRECISIONS)}, got "
+                              f"{precision!r}")
     from foxglove import messages as fm
 
     robot = robot_of(trace)
@@ -440,15 +459,15 @@ def streams(trace, stride: int = 1) -> list[Stream]:
     def add(topic, schema, times, payloads, latched=False):
         out.append(Stream(topic, schema, np.asarray(times, dtype=np.int64), payloads, latched))
 
-    add("/joint_state", rrnn_schema(JOINT_STATE), ns[logged],
-        encode_joint_states(t[logged], trace.derivatives[:, logged]))
-    add("/tool", rrnn_schema(TOOL_POINT), ns[logged],
+    add("/joint_state", rrnn_schema(JOINT_STATE, precision), ns[logged],
+        encode_joint_states(t[logged], trace.derivatives[:, logged], precision))
+    add("/tool", rrnn_schema(TOOL_POINT, precision), ns[logged],
         encode_tool_points(t[logged], trace.ee[logged], trace.ee_desired[logged],
-                           trace.error[logged]))
+                           trace.error[logged], precision))
     bounds = encode_bounds(robot.joint_names, np.asarray(trace.lower, dtype=float),
                            np.asarray(trace.upper, dtype=float))
     bound_times = _periodic(ns[logged], BOUNDS_PERIOD_S)
-    add("/bounds", rrnn_schema(BOUNDS), bound_times, [bounds] * len(bound_times), latched=True)
+    add("/bounds", rrnn_schema(BOUNDS, precision), bound_times, [bounds] * len(bound_times), latched=True)
 
     tf_idx = logged[::tf_every]
     add("/tf", foxglove_schema("FrameTransforms"), ns[tf_idx],
@@ -486,7 +505,7 @@ def streams(trace, stride: int = 1) -> list[Stream]:
     add("/scene", foxglove_schema("SceneUpdate"), [t0_ns, end_ns], [scene_start, scene_end],
         latched=True)
 
-    add("/metrics", rrnn_schema(METRICS), [end_ns], [encode_metrics(trace.metrics, trace.gains)],
+    add("/metrics", rrnn_schema(METRICS, precision), [end_ns], [encode_metrics(trace.metrics, trace.gains)],
         latched=True)
     return out
 

@@ -52,7 +52,7 @@ class LogError(_core.RrnnError):
 # ------------------------------------------------------------------------------------- writing
 def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
           progress: Optional[Callable[[float], None]] = None,
-          compression: Optional[str] = "zstd") -> pathlib.Path:
+          compression: Optional[str] = "zstd", precision: str = "float64") -> pathlib.Path:
     """Write `trace` as an MCAP log at `path` and return the path.
 
     rate_hz: logging rate (Hz) of /joint_state and /tool. None = every sample of the trace.
@@ -64,6 +64,11 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
     messages, and with 1.0 once the file is in place.
 
     compression: "zstd" (default), "lz4" or None, for the MCAP chunks.
+
+    precision: "float64" (default) stores /joint_state and /tool exactly; "float32" rounds
+    their values to float (~7 significant digits; t, bounds and metrics stay exact), for a file
+    about half the size (the 40 s square: ~15 MB → ~8 MB). `read` then returns the rounded
+    values.
 
     The log is written to a temporary file `.rrnn-<8 hex>.tmp` next to `path` and renamed into
     place once complete: an exception or interrupt (KeyboardInterrupt too) leaves neither the
@@ -84,7 +89,7 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
         raise LogError(f"compression must be 'zstd', 'lz4' or None, got {compression!r}")
     try:
         stride = fg.sample_stride(trace, rate_hz)
-        all_streams = fg.streams(trace, stride)
+        all_streams = fg.streams(trace, stride, precision)
     except _core.RrnnError as exc:
         raise LogError(f"cannot write log {str(target)!r}: {exc}") from None
     robot = fg.robot_of(trace)
@@ -94,7 +99,9 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
            "top_derivative_order": int(trace.derivatives.shape[0] - 1),
            "bound_order": int(len(trace.lower) - 1), "n_joints": int(trace.q.shape[1]),
            "joint_names": robot.joint_names, "link_names": robot.link_names,
-           "rate_hz": rate_hz, "sample_stride": stride,
+           "base_link": robot.base_link, "tip_link": robot.tip_link,
+           "has_scenario": trace.scenario is not None,
+           "rate_hz": rate_hz, "sample_stride": stride, "precision": precision,
            "sample_period_s": stride * fg.sample_period(trace),
            "urdf_sha256": hashlib.sha256(urdf).hexdigest()}
 
@@ -107,7 +114,9 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
             options = MCAPWriteOptions(compression=codecs[compression], profile="",
                                        compression_threads=0)
             with foxglove.open_mcap(stream, context=context, writer_options=options) as writer:
-                writer.write_metadata(SCENARIO_METADATA, _json_values(trace.scenario.to_dict()))
+                if trace.scenario is not None:
+                    writer.write_metadata(SCENARIO_METADATA,
+                                          _json_values(trace.scenario.to_dict()))
                 writer.write_metadata(RUN_METADATA, _json_values(run))
                 # Times 0 keep the file a function of the trace alone (no wall clock).
                 writer.attach(log_time=0, create_time=0, name=URDF_ATTACHMENT,
@@ -220,13 +229,12 @@ def read(path) -> Trace:
     mcap = _Mcap(data, where)
 
     run_raw = mcap.metadata.get(RUN_METADATA)
-    if run_raw is None or SCENARIO_METADATA not in mcap.metadata:
-        missing = [n for n in (SCENARIO_METADATA, RUN_METADATA) if n not in mcap.metadata]
+    if run_raw is None:
         raise LogError(f"{where} is an intact MCAP file but not an rrnn log: no "
-                       f"{' or '.join(repr(m) for m in missing)} metadata")
+                       f"{RUN_METADATA!r} metadata")
     try:
         run = {k: json.loads(v) for k, v in run_raw.items()}
-        params = {k: json.loads(v) for k, v in mcap.metadata[SCENARIO_METADATA].items()}
+        params = {k: json.loads(v) for k, v in mcap.metadata.get(SCENARIO_METADATA, {}).items()}
     except ValueError as exc:
         raise LogError(f"{where}: metadata is not JSON text: {exc}") from None
     if run.get("log_format") != LOG_FORMAT:
@@ -243,8 +251,11 @@ def read(path) -> Trace:
                        f"attachment's is {digest}): the robot model was altered")
 
     top, bound_order, n = run["top_derivative_order"], run["bound_order"], run["n_joints"]
-    joint = _decode(mcap, where, "/joint_state", fg.joint_state_layout(top, n))
-    tool = _decode(mcap, where, "/tool", fg.TOOL_LAYOUT)
+    precision = run.get("precision")
+    if precision not in fg.PRECISIONS:
+        raise LogError(f"{where}: unknown value precision {precision!r} in its metadata")
+    joint = _decode(mcap, where, "/joint_state", fg.joint_state_layout(top, n, precision))
+    tool = _decode(mcap, where, "/tool", fg.tool_layout(precision))
     try:
         _, lower, upper = fg.decode_bounds(_first(mcap, where, "/bounds"), bound_order, n)
         metrics, gains = fg.decode_metrics(_first(mcap, where, "/metrics", last=True))
@@ -253,19 +264,20 @@ def read(path) -> Trace:
     if len(joint) != len(tool):
         raise LogError(f"{where}: {len(joint)} /joint_state messages but {len(tool)} /tool")
 
+    if run.get("has_scenario") and not params:
+        raise LogError(f"{where}: metadata {SCENARIO_METADATA!r} is missing")
     try:
-        robot_info = params["robot"]
-        robot = Robot.from_urdf_string(urdf.decode(), robot_info["base"], robot_info["tip"])
-        scenario = _scenario(params, robot)
+        robot = Robot.from_urdf_string(urdf.decode(), run["base_link"], run["tip_link"])
+        scenario = _scenario(params, robot) if run.get("has_scenario") else None
     except (KeyError, TypeError, ValueError) as exc:
         raise LogError(f"{where}: cannot rebuild the scenario from its metadata: "
                        f"{type(exc).__name__}: {exc}") from None
-    derivatives = np.stack([joint[fg.ORDER_FIELDS[k]] for k in range(top + 1)])
+    derivatives = np.stack([joint[fg.ORDER_FIELDS[k]] for k in range(top + 1)]).astype(float)
     fields = dict(
         scenario=scenario, method=run["method"], orders=run["orders"], dt=run["dt"],
         t=joint["t"].copy(), q=derivatives[0].copy(), derivatives=derivatives,
         ee=_vectors(tool, "actual"), ee_desired=_vectors(tool, "desired"),
-        error=tool["error_norm"].copy(), lower=lower, upper=upper,
+        error=tool["error_norm"].astype(float), lower=lower, upper=upper,
         gains=None if gains is None or gains.size == 0 else gains, metrics=metrics)
     if "robot" in {f.name for f in dataclasses.fields(Trace)}:
         fields["robot"] = robot
@@ -273,16 +285,10 @@ def read(path) -> Trace:
 
 
 def _scenario(params: dict, robot: Robot) -> Scenario:
-    """Invert Scenario.to_dict."""
-    params = {k: v for k, v in params.items() if k != "robot"}
+    """Invert Scenario.to_dict, with the robot of the attached URDF."""
     from_dict = getattr(Scenario, "from_dict", None)
     if from_dict is not None:
         return from_dict(params, robot=robot)
-    params["theta0"] = np.array(params["theta0"], dtype=float)
-    if params["waypoints"] is not None:
-        params["waypoints"] = np.array(params["waypoints"], dtype=float)
-    params["bounds"] = tuple(b if isinstance(b, (int, float)) else np.array(b, dtype=float)
-                             for b in params["bounds"])
     return Scenario(robot=robot, **params)
 
 
@@ -304,7 +310,7 @@ def _first(mcap: _Mcap, where: str, topic: str, last: bool = False) -> bytes:
 
 
 def _vectors(table: np.ndarray, name: str) -> np.ndarray:
-    return np.stack([table[f"{name}.{a}"] for a in "xyz"], axis=1)
+    return np.stack([table[f"{name}.{a}"] for a in "xyz"], axis=1).astype(float)
 
 
 # ---------------------------------------------------------------------- verifying MCAP reader

@@ -26,7 +26,7 @@ TIMEOUT_S = 20.0
 
 @pytest.fixture(scope="module")
 def trace():
-    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=1.5), "rrnn", 5)
+    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=1.5, orders=5))
 
 
 def _start(trace, **options):

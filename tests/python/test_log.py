@@ -33,7 +33,7 @@ README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 @pytest.fixture(scope="module")
 def circle():
-    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=2.0), "rrnn", 5)
+    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=2.0, method="rrnn", orders=5))
 
 
 @pytest.fixture(scope="module")
@@ -44,7 +44,7 @@ def circle_log(circle, tmp_path_factory):
 @pytest.fixture(scope="module")
 def short_log(tmp_path_factory):
     """A small log for the damage tests: each read costs little, so many can run."""
-    trace = rrnn.simulate(rrnn.Scenario.preset("circle", duration=0.3), "rrnn", 3)
+    trace = rrnn.simulate(rrnn.Scenario.preset("circle", duration=0.3, orders=3))
     path = log.write(trace, tmp_path_factory.mktemp("short") / "short.mcap")
     return path, log.read(path)
 
@@ -123,14 +123,27 @@ def test_round_trip_baseline_with_array_fields(tmp_path):
     # ±inf bounds that must come back as ±inf.
     n = 7
     scenario = rrnn.Scenario.preset(
-        "waypoints", duration=0.5, gains=[3.0, 4.0, 5.0],
-        bounds=(2.0, np.vstack([-0.3 * np.ones(n), 0.2 * np.ones(n)])), record_every=2)
-    trace = rrnn.simulate(scenario, "pinv", 3)
+        "waypoints", duration=0.5, method="pinv", orders=3, gains=[3.0, 4.0, 5.0],
+        bounds=(2.0, np.vstack([-0.3 * np.ones(n), 0.2 * np.ones(n)])),
+        options={"record_every": 2})
+    trace = rrnn.simulate(scenario)
     assert np.isinf(trace.upper[2:]).all()
     back = log.read(log.write(trace, tmp_path / "wp.mcap"))
     _assert_same_trace(back, trace)
     _assert_same_scenario(back.scenario, scenario)
     assert back.gains is None
+
+
+def test_round_trip_without_scenario(tmp_path):
+    # simulate(robot, controller, path, ...) runs no recipe: the log holds the run alone.
+    robot, controller, path, q0, options = rrnn.Scenario.preset("line", duration=0.2).build()
+    trace = rrnn.simulate(robot, controller, path, q0, options=options)
+    assert trace.scenario is None
+    back = log.read(log.write(trace, tmp_path / "bare.mcap"))
+    _assert_same_trace(back, trace)
+    assert back.scenario is None
+    assert (back.robot.urdf, back.robot.base_link, back.robot.tip_link) == \
+        (robot.urdf, robot.base_link, robot.tip_link)
 
 
 def test_rate_hz_subsamples(circle, tmp_path):
@@ -141,6 +154,30 @@ def test_rate_hz_subsamples(circle, tmp_path):
     np.testing.assert_array_equal(back.derivatives, circle.derivatives[:, ::10])
     assert back.metrics == circle.metrics
     assert len(_messages(tmp_path / "c100.mcap", "/tf")) == 100  # 50 Hz at most
+
+
+def test_float32_precision_rounds_values_only(circle, circle_log, tmp_path):
+    path = log.write(circle, tmp_path / "f32.mcap", precision="float32")
+    back = log.read(path)
+    # Each value is the float nearest to the exact one; times, bounds and metrics stay exact.
+    for name in ("q", "derivatives", "ee", "ee_desired", "error"):
+        exact = getattr(circle, name)
+        np.testing.assert_array_equal(getattr(back, name),
+                                      exact.astype(np.float32).astype(float), err_msg=name)
+        assert getattr(back, name).dtype == np.float64
+    for name in ("t", "lower", "upper"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name), err_msg=name)
+    assert back.metrics == circle.metrics
+    # What Foxglove sees: float fields in the stored schema.
+    (_, decoded), *_ = _messages(path, "/joint_state")
+    assert decoded.DESCRIPTOR.fields_by_name["velocity"].type == \
+        decoded.DESCRIPTOR.fields_by_name["velocity"].TYPE_FLOAT
+    assert decoded.DESCRIPTOR.fields_by_name["t"].type == \
+        decoded.DESCRIPTOR.fields_by_name["t"].TYPE_DOUBLE
+    np.testing.assert_array_equal(decoded.velocity, circle.derivatives[1, 0].astype(np.float32))
+    assert path.stat().st_size < 0.75 * circle_log.stat().st_size
+    with pytest.raises(log.LogError, match="precision"):
+        log.write(circle, tmp_path / "x.mcap", precision="float16")
 
 
 @pytest.mark.parametrize("rate", [0, -5.0, math.nan, math.inf, "100", True])
@@ -207,7 +244,8 @@ def test_joint_state_fields_decode_to_the_trace(circle, circle_log):
 
 
 def test_bounds_per_order_fields(tmp_path):
-    trace = rrnn.simulate(rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2)), "pinv")
+    trace = rrnn.simulate(rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2),
+                                               method="pinv"))
     path = log.write(trace, tmp_path / "line.mcap")
     (_, first), *_ = _messages(path, "/bounds")
     assert list(first.joint_names) == trace.scenario.robot.joint_names
