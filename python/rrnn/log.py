@@ -14,19 +14,16 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
 import pathlib
-import re
-import secrets
 import struct
-import time
 import zlib
 from typing import Callable, Optional
 
 import numpy as np
 
-from rrnn import _core
+from rrnn import _core, files
 from rrnn import foxglove as fg
+from rrnn.errors import InputFileError
 from rrnn.jsonutil import json_safe as _json_safe
 from rrnn.robot import Robot
 from rrnn.scenarios import Scenario
@@ -37,15 +34,11 @@ RUN_METADATA = "rrnn.run"
 URDF_ATTACHMENT = "robot.urdf"
 #: Version of the channel layout; read refuses other versions with a clear message.
 LOG_FORMAT = 2
-#: A temporary file of this pattern older than this (s) is left over from an interrupted write
-#: that could not clean up (power loss, SIGKILL); the next write to its directory removes it.
-STALE_TEMP_AGE_S = 3600.0
-_TEMP_NAME = re.compile(r"\.rrnn-[0-9a-f]{8}\.tmp")
 #: Messages between two progress callbacks.
 _PROGRESS_EVERY = 2048
 
 
-class LogError(_core.RrnnError):
+class LogError(InputFileError):
     """A log cannot be written or read: the message names the file and what is wrong where."""
 
 
@@ -70,20 +63,19 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
     about half the size (the 40 s square: ~15 MB → ~8 MB). `read` then returns the rounded
     values.
 
-    The log is written to a temporary file `.rrnn-<8 hex>.tmp` next to `path` and renamed into
-    place once complete: an exception or interrupt (KeyboardInterrupt too) leaves neither the
-    temporary file nor a truncated `path` behind (an existing `path` is left as it was).
-    Temporary files of that pattern older than STALE_TEMP_AGE_S in the same directory are
-    removed first.
+    The file is written through `rrnn.files.atomic_output`: a temporary `.rrnn-<8 hex>.tmp` next
+    to `path`, renamed into place once complete, so an exception or interrupt (KeyboardInterrupt
+    too) leaves neither the temporary file nor a truncated `path` behind (an existing `path` is
+    left as it was); stale temporary files of that pattern are removed first.
 
-    Raises LogError (an rrnn.RrnnError, a ValueError) if the directory does not exist or is not
-    writable, if `path` is a directory, device, pipe or socket, for a bad rate_hz or compression,
-    or for an empty trace.
+    Raises rrnn.RrnnError (a ValueError) if the directory does not exist or is not writable or
+    `path` is a directory, device, pipe or socket; LogError for a bad rate_hz, compression or
+    precision, or an empty trace.
     """
     import foxglove
     from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-    target = _check_target(pathlib.Path(path))
+    target = files.check_target(path, "log")
     codecs = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, None: None}
     if compression not in codecs:
         raise LogError(f"compression must be 'zstd', 'lz4' or None, got {compression!r}")
@@ -105,33 +97,19 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
            "sample_period_s": stride * fg.sample_period(trace),
            "urdf_sha256": hashlib.sha256(urdf).hexdigest()}
 
-    directory = target.parent
-    _remove_stale_temps(directory)
-    tmp, fd = _create_temp(target)
-    try:
-        with os.fdopen(fd, "w+b") as stream:
-            context = foxglove.Context()  # a private context: no other sink sees these channels
-            options = MCAPWriteOptions(compression=codecs[compression], profile="",
-                                       compression_threads=0)
-            with foxglove.open_mcap(stream, context=context, writer_options=options) as writer:
-                if trace.scenario is not None:
-                    writer.write_metadata(SCENARIO_METADATA,
-                                          _json_values(trace.scenario.to_dict()))
-                writer.write_metadata(RUN_METADATA, _json_values(run))
-                # Times 0 keep the file a function of the trace alone (no wall clock).
-                writer.attach(log_time=0, create_time=0, name=URDF_ATTACHMENT,
-                              media_type="application/xml", data=urdf)
-                publish(all_streams, fg.open_channels(all_streams, context), progress)
-            stream.flush()
-            os.fsync(stream.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        # BaseException: a KeyboardInterrupt must not leave a half-written temp file either.
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    with files.atomic_output(target, "log") as stream:
+        context = foxglove.Context()  # a private context: no other sink sees these channels
+        # 4 MB chunks: 2 % smaller than 1 MB ones, and still one read per seek in Foxglove.
+        options = MCAPWriteOptions(compression=codecs[compression], profile="",
+                                   chunk_size=4 << 20, compression_threads=0)
+        with foxglove.open_mcap(stream, context=context, writer_options=options) as writer:
+            if trace.scenario is not None:
+                writer.write_metadata(SCENARIO_METADATA, _json_values(trace.scenario.to_dict()))
+            writer.write_metadata(RUN_METADATA, _json_values(run))
+            # Times 0 keep the file a function of the trace alone (no wall clock).
+            writer.attach(log_time=0, create_time=0, name=URDF_ATTACHMENT,
+                          media_type="application/xml", data=urdf)
+            publish(all_streams, fg.open_channels(all_streams, context), progress)
     if progress is not None:
         progress(1.0)
     return target
@@ -147,58 +125,6 @@ def publish(all_streams: list, channels: list, progress=None) -> None:
         logs[w](payloads[w][i], ns)
         if progress is not None and done % _PROGRESS_EVERY == 0:
             progress(done / total)
-
-
-def _check_target(target: pathlib.Path) -> pathlib.Path:
-    directory = target.parent
-    if not directory.is_dir():
-        raise LogError(f"cannot write log {str(target)!r}: directory {str(directory)!r} "
-                       "does not exist")
-    if not os.access(directory, os.W_OK | os.X_OK):
-        raise LogError(f"cannot write log {str(target)!r}: directory {str(directory)!r} "
-                       "is not writable")
-    if target.is_dir():
-        raise LogError(f"cannot write log {str(target)!r}: it is a directory")
-    if os.path.lexists(target) and not target.is_file():
-        # The finished log is renamed into place: that would replace a device such as
-        # /dev/null or a pipe with a regular file, for every program on the machine.
-        raise LogError(f"cannot write log {str(target)!r}: it exists and is not a regular "
-                       "file (a device, pipe or socket); give a file name")
-    return target
-
-
-def _create_temp(target: pathlib.Path):
-    """A fresh `.rrnn-<8 hex>.tmp` next to target, opened O_EXCL (no clash with another
-    writer). The name is short, so a legal target name never makes it exceed NAME_MAX; mode
-    0o666 lets the umask decide the final permissions (mkstemp would force 0o600)."""
-    for _ in range(16):
-        tmp = target.parent / f".rrnn-{secrets.token_hex(4)}.tmp"
-        try:
-            return tmp, os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise LogError(f"cannot write log {str(target)!r}: cannot create a file in "
-                           f"directory {str(target.parent)!r}: {exc.strerror}") from None
-    raise LogError(f"cannot write log {str(target)!r}: no free temporary name in "
-                   f"{str(target.parent)!r}")
-
-
-def _remove_stale_temps(directory: pathlib.Path) -> None:
-    now = time.time()
-    try:
-        entries = list(os.scandir(directory))
-    except OSError:
-        return
-    for entry in entries:
-        if not _TEMP_NAME.fullmatch(entry.name):
-            continue
-        try:
-            if (entry.is_file(follow_symlinks=False)
-                    and now - entry.stat(follow_symlinks=False).st_mtime > STALE_TEMP_AGE_S):
-                os.unlink(entry.path)
-        except OSError:
-            pass  # gone already, or not ours to remove: the write goes on
 
 
 def _json_values(d: dict) -> dict:

@@ -20,8 +20,8 @@ import rrnn
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
+from rrnn import files, log
 from rrnn import foxglove as fg
-from rrnn import log
 
 ARRAYS = ("t", "q", "derivatives", "ee", "ee_desired", "error", "lower", "upper")
 FOXGLOVE = {"/tf": "foxglove.FrameTransforms", "/path/desired": "foxglove.PosesInFrame",
@@ -454,14 +454,13 @@ def test_failed_write_keeps_existing_file(circle, tmp_path):
 
 def test_temp_name_is_short_and_hidden(circle, tmp_path, monkeypatch):
     names = []
-    real = log._create_temp
+    real = os.replace
 
-    def spy(target):
-        tmp, fd = real(target)
-        names.append(tmp.name)
-        return tmp, fd
+    def spy(src, dst):
+        names.append(pathlib.Path(src).name)
+        return real(src, dst)
 
-    monkeypatch.setattr(log, "_create_temp", spy)
+    monkeypatch.setattr(os, "replace", spy)
     longest = tmp_path / ("x" * (os.pathconf(tmp_path, "PC_NAME_MAX") - 5) + ".mcap")
     log.write(circle, longest)  # a legal name stays legal: the temp name does not derive from it
     assert longest.is_file()
@@ -469,7 +468,7 @@ def test_temp_name_is_short_and_hidden(circle, tmp_path, monkeypatch):
 
 
 def test_stale_temps_are_removed(circle, tmp_path):
-    old = time.time() - 2 * log.STALE_TEMP_AGE_S
+    old = time.time() - 2 * files.STALE_TEMP_AGE_S
     stale = tmp_path / ".rrnn-0123abcd.tmp"
     fresh = tmp_path / ".rrnn-89abcdef.tmp"  # another writer may be filling it right now
     other = tmp_path / ".rrnn-notours.tmp"
@@ -485,7 +484,7 @@ def test_stale_temps_are_removed(circle, tmp_path):
 def test_refuses_pipe(circle, tmp_path):
     fifo = tmp_path / "pipe"
     os.mkfifo(fifo)
-    with pytest.raises(log.LogError, match="not a regular file"):
+    with pytest.raises(rrnn.RrnnError, match="not a regular file"):
         log.write(circle, fifo)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["pipe"]
 
