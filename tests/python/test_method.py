@@ -26,6 +26,14 @@ from rrnn import scenarios as S
 import oracle
 
 FD_SPACING = 0.01  # H (s) of every finite-difference metric in this file
+PAPER_CIRCLE_BOUNDS = tuple(_core.paper.circle_bounds)
+PAPER_SQUARE_BOUNDS = tuple(_core.paper.square_bounds)
+PAPER_CIRCLE_GAINS = tuple(_core.paper.circle_gains)
+PAPER_SQUARE_GAINS = tuple(_core.paper.square_gains)
+LAMBDA_MARGIN = _core.Rrnn().lambda_margin  # the check covers λ ∈ [0, margin · λmax]
+#: Scenario overrides that are fields of the controller config or of SimulationOptions.
+CONTROLLER_FIELDS = ("feedforward", "kappa", "allow_unstable", "gain", "epsilon")
+OPTION_FIELDS = ("record_every", "fd_spacing", "tolerance")
 LOW_GAINS = (1.0, 2.0, 4.0, 8.0, 16.0)  # METHOD-NOTES §4
 TOL = 1e-9  # the simulator's relative violation tolerance
 
@@ -37,7 +45,8 @@ def _robot():
 
 
 def run(preset, method="rrnn", orders=None, **overrides):
-    """rrnn.simulate of a preset with H = FD_SPACING. Cached: several tests share runs."""
+    """rrnn.simulate of a preset with H = FD_SPACING. Cached: several tests share runs.
+    Overrides named in CONTROLLER_FIELDS / OPTION_FIELDS go to Scenario.controller / .options."""
     key = (preset, method, orders, tuple(sorted((k, _hashable(v)) for k, v in overrides.items())))
     return _run_cached(key)
 
@@ -62,9 +71,26 @@ def _unhash(v):
 def _run_cached(key):
     preset, method, orders, items = key
     overrides = {k: _unhash(v) for k, v in items}
-    overrides.setdefault("fd_spacing", FD_SPACING)
-    sc = S.Scenario.preset(preset, robot=_robot(), **overrides)
-    return rrnn.simulate(sc, method, orders)
+    controller = {k: overrides.pop(k) for k in CONTROLLER_FIELDS if k in overrides}
+    options = {k: overrides.pop(k) for k in OPTION_FIELDS if k in overrides}
+    options.setdefault("fd_spacing", FD_SPACING)
+    if orders is not None:
+        overrides["orders"] = orders
+    sc = S.Scenario.preset(preset, robot=_robot(), method=method, controller=controller,
+                           options=options, **overrides)
+    return rrnn.simulate(sc)
+
+
+def rrnn_controller(N, gains, lower, upper, dt, **fields):
+    """The cascade for the iiwa from flat arrays (make_controller of an rrnn.Rrnn config)."""
+    config = rrnn.Rrnn(orders=N, gains=np.asarray(gains, float), limits=rrnn.Limits(lower, upper),
+                       dt=dt, **fields)
+    return rrnn.make_controller(_robot(), config)
+
+
+def reference(position, velocity):
+    return rrnn.TaskReference(position=np.asarray(position, float),
+                              velocity=np.asarray(velocity, float))
 
 
 def order(tr, k):
@@ -188,7 +214,9 @@ def test_step_matches_numpy_oracle(N, feedforward):
     for trial in range(24):
         mode = MODES[trial % len(MODES)]
         x, lower, upper, gains, h, kappa = _random_case(rng, N, mode, feedforward)
-        ctrl = _core.Controller.rrnn(robot._core, N, gains, lower, upper, h, kappa, feedforward)
+        # Random gains may be proven unstable: this compares one step, not a run.
+        ctrl = rrnn_controller(N, gains, lower, upper, h, kappa=kappa, feedforward=feedforward,
+                               allow_unstable=True)
         assert _kappa_of(ctrl) == pytest.approx(kappa, rel=1e-15)
         state = ctrl.initial_state(x[0])
         state.derivatives = x.copy()
@@ -196,21 +224,21 @@ def test_step_matches_numpy_oracle(N, feedforward):
         J = robot.jacobian(x[0])[:3]
         r_d = r + rng.normal(0, 0.05, 3)
         rdot_d = rng.normal(0, 0.05, 3)
-        assert ctrl.step(state, r_d, rdot_d) == _core.Result.Working
+        out = ctrl.step(reference(r_d, rdot_d), state)  # raises RrnnError on an error result
+        assert isinstance(out, rrnn.StepOutput)
 
         x_next, inc = oracle.cascade_step(x, r, J, r_d, rdot_d, gains, lower, upper, h, kappa,
                                           feedforward)
         ok = _close(state.derivatives, x_next)
         assert ok.all(), (trial, mode, np.argwhere(~ok), state.derivatives - x_next)
-        assert _close(state.increment, inc).all(), (trial, mode)
-        np.testing.assert_allclose(state.tip_position, r, rtol=0, atol=1e-15)
-        np.testing.assert_allclose(state.task_error, r - r_d, rtol=0, atol=1e-15)
-        assert state.time == pytest.approx(h, rel=1e-15)
+        assert _close(out.increment, inc).all(), (trial, mode)
+        np.testing.assert_allclose(out.tip_position, r, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out.task_error, r - r_d, rtol=0, atol=1e-15)
         # Compensated summation: θ⁺ − c equals θ + δ exactly (Fast2Sum, |θ| >= |δ| here).
         for j in range(7):
-            if abs(x[0, j]) >= abs(state.increment[j]):
+            if abs(x[0, j]) >= abs(out.increment[j]):
                 assert (Fraction(state.derivatives[0, j]) - Fraction(state.compensation[j])
-                        == Fraction(x[0, j]) + Fraction(state.increment[j]))
+                        == Fraction(x[0, j]) + Fraction(out.increment[j]))
 
         # What the trial exercised.
         lo_a, hi_a = kappa * (lower[0] - x[0]), kappa * (upper[0] - x[0])
@@ -232,7 +260,7 @@ def test_omega1_outside_the_angle_box(kappa):
     n, vb = 7, 0.3
     lower = np.array([[-2.0] * n, [-vb] * n])
     upper = -lower
-    ctrl = _core.Controller.rrnn(robot._core, 1, [50.0], lower, upper, 1e-3, kappa)
+    ctrl = rrnn_controller(1, [50.0], lower, upper, 1e-3, kappa=kappa)
     q = rrnn.IIWA14_HOME.copy()
     q[1] = -2.0 - 1.0  # 1 rad below θ⁻: κ(θ⁻ − θ) = κ > vb, disjoint from the velocity box
     q[3] = 2.0 + 1.0  # 1 rad above θ⁺
@@ -242,7 +270,7 @@ def test_omega1_outside_the_angle_box(kappa):
     for direction in (+1.0, -1.0):
         e_d = direction * 1.0 * J[:, 5] / np.linalg.norm(J[:, 5])  # drive joint 6 either way
         s = ctrl.initial_state(q)
-        assert ctrl.step(s, r + e_d, np.zeros(3)) == _core.Result.Working
+        ctrl.step(reference(r + e_d, np.zeros(3)), s)
         u = s.derivatives[1]
         assert u[1] == vb and u[3] == -vb  # full speed back into the box, either task direction
         drive6 = 50.0 * (J.T @ e_d)[5]
@@ -291,12 +319,15 @@ def _numpy_spectral_radius(gains, dt, lambdas):
 
 @pytest.mark.parametrize("preset,expected", [("paper-circle", 3.4e3), ("paper-square", 9.2e3)])
 def test_paper_gains_are_unstable(preset, expected):
-    sc = S.Scenario.preset(preset, robot=_robot())
-    lam = S.LAMBDA_MARGIN * sc.lambda_max()
-    gains = S.PAPER_CIRCLE_GAINS if preset == "paper-circle" else S.PAPER_SQUARE_GAINS
-    np.testing.assert_array_equal(sc.resolved_gains(5), gains)
+    sc = S.Scenario.preset(preset, robot=_robot(), controller={"allow_unstable": True})
+    lam_max = _lambda_max_at_start(sc)
+    lam = LAMBDA_MARGIN * lam_max
+    gains = PAPER_CIRCLE_GAINS if preset == "paper-circle" else PAPER_SQUARE_GAINS
+    info = rrnn.make_controller(sc.robot, sc.controller_config()).info
+    np.testing.assert_array_equal(info["gains"], gains)
+    assert info["lambda_max"] == lam_max
     rep = _core.check_gains(gains, sc.dt, lam)
-    assert rep == sc.gain_report(5)
+    assert rep == info["gain_check"]
     assert not rep["stable"] and not rep["continuous_stable"] and not rep["discrete_stable"]
     # measured: +3379 (circle), +9218 (square) 1/s
     assert rep["max_real_part"] == pytest.approx(expected, rel=0.02)
@@ -311,20 +342,37 @@ def test_paper_gains_are_unstable(preset, expected):
     assert not _core.check_gains(gains, 1e-5, lam)["continuous_stable"]
 
 
+def _lambda_max_at_start(sc):
+    """λmax(J Jᵀ) of the position Jacobian at the scenario's start (the robot's home here, where
+    the cascade designs and checks its gains), checked against numpy."""
+    q = sc.start()
+    np.testing.assert_array_equal(q, sc.robot.home)
+    lam = _core.task_lambda_max(sc.robot._core, q)
+    J = sc.robot.jacobian(q)[:3]
+    assert lam == pytest.approx(np.linalg.eigvalsh(J @ J.T).max(), rel=1e-12)
+    return lam
+
+
 def test_paper_gains_refused_without_allow_unstable():
-    with pytest.raises(rrnn.RrnnError, match="unstable"):
-        rrnn.simulate(S.Scenario.preset("paper-circle", robot=_robot()))
+    sc = S.Scenario.preset("paper-circle", robot=_robot())
+    with pytest.raises(rrnn.RrnnError, match="proven unstable.*allow_unstable"):
+        rrnn.simulate(sc)
+    with pytest.raises(rrnn.RrnnError, match="proven unstable.*allow_unstable"):
+        rrnn.make_controller(sc.robot, sc.controller_config())
 
 
 @pytest.mark.parametrize("dt", [1e-3, 1e-2])
 def test_ratio_two_design_is_stable(dt):
     sc = S.Scenario.preset("circle", robot=_robot(), dt=dt)
-    lam = S.LAMBDA_MARGIN * sc.lambda_max()
-    gains = np.asarray(_core.design_gains(5, dt, 2.0, sc.lambda_max()))
-    np.testing.assert_allclose(sc.resolved_gains(5), gains, rtol=0, atol=0)
+    lam_max = _lambda_max_at_start(sc)
+    lam = LAMBDA_MARGIN * lam_max
+    gains = np.asarray(_core.design_gains(5, dt, 2.0, lam_max))
+    info = rrnn.make_controller(sc.robot, sc.controller_config()).info
+    np.testing.assert_allclose(info["gains"], gains, rtol=0, atol=0)
     assert gains[-1] * dt == pytest.approx(1.0, rel=1e-15)
     np.testing.assert_allclose(gains[2:] / gains[1:-1], 2.0, rtol=1e-15)
     rep = _core.check_gains(gains, dt, lam)
+    assert rep == info["gain_check"]
     assert rep["stable"], rep["summary"]
     lambdas = [lam * j / 64 for j in range(1, 65)]
     assert rep["max_real_part"] < 0
@@ -372,7 +420,7 @@ def test_paper_presets_show_the_instability(preset):
 def test_tuned_presets_track_within_every_bound(preset, limit_mm):
     tr = run(preset)
     assert tr.dt == 1e-3 and tr.orders == 5 and tr.scenario.timing == "smooth"
-    assert not tr.scenario.feedforward
+    assert not tr.scenario.controller_config().feedforward
     assert tr.metrics["gain_check"]["stable"]
     assert tr.metrics["fd_spacing_s"] == FD_SPACING
     # measured: 3.32 mm (circle), 2.29 mm (square)
@@ -429,7 +477,7 @@ def test_low_gain_cascade_with_sin2_holds_every_bound(preset):
     assert_all_within(tr, kinds=("finite_differences",), orders=range(5))
     # Order 5 by FD: within up to round-off. A conservative budget: were each interval mean to
     # carry ≈ ulp(|θ − θ0|)/H, the (k−1)-th difference would multiply it by ≤ 2^(k−1)/H^(k−1).
-    P = np.abs(tr.q - tr.scenario.theta0).max()
+    P = np.abs(tr.q - tr.scenario.start()).max()
     budget = 2**4 * 4 * np.spacing(P) / FD_SPACING**5 / tr.upper[5].min()
     assert fd_ratio(tr, 5) <= 1 + budget, (budget, describe(tr))
     # Recomputed independently (window sums of the increments, exact differences): within
@@ -463,11 +511,11 @@ def test_a_tight_bound_on_the_top_two_orders_is_held(k):
     """Orders N and N−1 (k_N·h = 1): with a bound at half the free peak the state never exceeds
     it; without the bound the same run exceeds that value. (Tracking is lost once such a bound
     is active: the loop falls into the limit cycle, velocity several times its bound.)"""
-    free = run("circle", bounds=_with_bound(S.PAPER_CIRCLE_BOUNDS, k, np.inf))
+    free = run("circle", bounds=_with_bound(PAPER_CIRCLE_BOUNDS, k, np.inf))
     peak = max(order(free, k)["states"]["max_abs"])
     assert free.metrics["within_bounds_states"]
     b = 0.5 * peak
-    tight = run("circle", bounds=_with_bound(S.PAPER_CIRCLE_BOUNDS, k, b))
+    tight = run("circle", bounds=_with_bound(PAPER_CIRCLE_BOUNDS, k, b))
     assert order(tight, k)["states"]["violations_total"] == 0
     assert max(order(tight, k)["states"]["max_abs"]) <= b * (1 + TOL)
     assert peak > 1.9 * b
@@ -479,7 +527,7 @@ def test_a_tight_order3_bound_is_not_held_honest_finding():
     """Paper's claim: every order stays within its bound. Finding (METHOD-NOTES §4): the cascade
     clamps only the targets; an active bound on an intermediate order is exceeded by the state.
     Tuned gains, bound at half the free peak: order-3 state ≈ 8× its bound, error ≈ 0.9 m."""
-    base = S.PAPER_CIRCLE_BOUNDS
+    base = PAPER_CIRCLE_BOUNDS
     free = run("circle", bounds=_with_bound(base, 3, np.inf))
     peak = max(order(free, 3)["states"]["max_abs"])
     b = 0.5 * peak
@@ -494,10 +542,10 @@ def test_order3_bound_has_an_effect_but_is_overshot_at_low_gain():
     the order-3 peak (0.0114 → ≈ 0.0061 rad/s³ with b = 0.0057), yet the state overshoots it by
     a few percent: the bound is not a guarantee for an intermediate order."""
     kw = dict(timing="sin2", gains=LOW_GAINS, feedforward=True)
-    free = run("circle", bounds=_with_bound(S.PAPER_CIRCLE_BOUNDS, 3, np.inf), **kw)
+    free = run("circle", bounds=_with_bound(PAPER_CIRCLE_BOUNDS, 3, np.inf), **kw)
     peak = max(order(free, 3)["states"]["max_abs"])
     b = 0.5 * peak
-    tight = run("circle", bounds=_with_bound(S.PAPER_CIRCLE_BOUNDS, 3, b), **kw)
+    tight = run("circle", bounds=_with_bound(PAPER_CIRCLE_BOUNDS, 3, b), **kw)
     tight_peak = max(order(tight, 3)["states"]["max_abs"])
     assert tight_peak < 0.75 * peak  # the bound acts
     assert tight_peak > b * (1 + 1e-3)  # but is overshot (measured 1.068 b)
@@ -525,12 +573,11 @@ def test_every_supported_order_runs(N):
 @pytest.mark.parametrize("N", [0, 9])
 def test_unsupported_orders_are_refused(N):
     sc = S.Scenario.preset("circle", robot=_robot())
-    with pytest.raises(ValueError, match=rf"\b1\.\.8\b.*\b{N}\b"):
-        rrnn.simulate(sc, "rrnn", N)
-    robot = _robot()
+    with pytest.raises(rrnn.RrnnError, match=rf"\b1\.\.8\b.*\b{N}\b"):
+        rrnn.simulate(sc.replace(method="rrnn", orders=N))
     lim = np.ones((N + 1, 7))
-    with pytest.raises(ValueError, match=rf"\b{N}\b"):
-        _core.Controller.rrnn(robot._core, N, np.ones(max(N, 1)), -lim, lim, 1e-3)
+    with pytest.raises(rrnn.RrnnError, match=rf"\b{N}\b"):
+        rrnn_controller(N, np.ones(max(N, 1)), -lim, lim, 1e-3)
     with pytest.raises(ValueError, match=rf"orders {N}\b"):
         _core.design_gains(N, 1e-3)
 
@@ -539,24 +586,25 @@ def test_unsupported_orders_are_refused(N):
 def _random_scenario(seed):
     rng = np.random.default_rng(seed)
     kind = ("circle", "square", "line")[seed % 3]
-    theta0 = rrnn.IIWA14_HOME + rng.uniform(-0.25, 0.25, 7)
+    q0 = rrnn.IIWA14_HOME + rng.uniform(-0.25, 0.25, 7)
     if kind == "circle":
-        size, dur, bounds = rng.uniform(0.05, 0.15), rng.uniform(30, 40), S.PAPER_CIRCLE_BOUNDS
+        size, dur, bounds = rng.uniform(0.05, 0.15), rng.uniform(30, 40), PAPER_CIRCLE_BOUNDS
     elif kind == "square":
-        size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(40, 50), S.PAPER_SQUARE_BOUNDS
+        size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(40, 50), PAPER_SQUARE_BOUNDS
     else:
-        size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(10, 15), S.PAPER_SQUARE_BOUNDS
+        size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(10, 15), PAPER_SQUARE_BOUNDS
     return S.Scenario(name=f"random-{seed}", robot=_robot(), path=kind, size=float(size),
-                      duration=float(dur), bounds=bounds, theta0=theta0, timing="smooth",
-                      feedforward=bool(rng.integers(2)), fd_spacing=FD_SPACING,
-                      orders=int(rng.integers(4, 7)))
+                      duration=float(dur), bounds=bounds, q0=q0, timing="smooth",
+                      controller={"feedforward": bool(rng.integers(2))},
+                      options={"fd_spacing": FD_SPACING}, orders=int(rng.integers(4, 7)))
 
 
 @pytest.mark.parametrize("seed", range(8))
 def test_random_scenarios_hold_every_bound(seed):
     sc = _random_scenario(seed)
     # the start is feasible and the arm at rest there
-    assert np.all(np.abs(sc.theta0) < 2.0)
+    assert np.all(np.abs(sc.q0) < 2.0)
+    np.testing.assert_array_equal(sc.start(), sc.q0)
     tr = rrnn.simulate(sc)
     assert np.isfinite(tr.derivatives).all() and np.isfinite(tr.metrics["max_error_m"])
     assert tr.metrics["gain_check"]["stable"]
@@ -590,13 +638,15 @@ def test_zoh_states_are_exact_polynomial_derivatives(N):
     lower[N] = np.where(sign > 0, 0.0, -c)
     upper[N] = np.where(sign < 0, 0.0, c)
     gains = np.asarray(_core.design_gains(N, h, 2.0, 1.0))
-    ctrl = _core.Controller.rrnn(robot._core, N, gains, lower, upper, h)
+    # Designed and checked for λmax = 1 (the design's own), not the home pose's.
+    ctrl = rrnn_controller(N, gains, lower, upper, h, lambda_max=1.0)
     s = ctrl.initial_state(q0)
     incs = []
     for _ in range(K):
-        assert ctrl.step(s, r_d, np.zeros(3)) == _core.Result.Working
+        out = ctrl.step(reference(r_d, np.zeros(3)), s)
         np.testing.assert_array_equal(s.derivatives[N], sign * c)  # u saturated all along
-        incs.append(s.increment.copy())
+        assert out.bound_active  # the top-order clamp acts at every step
+        incs.append(out.increment.copy())
     t = Fraction(h) * K
     for i in range(1, N):
         exact = np.array([float(Fraction(sign[j] * c[j]) * t ** (N - i) / math.factorial(N - i))
@@ -608,20 +658,22 @@ def test_zoh_states_are_exact_polynomial_derivatives(N):
     # θ itself, with its compensation, is the start plus the displacement to a few ulps of θ.
     theta = s.derivatives[0] - s.compensation
     np.testing.assert_allclose(theta - q0, disp, rtol=0, atol=4 * np.spacing(np.abs(q0).max()))
-    assert s.time == pytest.approx(K * h, rel=1e-12)
 
 
-def test_the_cpp_simulator_itself_refuses_proven_unstable_gains():
-    """C++ users get the same refusal as simulate(): the check is in rrnn::simulate too."""
+def test_the_cpp_construction_itself_refuses_proven_unstable_gains():
+    """C++ users get the same refusal as simulate(): the check is in the cascade's construction
+    (make_rrnn, reached here through the config's own `make`), not in Python; allow_unstable
+    builds it, and the C++ loop then runs it."""
     sc = rrnn.Scenario.preset("paper-circle")
-    lower, upper = sc.limits(5)
-    ctl = _core.Controller.rrnn(sc.robot._core, 5, np.array(S.PAPER_CIRCLE_GAINS), lower, upper,
-                                sc.dt)
-    with pytest.raises(rrnn.RrnnError, match="gains proven unstable.*allow_unstable"):
-        _core.simulate(ctl, sc.make_path(), sc.theta0, lower, upper, 1.0)
-    raw = _core.simulate(ctl, sc.make_path(), sc.theta0, lower, upper, 1.0,
-                         allow_unstable=True)
-    assert raw["result"] == _core.Result.Finished
+    config = sc.controller_config()
+    np.testing.assert_array_equal(config.gains, PAPER_CIRCLE_GAINS)
+    assert not config.allow_unstable
+    with pytest.raises(rrnn.RrnnError, match="rrnn: .*proven unstable.*allow_unstable"):
+        config.make(sc.robot._core)
+    ctl = config.replace(allow_unstable=True).make(sc.robot._core)
+    options = rrnn.SimulationOptions(duration=1.0, q0=sc.start(), limits=sc.limits(5))
+    raw = _core.simulate(ctl, sc.make_path(), options)
+    assert raw.result == _core.Result.Finished
 
 
 @pytest.mark.parametrize("dt", [2e-4, 1e-4])
