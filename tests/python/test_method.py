@@ -246,6 +246,11 @@ def test_step_matches_numpy_oracle(N, feedforward):
         coverage["disjoint"] += int(np.sum((lo_a > upper[1]) | (hi_a < lower[1])))
         w = oracle.cascade_targets(x, r, J, r_d, rdot_d, gains, lower, upper, kappa, feedforward)
         at_bound = (w == lower[1:]) | (w == upper[1:])
+        # "Some clamp acted": w1 at an end of Ω1 (velocity box ∩ κ-converted angle box) or a
+        # higher target at its order's bound.
+        lo1, hi1 = oracle.omega1(x[0], lower[1], upper[1], lower[0], upper[0], kappa)
+        active = ((w[0] == lo1) | (w[0] == hi1)).any() or at_bound[1:].any()
+        assert out.bound_active == bool(active), (trial, mode)
         coverage["clamped"] += int(at_bound.sum())
         coverage["free"] += int((~at_bound).sum())
     assert all(v > 0 for v in coverage.values()), coverage
@@ -275,6 +280,24 @@ def test_omega1_outside_the_angle_box(kappa):
         assert u[1] == vb and u[3] == -vb  # full speed back into the box, either task direction
         drive6 = 50.0 * (J.T @ e_d)[5]
         assert u[5] == pytest.approx(min(max(drive6, -vb), kappa * 0.01), rel=1e-12)
+
+
+def test_bound_active_only_when_a_clamp_acts():
+    """StepOutput.bound_active: False at rest at home on the target with nothing near a bound
+    (and nothing moves), True once a target is clamped."""
+    robot = _robot()
+    n, vb = 7, 0.3
+    lower = np.array([[-2.9] * n, [-vb] * n])
+    ctrl = rrnn_controller(1, [50.0], lower, -lower, 1e-3)
+    q = rrnn.IIWA14_HOME.copy()
+    r = robot.forward_kinematics(q)[:3, 3]
+    s = ctrl.initial_state(q)
+    out = ctrl.step(reference(r, np.zeros(3)), s)
+    assert not out.bound_active
+    np.testing.assert_array_equal(out.increment, 0.0)
+    out = ctrl.step(reference(r + [0.0, 0.5, 0.0], np.zeros(3)), s)  # 50·Jᵀe ≫ 0.3 rad/s
+    assert out.bound_active
+    assert np.abs(s.derivatives[1]).max() == vb
 
 
 # --------------------------------------------------------------------------- 2. gain check
