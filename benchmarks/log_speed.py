@@ -10,6 +10,7 @@ Measured (median of --repeat rounds, each round times every variant once, interl
 * simulate        rrnn.simulate(Scenario.preset("square", orders=5))             the baseline
 * write           rrnn.log.write: protobuf messages through the foxglove-sdk's compiled MCAP writer
 * write (lz4)      the same with lz4 chunks
+* write (float32)  the same with precision="float32" (joint state and tool rounded to float)
 * py-mcap writer  the same message bytes through the pure-Python `mcap` Writer (zstd chunks):
                   what the compiled writer saves
 * json encode     only json.dumps of the /joint_state and /tool messages as the old JSON log
@@ -146,6 +147,8 @@ def main() -> None:
         record("write", _timed(lambda run=run: log.write(run, target))[0])
         record("write (lz4)", _timed(lambda run=run: log.write(run, work / "lz4.mcap",
                                                                compression="lz4"))[0])
+        record("write (float32)", _timed(lambda run=run: log.write(run, work / "f32.mcap",
+                                                                   precision="float32"))[0])
         streams = fg.streams(run)
         record("py-mcap writer",
                _timed(lambda streams=streams: _py_mcap_write(streams, work / "py.mcap"))[0])
@@ -184,6 +187,9 @@ def main() -> None:
                   f"{'yes' if median['CLI simulate'] < TARGET_END_TO_END_S else 'no'} |\n")
     out.write(f"| log <= {TARGET_SIZE_MB} MB | {size_mb:.2f} MB | "
               f"{'yes' if size_mb <= TARGET_SIZE_MB else 'no'} |\n")
+    f32_mb = (work / "f32.mcap").stat().st_size / 1e6
+    out.write(f"| log <= {TARGET_SIZE_MB} MB, precision float32 | {f32_mb:.2f} MB | "
+              f"{'yes' if f32_mb <= TARGET_SIZE_MB else 'no'} |\n")
     out.write(f"| read < {TARGET_READ_S} s | {median['read']:.3f} s | "
               f"{'yes' if median['read'] < TARGET_READ_S else 'no'} |\n")
     if "CLI plot" in median:

@@ -471,7 +471,7 @@ def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
 
     tf_idx = logged[::tf_every]
     add("/tf", foxglove_schema("FrameTransforms"), ns[tf_idx],
-        frame_transforms(fm, robot, ns[tf_idx], trace.q[tf_idx]))
+        frame_transforms(robot, ns[tf_idx], trace.q[tf_idx]))
 
     path_idx = _subsample(logged, MAX_PATH_POINTS)
     desired_xyz = trace.ee_desired[path_idx].tolist()
@@ -583,23 +583,36 @@ def quaternions(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def frame_transforms(fm, robot, times_ns: np.ndarray, q: np.ndarray) -> list[bytes]:
+#: foxglove.FrameTransform fields 4 (translation, a foxglove.Vector3) and 5 (rotation, a
+#: foxglove.Quaternion), all doubles: one fixed-layout block per transform.
+_POSE_BLOCK = Layout([("translation", 4, _VECTOR3),
+                      ("rotation", 5, [*_VECTOR3, ("w", 4, None)])])
+
+
+def frame_transforms(robot, times_ns: np.ndarray, q: np.ndarray) -> list[bytes]:
     """One foxglove.FrameTransforms per configuration: each link after the base in its parent
-    link's frame (the base link is the root frame, so it has no transform of its own)."""
+    link's frame (the base link is the root frame, so it has no transform of its own).
+
+    Encoded here against Foxglove's schema (FrameTransforms.transforms = 1; FrameTransform:
+    timestamp 1, parent_frame_id 2, child_frame_id 3, translation 4, rotation 5) rather than
+    through the SDK's message objects, which cost 4 Python objects per transform (~50 µs per
+    message, 0.1 s of a 40 s log). Zero values are written explicitly, which protobuf allows."""
     names = robot.link_names
     poses = link_poses_batch(robot, q)                       # (m, L, 4, 4)
     rel = relative(poses[:, :-1], poses[:, 1:])              # (m, L - 1, 4, 4)
-    trans = rel[..., :3, 3].tolist()
-    quats = quaternions(rel[..., :3, :3]).tolist()
+    m, links = rel.shape[:2]
+    quats = quaternions(rel[..., :3, :3]).reshape(-1, 4)
+    trans = rel[..., :3, 3].reshape(-1, 3)
+    values = {f"translation.{a}": trans[:, i] for i, a in enumerate("xyz")}
+    values.update({f"rotation.{a}": quats[:, i] for i, a in enumerate("xyzw")})
+    blocks = _POSE_BLOCK.encode(m * links, values)
+    frames = [_str_field(2, names[i]) + _str_field(3, names[i + 1]) for i in range(links)]
     out = []
-    for when, tr, qu in zip(times_ns.tolist(), trans, quats):
-        stamp = _stamp(fm, when)
-        out.append(fm.FrameTransforms(transforms=[
-            fm.FrameTransform(timestamp=stamp, parent_frame_id=names[i],
-                              child_frame_id=names[i + 1],
-                              translation=fm.Vector3(x=p[0], y=p[1], z=p[2]),
-                              rotation=fm.Quaternion(x=r[0], y=r[1], z=r[2], w=r[3]))
-            for i, (p, r) in enumerate(zip(tr, qu))]).encode())
+    for j, when in enumerate(times_ns.tolist()):
+        sec, nsec = divmod(when, _NS)
+        stamp = _len_field(1, _int_field(1, sec) + _int_field(2, nsec))
+        out.append(b"".join(_len_field(1, stamp + frames[i] + blocks[j * links + i])
+                            for i in range(links)))
     return out
 
 

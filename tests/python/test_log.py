@@ -360,6 +360,28 @@ def test_tf_chains_to_forward_kinematics(circle, circle_log):
         np.testing.assert_allclose(T, robot.forward_kinematics(circle.q[i]), atol=1e-9)
 
 
+def test_tf_bytes_equal_the_sdks_encoding(circle_log):
+    # /tf is encoded by rrnn against Foxglove's schema: the same message, built with the SDK's
+    # own foxglove.messages objects, decodes to an equal protobuf message, with no field left
+    # unknown to the official schema.
+    from foxglove import messages as fm
+    from google.protobuf.unknown_fields import UnknownFieldSet
+
+    msgs = _messages(circle_log, "/tf")
+    cls = type(msgs[0][1])
+    for message, d in msgs[::23] + [msgs[-1]]:
+        assert len(UnknownFieldSet(d)) == 0
+        for tf in d.transforms:
+            assert len(UnknownFieldSet(tf)) == 0
+        sdk = fm.FrameTransforms(transforms=[fm.FrameTransform(
+            timestamp=fm.Timestamp(tf.timestamp.seconds, tf.timestamp.nanos),
+            parent_frame_id=tf.parent_frame_id, child_frame_id=tf.child_frame_id,
+            translation=fm.Vector3(x=tf.translation.x, y=tf.translation.y, z=tf.translation.z),
+            rotation=fm.Quaternion(x=tf.rotation.x, y=tf.rotation.y, z=tf.rotation.z,
+                                   w=tf.rotation.w)) for tf in d.transforms]).encode()
+        assert cls.FromString(sdk) == cls.FromString(message.data)
+
+
 def test_quaternions_of_every_pivot():
     # Rotations by π and near π about each axis exercise all four branches of Shepperd's method.
     rng = np.random.default_rng(3)
