@@ -479,6 +479,7 @@ def test_baselines_with_sin2_break_the_high_orders(preset, method):
     # Orders 0..2 are within (the sin² start is an acceleration jump, small at this size).
     assert_all_within(tr, orders=(0, 1, 2))
     assert not order(tr, 3)["states"]["available"]  # a baseline has no state above order 1
+    assert tr.metrics["controller_orders"] == 1 and tr.metrics["orders"] == 5
 
 
 @pytest.mark.parametrize("method", ["pinv", "rnn"])
@@ -581,6 +582,7 @@ def test_order3_bound_has_an_effect_but_is_overshot_at_low_gain():
 def test_every_supported_order_runs(N):
     tr = run("circle", "rrnn", N)
     assert tr.orders == N and tr.derivatives.shape[0] == N + 1
+    assert tr.metrics["controller_orders"] == N
     assert tr.metrics["gain_check"]["stable"]
     assert np.isfinite(tr.derivatives).all() and np.isfinite(tr.q).all()
     assert np.isfinite(tr.metrics["max_error_m"]) and np.isfinite(tr.metrics["rms_error_m"])
@@ -601,7 +603,7 @@ def test_unsupported_orders_are_refused(N):
     lim = np.ones((N + 1, 7))
     with pytest.raises(rrnn.RrnnError, match=rf"\b{N}\b"):
         rrnn_controller(N, np.ones(max(N, 1)), -lim, lim, 1e-3)
-    with pytest.raises(ValueError, match=rf"orders {N}\b"):
+    with pytest.raises(rrnn.RrnnError, match=rf"orders {N}\b"):
         _core.design_gains(N, 1e-3)
 
 
