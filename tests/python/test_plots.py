@@ -17,10 +17,10 @@ PNG = b"\x89PNG\r\n\x1a\n"
 def traces():
     """The square task scaled down (5 cm side in 10 s: the paper's speed), every method, and the
     paper's gains for a second (unstable, run anyway)."""
-    s = Scenario.preset("square", size=0.05, duration=10.0)
-    runs = {m: rrnn.simulate(s, m, 5) for m in ("rrnn", "pinv", "rnn")}
-    runs["paper"] = rrnn.simulate(s.replace(gains="paper", allow_unstable=True, duration=1.0),
-                                  "rrnn", 5)
+    s = Scenario.preset("square", size=0.05, duration=10.0, orders=5)
+    runs = {m: rrnn.simulate(s.replace(method=m)) for m in ("rrnn", "pinv", "rnn")}
+    runs["paper"] = rrnn.simulate(s.replace(method="rrnn", gains="paper", duration=1.0,
+                                            controller={"allow_unstable": True}))
     return runs
 
 
@@ -130,8 +130,8 @@ def test_joint_orders_figure_per_joint_and_missing_bounds():
     lower = (np.array([-0.1, -0.2, -0.1, -0.1, -0.1, -0.1, -0.3]),
              np.array([0.1, 0.2, 0.1, 0.1, 0.1, 0.1, 0.3]))
     s = Scenario.preset("line", size=0.01, duration=1.0,
-                        bounds=(2.0, np.stack(lower), float("inf")))
-    tr = rrnn.simulate(s, "rrnn", 2)
+                        bounds=(2.0, np.stack(lower), float("inf")), method="rrnn", orders=2)
+    tr = rrnn.simulate(s)
     axes = plots.joint_orders_figure(tr).get_axes()
     assert _dashed_levels(axes[1]) == [-0.3, -0.2, -0.1, 0.1, 0.2, 0.3]
     assert _dashed_levels(axes[2]) == []
@@ -175,7 +175,7 @@ def test_metrics_table_markdown(traces):
     rows = [line for line in lines if line.startswith("| RRNN N=5, tuned gains | 0 angle")]
     assert len(rows) == 1 and "| ±2 |" in rows[0]
     pinv_accel = next(line for line in lines if line.startswith("| pseudoinverse | 2 acc"))
-    assert pinv_accel.split(" | ")[3:6] == ["—", "—", "—"]  # no state of order 2
+    assert pinv_accel.split(" | ")[3:6] == ["n/a", "n/a", "n/a"]  # no state of order 2
     prefix = "| RRNN N=5, paper gains (UNSTABLE) | 100, 1e+05"
     paper = next(line for line in lines if line.startswith(prefix))
     assert "**UNSTABLE**" in paper and "**no**" in paper
