@@ -579,9 +579,10 @@ def test_flipped_bytes_fail_cleanly_or_change_nothing(short_log, tmp_path):
     for start in _record_starts(data):
         positions |= {start, start + 1, start + 8, start + 9}
     positions |= {0, 7, len(data) - 1, len(data) - 8, len(data) - 9}
+    positions = sorted(p for p in positions if 0 <= p < len(data))
     damaged = tmp_path / "damaged.mcap"
     failures = 0
-    for pos in sorted(p for p in positions if 0 <= p < len(data)):
+    for pos in positions:
         broken = bytearray(data)
         broken[pos] ^= int(rng.integers(1, 256))
         damaged.write_bytes(bytes(broken))
