@@ -28,7 +28,7 @@ def fake_trace(q, dt=0.001, H=0.01):
     """Just what finite_differences reads."""
     t = np.arange(len(q)) * dt
     return SimpleNamespace(t=t, q=np.asarray(q, float).reshape(len(q), -1), dt=dt,
-                           metrics={"fd_spacing_s": H}, scenario=SimpleNamespace(fd_spacing=H))
+                           metrics={"fd_spacing_s": H})
 
 
 # ------------------------------------------------------------------ finite differences
