@@ -15,7 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import rrnn
-from rrnn import cli, limits_file, log
+from rrnn import files, limits_file, log, progress
 from rrnn.cli import main
 from rrnn.scenarios import SECONDS_PER_METRE, Scenario
 
@@ -95,7 +95,7 @@ def test_json_equals_the_python_api(tmp_path):
     assert result.exit_code == 0, result.stderr
     got = json.loads(result.stdout)  # stdout holds the JSON object and nothing else
     assert isinstance(got, dict)
-    want = rrnn.simulate(Scenario.preset("square"), "rrnn", 5).metrics
+    want = rrnn.simulate(Scenario.preset("square", method="rrnn", orders=5)).metrics
     assert got == json.loads(json.dumps(want))  # exactly: every float round-trips
     assert got["per_order"][3]["states"]["max_abs"] == want["per_order"][3]["states"]["max_abs"]
     assert (tmp_path / "sq.mcap").is_file()
@@ -150,7 +150,8 @@ def test_options_reach_the_scenario(tmp_path):
     assert m["dt_s"] == 0.002 and m["duration_s"] == 1.5 and m["fd_spacing_s"] == 0.02
     assert "feedforward=true" in m["controller"] and m["orders"] == 3
     s = log.read(out).scenario
-    assert (s.path, s.size, s.timing, s.feedforward) == ("circle", 0.01, "sin2", True)
+    assert (s.path, s.size, s.timing, s.controller["feedforward"]) == ("circle", 0.01, "sin2",
+                                                                         True)
 
 
 def test_explicit_gains(tmp_path):
@@ -210,6 +211,45 @@ def test_waypoints_file(tmp_path):
     np.testing.assert_array_equal(s.waypoints, [[0, 0.01, 0], [0, 0.01, 0.01]])
 
 
+def test_orders_are_recorded_in_the_logged_scenario(tmp_path):
+    """-N reaches the scenario in the log: re-running it runs the same N = 3 cascade."""
+    out = tmp_path / "x.mcap"
+    result = invoke(["simulate", "-N", "3", "--out", str(out), "-q"])
+    assert result.exit_code == 0, result.stderr
+    logged = log.read(out)
+    assert logged.scenario.orders == 3
+    again = rrnn.simulate(logged.scenario)
+    assert again.metrics["controller_orders"] == 3 and again.metrics["orders"] == 3
+    assert again.metrics["max_error_m"] == logged.metrics["max_error_m"]  # the same run
+
+
+ARM6 = Path(__file__).resolve().parents[1] / "fixtures" / "arm6.urdf"
+
+
+def test_simulate_a_six_joint_arm_from_its_urdf(tmp_path):
+    """--urdf/--tip: a 6-joint arm from its home pose (the URDF's rrnn:home comment), bounds
+    from --limits that the home holds (|q| <= 1.57 rad at home, bound 2 rad)."""
+    home = np.array([0, -1.2, 1.5, -0.3, 1.57, 0])
+    limits = tmp_path / "arm6.yaml"
+    limits.write_text("orders: {0: 2.0, 1: 0.2, 2: 0.1, 3: 0.1, 4: 0.2, 5: 0.2}\n")
+    assert np.all(np.abs(home) < 2.0)
+    out = tmp_path / "arm6.mcap"
+    result = invoke(["simulate", "--urdf", str(ARM6), "--tip", "tool0", "--path", "circle",
+                     "--size", "0.05", "--limits", str(limits),
+                     "--out", str(out)])
+    assert result.exit_code == 0, result.stderr
+    assert "all bounds met" in result.stdout and "VIOLATED" not in result.stdout
+    trace = log.read(out)
+    assert trace.robot.n_joints == 6 and trace.robot.tip_link == "tool0"
+    np.testing.assert_allclose(trace.q[0], home)  # started at the model's home
+    np.testing.assert_allclose(rrnn.Robot.from_urdf(str(ARM6), tip="tool0").home, home)
+    m = trace.metrics
+    assert m["within_bounds_states"] and m["within_bounds_finite_differences"]
+    assert m["controller_orders"] == 5
+    assert all(o["upper"] == [b] * 6 for o, b in zip(m["per_order"], (2.0, 0.2, 0.1, 0.1, 0.2,
+                                                                        0.2)))
+    assert m["max_error_m"] < 0.01
+
 # ----------------------------------------------------------------------------- compare
 
 
@@ -248,7 +288,7 @@ def test_info_prints_the_robot_and_the_default_scenario():
     result = invoke(["info"])
     assert result.exit_code == 0, result.output
     assert "iiwa_joint_7" in result.output
-    assert "tip at θ0 (m)" in result.output
+    assert "tip at q0 (m)" in result.output
     assert "default scenario (rrnn simulate): path circle, radius 0.15 m" in result.output
     assert "±0.2 rad/s, ±0.1 rad/s^2" in result.output
     assert "tuned gains k1..k5 (1/s)" in result.output and "stable by check_gains" in result.output
@@ -330,14 +370,15 @@ BAD = [
     (["simulate", "--limits", "{in}/key.yaml"], "order 'zero' is not an integer"),
     (["simulate", "--limits", "{in}/nozero.yaml"], "a box without 0 cannot be held at rest"),
     (["simulate", "--limits", "{in}/missing.yaml"], "limits file not found"),
-    (["simulate", "--dt", "0"], "--dt must be a finite number > 0 (s), got 0"),
-    (["simulate", "--dt", "-0.001"], "--dt must be a finite number > 0"),
-    (["simulate", "--dt", "0.003"], "must be a whole multiple of dt = 0.003 s"),
-    (["simulate", "--duration", "0"], "--duration must be a finite number > 0 (s)"),
-    (["simulate", "--duration", "-5"], "--duration must be a finite number > 0"),
+    (["simulate", "--dt", "0"], "Invalid value for '--dt': 0.0 is not in the range x>0"),
+    (["simulate", "--dt", "-0.001"], "Invalid value for '--dt': -0.001 is not in the range x>0"),
+    (["simulate", "--dt", "0.003"], "must be a positive multiple of dt = 0.003 s"),
+    (["simulate", "--duration", "0"], "Invalid value for '--duration': 0.0 is not in the range"),
+    (["simulate", "--duration", "-5"], "Invalid value for '--duration': -5.0 is not in the"),
     (["simulate", "--gains", "1,2,3"], "--gains 1,2,3: 5 orders need 5 gains k1..k5, got 3"),
     (["simulate", "--gains", "fast"], "--gains 'fast': expected 'tuned', 'paper' or"),
-    (["simulate", "--gains", "paper"], "--gains paper: proven unstable by check_gains"),
+    (["simulate", "--gains", "paper"], "--gains paper: cascade: gains k1..k5 = [100, 10000, "
+     "20000, 20000, 20000] are proven unstable at dt = 0.001 s (allow_unstable runs them anyway)"),
     (["simulate", "--gains", "1,1,1,1,1000"], "proven unstable"),
     (["simulate", "--gains", "paper", "--orders", "3"], "gives gains for 5 orders only"),
     (["simulate", "--waypoints", "{in}/one.csv"], "1 point(s); a waypoints path needs at least 2"),
@@ -345,17 +386,17 @@ BAD = [
     (["simulate", "--waypoints", "{in}/cols.csv"], "2 columns; expected 3"),
     (["simulate", "--waypoints", "{in}/ok.csv", "--path", "circle"],
      "--waypoints needs --path waypoints"),
-    (["simulate", "--out", "{out}/nowhere/run.mcap"], "nowhere does not exist"),
-    (["simulate", "--out", "{in}/a_file/run.mcap"], "a_file is not a directory"),
+    (["simulate", "--out", "{out}/nowhere/run.mcap"], "nowhere' does not exist"),
+    (["simulate", "--out", "{in}/a_file/run.mcap"], "a_file' is not a directory"),
     (["simulate", "--out", "{out}"], "is a directory"),
     (["simulate", "--figures", "{out}/nowhere"], "--figures"),
-    (["simulate", "--log-rate", "0"], "--log-rate must be a finite number > 0 (Hz)"),
-    (["simulate", "--size", "-1"], "--size must be a finite number > 0 (m)"),
+    (["simulate", "--log-rate", "0"], "Invalid value for '--log-rate': 0.0 is not in the range"),
+    (["simulate", "--size", "-1"], "Invalid value for '--size': -1.0 is not in the range x>0"),
     (["info", "--urdf", "{in}/a_file"], "a_file"),
     (["plot", "{in}/a_file"], "is not an rrnn MCAP log"),
     (["plot", "{in}/missing.mcap"], "does not exist"),
     (["compare", "--path", "line"], "'line' is not one of 'circle', 'square'"),
-    (["compare", "--out", "{out}/nowhere"], "nowhere does not exist"),
+    (["compare", "--out", "{out}/nowhere"], "nowhere' does not exist"),
     (["simulate", "--bogus"], "No such option '--bogus'"),
 ]
 
@@ -386,18 +427,21 @@ def test_unwritable_output_directory_is_found_before_simulating(tmp_path, monkey
     monkeypatch.setattr(rrnn, "simulate", lambda *a, **k: simulated.append(1))
     if os.geteuid() != 0:
         ro.chmod(0o500)
-    else:  # root writes anywhere: make the probe fail as a read-only directory would
-        def refuse(*args, **kwargs):
-            raise PermissionError(13, "Permission denied")
-        monkeypatch.setattr(cli.tempfile, "NamedTemporaryFile", refuse)
+    else:  # root writes anywhere: make the access check answer as for a read-only directory
+        access = os.access
+
+        def refuse(path, mode, *args, **kwargs):
+            if Path(path) == ro and mode & os.W_OK:
+                return False
+            return access(path, mode, *args, **kwargs)
+        monkeypatch.setattr(files.os, "access", refuse)
     try:
         for args in (["simulate", "--out", str(ro / "x.mcap")],
                      ["simulate", "--figures", str(ro), "--out", str(tmp_path / "y.mcap")],
                      ["compare", "--out", str(ro)], ["plot", __file__, "--out", str(ro)]):
             result = invoke(args)
             assert result.exit_code == 2, result.output
-            assert "cannot write in directory" in result.stderr and "Permission denied" in \
-                result.stderr, result.stderr
+            assert f"directory '{ro}' is not writable" in result.stderr, result.stderr
     finally:
         ro.chmod(0o700)
     assert simulated == [] and list(ro.iterdir()) == []
@@ -419,8 +463,8 @@ def test_a_run_that_diverges_is_one_line_exit_2(tmp_path, monkeypatch):
 
 def test_progress_indicator_shows_elapsed_time_and_erases_itself():
     stream = io.StringIO()
-    value = cli.run_with_progress(lambda: time.sleep(0.35) or 42, "simulating", True,
-                                  stream=stream, delay=0.1, interval=0.05)
+    value = progress.run_with_progress(lambda: time.sleep(0.35) or 42, "simulating", True,
+                                       stream=stream, delay=0.1, interval=0.05)
     assert value == 42
     text = stream.getvalue()
     assert "simulating: 0." in text and "s elapsed" in text
@@ -429,24 +473,24 @@ def test_progress_indicator_shows_elapsed_time_and_erases_itself():
 
 def test_progress_indicator_is_silent_when_off_or_fast():
     stream = io.StringIO()
-    assert cli.run_with_progress(lambda: 1, "x", False, stream=stream) == 1
-    assert cli.run_with_progress(lambda: 2, "x", True, stream=stream, delay=5) == 2
+    assert progress.run_with_progress(lambda: 1, "x", False, stream=stream) == 1
+    assert progress.run_with_progress(lambda: 2, "x", True, stream=stream, delay=5) == 2
     assert stream.getvalue() == ""
     with pytest.raises(ValueError, match="boom"):
-        cli.run_with_progress(lambda: (_ for _ in ()).throw(ValueError("boom")), "x", True,
-                              stream=stream, delay=0)
+        progress.run_with_progress(lambda: (_ for _ in ()).throw(ValueError("boom")), "x",
+                                   True, stream=stream, delay=0)
 
 
 def test_progress_bar_follows_the_simulators_step_counter():
     """A real run, a real counter: the C++ loop stores its step count, the bar reads it."""
-    scenario = Scenario.preset("circle", duration=30.0)
-    progress = rrnn._core.Progress()
+    scenario = Scenario.preset("circle", duration=30.0, method="rrnn", orders=5)
+    steps = rrnn.Progress()
     total = round(scenario.duration / scenario.dt)
     stream = io.StringIO()
-    trace = cli.run_with_progress(lambda: rrnn.simulate(scenario, "rrnn", 5, progress),
-                                  "simulating", True, stream=stream, delay=0.0, interval=0.001,
-                                  fraction=lambda: progress.steps / total)
-    assert progress.steps == total == len(trace.t)
+    trace = progress.run_with_progress(lambda: rrnn.simulate(scenario, progress=steps),
+                                       "simulating", True, stream=stream, delay=0.0,
+                                       interval=0.001, fraction=lambda: steps.steps / total)
+    assert steps.steps == total == len(trace.t)
     text = stream.getvalue()
     assert "simulating [" in text and "%" in text
     assert "s elapsed" not in text  # a bar, not the spinner
@@ -477,7 +521,7 @@ def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one(tmp_pat
     result = invoke(["simulate", *QUICK, "--orders", "6", "--out", str(tmp_path / "a.mcap")])
     assert result.exit_code == 0, result.output
     row6 = [line for line in result.output.splitlines() if line.startswith("6 ")][0]
-    assert "—" in row6 and "0.00" not in row6
+    assert "n/a" in row6 and "0.00" not in row6
     paper = invoke(["simulate", "--path", "circle", "--gains", "paper", "--allow-unstable",
                     "--log-rate", "10", "--out", str(tmp_path / "b.mcap")])
     assert paper.exit_code == 0, paper.output
@@ -506,8 +550,8 @@ def test_an_output_that_is_not_a_regular_file_is_refused_not_replaced(tmp_path):
 
 
 def test_progress_is_off_when_not_a_terminal():
-    assert not cli._progress_enabled(False)  # pytest captures stdout: not a TTY
-    assert not cli._progress_enabled(True)
+    assert not progress.enabled(False)  # pytest captures stdout: not a TTY
+    assert not progress.enabled(True)
 
 
 # ---------------------------------------------------------------------- limits_file
@@ -523,8 +567,8 @@ def test_parse_limits_forms():
     assert limits_file.parse_limits([2, 0.5], 3) == (2.0, 0.5)
     assert limits_file.parse_limits({0: 2, 2: ".inf"}, 3) == (2.0, math.inf, math.inf)
     s = Scenario.preset("square", bounds=limits_file.parse_limits([2, [0.1] * 7], 7))
-    lower, upper = s.limits(2)
-    np.testing.assert_array_equal(upper[1], [0.1] * 7)
+    limits = s.limits(2)
+    np.testing.assert_array_equal(limits.upper[1], [0.1] * 7)
 
 
 @pytest.mark.parametrize("data, message", [
