@@ -1,0 +1,313 @@
+#include "rrnn/reference.hpp"
+
+#include <cmath>
+#include <limits>
+#include <sstream>
+
+#include <Eigen/Geometry>
+
+#include "format.hpp"
+#include "rrnn/error.hpp"
+#include "rrnn/path.hpp"
+#include "rrnn/taylor.hpp"
+
+namespace rrnn {
+namespace {
+
+constexpr int kMaxOrders = 8;
+
+using detail::fmt;
+
+void require_non_negative(double v, const std::string& what, const std::string& unit) {
+  if (!(std::isfinite(v) && v >= 0))
+    throw Error("IkReference: " + what + " is " + fmt(v) + " " + unit +
+                ", must be finite and >= 0");
+}
+
+Eigen::Matrix3d skew(const Eigen::Vector3d& a) {
+  Eigen::Matrix3d k;
+  k << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
+  return k;
+}
+
+/// Compensated (Kahan) sum + value; `compensation` carries the rounding of earlier additions.
+double kahan_add(double sum, double value, double& compensation) {
+  const double y = value - compensation;
+  const double t = sum + y;
+  compensation = (t - sum) - y;
+  return t;
+}
+
+std::string fmt(const Eigen::VectorXd& v) {
+  std::string s = "[";
+  for (Eigen::Index i = 0; i < v.size(); ++i) s += (i ? ", " : "") + fmt(v(i));
+  return s + "]";
+}
+
+}  // namespace
+
+std::string IkReferenceConfig::to_string() const {
+  std::ostringstream out;
+  out << "IkReferenceConfig(orders=" << orders << ", dt=" << fmt(dt)
+      << " s, task_gain=" << fmt(task_gain) << " 1/s, damping=" << fmt(damping)
+      << " m, null_gain=" << fmt(null_gain) << " 1/s";
+  if (null_target.size()) out << ", null_target=" << fmt(null_target);
+  out << ")";
+  return out.str();
+}
+
+IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& config)
+    : config_(config), geometry_(ChainGeometry::from_model(model)), n_(model.n_joints()) {
+  if (config.orders < 1 || config.orders > kMaxOrders)
+    throw Error("IkReference: orders " + std::to_string(config.orders) +
+                " is outside the supported range 1.." + std::to_string(kMaxOrders));
+  if (!(std::isfinite(config.dt) && config.dt > 0))
+    throw Error("IkReference: dt is " + fmt(config.dt) + " s, must be finite and > 0");
+  require_non_negative(config.task_gain, "task_gain K_r", "1/s");
+  require_non_negative(config.damping, "damping mu", "m");
+  require_non_negative(config.null_gain, "null_gain k_null", "1/s");
+  if (n_ < 1) throw Error("IkReference: the model " + model.name() + " has no moving joint");
+  const std::vector<std::string>& names = model.joint_names();
+  if (config.null_target.size() != 0) {
+    if (config.null_target.size() != n_)
+      throw Error("IkReference: null_target has " + std::to_string(config.null_target.size()) +
+                  " entries, the model has " + std::to_string(n_) + " joints");
+    for (int j = 0; j < n_; ++j)
+      if (!std::isfinite(config.null_target(j)))
+        throw Error("IkReference: null_target of joint " + std::to_string(j + 1) + " (" +
+                    names[static_cast<std::size_t>(j)] + ") is " + fmt(config.null_target(j)) +
+                    ", must be finite");
+    null_target_ = config.null_target;
+  } else {
+    null_target_ = Eigen::VectorXd::Zero(n_);
+    for (int j = 0; j < n_; ++j) {
+      const double lo = model.position_lower()(j), hi = model.position_upper()(j);
+      if (std::isfinite(lo) && std::isfinite(hi)) null_target_(j) = 0.5 * (lo + hi);
+    }
+  }
+  orders_ = config.orders;
+  degree_ = orders_ + 1;
+  null_space_ = config.null_gain > 0;
+  const int s = degree_ + 1;
+  inverse_factorial_.resize(s);
+  inverse_factorial_(0) = 1;
+  for (int m = 1; m < s; ++m) inverse_factorial_(m) = inverse_factorial_(m - 1) / m;
+
+  for (const ChainGeometry::Joint& joint : geometry_.joints) {
+    const Eigen::Matrix3d k = skew(joint.axis);
+    rot_.push_back(joint.rotation);
+    rot_k_.push_back(joint.rotation * k);
+    rot_k2_.push_back(joint.rotation * k * k);
+    rot_axis_.push_back(joint.rotation * joint.axis);
+    offset_.push_back(joint.translation);
+    prismatic_.push_back(joint.prismatic);
+  }
+  const std::size_t cells = static_cast<std::size_t>(n_) * static_cast<std::size_t>(s);
+  q_.assign(cells, 0.0);
+  sin_.assign(cells, 0.0);
+  cos_.assign(cells, 0.0);
+  frame_rot_.assign(cells, Eigen::Matrix3d::Zero());
+  motion_.assign(cells, Eigen::Matrix3d::Zero());
+  origin_.assign(cells, Eigen::Vector3d::Zero());
+  axis_.assign(cells, Eigen::Vector3d::Zero());
+  lever_.assign(cells, Eigen::Vector3d::Zero());
+  tip_series_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
+  ref_series_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
+  y_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
+  gram_.assign(static_cast<std::size_t>(s), Eigen::Matrix3d::Zero());
+  jac_.assign(static_cast<std::size_t>(s), Eigen::Matrix3Xd::Zero(3, n_));
+  null_series_.assign(static_cast<std::size_t>(s), Eigen::VectorXd::Zero(n_));
+  for (Eigen::MatrixXd& series : series_) series = Eigen::MatrixXd::Zero(s, n_);
+  for (int slot = 0; slot < 2; ++slot) {
+    slot_tip_[slot].setZero();
+    slot_error_[slot].setZero();
+  }
+  r_now_ = Eigen::Matrix3Xd::Zero(3, degree_ + 1);
+  r_next_ = Eigen::Matrix3Xd::Zero(3, degree_ + 1);
+  cached_r_ = Eigen::Matrix3Xd::Zero(3, degree_ + 1);
+  derivatives_ = Eigen::MatrixXd::Zero(orders_ + 1, n_);
+  lookahead_ = Eigen::MatrixXd::Zero(orders_ + 1, n_);
+  step_mean_ = Eigen::VectorXd::Zero(n_);
+  reset(Eigen::VectorXd::Zero(n_));
+}
+
+void IkReference::reset(const Eigen::VectorXd& theta0) {
+  if (theta0.size() != n_)
+    throw Error("IkReference: theta0 has " + std::to_string(theta0.size()) +
+                " entries, the model has " + std::to_string(n_) + " joints");
+  for (int j = 0; j < n_; ++j)
+    if (!std::isfinite(theta0(j)))
+      throw Error("IkReference: theta0 of joint " + std::to_string(j + 1) + " is " +
+                  fmt(theta0(j)) + ", must be finite");
+  theta_ = theta0;
+  compensation_ = Eigen::VectorXd::Zero(n_);
+  next_theta_ = theta0;
+  next_compensation_ = compensation_;
+  derivatives_.setZero();
+  derivatives_.row(0) = theta0.transpose();
+  lookahead_ = derivatives_;
+  step_mean_.setZero();
+  tip_.setZero();
+  task_error_.setZero();
+  primed_ = false;
+  next_t_valid_ = false;
+}
+
+bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Eigen::Matrix3Xd>& r,
+                         int slot) noexcept {
+  const int big_m = degree_;
+  const int s = big_m + 1;
+  const double k_r = config_.task_gain;
+  const double k_null = config_.null_gain;
+  Eigen::MatrixXd& a = series_[slot];
+  a.row(0) = theta.transpose();
+  for (int m = 0; m <= big_m; ++m) ref_series_[m] = r.col(m) * inverse_factorial_(m);
+
+  for (int m = 0; m < big_m; ++m) {
+    // Degree m of every quantity needs only a_0..a_m, which are known: the chain first.
+    for (int j = 0; j < n_; ++j) {
+      const int base = j * s;
+      const int idx = base + m;
+      q_[idx] = a(m, j);
+      Eigen::Matrix3d& e = motion_[idx];  // E_j = R_j M_j(q_j): rotation part of the joint
+      if (prismatic_[j]) {
+        if (m == 0)
+          e = rot_[j];
+        else
+          e.setZero();
+      } else {
+        taylor::sincos(&q_[base], &sin_[base], &cos_[base], m);
+        // R_j Rot(a, q) = R_j + sin q R_j [a]x + (1 - cos q) R_j [a]x^2 (Rodrigues).
+        e = sin_[idx] * rot_k_[j] - cos_[idx] * rot_k2_[j];
+        if (m == 0) e += rot_[j] + rot_k2_[j];
+      }
+      if (j == 0) {  // F_(-1) = I
+        frame_rot_[idx] = e;
+        origin_[idx] = m == 0 ? offset_[0] : Eigen::Vector3d::Zero();
+        axis_[idx] = m == 0 ? rot_axis_[0] : Eigen::Vector3d::Zero();
+      } else {
+        const int prev = base - s;
+        Eigen::Matrix3d& rot = frame_rot_[idx];
+        rot.noalias() = frame_rot_[prev] * motion_[idx];
+        for (int i = 1; i <= m; ++i) rot.noalias() += frame_rot_[prev + i] * motion_[idx - i];
+        origin_[idx] = origin_[prev + m] + frame_rot_[prev + m] * offset_[j];
+        axis_[idx] = frame_rot_[prev + m] * rot_axis_[j];
+      }
+      if (prismatic_[j]) {
+        // The joint slides its frame along the world axis: origin += z_j q_j (series product).
+        for (int i = 0; i <= m; ++i) origin_[idx] += axis_[base + i] * q_[base + m - i];
+      }
+    }
+    const int last = (n_ - 1) * s;
+    tip_series_[m] = origin_[last + m] + frame_rot_[last + m] * geometry_.tip_translation;
+
+    // Jacobian column j: z_j x (p - o_j) (revolute) or z_j (prismatic).
+    Eigen::Matrix3Xd& jac = jac_[m];
+    for (int j = 0; j < n_; ++j) {
+      const int base = j * s;
+      lever_[base + m] = tip_series_[m] - origin_[base + m];
+      if (prismatic_[j]) {
+        jac.col(j) = axis_[base + m];
+      } else {
+        Eigen::Vector3d col = axis_[base].cross(lever_[base + m]);
+        for (int i = 1; i <= m; ++i) col += axis_[base + i].cross(lever_[base + m - i]);
+        jac.col(j) = col;
+      }
+    }
+
+    // G = J J^T (+ mu^2 I); its constant term is factored once, at m = 0.
+    Eigen::Matrix3d& gram = gram_[m];
+    gram.noalias() = jac_[0].lazyProduct(jac_[m].transpose());
+    for (int i = 1; i <= m; ++i) gram.noalias() += jac_[i].lazyProduct(jac_[m - i].transpose());
+    if (m == 0) {
+      gram.diagonal().array() += config_.damping * config_.damping;
+      gram0_.compute(gram);
+      if (gram0_.info() != Eigen::Success) return false;
+    }
+
+    // rhs = r_d' + K_r (r_d - f) - J z, with z the null-space pull; G y = rhs, theta' = J^T y + z.
+    Eigen::Vector3d rhs = (m + 1) * ref_series_[m + 1] + k_r * (ref_series_[m] - tip_series_[m]);
+    if (null_space_) {
+      Eigen::VectorXd& z = null_series_[m];
+      z = -k_null * a.row(m).transpose();
+      if (m == 0) z += k_null * null_target_;
+      for (int i = 0; i <= m; ++i) rhs.noalias() -= jac_[i].lazyProduct(null_series_[m - i]);
+    }
+    for (int i = 1; i <= m; ++i) rhs.noalias() -= gram_[i] * y_[m - i];
+    y_[m] = gram0_.solve(rhs);
+    const double inv = 1.0 / (m + 1);
+    for (int j = 0; j < n_; ++j) {
+      double v = null_space_ ? null_series_[m](j) : 0.0;
+      for (int i = 0; i <= m; ++i) v += jac_[i].col(j).dot(y_[m - i]);
+      a(m + 1, j) = v * inv;
+    }
+  }
+  slot_tip_[slot] = tip_series_[0];
+  slot_error_[slot] = ref_series_[0] - tip_series_[0];
+  return a.allFinite() && slot_tip_[slot].allFinite();
+}
+
+Result IkReference::step(bool reuse, const Eigen::Ref<const Eigen::Matrix3Xd>& r_now,
+                         const Eigen::Ref<const Eigen::Matrix3Xd>& r_next) noexcept {
+  if (!reuse && !expand(theta_, r_now, current_)) {
+    primed_ = false;
+    return Result::ErrorNonFinite;
+  }
+  const Eigen::MatrixXd& a = series_[current_];
+  const double h = config_.dt;
+  // Taylor step of order M; the increment is formed without theta so it keeps its own precision,
+  // and added with compensation (increments can be far below one ulp of theta).
+  next_compensation_ = compensation_;
+  for (int j = 0; j < n_; ++j) {
+    double increment = 0.0;
+    for (int m = degree_; m >= 1; --m) increment = (increment + a(m, j)) * h;
+    next_theta_(j) = kahan_add(theta_(j), increment, next_compensation_(j));
+  }
+  const int next = 1 - current_;
+  if (!expand(next_theta_, r_next, next)) {
+    primed_ = false;
+    return Result::ErrorNonFinite;
+  }
+  double factorial = 1.0;
+  for (int k = 0; k <= orders_; ++k) {
+    if (k > 0) factorial *= k;
+    derivatives_.row(k) = factorial * a.row(k);
+    lookahead_.row(k) = factorial * series_[next].row(k);
+  }
+  step_mean_ =
+      (lookahead_.row(orders_ - 1) - derivatives_.row(orders_ - 1)).transpose() * (1.0 / h);
+  tip_ = slot_tip_[current_];
+  task_error_ = slot_error_[current_];
+  theta_ = next_theta_;
+  compensation_ = next_compensation_;
+  current_ = next;
+  cached_r_ = r_next.leftCols(degree_ + 1);
+  primed_ = true;
+  return Result::Working;
+}
+
+Result IkReference::advance(const Eigen::Ref<const Eigen::Matrix3Xd>& r_now,
+                            const Eigen::Ref<const Eigen::Matrix3Xd>& r_next) noexcept {
+  const int cols = degree_ + 1;
+  if (r_now.cols() < cols || r_next.cols() < cols) return Result::ErrorInvalidInput;
+  if (!r_now.leftCols(cols).allFinite() || !r_next.leftCols(cols).allFinite())
+    return Result::ErrorInvalidInput;
+  next_t_valid_ = false;
+  const bool reuse = primed_ && (r_now.leftCols(cols).array() == cached_r_.array()).all();
+  return step(reuse, r_now, r_next);
+}
+
+Result IkReference::advance(const Path& path, double t) noexcept {
+  if (!std::isfinite(t)) return Result::ErrorInvalidInput;
+  const double h = config_.dt;
+  const bool reuse = primed_ && next_t_valid_ && std::abs(t - next_t_) <= 1e-9 * h;
+  if (!reuse) path.sample_derivatives(t, degree_, r_now_);
+  path.sample_derivatives(t + h, degree_, r_next_);
+  if ((!reuse && !r_now_.allFinite()) || !r_next_.allFinite()) return Result::ErrorInvalidInput;
+  const Result result = step(reuse, r_now_, r_next_);
+  next_t_valid_ = result == Result::Working;
+  next_t_ = t + h;
+  return result;
+}
+
+}  // namespace rrnn
