@@ -330,7 +330,7 @@ def _files(tmp_path):
     """Input files for the bad-input cases, in their own directory."""
     d = tmp_path / "inputs"
     d.mkdir()
-    files = {
+    contents = {
         "bad_yaml": "orders: [1, 2\n",
         "bad_json.json": '{"orders": {"0": 2.0,, }}',
         "count.yaml": "orders:\n  0: 2\n  1: [0.1, 0.2, 0.3]\n",
@@ -348,7 +348,7 @@ def _files(tmp_path):
         "ok.csv": "0,0.01,0\n0,0.01,0.01\n",
         "a_file": "not a directory\n",
     }
-    for name, text in files.items():
+    for name, text in contents.items():
         (d / name).write_text(text)
     return d
 
