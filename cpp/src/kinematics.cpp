@@ -1,5 +1,7 @@
 #include "rrnn/kinematics.hpp"
 
+#include <math.h>
+
 #include <cmath>
 #include <string>
 
@@ -59,12 +61,25 @@ Eigen::Matrix3d z_to(const Eigen::Vector3d& a) {
   return Q;
 }
 
+// One libm call for both: GCC fuses sin and cos of one argument by itself, but not once the loop
+// that stores them is unrolled.
+inline void sin_cos(double x, double& s, double& c) {
+#if defined(__GLIBC__)
+  ::sincos(x, &s, &c);
+#else
+  s = std::sin(x);
+  c = std::cos(x);
+#endif
+}
+
 template <int N>
 class FixedChainKernel final : public ChainKernel {
  public:
   explicit FixedChainKernel(const ChainGeometry& g) : n_(g.n_joints()), joints_(g.n_joints()) {
     z_.resize(3, n_);
     o_.resize(3, n_);
+    cos_.resize(n_);
+    sin_.resize(n_);
     Eigen::Matrix3d Q_prev = Eigen::Matrix3d::Identity();
     for (int j = 0; j < n_; ++j) {
       const auto& gj = g.joints[j];
@@ -106,6 +121,9 @@ class FixedChainKernel final : public ChainKernel {
   template <bool kStore>
   void run(const double* q, Eigen::Matrix3d* R_out, Eigen::Vector3d& p) {
     const int n = N == Eigen::Dynamic ? n_ : N;
+    // All sines and cosines first: the libm calls clobber every vector register, so making them
+    // inside the chain product would spill R and o around each one.
+    for (int j = 0; j < n; ++j) sin_cos(q[j], sin_[j], cos_[j]);
     Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
     Eigen::Vector3d o = Eigen::Vector3d::Zero();
     for (int j = 0; j < n; ++j) {
@@ -116,7 +134,7 @@ class FixedChainKernel final : public ChainKernel {
       if (jt.prismatic) {
         o.noalias() += q[j] * R.col(2);
       } else {
-        const double c = std::cos(q[j]), s = std::sin(q[j]);
+        const double c = cos_[j], s = sin_[j];
         R.col(0) = c * Rj.col(0) + s * Rj.col(1);
         R.col(1) = c * Rj.col(1) - s * Rj.col(0);
       }
@@ -135,6 +153,7 @@ class FixedChainKernel final : public ChainKernel {
   Eigen::Vector3d tip_b_;
   // World axis z_j and origin o_j (m) of every joint from the last forward pass.
   Eigen::Matrix<double, 3, N> z_, o_;
+  Eigen::Matrix<double, N, 1> cos_, sin_;  // of q_j; unused for prismatic joints
 };
 
 }  // namespace

@@ -12,7 +12,7 @@ namespace rrnn {
 /// iteration, so its cost is fixed: the trigonometric solution of the characteristic cubic (O. K.
 /// Smith, CACM 4(4), 1961) where the smallest eigenvalue is well separated, and where it may be
 /// close to the middle one (where acos loses half the digits) the largest eigenvalue's vector is
-/// deflated away and the remaining 2×2 block solved by hypot. Absolute error ≈ a few ε·‖A‖, like
+/// deflated away and the remaining 2×2 block solved directly. Absolute error ≈ a few ε·‖A‖, like
 /// an iterative solver's, repeated eigenvalues included.
 inline double symmetric3_min_eigenvalue(const Eigen::Matrix3d& A) {
   const double m = (A(0, 0) + A(1, 1) + A(2, 2)) / 3.0;
@@ -26,12 +26,13 @@ inline double symmetric3_min_eigenvalue(const Eigen::Matrix3d& A) {
   const double r = std::max(-1.0, std::min(1.0, S.determinant() / (2.0 * p2 * p)));
   const double phi = std::acos(r) / 3.0;
   const double kTwoThirdsPi = 2.0943951023931954923;
-  // φ ≥ π/6: the smallest eigenvalue is at least √3 p below the others and the formula is
-  // accurate (the error of acos near r = −1 is cancelled by the flat cosine there).
-  if (r <= 0.0) return m + 2.0 * p * std::cos(phi + kTwoThirdsPi);
-  // φ < π/6: the largest eigenvalue is isolated. Its eigenvector is the largest cross product
-  // of two rows of S − λ_max I (the columns of its adjugate); the other two eigenvalues are
-  // those of S restricted to the plane orthogonal to it.
+  // Where cos(3φ) ≤ 0.99 (3φ ≥ 0.14 rad) acos amplifies round-off in r at most ≈ 2.4-fold, so the
+  // formula is accurate to ≈ 20 ε p; for φ ≥ π/6 the smallest eigenvalue is also the isolated one.
+  if (r <= 0.99) return m + 2.0 * p * std::cos(phi + kTwoThirdsPi);
+  // 3φ < 0.14: the largest eigenvalue is isolated (at least 2.9 p above the others), the two
+  // smaller ones may coincide and acos has lost up to half the digits. Its eigenvector is the
+  // largest cross product of two rows of S − λ_max I (the columns of its adjugate); the other two
+  // eigenvalues are those of S restricted to the plane orthogonal to it.
   Eigen::Matrix3d M = S;
   M.diagonal().array() -= 2.0 * p * std::cos(phi);
   const Eigen::Vector3d c[3] = {M.row(0).cross(M.row(1)).transpose(),
@@ -49,7 +50,8 @@ inline double symmetric3_min_eigenvalue(const Eigen::Matrix3d& A) {
   const Eigen::Vector3d u2 = v.cross(u1);
   const Eigen::Vector3d Su1 = S * u1;
   const double b00 = u1.dot(Su1), b01 = u2.dot(Su1), b11 = u2.dot(S * u2);
-  return m + 0.5 * (b00 + b11) - std::hypot(0.5 * (b00 - b11), b01);
+  const double h = 0.5 * (b00 - b11);
+  return m + 0.5 * (b00 + b11) - std::sqrt(h * h + b01 * b01);
 }
 
 /// The tool-point task (m = 3) at one configuration: position, 3×n position Jacobian and, on
