@@ -1,10 +1,9 @@
 #include "rrnn/reference.hpp"
 
+#include <Eigen/Geometry>
 #include <cmath>
 #include <limits>
 #include <sstream>
-
-#include <Eigen/Geometry>
 
 #include "format.hpp"
 #include "rrnn/error.hpp"

@@ -2,11 +2,10 @@
 // Joint-space reference from a task-space path: closed-loop differential IK whose joint
 // derivatives of every order come out exactly, by Taylor-mode (truncated power-series)
 // propagation of the IK ODE through the kinematic chain. See IkReference.
-#include <string>
-#include <vector>
-
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
+#include <string>
+#include <vector>
 
 #include "rrnn/chain_geometry.hpp"
 #include "rrnn/result.hpp"
@@ -128,9 +127,9 @@ class IkReference {
   std::vector<Eigen::Matrix3d> frame_rot_, motion_;
   std::vector<Eigen::Vector3d> origin_, axis_, lever_;
   std::vector<Eigen::Vector3d> tip_series_, ref_series_, y_;  // index m
-  std::vector<Eigen::Matrix3d> gram_;                          // J J^T, index m
-  std::vector<Eigen::Matrix3Xd> jac_;                          // 3 x n, index m
-  std::vector<Eigen::VectorXd> null_series_;                   // n, index m
+  std::vector<Eigen::Matrix3d> gram_;                         // J J^T, index m
+  std::vector<Eigen::Matrix3Xd> jac_;                         // 3 x n, index m
+  std::vector<Eigen::VectorXd> null_series_;                  // n, index m
   Eigen::LLT<Eigen::Matrix3d> gram0_;
   Eigen::MatrixXd series_[2];  // (M + 1) x n: a_0..a_M; [current] at t, [1 - current] at t + h
   int current_ = 0;
