@@ -124,7 +124,7 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
   if (!resolved.report.stable() && !config.allow_unstable) {
     throw Error("cascade: gains k1..k" + std::to_string(config.orders) + " = " +
                 list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
-                " s (allow_unstable runs them anyway): " + resolved.report.to_string());
+                " s (they run only if unstable gains are allowed): " + resolved.report.to_string());
   }
   RrnnConfig c = config;
   c.gains = resolved.gains;

@@ -70,17 +70,18 @@ def _library(option: str, fn, *args, **kwargs):
         return fn(*args, **kwargs)
     except (rrnn.RrnnError, OSError) as exc:
         detail = getattr(exc, "strerror", None) if isinstance(exc, OSError) else None
-        _fail(f"{option}: {detail or exc}" if option else str(exc))
+        text = str(detail or exc).removeprefix("rrnn: ")
+        _fail(f"{option}: {text}" if option else text)
 
 
-def _parse_floats(text: str, option: str, unit: str) -> list:
+def _parse_floats(text: str, option: str, expected: str) -> list:
     parts = [p for p in text.replace(";", ",").replace(" ", ",").split(",") if p]
     try:
         values = [float(p) for p in parts]
     except ValueError:
-        _fail(f"{option} {text!r}: expected comma-separated numbers ({unit})")
+        _fail(f"{option} {text!r}: expected {expected}")
     if not values:
-        _fail(f"{option}: empty list ({unit})")
+        _fail(f"{option}: empty list; expected {expected}")
     return values
 
 
@@ -99,7 +100,7 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
     if gains is not None:
         key = gains.strip().lower()
         fields["gains"] = key if key in ("tuned", "paper") else \
-            _parse_floats(gains, "--gains", "1/s")
+            _parse_floats(gains, "--gains", "'tuned', 'paper' or comma-separated k1,…,kN in 1/s")
     controller = {}
     if feedforward is not None:
         controller["feedforward"] = feedforward
@@ -124,14 +125,24 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
             fields["duration"] = SECONDS_PER_METRE * length
     scenario = _library("--urdf" if urdf else "", Scenario.preset, path, **fields)
     if q0 is not None:
-        scenario = scenario.replace(q0=_parse_floats(q0, "--q0", "rad"))
+        scenario = scenario.replace(q0=_parse_floats(q0, "--q0", "comma-separated joint angles in rad"))
     if limits_file is not None:
         robot = scenario.robot
         bounds = _library(f"--limits {limits_file}", lf.load_limits, limits_file, robot.n_joints,
                           robot.joint_names)
         scenario = scenario.replace(bounds=bounds)
+    # Each check names the option it concerns; the same checks run again inside build().
+    shown_gains = f"--gains {gains if gains is not None else 'tuned'}"
+    if "gains" in rrnn.scenarios.controller_type(method).fields:
+        _library(shown_gains, scenario._gains)
+    _library(f"--limits {limits_file}" if limits_file else "--orders", scenario.limits)
+    _library(f"--waypoints {waypoints_file}" if waypoints_file else "--path", scenario.make_path)
     setup = _library("", scenario.build)
-    _library("", setup.controller.make, setup.robot._core)  # proven-unstable gains, bad fields
+    built = _library(shown_gains if method == "rrnn" else "--method " + method,
+                     setup.controller.make, setup.robot._core)
+    check = built.info.get("gain_check")
+    if check is not None and not check["stable"] and not allow_unstable:  # pragma: no cover
+        _fail(f"{shown_gains}: proven unstable; --allow-unstable runs them anyway")
     return scenario
 
 
@@ -225,9 +236,20 @@ def info(urdf, tip) -> None:
     tip_point[abs(tip_point) < 1e-12] = 0.0  # round-off of the kinematics is not worth printing
     click.echo(f"home q0 (rad): {[round(float(v), 4) for v in q0]}")
     click.echo(f"tip at q0 (m): {[round(float(v), 4) for v in tip_point]}")
-    config = _library("", s.controller_config)
-    click.echo(f"\ndefault scenario (rrnn simulate): path {s.path}, radius {s.size:g} m, "
-               f"{s.duration:g} s, timing {s.timing}\n  controller: {config!r}")
+    limits = _library("", s.limits)
+    bounds = ", ".join(f"{report.format_bound(limits.lower[k], limits.upper[k])} "
+                       f"{rrnn._core.order_unit(k)}" for k in range(limits.orders + 1))
+    click.echo(f"\ndefault scenario (rrnn simulate): path {s.path}, radius {s.size:g} m in the "
+               f"plane x = x0 through the start tool point, {s.duration:g} s, timing {s.timing}")
+    click.echo(f"  N = {s.orders} orders, dt = {s.dt * 1e3:g} ms, bounds of orders "
+               f"0..{s.orders} (§5.1): {bounds}")
+    try:
+        info = rrnn.make_controller(s.robot, s.controller_config()).info
+        click.echo("  tuned gains k1..k{} (1/s): {} ({} by check_gains)".format(
+            s.orders, ", ".join(f"{g:.4g}" for g in info["gains"]),
+            "stable" if info["gain_check"]["stable"] else "UNSTABLE"))
+    except rrnn.RrnnError as exc:
+        click.echo(f"  tuned gains: not available for this robot ({_one_line(exc)})")
 
 
 _timing_option = click.option(

@@ -23,6 +23,9 @@ def check_target(target, what: str = "file") -> pathlib.Path:
     """A regular file may be created or replaced at `target`; else RrnnError saying why."""
     target = pathlib.Path(target)
     directory = target.parent
+    if directory.exists() and not directory.is_dir():
+        raise RrnnError(f"cannot write {what} {str(target)!r}: {str(directory)!r} is not a "
+                        "directory")
     if not directory.is_dir():
         raise RrnnError(f"cannot write {what} {str(target)!r}: directory {str(directory)!r} "
                         "does not exist")

@@ -644,7 +644,7 @@ TEST(SimulatorPaperGains, CircleFinishesButFailsHonestly) {
   // Refused unless asked for: check_gains proves these gains unstable.
   const std::string refused = error_of([&] { rrnn::make_rrnn(iiwa(), c); });
   EXPECT_THAT(refused, HasSubstr("proven unstable"));
-  EXPECT_THAT(refused, HasSubstr("allow_unstable"));
+  EXPECT_THAT(refused, HasSubstr("unstable gains are allowed"));
   c.allow_unstable = true;
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   rrnn::SimulationOptions o = options(c.limits, 10);

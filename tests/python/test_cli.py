@@ -378,7 +378,7 @@ BAD = [
     (["simulate", "--gains", "1,2,3"], "--gains 1,2,3: 5 orders need 5 gains k1..k5, got 3"),
     (["simulate", "--gains", "fast"], "--gains 'fast': expected 'tuned', 'paper' or"),
     (["simulate", "--gains", "paper"], "--gains paper: cascade: gains k1..k5 = [100, 10000, "
-     "20000, 20000, 20000] are proven unstable at dt = 0.001 s (allow_unstable runs them anyway)"),
+     "20000, 20000, 20000] are proven unstable at dt = 0.001 s (they run only if unstable gains are allowed)"),
     (["simulate", "--gains", "1,1,1,1,1000"], "proven unstable"),
     (["simulate", "--gains", "paper", "--orders", "3"], "gives gains for 5 orders only"),
     (["simulate", "--waypoints", "{in}/one.csv"], "1 point(s); a waypoints path needs at least 2"),

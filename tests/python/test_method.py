@@ -378,9 +378,9 @@ def _lambda_max_at_start(sc):
 
 def test_paper_gains_refused_without_allow_unstable():
     sc = S.Scenario.preset("paper-circle", robot=_robot())
-    with pytest.raises(rrnn.RrnnError, match="proven unstable.*allow_unstable"):
+    with pytest.raises(rrnn.RrnnError, match="proven unstable.*unstable gains are allowed"):
         rrnn.simulate(sc)
-    with pytest.raises(rrnn.RrnnError, match="proven unstable.*allow_unstable"):
+    with pytest.raises(rrnn.RrnnError, match="proven unstable.*unstable gains are allowed"):
         rrnn.make_controller(sc.robot, sc.controller_config())
 
 
@@ -693,7 +693,7 @@ def test_the_cpp_construction_itself_refuses_proven_unstable_gains():
     config = sc.controller_config()
     np.testing.assert_array_equal(config.gains, PAPER_CIRCLE_GAINS)
     assert not config.allow_unstable
-    with pytest.raises(rrnn.RrnnError, match="rrnn: .*proven unstable.*allow_unstable"):
+    with pytest.raises(rrnn.RrnnError, match="rrnn: .*proven unstable.*unstable gains are allowed"):
         config.make(sc.robot._core)
     ctl = config.replace(allow_unstable=True).make(sc.robot._core)
     options = rrnn.SimulationOptions(duration=1.0, q0=sc.start(), limits=sc.limits(5))
