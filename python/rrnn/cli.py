@@ -256,7 +256,8 @@ _timing_option = click.option(
     "--timing", type=click.Choice(TIMINGS), default=None,
     help="Time law along the path: smooth (degree-11 smoothstep, default), sin2, const.")
 _dt_option = click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=None,
-                          metavar="S", help="Control step in s (default 0.001 = 1 ms).")
+                          metavar="S",
+                          help=f"Control step in s (default {rrnn.Rrnn().dt:g}).")
 _duration_option = click.option(
     "--duration", type=click.FloatRange(min=0, min_open=True), default=None, metavar="S",
     help="Duration of the motion in s (default: the preset's, circle 30 s, square 40 s).")
@@ -294,7 +295,7 @@ _quiet_option = click.option(
               help="Circle radius, square side or line length in m (default: the preset's).")
 @click.option("--fd-spacing", type=click.FloatRange(min=0, min_open=True), default=None,
               metavar="S", help="Spacing H in s of the finite-difference metrics, a multiple of "
-                                "--dt (default 0.01 = 10 ms).")
+                                f"--dt (default {rrnn.SimulationOptions().fd_spacing:g}).")
 @click.option("--limits", "limits_file", type=click.Path(dir_okay=False, path_type=Path),
               default=None, metavar="FILE",
               help="YAML or JSON bounds per order (rad/s^k), replacing the preset's: "
@@ -387,7 +388,7 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     traces = [_simulate(_build_scenario(path_name, method=m, **common), quiet)
               for m in methods()]
     notes = []
-    if orders == 5:
+    if orders == len(rrnn.paper.circle_gains):
         paper = _build_scenario(path_name, method="rrnn", gains="paper", allow_unstable=True,
                                 **common)
         try:
@@ -395,8 +396,8 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
         except CliError as exc:
             notes.append(f"RRNN with the paper's gains: UNSTABLE, the run failed: {exc.message}")
     else:
-        notes.append(f"RRNN with the paper's gains: skipped (the paper gives gains for N = 5, "
-                     f"not {orders})")
+        notes.append(f"RRNN with the paper's gains: skipped (the paper gives gains for N = "
+                     f"{len(rrnn.paper.circle_gains)}, not {orders})")
     outputs = _save_figures(traces, out_dir, "--out")
     table = report.metrics_table_markdown(traces)
     if notes:

@@ -24,6 +24,9 @@ TIMINGS = ("smooth", "sin2", "const")
 MAX_ORDERS = 8
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
 SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side_m)
+#: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
+#: at full rate but recorded at this rate; the metrics use every step).
+TRACE_RATE_HZ = 1000.0
 
 _RRNN = _core.Rrnn()
 _OPTIONS = _core.SimulationOptions()
@@ -218,10 +221,10 @@ class Scenario:
             if self.gains == "tuned":
                 return []  # designed at construction, in C++
             if self.gains == "paper":
-                if self.orders != 5:
-                    raise RrnnError(f"the paper gives gains for 5 orders only, not N = "
-                                    f"{self.orders}; use tuned gains or give k1..kN")
                 p = _core.paper
+                if self.orders != len(p.circle_gains):
+                    raise RrnnError(f"the paper gives gains for {len(p.circle_gains)} orders "
+                                    f"only, not N = {self.orders}; use tuned gains or give k1..kN")
                 return list(p.square_gains if self.path == "square" else p.circle_gains)
             raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}")
         k = [float(x) for x in np.asarray(self.gains, dtype=float).ravel()]
@@ -235,7 +238,7 @@ class Scenario:
         q0 = self.start()
         options = _core.SimulationOptions(**self.options)
         if "record_every" not in self.options:
-            options.record_every = max(1, round(1e-3 / self.dt))  # keep the trace at ≤ 1 kHz
+            options.record_every = max(1, round(1.0 / (TRACE_RATE_HZ * self.dt)))
         options.duration = self.duration
         options.q0 = q0
         options.limits = self.limits(self.orders)
