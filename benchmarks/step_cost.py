@@ -9,12 +9,15 @@ Markdown tables:
   of a 1 ms (1 kHz) control period it uses (step time / 1 ms);
 * every whole-circle simulate() divided by the pseudoinverse's, and per step divided by the
   matching step benchmark (what recording the trace and the metrics add);
-* the Python-level rrnn.simulate(Scenario.preset("circle"), "rrnn", 5), and the bare
-  _core.simulate binding call, divided by the C++ BM_Simulate_Rrnn (binding overhead). These are
-  paired: rounds of one C++ run then one Python call, the ratio taken per round, then the median.
+* the Python-level rrnn.simulate(Scenario.preset("circle", method="rrnn", orders=5)), and the
+  bare _core.simulate(controller, path, options) binding call, divided by the C++
+  BM_Simulate_Rrnn (binding overhead). These are paired: rounds of one C++ run then one Python
+  call, the ratio taken per round, then the median.
 
 Absolute times are printed for reference only: the machine is shared and noisy, so read the
-ratios. Standard library and numpy only.
+ratios. Every number is formatted by rrnn.report (format_ratio: 3 significant digits), the
+project's one formatter. Needs numpy and the rrnn package (the Python rows run in a child,
+--python).
 
 Usage:
     python3 benchmarks/step_cost.py [BINARY_OR_DIR ...] [--python .venv/bin/python]
@@ -31,10 +34,14 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from rrnn import report
+
+NA = report.NOT_AVAILABLE
 REPO = Path(__file__).resolve().parent.parent
 PERIOD_NS = 1e6  # one 1 kHz control period, 1 ms
 BASELINE_STEP = "BM_Step_Pinv"
@@ -58,19 +65,17 @@ UNIT_NS = {"ns": 1.0, "us": 1e3, "ms": 1e6, "s": 1e9}
 PYTHON_PROBE = r"""
 import json, sys, time
 import rrnn
-sc = rrnn.Scenario.preset("circle")
-calls = {"sim": lambda: rrnn.simulate(sc, "rrnn", 5)}
+sc = rrnn.Scenario.preset("circle", method="rrnn", orders=5)
+calls = {"sim": lambda: rrnn.simulate(sc)}
 info = {"module": rrnn.__file__, "python": sys.version.split()[0]}
-# The bare binding call, controller and path built once outside the timing: separates the
-# wrapper's Python work (gain check, metrics dict) from the C++ loop plus array conversion.
+# The bare binding call, controller, path and options built once outside the timing: separates
+# the wrapper's Python work (Scenario.build, gain design and check, metrics dict) from the C++
+# loop plus array conversion.
 try:
     from rrnn import _core
-    lower, upper = sc.limits(5)
-    ctrl = _core.Controller.rrnn(sc.robot._core, 5, sc.resolved_gains(5), lower, upper, sc.dt,
-                                 sc.kappa, sc.feedforward)
-    path = sc.make_path()
-    calls["core"] = lambda: _core.simulate(ctrl, path, sc.theta0, lower, upper, sc.duration, 1,
-                                           sc.fd_spacing, 1e-9)
+    setup = sc.build()
+    ctrl = rrnn.make_controller(setup.robot, setup.controller)
+    calls["core"] = lambda: _core.simulate(ctrl, setup.path, setup.options)
 except Exception as e:  # internal API: report, do not fail
     info["core_error"] = repr(e)
 for f in calls.values():
@@ -113,19 +118,28 @@ def find_binaries(args: list[str]) -> list[Path]:
 
 def run_binary(path: Path, repetitions: int, interleave: bool, min_time: str | None,
                bench_filter: str | None = None, quiet: bool = False) -> dict:
-    cmd = [str(path), "--benchmark_format=json", f"--benchmark_repetitions={repetitions}"]
-    if bench_filter:
-        cmd.append(f"--benchmark_filter={bench_filter}")
-    if interleave:
-        cmd.append("--benchmark_enable_random_interleaving=true")
-    if min_time:
-        cmd.append(f"--benchmark_min_time={min_time}")
-    if not quiet:
-        print(f"running {' '.join(cmd)}", file=sys.stderr, flush=True)
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode != 0:
-        sys.exit(f"step_cost.py: {path} exited with {proc.returncode}:\n{proc.stderr}")
-    return json.loads(proc.stdout)
+    """The binary's Google Benchmark JSON. It is read from --benchmark_out, not stdout: binaries
+    with their own console reporter (bench_kinematics, bench_reference print a ratio table)
+    ignore --benchmark_format but still honour --benchmark_out."""
+    with tempfile.TemporaryDirectory(prefix="step_cost-") as tmp:
+        out = Path(tmp) / "benchmark.json"
+        cmd = [str(path), f"--benchmark_out={out}", "--benchmark_out_format=json",
+               "--benchmark_format=json", f"--benchmark_repetitions={repetitions}"]
+        if bench_filter:
+            cmd.append(f"--benchmark_filter={bench_filter}")
+        if interleave:
+            cmd.append("--benchmark_enable_random_interleaving=true")
+        if min_time:
+            cmd.append(f"--benchmark_min_time={min_time}")
+        if not quiet:
+            print(f"running {' '.join(cmd)}", file=sys.stderr, flush=True)
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            sys.exit(f"step_cost.py: {path} exited with {proc.returncode}:\n{proc.stderr}")
+        try:
+            return json.loads(out.read_text())
+        except (OSError, ValueError) as exc:
+            sys.exit(f"step_cost.py: {path} wrote no benchmark JSON ({exc}):\n{proc.stderr}")
 
 
 def collect(report: dict, clock: str) -> tuple[dict, list[str]]:
@@ -164,18 +178,27 @@ def collect(report: dict, clock: str) -> tuple[dict, list[str]]:
     return stats, order
 
 
+def num(x: float | None) -> str:
+    """A number as rrnn.report prints it (3 significant digits; n/a for None)."""
+    return report.format_ratio(x, unbounded=True)
+
+
 def fmt_time(ns: float) -> str:
-    if ns >= 1e6:
-        return f"{ns / 1e6:.1f} ms"
-    if ns >= 1e3:
-        return f"{ns / 1e3:.2f} µs"
-    return f"{ns:.0f} ns"
+    """A time in the unit that keeps it between 1 and 1000, its digits by rrnn.report."""
+    for unit, scale in (("s", 1e9), ("ms", 1e6), ("µs", 1e3)):
+        if ns >= scale:
+            return f"{num(ns / scale)} {unit}"
+    return f"{num(ns)} ns"
+
+
+def percent(fraction: float) -> str:
+    return f"{num(100 * fraction)} %"
 
 
 def ratio(a: dict | None, b: dict | None) -> str:
     if not a or not b or "median_ns" not in a or "median_ns" not in b:
-        return "–"
-    return f"{a['median_ns'] / b['median_ns']:.3f}"
+        return NA
+    return num(a["median_ns"] / b["median_ns"])
 
 
 def step_table(stats: dict, order: list[str]) -> list[str]:
@@ -191,15 +214,16 @@ def step_table(stats: dict, order: list[str]) -> list[str]:
         if "error" in s:
             rows.append(f"| {name} | error: {s['error']} | | | | | |")
             continue
-        err = f"{s['circle_max_err_mm']:.3g} mm" if "circle_max_err_mm" in s else "–"
-        box = "–"
+        err = f"{num(s['circle_max_err_mm'])} mm" if "circle_max_err_mm" in s else NA
+        box = NA
         if "angle_box_ratio" in s:
-            box = f"{s['angle_box_ratio']:.3g}"
+            # A ratio to the ±2 rad box: beyond it never reads as 1 (rrnn.report.format_ratio).
+            box = report.format_ratio(s["angle_box_ratio"], int(s["angle_box_ratio"] > 1))
             if s["angle_box_ratio"] > 1:
                 box = f"**{box} (diverged)**"
                 diverged.append(name)
-        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {100 * s['spread']:.0f} % | "
-                    f"{ratio(s, base)} | {100 * s['median_ns'] / PERIOD_NS:.3f} % | {err} "
+        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
+                    f"{ratio(s, base)} | {num(s['median_ns'] / PERIOD_NS)} | {err} "
                     f"| {box} |")
     if diverged:
         rows += ["", "**Diverged** (θ left its ±2 rad box on the untimed check circle): "
@@ -223,37 +247,47 @@ def simulate_table(stats: dict, order: list[str], py: dict | None, clock: str) -
             rows.append(f"| {name} | error: {s['error']} | | | | |")
             continue
         step = stats.get(SIMULATE_TO_STEP.get(name, ""))
-        per_step = ("–" if not step or "median_ns" not in step
-                    else f"{s['median_ns'] / CIRCLE_STEPS / step['median_ns']:.3f}")
-        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {100 * s['spread']:.0f} % | "
+        per_step = (NA if not step or "median_ns" not in step
+                    else num(s["median_ns"] / CIRCLE_STEPS / step["median_ns"]))
+        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
                     f"{ratio(s, base)} | {per_step} | {ratio(s, cxx)} |")
     if py:
         cxx_pair = np.asarray(py["cxx_ns"])
-        for key, label in (("sim_ns", 'Python `rrnn.simulate(preset("circle"), "rrnn", 5)`'),
-                           ("core_ns", "Python `_core.simulate` (bare binding call)")):
+        for key, label in (("sim_ns", 'Python `rrnn.simulate(Scenario.preset("circle", '
+                                      'method="rrnn", orders=5))`'),
+                           ("core_ns", "Python `_core.simulate(controller, path, options)` "
+                                       "(bare binding call)")):
             if not py[key]:
                 continue
             x = np.asarray(py[key])
             med = float(np.median(x))
             paired = float(np.median(x / cxx_pair))
-            rows.append(f"| {label} | {fmt_time(med)} | {100 * (x.max() - x.min()) / med:.0f} % "
-                        f"| – | – | {paired:.3f} (paired) |")
+            rows.append(f"| {label} | {fmt_time(med)} | {percent((x.max() - x.min()) / med)} "
+                        f"| {NA} | {NA} | {num(paired)} (paired) |")
     return rows
 
 
 def other_table(name: str, stats: dict, order: list[str]) -> list[str]:
+    """Every row over the binary's first benchmark; when that one takes an argument (".../0"),
+    over the same family with the row's own argument (bench_kinematics: the same arm)."""
     good = [n for n in order if "median_ns" in stats[n]]
     if not good:
         return [f"{name}: no successful benchmarks"]
-    base = good[0]
-    rows = [f"| {name} benchmark | median (noisy) | spread | ÷ {base} |", "|---|---:|---:|---:|"]
+    family = good[0].rsplit("/", 1)[0] if "/" in good[0] else good[0]
+
+    def base_of(n: str) -> str:
+        same_arg = f"{family}/{n.rsplit('/', 1)[1]}" if "/" in n else None
+        return same_arg if same_arg in good else good[0]
+
+    head = f"{family} (same argument)" if "/" in good[0] else good[0]
+    rows = [f"| {name} benchmark | median (noisy) | spread | ÷ {head} |", "|---|---:|---:|---:|"]
     for n in order:
         s = stats[n]
         if "error" in s:
             rows.append(f"| {n} | error: {s['error']} | | |")
         else:
-            rows.append(f"| {n} | {fmt_time(s['median_ns'])} | {100 * s['spread']:.0f} % | "
-                        f"{ratio(s, stats[base])} |")
+            rows.append(f"| {n} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
+                        f"{ratio(s, stats[base_of(n)])} |")
     return rows
 
 
@@ -334,7 +368,7 @@ def main() -> None:
     out = [f"# Step cost, {datetime.date.today().isoformat()}", "",
            f"Host: {os.cpu_count()} CPUs (`nproc` {len(os.sched_getaffinity(0))}), "
            f"{cpu_model()}, {ctx.get('mhz_per_cpu', '?')} MHz; load average at start "
-           f"{', '.join(f'{x:.2f}' for x in ctx.get('load_avg', [])) or '?'}. "
+           f"{', '.join(num(x) for x in ctx.get('load_avg', [])) or '?'}. "
            f"Clock: {a.clock} time; median of {a.repetitions} repetitions"
            f"{', randomly interleaved' if not a.no_interleave else ''}. "
            "Spread = (max − min) / median over the repetitions. "
