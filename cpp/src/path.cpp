@@ -109,6 +109,12 @@ double smooth_high_derivative(double tau, int k) noexcept {
   if (j > 10) return 0.0;
   const double m = 1.0 - tau;
   static constexpr double kFalling[6] = {1.0, 5.0, 20.0, 60.0, 120.0, 120.0};  // 5!/(5-q)!
+  double tau_pow[6], m_pow[6];                                                 // tau^e, (1 - tau)^e
+  tau_pow[0] = m_pow[0] = 1.0;
+  for (int e = 1; e < 6; ++e) {
+    tau_pow[e] = tau_pow[e - 1] * tau;
+    m_pow[e] = m_pow[e - 1] * m;
+  }
   double sum = 0.0;
   double binom = 1.0;  // C(j, i), updated as i grows
   for (int i = 0; i <= j; ++i) {
@@ -116,7 +122,7 @@ double smooth_high_derivative(double tau, int k) noexcept {
     const int q = j - i;  // derivatives falling on (1 - tau)^5
     if (i > 5 || q > 5) continue;
     const double sign = (q % 2) ? -1.0 : 1.0;
-    sum += sign * binom * kFalling[i] * std::pow(tau, 5 - i) * kFalling[q] * std::pow(m, 5 - q);
+    sum += sign * binom * kFalling[i] * tau_pow[5 - i] * kFalling[q] * m_pow[5 - q];
   }
   return 2772.0 * sum;
 }

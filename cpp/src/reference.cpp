@@ -111,6 +111,7 @@ IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& confi
   axis_.assign(cells, Eigen::Vector3d::Zero());
   lever_.assign(cells, Eigen::Vector3d::Zero());
   tip_series_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
+  motion_tip_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
   ref_series_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
   y_.assign(static_cast<std::size_t>(s), Eigen::Vector3d::Zero());
   gram_.assign(static_cast<std::size_t>(s), Eigen::Matrix3d::Zero());
@@ -186,9 +187,11 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
         axis_[idx] = m == 0 ? rot_axis_[0] : Eigen::Vector3d::Zero();
       } else {
         const int prev = base - s;
-        Eigen::Matrix3d& rot = frame_rot_[idx];
-        rot.noalias() = frame_rot_[prev] * motion_[idx];
-        for (int i = 1; i <= m; ++i) rot.noalias() += frame_rot_[prev + i] * motion_[idx - i];
+        if (j + 1 < n_) {  // the last frame's rotation only carries the tip: see below
+          Eigen::Matrix3d& rot = frame_rot_[idx];
+          rot.noalias() = frame_rot_[prev] * motion_[idx];
+          for (int i = 1; i <= m; ++i) rot.noalias() += frame_rot_[prev + i] * motion_[idx - i];
+        }
         origin_[idx] = origin_[prev + m] + frame_rot_[prev + m] * offset_[j];
         axis_[idx] = frame_rot_[prev + m] * rot_axis_[j];
       }
@@ -197,8 +200,17 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
         for (int i = 0; i <= m; ++i) origin_[idx] += axis_[base + i] * q_[base + m - i];
       }
     }
+    // Tip p = o_last + R_(last-1) E_last p_tip: matrix-vector products instead of forming the
+    // last frame's rotation series.
     const int last = (n_ - 1) * s;
-    tip_series_[m] = origin_[last + m] + frame_rot_[last + m] * geometry_.tip_translation;
+    motion_tip_[m] = motion_[last + m] * geometry_.tip_translation;
+    Eigen::Vector3d tip = origin_[last + m];
+    if (n_ == 1) {
+      tip += motion_tip_[m];
+    } else {
+      for (int i = 0; i <= m; ++i) tip.noalias() += frame_rot_[last - s + i] * motion_tip_[m - i];
+    }
+    tip_series_[m] = tip;
 
     // Jacobian column j: z_j x (p - o_j) (revolute) or z_j (prismatic).
     Eigen::Matrix3Xd& jac = jac_[m];
@@ -215,9 +227,19 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
     }
 
     // G = J J^T (+ mu^2 I); its constant term is factored once, at m = 0.
+    // Terms i and m - i are transposes of each other: half the products, as 3-vector outer
+    // products (fixed size) rather than a dynamic-depth matrix product.
     Eigen::Matrix3d& gram = gram_[m];
-    gram.noalias() = jac_[0].lazyProduct(jac_[m].transpose());
-    for (int i = 1; i <= m; ++i) gram.noalias() += jac_[i].lazyProduct(jac_[m - i].transpose());
+    gram.setZero();
+    for (int i = 0; 2 * i < m; ++i) {
+      Eigen::Matrix3d x = Eigen::Matrix3d::Zero();
+      for (int j = 0; j < n_; ++j) x.noalias() += jac_[i].col(j) * jac_[m - i].col(j).transpose();
+      gram += x + x.transpose();
+    }
+    if (m % 2 == 0) {
+      const Eigen::Matrix3Xd& half = jac_[m / 2];
+      for (int j = 0; j < n_; ++j) gram.noalias() += half.col(j) * half.col(j).transpose();
+    }
     if (m == 0) {
       gram.diagonal().array() += config_.damping * config_.damping;
       gram0_.compute(gram);

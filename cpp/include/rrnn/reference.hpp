@@ -127,6 +127,7 @@ class IkReference {
   std::vector<Eigen::Matrix3d> frame_rot_, motion_;
   std::vector<Eigen::Vector3d> origin_, axis_, lever_;
   std::vector<Eigen::Vector3d> tip_series_, ref_series_, y_;  // index m
+  std::vector<Eigen::Vector3d> motion_tip_;                   // E_last p_tip, index m
   std::vector<Eigen::Matrix3d> gram_;                         // J J^T, index m
   std::vector<Eigen::Matrix3Xd> jac_;                         // 3 x n, index m
   std::vector<Eigen::VectorXd> null_series_;                  // n, index m
