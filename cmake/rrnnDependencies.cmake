@@ -19,3 +19,11 @@ if(NOT TARGET rrnn::orocos_kdl)
     INTERFACE_INCLUDE_DIRECTORIES "${orocos_kdl_INCLUDE_DIRS}"
     INTERFACE_LINK_LIBRARIES Eigen3::Eigen)
 endif()
+
+# KDL's JntArray, Jacobian and solvers hold dynamic Eigen matrices that the prebuilt library
+# allocates and reads itself, compiled for baseline x86-64 (16-byte Eigen alignment). Code built
+# with -mavx… would assume 32/64-byte aligned heap blocks: aligned loads on KDL's buffers segfault,
+# and Eigen's aligned free of KDL's malloc'ed blocks corrupts the heap. Pinning the alignment keeps
+# every target that sees KDL's headers (rrnn, its tests, its users) on KDL's Eigen ABI; AVX code
+# still runs, with unaligned loads.
+set_property(TARGET rrnn::orocos_kdl PROPERTY INTERFACE_COMPILE_DEFINITIONS EIGEN_MAX_ALIGN_BYTES=16)

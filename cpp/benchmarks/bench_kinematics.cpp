@@ -158,7 +158,8 @@ void BM_Rrnn_LinkPoses(benchmark::State& state) {
 }
 BENCHMARK(BM_Rrnn_LinkPoses)->Arg(0)->Arg(1);
 
-/// The console output, then every benchmark's time over BM_Kdl_FkJacobian's for the same arm.
+/// The console output, then every benchmark's CPU time over BM_Kdl_FkJacobian's for the same arm
+/// (CPU, not wall time: on a shared machine the wall time includes waiting for a core).
 class RatioReporter : public benchmark::ConsoleReporter {
  public:
   void ReportRuns(const std::vector<Run>& runs) override {
@@ -167,8 +168,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
       if (r.run_type != Run::RT_Iteration || r.error_occurred) continue;
       const std::string name = r.benchmark_name();
       const std::string arg = name.substr(name.rfind('/') + 1);
-      times_.emplace_back(name, r.GetAdjustedRealTime());
-      if (name.rfind("BM_Kdl_FkJacobian/", 0) == 0) baseline_[arg] = r.GetAdjustedRealTime();
+      times_.emplace_back(name, r.GetAdjustedCPUTime());
+      if (name.rfind("BM_Kdl_FkJacobian/", 0) == 0) baseline_[arg] = r.GetAdjustedCPUTime();
     }
   }
   void Finalize() override {
@@ -177,7 +178,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
     for (const auto& [name, t] : times_) {
       const auto it = baseline_.find(name.substr(name.rfind('/') + 1));
       if (it == baseline_.end()) continue;
-      std::cout << "  " << std::left << std::setw(58) << name << std::fixed << std::setprecision(3)
+      std::cout << "  " << std::left << std::setw(62) << name << std::fixed << std::setprecision(3)
                 << t / it->second << "\n";
     }
   }

@@ -3,6 +3,13 @@
 #include <string>
 #include <vector>
 
+// rrnn and the Orocos KDL it links agree on 16-byte Eigen alignment (cmake/rrnnDependencies.cmake);
+// a translation unit with another value disagrees with the library on how Eigen heap blocks are
+// aligned and freed, which crashes far from the cause.
+#if EIGEN_MAX_ALIGN_BYTES != 16
+#error "rrnn: compile with -DEIGEN_MAX_ALIGN_BYTES=16 (the CMake target rrnn::rrnn sets it)"
+#endif
+
 namespace KDL {
 class Chain;
 }
