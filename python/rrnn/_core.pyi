@@ -1,94 +1,343 @@
-"""Type stubs of the compiled core (cpp/bindings). Units: m, s, rad, rad/s^k."""
+"""Type stubs of the compiled core, rrnn._core (cpp/bindings).
 
-from typing import Any, Dict, List, Optional, Tuple
+Units: m, s, rad; rad/s^k for the k-th joint derivative θ^(k); gains in 1/s. n = the robot's
+number of joints, N = a controller's (or a Limits') top derivative order.
+
+Struct classes (Rrnn, Pseudoinverse, ProjectionRnn, SimulationOptions, TaskReference, JointState,
+StepOutput) are the C++ structs themselves: their class attribute `fields` names every field in
+order, the keyword constructor takes any subset of them (every default is the C++ one), setters
+check the type and raise RrnnError naming the field, `replace(**changes)` copies, `==` compares
+every field and `repr` pastes back as Python. tests/python/test_stubs.py checks this file
+against the module.
+"""
+
+from typing import Any, ClassVar, Dict, List, Optional, Sequence, Tuple, Type, Union, overload
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-__version__: str
+__version__: str  # rrnn's version, from CMakeLists.txt
 
-class RrnnError(ValueError): ...
+class RrnnError(ValueError):
+    """The one exception type of the core (a ValueError); messages start with "rrnn: " when they
+    come from the C++ library."""
+
+# ---------------------------------------------------------------------------- results, limits
 
 class Result:
-    Working: "Result"
-    Finished: "Result"
-    ErrorInvalidInput: "Result"
-    ErrorNonFinite: "Result"
+    """What a control step or a simulation reported (C++ rrnn::Result)."""
 
-class Robot:
-    @staticmethod
-    def from_urdf(path: str, base: str = "", tip: str = "") -> "Robot": ...
-    @staticmethod
-    def from_urdf_string(xml: str, base: str = "", tip: str = "") -> "Robot": ...
-    name: str
-    n_joints: int
-    joint_names: List[str]
-    link_names: List[str]
-    base_link: str
-    tip_link: str
-    source: str
-    urdf: str
-    position_limits: np.ndarray  # (2, n)
-    velocity_limits: np.ndarray  # (2, n)
-    def forward_kinematics(self, q: np.ndarray) -> np.ndarray: ...  # (4,4) or (m,4,4)
-    def jacobian(self, q: np.ndarray) -> np.ndarray: ...  # (6,n) or (m,6,n)
-    def link_poses(self, q: np.ndarray) -> np.ndarray: ...  # (links,4,4)
+    Working: ClassVar["Result"]
+    Finished: ClassVar["Result"]
+    Cancelled: ClassVar["Result"]
+    ErrorInvalidInput: ClassVar["Result"]
+    ErrorNonFinite: ClassVar["Result"]
+    def __init__(self, value: int) -> None: ...
+    def __int__(self) -> int: ...
+    def __index__(self) -> int: ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def value(self) -> int: ...
 
-class Path:
+class Limits:
+    """Bounds of orders k = 0..N: lower[k], upper[k] per joint (rad/s^k); ±inf = none."""
+
+    @overload
+    def __init__(self, lower: ArrayLike, upper: ArrayLike) -> None: ...  # each (N + 1, n)
+    @overload
+    def __init__(self) -> None: ...  # empty: no orders (orders == -1)
     @staticmethod
-    def circle(start: np.ndarray, radius: float, duration: float, timing: str,
-               u: np.ndarray, v: np.ndarray) -> "Path": ...
-    @staticmethod
-    def square(start: np.ndarray, side: float, duration: float, timing: str,
-               u: np.ndarray, v: np.ndarray) -> "Path": ...
-    @staticmethod
-    def line(start: np.ndarray, end: np.ndarray, duration: float, timing: str) -> "Path": ...
-    @staticmethod
-    def waypoints(points: np.ndarray, duration: float, timing: str) -> "Path": ...
-    def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]: ...
-    duration: float
-    kind: str
-    timing: str
-    vertices: np.ndarray  # (m, 3)
+    def symmetric(n_joints: int, bounds: Sequence[float]) -> "Limits": ...  # ±bounds[k] (rad/s^k)
+    @property
+    def lower(self) -> np.ndarray: ...  # (N + 1, n) lower bounds, rad/s^k
+    @property
+    def upper(self) -> np.ndarray: ...  # (N + 1, n) upper bounds, rad/s^k
+    @property
+    def orders(self) -> int: ...  # N (rows − 1; −1 when empty)
+    @property
+    def n_joints(self) -> int: ...
+    def validate(self, n_joints: int, orders: int, joint_names: Sequence[str] = ...) -> None: ...
+    # raises RrnnError naming order, joint, value and bound
+
+# ------------------------------------------------------------------- real-time structs
+
+class TaskReference:
+    """Tool-point reference: position (m) and velocity (m/s)."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    position: np.ndarray  # (3,) m
+    velocity: np.ndarray  # (3,) m/s
+    def __init__(self, *, position: ArrayLike = ..., velocity: ArrayLike = ...) -> None: ...
+    def replace(self, **changes: Any) -> "TaskReference": ...
 
 class JointState:
-    derivatives: np.ndarray  # (orders+1, n)
-    increment: np.ndarray  # (n,)
-    compensation: np.ndarray  # (n,)
-    tip_position: np.ndarray  # (3,)
-    task_error: np.ndarray  # (3,)
-    time: float
+    """What a controller integrates: row k of derivatives = θ^(k). Advanced in place by
+    Controller.step."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    derivatives: np.ndarray  # (N + 1, n) rad/s^k; row 0 = θ (rad)
+    compensation: np.ndarray  # (n,) rad, Kahan residual of θ
+    def __init__(self, *, derivatives: ArrayLike = ..., compensation: ArrayLike = ...) -> None: ...
+    def replace(self, **changes: Any) -> "JointState": ...
+
+class StepOutput:
+    """What one step reported."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    increment: np.ndarray  # (n,) θ(t + dt) − θ(t), rad
+    tip_position: np.ndarray  # (3,) m, at the step's start
+    task_error: np.ndarray  # (3,) r − r_d, m
+    bound_active: bool  # some clamp acted
+    def __init__(self, *, increment: ArrayLike = ..., tip_position: ArrayLike = ...,
+                 task_error: ArrayLike = ..., bound_active: bool = ...) -> None: ...
+    def replace(self, **changes: Any) -> "StepOutput": ...
+
+# ---------------------------------------------------------------------------- controllers
 
 class Controller:
-    @staticmethod
-    def rrnn(robot: Robot, orders: int, gains: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-             dt: float, kappa: float = 1.0, feedforward: bool = False) -> "Controller": ...
-    @staticmethod
-    def pinv(robot: Robot, gain: float, dt: float) -> "Controller": ...
-    @staticmethod
-    def rnn(robot: Robot, gain: float, epsilon: float, lower: np.ndarray, upper: np.ndarray,
-            dt: float, kappa: float = 1.0, feedforward: bool = False) -> "Controller": ...
-    orders: int
-    name: str
-    dt: float
-    def initial_state(self, q0: np.ndarray) -> JointState: ...
-    def step(self, state: JointState, position: np.ndarray, velocity: np.ndarray) -> Result: ...
+    """A controller built by <Config>.make(robot) (or rrnn.make_controller): the stepping API."""
 
-def validate_limits(lower: np.ndarray, upper: np.ndarray, n_joints: int,
-                    joint_names: List[str]) -> None: ...
-def order_name(k: int) -> str: ...
-def order_unit(k: int) -> str: ...
-def design_gains(orders: int, dt: float, ratio: float = 2.0,
-                 lambda_max: float = 1.0) -> np.ndarray: ...
-def check_gains(gains: np.ndarray, dt: float, lambda_max: float,
-                grid: int = 64) -> Dict[str, Any]: ...
-def characteristic_polynomial(gains: np.ndarray, lambda_: float) -> np.ndarray: ...
-def timing_derivative(timing: str, tau: float, k: int) -> float: ...
-def simulate(controller: Controller, path: Path, q0: np.ndarray, lower: np.ndarray,
-             upper: np.ndarray, duration: float = 0.0, record_every: int = 1,
-             fd_spacing: float = 0.01, tolerance: float = 1e-9, allow_unstable: bool = False,
-             lambda_margin: float = 1.25,
-             progress: Optional["Progress"] = None) -> Dict[str, Any]: ...
+    @property
+    def orders(self) -> int: ...  # its own top order: N for the cascade, 1 for the baselines
+    @property
+    def name(self) -> str: ...
+    @property
+    def dt(self) -> float: ...  # control step, s
+    @property
+    def info(self) -> Dict[str, Any]: ...
+    # cascade: "gains" (k1..kN, 1/s), "gains_designed" (bool), "lambda_max" (λmax(J Jᵀ) used for
+    # the design, m²), "gain_check" (check_gains' dict); baselines: {}
+    def initial_state(self, q0: ArrayLike) -> JointState: ...  # at rest at q0 (n,), rad
+    def step(self, reference: TaskReference, state: JointState) -> StepOutput: ...
+    # one control period: advances `state` in place; RrnnError for a wrong shape, a non-finite
+    # reference or a non-finite result
+
+class Rrnn:
+    """The recursive RNN cascade (paper eq. 5-8): N orders, every default from C++."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    method: ClassVar[str]  # "rrnn", its key in CONTROLLERS
+    orders: int  # N, the number of orders (1..8)
+    gains: np.ndarray  # k1..kN (1/s); empty: designed at make()
+    limits: Limits  # bounds of orders 0..N (rad/s^k)
+    dt: float  # control step (s)
+    kappa: float  # angle box to velocity box gain (1/s)
+    feedforward: bool  # add J⁺ ṙ_d inside the first target
+    damping: float  # singular-value threshold of the damped J⁺ (m)
+    design_ratio: float  # ratio of consecutive designed gains
+    design_min_dt: float  # designed gains use max(dt, this) (s)
+    lambda_max: float  # λmax(J Jᵀ) for design and check (m²); 0: at the model's home
+    lambda_margin: float  # the check covers this much more λ (factor)
+    allow_unstable: bool  # build even if check_gains proves the gains unstable
+    def __init__(self, *, orders: int = ..., gains: ArrayLike = ..., limits: Limits = ...,
+                 dt: float = ..., kappa: float = ..., feedforward: bool = ...,
+                 damping: float = ..., design_ratio: float = ..., design_min_dt: float = ...,
+                 lambda_max: float = ..., lambda_margin: float = ...,
+                 allow_unstable: bool = ...) -> None: ...
+    def replace(self, **changes: Any) -> "Rrnn": ...
+    def make(self, robot: "Robot") -> Controller: ...
+    # RrnnError for bad input and for gains check_gains proves unstable (unless allow_unstable)
+
+class Pseudoinverse:
+    """Baseline: damped Jacobian pseudoinverse, no joint limits."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    method: ClassVar[str]  # "pinv"
+    gain: float  # K (1/s)
+    dt: float  # control step (s)
+    sigma0: float  # singular value where damping starts (m)
+    max_damping: float  # largest damping (m)
+    def __init__(self, *, gain: float = ..., dt: float = ..., sigma0: float = ...,
+                 max_damping: float = ...) -> None: ...
+    def replace(self, **changes: Any) -> "Pseudoinverse": ...
+    def make(self, robot: "Robot") -> Controller: ...
+
+class ProjectionRnn:
+    """Baseline: the conventional projection RNN (paper eq. 2-3), angle and velocity bounds."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    method: ClassVar[str]  # "rnn"
+    gain: float  # k (1/s)
+    epsilon: float  # time constant ε (s)
+    kappa: float  # angle box to velocity box gain (1/s)
+    dt: float  # control step (s)
+    limits: Limits  # bounds; orders 0 (rad) and 1 (rad/s) are used
+    feedforward: bool  # add J⁺ ṙ_d in the projection
+    feedforward_damping: float  # singular-value threshold of that J⁺ (m)
+    def __init__(self, *, gain: float = ..., epsilon: float = ..., kappa: float = ...,
+                 dt: float = ..., limits: Limits = ..., feedforward: bool = ...,
+                 feedforward_damping: float = ...) -> None: ...
+    def replace(self, **changes: Any) -> "ProjectionRnn": ...
+    def make(self, robot: "Robot") -> Controller: ...
+
+#: method name ("rrnn", "pinv", "rnn") -> its config class
+CONTROLLERS: Dict[str, Type[Union[Rrnn, Pseudoinverse, ProjectionRnn]]]
+
+# ------------------------------------------------------------------------------- robot
+
+class Robot:
+    """Kinematic chain loaded from a URDF (base → tip), with its own workspace."""
+
+    @staticmethod
+    def from_urdf(path: str, base: str = "", tip: str = "") -> "Robot": ...  # "": root / leaf
+    @staticmethod
+    def from_urdf_string(xml: str, base: str = "", tip: str = "") -> "Robot": ...
+    @property
+    def name(self) -> str: ...
+    @property
+    def n_joints(self) -> int: ...
+    @property
+    def joint_names(self) -> List[str]: ...
+    @property
+    def link_names(self) -> List[str]: ...
+    @property
+    def base_link(self) -> str: ...
+    @property
+    def tip_link(self) -> str: ...
+    @property
+    def source(self) -> str: ...  # the URDF's file path ("<urdf string>" from a string)
+    @property
+    def urdf(self) -> str: ...  # the URDF text
+    @property
+    def home(self) -> np.ndarray: ...  # (n,) the model's home configuration, rad
+    @property
+    def reference_configurations(self) -> Dict[str, np.ndarray]: ...  # name -> (n,) rad
+    @property
+    def position_limits(self) -> np.ndarray: ...  # (2, n) lower row, upper row; rad
+    @property
+    def velocity_limits(self) -> np.ndarray: ...  # (2, n) −v_max, +v_max; rad/s
+    def forward_kinematics(self, q: ArrayLike) -> np.ndarray: ...
+    # q (n,) rad -> (4, 4) tip pose (m); q (m, n) -> (m, 4, 4)
+    def jacobian(self, q: ArrayLike) -> np.ndarray: ...
+    # q (n,) -> (6, n), linear rows (m/rad) first, then angular (rad/rad); q (m, n) -> (m, 6, n)
+    def link_poses(self, q: ArrayLike) -> np.ndarray: ...  # q (n,) -> (links, 4, 4), m
+
+# -------------------------------------------------------------------------------- paths
+
+class Path:
+    """Desired tool-point path with analytic position (m) and velocity (m/s). timing: "smooth"
+    (degree-11 smoothstep), "sin2" or "const". u, v: the plane's in-plane unit axes."""
+
+    @staticmethod
+    def circle(start: ArrayLike, radius: float, duration: float, timing: str = "smooth",
+               u: ArrayLike = ..., v: ArrayLike = ...) -> "Path": ...
+    # start (3,) m on the circle, radius m, duration s; u, v default base y, base z
+    @staticmethod
+    def square(start: ArrayLike, side: float, duration: float, timing: str = "smooth",
+               u: ArrayLike = ..., v: ArrayLike = ...) -> "Path": ...  # side m
+    @staticmethod
+    def line(start: ArrayLike, end: ArrayLike, duration: float,
+             timing: str = "smooth") -> "Path": ...  # start, end (3,) m
+    @staticmethod
+    def waypoints(points: ArrayLike, duration: float, timing: str = "smooth") -> "Path": ...
+    # points (m, 3) m, visited in order over `duration` s
+    def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]: ...  # t s -> r_d (3,) m, ṙ_d (3,) m/s
+    def reference(self, t: float) -> TaskReference: ...  # the TaskReference at t (s)
+    @property
+    def duration(self) -> float: ...  # s
+    @property
+    def kind(self) -> str: ...  # "circle", "square", "line", "waypoints"
+    @property
+    def timing(self) -> str: ...  # "smooth", "sin2", "const"
+    @property
+    def vertices(self) -> np.ndarray: ...  # (m, 3) m: corners / waypoints
+
+# --------------------------------------------------------------------------- simulation
+
+class SimulationOptions:
+    """How simulate() runs and measures."""
+
+    fields: ClassVar[Tuple[str, ...]]
+    duration: float  # s; 0: the path's duration
+    record_every: int  # keep every k-th control step in the trace
+    fd_spacing: float  # H (s) of the finite-difference metrics, a multiple of dt
+    tolerance: float  # relative: |x| > bound (1 + tol) counts as a violation
+    limits: Limits  # bounds the metrics compare against (rad/s^k)
+    q0: np.ndarray  # (n,) start at rest (rad)
+    def __init__(self, *, duration: float = ..., record_every: int = ..., fd_spacing: float = ...,
+                 tolerance: float = ..., limits: Limits = ..., q0: ArrayLike = ...) -> None: ...
+    def replace(self, **changes: Any) -> "SimulationOptions": ...
 
 class Progress:
+    """Control steps done by a running simulate() (readable from another thread)."""
+
     def __init__(self) -> None: ...
-    steps: int
+    @property
+    def steps(self) -> int: ...
+
+class Cancel:
+    """Set to stop a running simulate() (within 256 steps), e.g. from a signal handler."""
+
+    def __init__(self) -> None: ...
+    def set(self) -> None: ...
+    @property
+    def is_set(self) -> bool: ...
+
+class RawTrace:
+    """What rrnn::simulate returned, as arrays; T recorded samples (every record_every steps)."""
+
+    @property
+    def result(self) -> Result: ...  # Finished, Cancelled or an error
+    @property
+    def message(self) -> str: ...  # why it stopped, when not Finished
+    @property
+    def dt(self) -> float: ...  # control step, s
+    @property
+    def steps(self) -> int: ...  # control steps run
+    @property
+    def t(self) -> np.ndarray: ...  # (T,) s
+    @property
+    def q(self) -> np.ndarray: ...  # (T, n) rad
+    @property
+    def derivatives(self) -> List[np.ndarray]: ...  # K + 1 arrays (T, n): θ^(k), rad/s^k
+    @property
+    def ee(self) -> np.ndarray: ...  # (T, 3) tool point, m
+    @property
+    def ee_desired(self) -> np.ndarray: ...  # (T, 3) desired tool point, m
+    @property
+    def error(self) -> np.ndarray: ...  # (T,) |ee − ee_desired|, m
+    @property
+    def bound_active_steps(self) -> int: ...  # steps in which some clamp acted
+    @property
+    def metrics(self) -> Dict[str, Any]: ...
+    # "max_error", "rms_error" (m), "fd_spacing" (s); "states", "finite_differences": per order
+    # k a dict with "available" and, if so, per joint "max_abs" (rad/s^k), "ratio",
+    # "violations" (samples), "violation_time" (s), "resolution" (rad/s^k)
+
+def simulate(controller: Controller, path: Path, options: SimulationOptions,
+             progress: Optional[Progress] = None, cancel: Optional[Cancel] = None) -> RawTrace: ...
+# the fixed-step loop in C++, GIL released
+
+# -------------------------------------------------------------------------------- gains
+
+def order_name(k: int) -> str: ...  # "angle", "velocity", "acceleration", "jerk", …
+def order_unit(k: int) -> str: ...  # "rad", "rad/s", "rad/s^2", …
+def design_gains(orders: int, dt: float, ratio: float = 2.0,
+                 lambda_max: float = 1.0) -> np.ndarray: ...
+# k1..kN (1/s), time-scale separated: kN = 1/dt, k_i = k_(i+1)/ratio for i = 2..N−1,
+# k1 = k2/(ratio·lambda_max) (lambda_max: λmax(J Jᵀ), m²); RrnnError unless N in 1..8
+def check_gains(gains: ArrayLike, dt: float, lambda_max: float, grid: int = 64) -> Dict[str, Any]: ...
+# gains (1/s), dt (s), λ ∈ (0, lambda_max] (m²) on `grid` points. Keys: orders, stable,
+# continuous_stable, discrete_stable, max_real_part (1/s), inner_max_real_part (1/s),
+# spectral_radius, inner_spectral_radius, worst_lambda, routh_sign_changes, dt (s),
+# lambda_max, summary (text)
+def characteristic_polynomial(gains: ArrayLike, lambda_: float) -> np.ndarray: ...
+# D_N(s) of the loop linearised at λ = lambda_ (m²): N + 1 coefficients, highest power first
+def task_lambda_max(robot: Robot, q: ArrayLike) -> float: ...
+# λmax(J Jᵀ) of the position Jacobian at q (n,) rad; m²
+def timing_derivative(timing: str, tau: float, k: int) -> float: ...
+# d^k s / dτ^k of the timing law s(τ), τ ∈ [0, 1]
+
+class paper:
+    """The submodule rrnn._core.paper: the numbers of the paper's section 5.1. (Declared as a
+    class so that its attributes type-check.)"""
+
+    circle_bounds: ClassVar[List[float]]  # orders 0..5, rad/s^k
+    square_bounds: ClassVar[List[float]]  # orders 0..5, rad/s^k
+    circle_gains: ClassVar[List[float]]  # k1..k5, 1/s
+    square_gains: ClassVar[List[float]]  # k1..k5, 1/s
+    circle_radius_m: ClassVar[float]  # m
+    circle_duration_s: ClassVar[float]  # s
+    square_side_m: ClassVar[float]  # m
+    square_duration_s: ClassVar[float]  # s
