@@ -50,7 +50,8 @@ def env(tmp_path_factory):
     e.ctrl = rrnn.make_controller(e.robot, setup.controller)
     e.state = e.ctrl.initial_state(e.robot.home)
     e.ref = rrnn.TaskReference(position=np.zeros(3), velocity=np.zeros(3))
-    other = rrnn.make_controller(e.robot, rrnn.Scenario.preset("circle", orders=2).build().controller)
+    n2 = rrnn.Scenario.preset("circle", orders=2).build().controller
+    other = rrnn.make_controller(e.robot, n2)
     e.state_n2 = other.initial_state(e.robot.home)  # a state of a 2-order cascade
     start = e.robot.forward_kinematics(e.robot.home)[:3, 3]
     e.path = rrnn.Path.circle(start, 0.01, 0.1)
@@ -72,6 +73,10 @@ def _sim(**fields):
     return rrnn.simulate(rrnn.Scenario.preset("circle", duration=0.1, **fields))
 
 
+def _make(e, config):
+    return rrnn.make_controller(e.robot, config)
+
+
 def xfail(reason, raises=None):
     return pytest.mark.xfail(strict=True, reason=reason, raises=raises)
 
@@ -81,8 +86,10 @@ STR_Q0 = ["a"] * 7
 #: (id, call of env, substring the message must contain naming the quantity at fault, marks)
 CASES = [
     # ---- Scenario fields, found by build() or simulate()
-    ("Scenario path spiral", lambda e: rrnn.Scenario(path="spiral").build(), "unknown path 'spiral'"),
-    ("Scenario timing fast", lambda e: rrnn.Scenario(timing="fast").build(), "unknown timing 'fast'"),
+    ("Scenario path spiral", lambda e: rrnn.Scenario(path="spiral").build(),
+     "unknown path 'spiral'"),
+    ("Scenario timing fast", lambda e: rrnn.Scenario(timing="fast").build(),
+     "unknown timing 'fast'"),
     ("Scenario method lqr", lambda e: rrnn.Scenario(method="lqr").build(), "unknown method 'lqr'"),
     ("Scenario q0 of 3", lambda e: rrnn.Scenario(q0=[0.0] * 3).build(), "q0 must have 7 entries"),
     ("Scenario q0 NaN", lambda e: rrnn.Scenario(q0=[np.nan] * 7).build(), "q must be finite"),
@@ -96,7 +103,8 @@ CASES = [
      "gains", xfail("plain ValueError from numpy: could not convert string to float: 'x'",
                     raises=ValueError)),
     ("Scenario gains NaN", lambda e: _sim(gains=[np.nan] * 5), "gain k1 (1/s) must be finite"),
-    ("Scenario gains negative", lambda e: _sim(gains=[-1.0] * 5), "gain k1 (1/s) must be finite and > 0"),
+    ("Scenario gains negative", lambda e: _sim(gains=[-1.0] * 5),
+     "gain k1 (1/s) must be finite and > 0"),
     ("Scenario paper gains N=3", lambda e: rrnn.Scenario(gains="paper", orders=3).build(),
      "gains for 5 orders only"),
     ("Scenario bounds not numbers", lambda e: rrnn.Scenario(bounds=(2.0, "x")).build(),
@@ -109,7 +117,8 @@ CASES = [
     ("Scenario bounds NaN", lambda e: rrnn.Scenario(bounds=(2.0, np.nan)).build(),
      "order 1 (velocity), joint 1 (iiwa_joint_1): lower bound is NaN"),
     ("Scenario size -1", lambda e: rrnn.Scenario(size=-1).build(), "radius must be > 0 m"),
-    ("Scenario duration -1", lambda e: rrnn.Scenario(duration=-1).build(), "duration must be > 0 s"),
+    ("Scenario duration -1", lambda e: rrnn.Scenario(duration=-1).build(),
+     "duration must be > 0 s"),
     ("Scenario dt 0", lambda e: rrnn.Scenario(dt=0).build(), "dt",
      xfail("ZeroDivisionError: float division by zero in Scenario.build (record_every from dt)",
            raises=ZeroDivisionError)),
@@ -166,7 +175,8 @@ CASES = [
      xfail("TypeError: Scenario.__init__() got an unexpected keyword argument 'bogus' "
            "(from_dict gives RrnnError for the same)", raises=TypeError)),
     ("Scenario.preset urdf missing",
-     lambda e: rrnn.Scenario.preset("circle", urdf=str(e.dir / "none.urdf")), "cannot open URDF file"),
+     lambda e: rrnn.Scenario.preset("circle", urdf=str(e.dir / "none.urdf")),
+     "cannot open URDF file"),
     ("Scenario.from_dict unknown field", lambda e: rrnn.Scenario.from_dict({"bogus": 1}),
      "scenario has unknown fields ['bogus']"),
     ("Scenario.from_dict q0 strings", lambda e: rrnn.Scenario.from_dict({"q0": STR_Q0}), "q0",
@@ -213,53 +223,53 @@ CASES = [
      "Rrnn.orders must be an integer"),
     ("Pseudoinverse(gain='x')", lambda e: rrnn.Pseudoinverse(gain="x"),
      "Pseudoinverse.gain must be a number"),
-    ("make Rrnn(orders=9)", lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(orders=9, limits=e.limits)),
+    ("make Rrnn(orders=9)", lambda e: _make(e, rrnn.Rrnn(orders=9, limits=e.limits)),
      "orders N must be 1..8, got 9"),
-    ("make Rrnn without limits", lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn()),
+    ("make Rrnn without limits", lambda e: _make(e, rrnn.Rrnn()),
      "limits: expected 6 lower-bound vectors (orders 0..5), got 0"),
     ("make Rrnn 2 gains for N=5",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=e.limits, gains=[1.0, 2.0])),
+     lambda e: _make(e, rrnn.Rrnn(limits=e.limits, gains=[1.0, 2.0])),
      "5 orders need 5 gains k1..k5, got 2"),
     ("make Rrnn gains NaN",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=e.limits, gains=[np.nan] * 5)),
+     lambda e: _make(e, rrnn.Rrnn(limits=e.limits, gains=[np.nan] * 5)),
      "gain k1 (1/s) must be finite"),
     ("make Rrnn paper gains (gate)",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=e.limits,
+     lambda e: _make(e, rrnn.Rrnn(limits=e.limits,
                                                         gains=list(_core.paper.circle_gains))),
      "proven unstable"),
-    ("make Rrnn dt 0", lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=e.limits, dt=0.0)),
+    ("make Rrnn dt 0", lambda e: _make(e, rrnn.Rrnn(limits=e.limits, dt=0.0)),
      "dt (s) must be finite and > 0, got 0"),
     ("make Rrnn kappa -1",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=e.limits, kappa=-1.0)),
+     lambda e: _make(e, rrnn.Rrnn(limits=e.limits, kappa=-1.0)),
      "kappa (1/s) must be finite and > 0"),
     ("make Rrnn limits of 3 joints",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(
+     lambda e: _make(e, rrnn.Rrnn(
          limits=rrnn.Limits.symmetric(3, [2.0, 0.2, 0.1, 0.1, 0.2, 0.2]))),
      "order 0 (angle): expected 7 lower bounds (one per joint), got 3"),
     ("make Rrnn limits of orders 0..2 for N=5",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=rrnn.Limits.symmetric(7, [2.0, 0.2, 0.1]))),
+     lambda e: _make(e, rrnn.Rrnn(limits=rrnn.Limits.symmetric(7, [2.0, 0.2, 0.1]))),
      "expected 6 lower-bound vectors (orders 0..5), got 3"),
     ("make Rrnn limits from 1-d arrays",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(limits=rrnn.Limits(np.zeros(7), np.zeros(7)))),
+     lambda e: _make(e, rrnn.Rrnn(limits=rrnn.Limits(np.zeros(7), np.zeros(7)))),
      "limits: expected 6 lower-bound vectors"),
     ("make Rrnn limits lower > upper",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(orders=1, limits=rrnn.Limits(
+     lambda e: _make(e, rrnn.Rrnn(orders=1, limits=rrnn.Limits(
          np.ones((2, 7)), -np.ones((2, 7))))),
      "order 0 (angle), joint 1 (iiwa_joint_1): lower bound 1 rad is above the upper bound -1 rad"),
     ("make Rrnn velocity box without 0",
-     lambda e: rrnn.make_controller(e.robot, rrnn.Rrnn(orders=1, limits=rrnn.Limits(
+     lambda e: _make(e, rrnn.Rrnn(orders=1, limits=rrnn.Limits(
          np.array([[-2.0] * 7, [0.05] * 7]), np.array([[2.0] * 7, [0.1] * 7])))),
      "order 1 (velocity), joint 1 (iiwa_joint_1): lower bound 0.05 rad/s is above 0"),
-    ("make Pseudoinverse gain -1", lambda e: rrnn.make_controller(e.robot, rrnn.Pseudoinverse(gain=-1.0)),
+    ("make Pseudoinverse gain -1", lambda e: _make(e, rrnn.Pseudoinverse(gain=-1.0)),
      "gain K (1/s) must be finite and > 0"),
-    ("make Pseudoinverse dt 0", lambda e: rrnn.make_controller(e.robot, rrnn.Pseudoinverse(dt=0.0)),
+    ("make Pseudoinverse dt 0", lambda e: _make(e, rrnn.Pseudoinverse(dt=0.0)),
      "dt (s) must be finite and > 0"),
-    ("make ProjectionRnn without limits", lambda e: rrnn.make_controller(e.robot, rrnn.ProjectionRnn()),
+    ("make ProjectionRnn without limits", lambda e: _make(e, rrnn.ProjectionRnn()),
      "limits must give orders 0 and 1"),
     ("make ProjectionRnn epsilon 0",
-     lambda e: rrnn.make_controller(e.robot, rrnn.ProjectionRnn(epsilon=0.0)),
+     lambda e: _make(e, rrnn.ProjectionRnn(epsilon=0.0)),
      "epsilon (s) must be finite and > 0"),
-    ("make_controller config 'rrnn'", lambda e: rrnn.make_controller(e.robot, "rrnn"),
+    ("make_controller config 'rrnn'", lambda e: _make(e, "rrnn"),
      "controller", xfail("AttributeError: 'str' object has no attribute 'make' (rrnn.simulate "
                          "gives RrnnError for the same)", raises=AttributeError)),
     # ---- the stepping API
@@ -322,7 +332,8 @@ CASES = [
     ("Robot.from_urdf a directory", lambda e: rrnn.Robot.from_urdf(e.dir / "a_dir"),
      "a_dir: not a valid URDF"),
     ("Robot.from_urdf unknown tip",
-     lambda e: rrnn.Robot.from_urdf(rrnn.robot.urdf_path(), tip="nolink"), "unknown tip link 'nolink'"),
+     lambda e: rrnn.Robot.from_urdf(rrnn.robot.urdf_path(), tip="nolink"),
+     "unknown tip link 'nolink'"),
     ("Robot.from_urdf unknown base",
      lambda e: rrnn.Robot.from_urdf(rrnn.robot.urdf_path(), base="nolink"),
      "unknown base link 'nolink'"),
@@ -339,8 +350,10 @@ CASES = [
      "q must be an array of numbers"),
     ("forward_kinematics q NaN", lambda e: e.robot.forward_kinematics([np.nan] * 7),
      "q must be finite: entry 0 is nan"),
-    ("jacobian q of 8", lambda e: e.robot.jacobian([0] * 8), "q must have shape (7,) or (m, 7), got (8,)"),
-    ("link_poses q of 2", lambda e: e.robot.link_poses([0] * 2), "q must have shape (7,) or (m, 7)"),
+    ("jacobian q of 8", lambda e: e.robot.jacobian([0] * 8),
+     "q must have shape (7,) or (m, 7), got (8,)"),
+    ("link_poses q of 2", lambda e: e.robot.link_poses([0] * 2),
+     "q must have shape (7,) or (m, 7)"),
     ("task_lambda_max q of 3", lambda e: _core.task_lambda_max(e.robot._core, np.zeros(3)),
      "joint vector q has 3 entries"),
     ("task_lambda_max q NaN", lambda e: _core.task_lambda_max(e.robot._core, np.full(7, np.nan)),
@@ -364,7 +377,8 @@ CASES = [
                                 np.array([0, 1.0, 0])),
      "u and v must be orthogonal"),
     ("Path.circle u = 0",
-     lambda e: rrnn.Path.circle(np.zeros(3), 0.1, 1.0, "smooth", np.zeros(3), np.array([0, 0, 1.0])),
+     lambda e: rrnn.Path.circle(np.zeros(3), 0.1, 1.0, "smooth", np.zeros(3),
+                                np.array([0, 0, 1.0])),
      "u must be a unit vector"),
     ("Path.square side -0.1", lambda e: rrnn.Path.square(np.zeros(3), -0.1, 1.0),
      "side must be > 0 m"),
@@ -386,7 +400,8 @@ CASES = [
     ("design_gains dt 0", lambda e: rrnn.design_gains(5, 0.0), "dt_s 0 s must be finite and > 0"),
     ("design_gains ratio 0", lambda e: rrnn.design_gains(5, 1e-3, 0.0), "ratio 0 must be"),
     ("check_gains no gains", lambda e: rrnn.check_gains([], 1e-3, 1.0), "0 gains given"),
-    ("check_gains NaN", lambda e: rrnn.check_gains([np.nan] * 5, 1e-3, 1.0), "gain k1 (index 0) is nan"),
+    ("check_gains NaN", lambda e: rrnn.check_gains([np.nan] * 5, 1e-3, 1.0),
+     "gain k1 (index 0) is nan"),
     ("check_gains dt -1", lambda e: rrnn.check_gains([1.0] * 5, -1.0, 1.0), "dt_s -1 s"),
     ("check_gains lambda_max -1", lambda e: rrnn.check_gains([1.0] * 5, 1e-3, -1.0),
      "lambda_max -1 must be"),
@@ -412,7 +427,8 @@ CASES = [
     ("log.read a directory", lambda e: log.read(e.dir / "a_dir"), "Is a directory"),
     ("log.write into a missing directory",
      lambda e: log.write(e.trace, e.dir / "nowhere" / "x.mcap"), "nowhere' does not exist"),
-    ("log.write onto a directory", lambda e: log.write(e.trace, e.dir / "a_dir"), "it is a directory"),
+    ("log.write onto a directory", lambda e: log.write(e.trace, e.dir / "a_dir"),
+     "it is a directory"),
     ("log.write compression gzip",
      lambda e: log.write(e.trace, e.dir / "c.mcap", compression="gzip"),
      "compression must be 'zstd', 'lz4' or None"),
