@@ -518,7 +518,7 @@ def test_missing_directory_raises(circle, tmp_path):
     assert str(missing) in str(info.value)
     a_file = tmp_path / "file.txt"
     a_file.write_text("x")
-    with pytest.raises(rrnn.RrnnError, match="does not exist") as info:
+    with pytest.raises(rrnn.RrnnError, match="is not a directory") as info:
         log.write(circle, a_file / "run.mcap")
     assert str(a_file) in str(info.value)
 
