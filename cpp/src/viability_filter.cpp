@@ -19,29 +19,34 @@ namespace {
 
 using Set = ViabilityTable::Set;
 
-// Rows are tightened by 1e-6 of their bound; a row counts as violated only beyond this (relative
-// to the size of ŷ), so a u placed exactly on a row by the interval formula is not rejected for
-// the last bit of round-off.
-inline double tolerance(const double* y, int n) {
-  double s = 1;
-  for (int k = 0; k < n; ++k) s += std::abs(y[k]);
-  return 1e-12 * s;
-}
-
 inline double dot(const double* w, const double* y, int n) {
   double v = 0;
   for (int k = 0; k < n; ++k) v += w[k] * y[k];
   return v;
 }
 
-inline bool row_violated(const Set& S, int i, const double* y, int n, double tol) {
-  const double v = dot(&S.w[static_cast<std::size_t>(i) * n], y, n);
+// Rows are tightened by 1e-6 of their bound. A row counts as violated only beyond `rel` times the
+// size of its own terms Σ|w_k ŷ_k| (the scale of the round-off in w·ŷ and in the caller's x⁺),
+// so that a u placed exactly on a row by the interval formula is not rejected for its last bits.
+constexpr double kRowTolerance = 1e-12;
+// A state outside its set by less than this (same measure) is there by round-off only.
+constexpr double kRoundoffTolerance = 1e-9;
+
+inline bool row_violated(const Set& S, int i, const double* y, int n, double rel) {
+  const double* w = &S.w[static_cast<std::size_t>(i) * n];
+  double v = 0, size = 1;
+  for (int k = 0; k < n; ++k) {
+    const double t = w[k] * y[k];
+    v += t;
+    size += std::abs(t);
+  }
+  const double tol = rel * size;
   return !(v <= S.hi[i] + tol && v >= S.lo[i] - tol);
 }
 
 // Depth-first search for a violated row: a node whose box bound |(w − c)·ŷ| <= Σ r_k|ŷ_k| keeps
 // every row below it inside [max lo, min hi] is skipped. −1: none; −2: budget spent.
-int tree_violated(const Set& S, int n, const double* y, double tol, int* stack, long& visited,
+int tree_violated(const Set& S, int n, const double* y, double rel, int* stack, long& visited,
                   long budget) {
   int top = 0;
   stack[top++] = 0;
@@ -60,7 +65,7 @@ int tree_violated(const Set& S, int n, const double* y, double tol, int* stack, 
     if (nd.leaf) {
       for (int i = nd.first; i < nd.first + nd.count; ++i) {
         ++visited;
-        if (row_violated(S, i, y, n, tol)) return i;
+        if (row_violated(S, i, y, n, rel)) return i;
       }
     } else {
       for (int j = nd.count - 1; j >= 0; --j) stack[top++] = nd.first + j;
@@ -69,11 +74,11 @@ int tree_violated(const Set& S, int n, const double* y, double tol, int* stack, 
   return -1;
 }
 
-int flat_violated(const Set& S, int n, const double* y, double tol, long& visited) {
+int flat_violated(const Set& S, int n, const double* y, double rel, long& visited) {
   const int rows = static_cast<int>(S.lo.size());
   for (int i = 0; i < rows; ++i) {
     ++visited;
-    if (row_violated(S, i, y, n, tol)) return i;
+    if (row_violated(S, i, y, n, rel)) return i;
   }
   return -1;
 }
@@ -98,11 +103,11 @@ int ViabilityTable::set_containing(const double* x) const {
   }
   double y[8];
   scaled_state(*this, x, y);
-  const double tol = tolerance(y, n);
   for (int i = 0; i < sets(); ++i) {
     std::vector<int> stack(sets_[i].depth + 2);
     long visited = 0;
-    if (tree_violated(sets_[i], n, y, tol, stack.data(), visited, LONG_MAX) == -1) return i;
+    if (tree_violated(sets_[i], n, y, kRowTolerance, stack.data(), visited, LONG_MAX) == -1)
+      return i;
   }
   return -1;
 }
@@ -203,10 +208,9 @@ bool ViabilityFilter::reset(const double* x) noexcept {
   }
   double y[8];
   scaled_state(T, x, y);
-  const double tol = tolerance(y, n_);
   for (int i = 0; i < T.sets(); ++i) {
     long visited = 0;
-    if (tree_violated(T.sets_[i], n_, y, tol, stack_.data(), visited, LONG_MAX) == -1) {
+    if (tree_violated(T.sets_[i], n_, y, kRowTolerance, stack_.data(), visited, LONG_MAX) == -1) {
       current_ = i;
       return true;
     }
@@ -232,20 +236,15 @@ void ViabilityFilter::scaled_parts(const double* x) noexcept {
 }
 
 int ViabilityFilter::first_violated(int set, const double* y) noexcept {
-  return tree_violated(table_->sets_[set], n_, y, tolerance(y, n_), stack_.data(), visited_,
-                       budget_);
+  return tree_violated(table_->sets_[set], n_, y, kRowTolerance, stack_.data(), visited_, budget_);
 }
 
 int ViabilityFilter::first_violated_flat(int set, const double* y) noexcept {
-  return flat_violated(table_->sets_[set], n_, y, tolerance(y, n_), visited_);
-}
-
-namespace {
-constexpr double kRoundoffGap = 1e-9;  // of b_N: an interval this nearly non-empty is round-off
+  return flat_violated(table_->sets_[set], n_, y, kRowTolerance, visited_);
 }
 
 // Moves uc onto row v (uc = clamp(un, [lo, hi] ∩ row's interval)). 0: moved, 1: the interval is
-// empty (gap_ says by how much), 2: no progress, i.e. the row is violated only by the round-off of
+// empty, 2: no progress, i.e. the row is violated only by the round-off of
 // the interval formula, and counts as held.
 int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
                              double& uc) noexcept {
@@ -253,7 +252,6 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
   const double* w = &S.w[static_cast<std::size_t>(v) * n_];
   const double alpha = dot(w, y0_.data(), n_), beta = dot(w, gamma_.data(), n_);
   if (!(std::abs(beta) > 0)) {
-    gap_ = std::max(alpha - S.hi[v], S.lo[v] - alpha);
     return 1;
   }
   double a = (S.lo[v] - alpha) / beta, b = (S.hi[v] - alpha) / beta;
@@ -261,7 +259,6 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
   lo = std::max(lo, a);
   hi = std::min(hi, b);
   if (lo > hi) {
-    gap_ = lo - hi;
     return 1;
   }
   const double next = std::clamp(un, lo, hi);
@@ -284,23 +281,21 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un,
   for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + uc * gamma_[k];
   if (!Flat && warm_[set] >= 0) {
     ++visited_;
-    if (row_violated(S, warm_[set], y_.data(), n_, tolerance(y_.data(), n_)) &&
+    if (row_violated(S, warm_[set], y_.data(), n_, kRowTolerance) &&
         tighten(set, warm_[set], un, lo, hi, uc) == 1)
       return false;
   }
   const int rows = static_cast<int>(S.lo.size());
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
-    double tol = tolerance(y_.data(), n_);
     auto on_row = [&](int i) {  // false: the set's interval is empty
       ++visited_;
-      if (!row_violated(S, i, y_.data(), n_, tol)) return true;
+      if (!row_violated(S, i, y_.data(), n_, kRowTolerance)) return true;
       const int r = tighten(set, i, un, lo, hi, uc);
       if (r == 1) return false;
       if (r == 0) {
         moved = true;
         if (!Flat) warm_[set] = i;
-        tol = tolerance(y_.data(), n_);
       }
       return true;
     };
@@ -336,7 +331,6 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un,
       return true;
     }
   }
-  gap_ = 0;
   return false;
 }
 
@@ -394,15 +388,12 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
   }
   double best_d = INFINITY, best_u = 0;
   int best_set = -1;
-  double first_gap = INFINITY;
   for (int i = 0; i < sets; ++i) {
     const int s = order(i);
     const double lo = std::max(-1.0, un - best_d), hi = std::min(1.0, un + best_d);
-    gap_ = INFINITY;
     double cand;
     const bool ok = clamp_in_set<Flat>(s, lo, hi, un, cand);
     if (over_budget_) return brake(FilterOutcome::Brake);
-    if (i == 0 && !ok) first_gap = gap_;
     if (ok && (best_set < 0 || std::abs(cand - un) < best_d)) {
       best_d = std::abs(cand - un), best_u = cand, best_set = s;
     }
@@ -412,8 +403,17 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
     current_ = best_set;
     return FilterOutcome::Clamped;
   }
-  return brake(current_ >= 0 && first_gap < kRoundoffGap ? FilterOutcome::Brake
-                                                         : FilterOutcome::Infeasible);
+  // Nothing admissible. In exact arithmetic x lies in the current set and its brake keeps it
+  // there; if x is outside only by round-off, that brake is still the rigorous choice.
+  if (current_ >= 0) {
+    double y[8];
+    scaled_state(T, x, y);
+    long visited = 0;
+    if (tree_violated(T.sets_[current_], n_, y, kRoundoffTolerance, stack_.data(), visited,
+                      budget_) == -1)
+      return brake(FilterOutcome::Brake);
+  }
+  return brake(FilterOutcome::Infeasible);
 }
 
 FilterOutcome ViabilityFilter::filter(const double* x, double u_nominal, double& u) noexcept {

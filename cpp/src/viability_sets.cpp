@@ -563,7 +563,11 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
   for (double lr = -8; lr <= 8.001; lr += 1.0) {
     const double v = objective(lr);
     grid.push_back(v);
+    // Once a step up in ρ gains nothing, the brakes only get lazier (and their horizons longer):
+    // the plateau's low end has been bracketed.
+    const bool flat = best > 0 && v < 1.001 * best;
     if (v > best) best = v, best_lr = lr;
+    if (flat) break;
   }
   if (best > 0) {
     int first = 0;

@@ -148,8 +148,8 @@ class ViabilityTable {
 enum class FilterOutcome : std::uint8_t {
   Passed,      ///< u = nominal, bit-identical: x⁺ stays in a set
   Clamped,     ///< u = the admissible value closest to the nominal
-  Brake,       ///< u = the current set's brake (node budget spent, or an interval empty only by
-               ///< round-off); admissible in exact arithmetic
+  Brake,       ///< u = the current set's brake (node budget spent, or x outside its set only by
+               ///< round-off, 1e-9 of a row's terms); admissible in exact arithmetic
   Infeasible,  ///< x is outside every set by more than round-off: the brake, no guarantee
 };
 const char* to_string(FilterOutcome outcome);
