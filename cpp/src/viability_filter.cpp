@@ -53,22 +53,22 @@ int tree_violated(const Set& S, int n, const double* y, double rel, int* stack, 
   while (top > 0) {
     const int id = stack[--top];
     if (++visited > budget) return -2;
-    const double* c = &S.centre[static_cast<std::size_t>(id) * n];
-    const double* r = &S.radius[static_cast<std::size_t>(id) * n];
+    const double* b = &S.box[static_cast<std::size_t>(id) * (2 * n + 2)];
     double v = 0, spread = 0;
     for (int k = 0; k < n; ++k) {
-      v += c[k] * y[k];
-      spread += r[k] * std::abs(y[k]);
+      v += b[2 + k] * y[k];
+      spread += b[2 + n + k] * std::abs(y[k]);
     }
-    if (v + spread <= S.node_hi[id] && v - spread >= S.node_lo[id]) continue;
+    if (v + spread <= b[1] && v - spread >= b[0]) continue;
     const ViabilityTable::Node& nd = S.nodes[id];
     if (nd.leaf) {
-      for (int i = nd.first; i < nd.first + nd.count; ++i) {
+      for (int i = nd.a; i < nd.a + nd.b; ++i) {
         ++visited;
         if (row_violated(S, i, y, n, rel)) return i;
       }
     } else {
-      for (int j = nd.count - 1; j >= 0; --j) stack[top++] = nd.first + j;
+      if (nd.b >= 0) stack[top++] = nd.b;
+      stack[top++] = nd.a;
     }
   }
   return -1;
@@ -271,9 +271,10 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
 // The admissible u of one set closest to un within [lo, hi]. Every row's admissible u is an
 // interval containing the set's interval I, and uc only moves from the nominal towards I, so a row
 // that held at an earlier uc still holds: one pass over the rows, moving uc on each violated row,
-// finds the answer, and a second pass without a move proves it (or finds I empty).
+// finds the answer, and a second pass without a move proves it (or finds I empty). The set x is
+// in (`trusted`) needs no second pass: its I holds the brake, so it is not empty.
 template <bool Flat>
-bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un,
+bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, bool trusted,
                                    double& best) noexcept {
   const Set& S = table_->sets_[set];
   if (lo > hi) return false;
@@ -309,24 +310,25 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un,
       while (top > 0) {
         const int id = stack[--top];
         if (++visited_ > budget_) return over_budget_ = true, false;
-        const double* c = &S.centre[static_cast<std::size_t>(id) * n_];
-        const double* r = &S.radius[static_cast<std::size_t>(id) * n_];
+        const double* b = &S.box[static_cast<std::size_t>(id) * (2 * n_ + 2)];
         double v = 0, spread = 0;
         for (int k = 0; k < n_; ++k) {
-          v += c[k] * y_[k];
-          spread += r[k] * std::abs(y_[k]);
+          v += b[2 + k] * y_[k];
+          spread += b[2 + n_ + k] * std::abs(y_[k]);
         }
-        if (v + spread <= S.node_hi[id] && v - spread >= S.node_lo[id]) continue;
+        if (v + spread <= b[1] && v - spread >= b[0]) continue;
         const ViabilityTable::Node& nd = S.nodes[id];
         if (nd.leaf) {
-          for (int i = nd.first; i < nd.first + nd.count; ++i)
+          for (int i = nd.a; i < nd.a + nd.b; ++i)
             if (!on_row(i)) return false;
         } else {
-          for (int j = nd.count - 1; j >= 0; --j) stack[top++] = nd.first + j;
+          if (nd.b >= 0) stack[top++] = nd.b;
+          stack[top++] = nd.a;
         }
       }
     }
-    if (!moved) {
+    // When x is in this set its brake is in I, so I is not empty and one pass is exact.
+    if (!moved || trusted) {
       best = uc;
       return true;
     }
@@ -392,7 +394,7 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
     const int s = order(i);
     const double lo = std::max(-1.0, un - best_d), hi = std::min(1.0, un + best_d);
     double cand;
-    const bool ok = clamp_in_set<Flat>(s, lo, hi, un, cand);
+    const bool ok = clamp_in_set<Flat>(s, lo, hi, un, !Flat && s == current_, cand);
     if (over_budget_) return brake(FilterOutcome::Brake);
     if (ok && (best_set < 0 || std::abs(cand - un) < best_d)) {
       best_d = std::abs(cand - un), best_u = cand, best_set = s;

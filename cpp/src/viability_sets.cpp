@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <functional>
 #include <sstream>
 
 #include "format.hpp"
@@ -474,33 +475,33 @@ void build_tree(ViabilityTable::Set& S, int n, int block) {
     }
     levels.push_back(std::move(up));
   }
-  // Lay out root level first.
+  // Preorder layout: a node, its first subtree, then its second.
   const int L = static_cast<int>(levels.size());
-  std::vector<int> offset(L);
-  int total = 0;
-  for (int l = L - 1; l >= 0; --l) {
-    offset[l] = total;
-    total += static_cast<int>(levels[l].size());
-  }
-  S.nodes.resize(total);
-  S.centre.resize(static_cast<std::size_t>(total) * n);
-  S.radius.resize(static_cast<std::size_t>(total) * n);
-  S.node_lo.resize(total);
-  S.node_hi.resize(total);
-  for (int l = 0; l < L; ++l) {
-    for (std::size_t i = 0; i < levels[l].size(); ++i) {
-      const Tmp& t = levels[l][i];
-      const int id = offset[l] + static_cast<int>(i);
-      S.nodes[id] = {t.leaf ? t.first : offset[l - 1] + t.first, t.count, t.leaf};
-      for (int k = 0; k < n; ++k) {
-        S.centre[id * n + k] = 0.5 * (t.mn[k] + t.mx[k]);
-        // Rounded up so the bound stays a bound.
-        S.radius[id * n + k] = (0.5 * (t.mx[k] - t.mn[k])) * (1 + 1e-14) + 1e-300;
-      }
-      S.node_lo[id] = t.lo;
-      S.node_hi[id] = t.hi;
+  const std::size_t stride = 2 * n + 2;
+  S.nodes.clear();
+  S.box.clear();
+  std::function<int(int, int)> place = [&](int l, int i) {
+    const Tmp& t = levels[l][i];
+    const int id = static_cast<int>(S.nodes.size());
+    S.nodes.push_back({t.first, t.count, t.leaf ? 1 : 0});
+    S.box.resize(S.box.size() + stride);
+    double* b = &S.box[id * stride];
+    b[0] = t.lo;
+    b[1] = t.hi;
+    for (int k = 0; k < n; ++k) {
+      b[2 + k] = 0.5 * (t.mn[k] + t.mx[k]);
+      // Rounded up so the bound stays a bound.
+      b[2 + n + k] = (0.5 * (t.mx[k] - t.mn[k])) * (1 + 1e-14) + 1e-300;
     }
-  }
+    if (!t.leaf) {
+      const int a = place(l - 1, t.first);
+      const int c = t.count == 2 ? place(l - 1, t.first + 1) : -1;
+      S.nodes[id].a = a;
+      S.nodes[id].b = c;
+    }
+    return id;
+  };
+  place(L - 1, 0);
   S.depth = L;
 }
 
@@ -634,8 +635,7 @@ std::size_t ViabilityTable::bytes() const {
   std::size_t b = sizeof(*this);
   for (const auto& s : sets_) {
     b += sizeof(Set) +
-         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.centre.size() +
-                           s.radius.size() + s.node_lo.size() + s.node_hi.size() + s.gain.size()) +
+         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.box.size() + s.gain.size()) +
          sizeof(std::int32_t) * s.step.size() + s.order.size() + sizeof(Node) * s.nodes.size();
   }
   return b;
@@ -742,10 +742,7 @@ void ViabilityTable::save(const std::string& path) const {
     w.vec(s.step);
     w.vec(s.order);
     w.vec(s.nodes);
-    w.vec(s.centre);
-    w.vec(s.radius);
-    w.vec(s.node_lo);
-    w.vec(s.node_hi);
+    w.vec(s.box);
   }
   const std::uint64_t check = w.sum.h;
   w.f.write(reinterpret_cast<const char*>(&check), sizeof check);
@@ -811,20 +808,17 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::load(const std::string& pa
     r.vec(s.step, big);
     r.vec(s.order, big);
     r.vec(s.nodes, big);
-    r.vec(s.centre, big);
-    r.vec(s.radius, big);
-    r.vec(s.node_lo, big);
-    r.vec(s.node_hi, big);
+    r.vec(s.box, big);
     const std::size_t rows = s.lo.size(), nodes = s.nodes.size();
     bool ok = s.w.size() == rows * n && s.hi.size() == rows && s.step.size() == rows &&
-              s.order.size() == rows && s.centre.size() == nodes * n &&
-              s.radius.size() == nodes * n && s.node_lo.size() == nodes &&
-              s.node_hi.size() == nodes && nodes > 0 && s.depth > 0 && s.depth < 64;
+              s.order.size() == rows && s.box.size() == nodes * (2 * n + 2) && nodes > 0 &&
+              s.depth > 0 && s.depth < 64;
     for (std::size_t j = 0; ok && j < nodes; ++j) {
       const Node& nd = s.nodes[j];
-      ok = nd.count >= 0 && nd.first >= 0 &&
-           (nd.leaf ? std::size_t(nd.first) + nd.count <= rows
-                    : std::size_t(nd.first) + nd.count <= nodes && std::size_t(nd.first) > j);
+      // Children come after their parent (preorder), so the search cannot loop.
+      ok = nd.leaf ? nd.a >= 0 && nd.b >= 0 && std::size_t(nd.a) + nd.b <= rows
+                   : std::size_t(nd.a) > j && std::size_t(nd.a) < nodes &&
+                         (nd.b == -1 || (std::size_t(nd.b) > j && std::size_t(nd.b) < nodes));
     }
     if (!ok) r.fail("is corrupt (set " + std::to_string(i) + " is inconsistent)");
     t->sets_.push_back(std::move(s));

@@ -134,8 +134,10 @@ std::vector<double> random_start(std::mt19937_64& rng, const ViabilityTable& t) 
   const ViabilityBounds& b = t.bounds();
   std::uniform_real_distribution<double> U(-1, 1);
   std::vector<double> x(b.orders, 0.0);
-  const double lo = std::isfinite(b.angle_lower) ? b.angle_lower : b.angle_upper - 2;
-  const double hi = std::isfinite(b.angle_upper) ? b.angle_upper : lo + 2;
+  // Starts within 2 rad of a one-sided angle bound, within ±1 rad without one.
+  const bool lf = std::isfinite(b.angle_lower), uf = std::isfinite(b.angle_upper);
+  const double lo = lf ? b.angle_lower : uf ? b.angle_upper - 2 : -1;
+  const double hi = uf ? b.angle_upper : lo + 2;
   for (int attempt = 0; attempt < 400; ++attempt) {
     x[0] = 0.5 * (lo + hi) + 0.5 * (hi - lo) * U(rng);
     const double shrink = attempt < 200 ? 1.0 : 0.1;
@@ -456,8 +458,7 @@ TEST(Viability, SaveLoadRoundTripAndWrongKeyRefused) {
     EXPECT_EQ(back->set(i).w, t->set(i).w);
     EXPECT_EQ(back->set(i).lo, t->set(i).lo);
     EXPECT_EQ(back->set(i).hi, t->set(i).hi);
-    EXPECT_EQ(back->set(i).centre, t->set(i).centre);
-    EXPECT_EQ(back->set(i).radius, t->set(i).radius);
+    EXPECT_EQ(back->set(i).box, t->set(i).box);
     EXPECT_EQ(back->set(i).gain, t->set(i).gain);
   }
   // Same answers along a driven run.

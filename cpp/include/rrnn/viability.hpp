@@ -63,10 +63,11 @@ struct ViabilityOptions {
 /// joints with equal bounds (std::shared_ptr<const ViabilityTable>).
 class ViabilityTable {
  public:
+  /// Tree node. Leaf: rows [a, a + b). Inner: children a and b (b = −1: none). Nodes are in
+  /// depth-first preorder, so a search walks memory mostly forwards.
   struct Node {
-    int first;  ///< leaf: first row; inner: first child node
-    int count;  ///< leaf: number of rows; inner: number of children (2 or 1)
-    bool leaf;
+    std::int32_t a, b;
+    std::int32_t leaf;
   };
   struct Set {
     Eigen::VectorXd gain;             ///< K (physical), u = −Σ_k gain(k−1)·x_k, k = 1..N−1
@@ -78,8 +79,9 @@ class ViabilityTable {
     std::vector<std::int32_t> step;   ///< n of the row (−1: the G_∞ row)
     std::vector<std::uint8_t> order;  ///< 0: angle, k: order k, N: input of the brake
     std::vector<Node> nodes;          ///< nodes[0] is the root
-    std::vector<double> centre, radius;    ///< nodes × N: box bound on the rows below a node
-    std::vector<double> node_lo, node_hi;  ///< max lo, min hi below a node
+    /// nodes × (2N + 2), one record per node: max lo, min hi of the rows below it, then the
+    /// centre c and radius r of the box around their coefficients: |(w − c)·ŷ| <= Σ r_k |ŷ_k|.
+    std::vector<double> box;
     int depth = 0;
     long rows() const { return static_cast<long>(lo.size()); }
   };
@@ -183,7 +185,8 @@ class ViabilityFilter {
   template <bool Flat>
   FilterOutcome run(const double* x, double u_nominal, double& u) noexcept;
   template <bool Flat>
-  bool clamp_in_set(int set, double lo, double hi, double u_nom, double& best) noexcept;
+  bool clamp_in_set(int set, double lo, double hi, double u_nom, bool trusted,
+                    double& best) noexcept;
   int tighten(int set, int row, double un, double& lo, double& hi, double& uc) noexcept;
   void scaled_parts(const double* x) noexcept;
 

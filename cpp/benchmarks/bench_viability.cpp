@@ -1,0 +1,155 @@
+// Cost of the strict viability filter on a 7-joint arm, N = 5 at h = 1 ms with the paper's circle
+// bounds (2 rad, 0.2, 0.1, 0.1, 0.2, 0.2 rad/s^k) on every joint, one table shared by the joints.
+// Read the ratios to BM_ZohChainStep7 (a plain exact ZOH step of the 7 chains, the cheapest thing
+// a control step does), measured in the same run; the machine is shared, absolute times are noisy.
+//
+//   BM_ZohChainStep7       baseline: ZohChain<5> step of 7 joints
+//   BM_FilterInactive7     7 filter() calls, nominal deep inside (the pass-through path)
+//   BM_FilterActive7       7 filter() calls + chain steps, nominal bang-bang ±2 b_N, so the joints
+//                          ride the boundary of the viable set (counter: clamped fraction)
+//   BM_FilterWorstStep7    the same drive, timing every 7-joint step: counters worst_us, and the
+//                          most rows + nodes one joint visited
+//   BM_TableBuild          build() of the table (counters: bytes, rows)
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "rrnn/cascade.hpp"
+#include "rrnn/viability.hpp"
+
+namespace {
+
+constexpr int kN = 5;
+constexpr int kJoints = 7;
+constexpr double kDt = 1e-3;  // s
+
+rrnn::ViabilityBounds circle_bounds() {
+  rrnn::ViabilityBounds b;
+  b.orders = kN;
+  b.dt = kDt;
+  b.angle_lower = -2;
+  b.angle_upper = 2;
+  b.rate.resize(kN);
+  b.rate << 0.2, 0.1, 0.1, 0.2, 0.2;
+  return b;
+}
+
+const std::shared_ptr<const rrnn::ViabilityTable>& table() {
+  static const std::shared_ptr<const rrnn::ViabilityTable> t =
+      rrnn::ViabilityTable::build(circle_bounds());
+  return t;
+}
+
+using Vec = rrnn::ZohChain<kN>::Vec;
+
+struct Arm {
+  std::vector<rrnn::ViabilityFilter> filters;
+  std::array<Vec, kJoints> x;
+  rrnn::ZohChain<kN> chain{kDt};
+  explicit Arm(double spread) : filters(kJoints, rrnn::ViabilityFilter(table())) {
+    for (int j = 0; j < kJoints; ++j) {
+      x[j].setZero();
+      x[j](0) = spread * (j - 3);  // rad, different start per joint
+      filters[j].reset(x[j].data());
+    }
+  }
+  void integrate(int j, double u) { x[j] = chain.phi * x[j] + chain.gamma * u; }
+};
+
+void BM_ZohChainStep7(benchmark::State& state) {
+  Arm arm(0.1);
+  long i = 0;
+  for (auto _ : state) {
+    const double u = (++i / 500) % 2 ? 1e-3 : -1e-3;
+    for (int j = 0; j < kJoints; ++j) arm.integrate(j, u);
+    benchmark::DoNotOptimize(arm.x);
+  }
+}
+BENCHMARK(BM_ZohChainStep7);
+
+void BM_FilterInactive7(benchmark::State& state) {
+  Arm arm(0.1);
+  // Small nominal inputs, different every step: the state stays deep inside.
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> U(-1e-3, 1e-3);
+  std::vector<double> nominal(4096);
+  for (double& v : nominal) v = U(rng);
+  long i = 0, passed = 0, calls = 0;
+  for (auto _ : state) {
+    for (int j = 0; j < kJoints; ++j) {
+      double u;
+      const auto o = arm.filters[j].filter(arm.x[j].data(), nominal[(i + j) & 4095], u);
+      passed += o == rrnn::FilterOutcome::Passed;
+      ++calls;
+      benchmark::DoNotOptimize(u);
+    }
+    ++i;
+  }
+  state.counters["passed"] = double(passed) / std::max(1l, calls);
+}
+BENCHMARK(BM_FilterInactive7);
+
+// Bang-bang ±2 b_N, each joint on its own period, so the filter clamps most steps.
+double drive(long step, int joint) {
+  const long period = 1500 + 700 * joint;
+  return (step / period) % 2 ? 0.4 : -0.4;
+}
+
+void BM_FilterActive7(benchmark::State& state) {
+  Arm arm(0.25);
+  long i = 0, clamped = 0, calls = 0;
+  for (auto _ : state) {
+    for (int j = 0; j < kJoints; ++j) {
+      double u;
+      const auto o = arm.filters[j].filter(arm.x[j].data(), drive(i, j), u);
+      clamped += o == rrnn::FilterOutcome::Clamped;
+      ++calls;
+      arm.integrate(j, u);
+    }
+    ++i;
+  }
+  state.counters["clamped"] = double(clamped) / std::max(1l, calls);
+}
+BENCHMARK(BM_FilterActive7);
+
+void BM_FilterWorstStep7(benchmark::State& state) {
+  Arm arm(0.25);
+  long i = 0, most_visited = 0, brakes = 0;
+  double worst = 0;
+  for (auto _ : state) {
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int j = 0; j < kJoints; ++j) {
+      double u;
+      const auto o = arm.filters[j].filter(arm.x[j].data(), drive(i, j), u);
+      brakes += o == rrnn::FilterOutcome::Brake || o == rrnn::FilterOutcome::Infeasible;
+      most_visited = std::max(most_visited, arm.filters[j].visited());
+      arm.integrate(j, u);
+    }
+    const auto t1 = std::chrono::steady_clock::now();
+    worst = std::max(worst, std::chrono::duration<double, std::micro>(t1 - t0).count());
+    ++i;
+  }
+  state.counters["worst_us"] = worst;
+  state.counters["most_visited"] = double(most_visited);
+  state.counters["brakes"] = double(brakes);
+}
+BENCHMARK(BM_FilterWorstStep7)->Iterations(120000);
+
+void BM_TableBuild(benchmark::State& state) {
+  std::shared_ptr<const rrnn::ViabilityTable> t;
+  for (auto _ : state) {
+    t = rrnn::ViabilityTable::build(circle_bounds());
+    benchmark::DoNotOptimize(t);
+  }
+  state.counters["bytes"] = double(t->bytes());
+  state.counters["rows"] = double(t->rows());
+}
+BENCHMARK(BM_TableBuild)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+}  // namespace
