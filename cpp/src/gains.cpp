@@ -482,9 +482,9 @@ PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& sha
     if (!(b > 0))
       throw Error(who + ": bound b_" + std::to_string(k) + " of " + order + " is " + fmt(b) + " " +
                   order_unit(k) + ", must be > 0 (+inf for no bound)");
-    if (!(std::isfinite(s) && s >= 0))
+    if (!(s >= 0))
       throw Error(who + ": share s_" + std::to_string(k) + " of " + order + " is " + fmt(s) +
-                  ", must be finite and >= 0 (max|theta_d^(k)| / b_k)");
+                  ", must be >= 0 (max|theta_d^(k)| / b_k; +inf for a zero bound)");
   }
   check_positive(dt_s, who, "dt", " s");
   check_positive(e0_rad, who, "start error e0", " rad");
@@ -526,6 +526,25 @@ PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& sha
     c.binding_order = c.lin_order;
   }
   return c;
+}
+
+PoleChoice choose_pole(const Limits& limits, const Eigen::VectorXd& shares, double dt_s,
+                       double e0_rad, double p_max) {
+  const int n = static_cast<int>(shares.size());
+  check_orders(n, "choose_pole (shares s_1..s_N)");
+  if (limits.orders() < n)
+    throw Error("choose_pole: limits have orders 0.." + std::to_string(limits.orders()) +
+                ", the shares need bounds of orders 1.." + std::to_string(n));
+  Eigen::VectorXd bounds(n);
+  for (int k = 1; k <= n; ++k) {
+    const std::size_t u = static_cast<std::size_t>(k);
+    if (limits.lower[u].size() == 0 || limits.lower[u].size() != limits.upper[u].size())
+      throw Error("choose_pole: limits of order " + std::to_string(k) + " have " +
+                  std::to_string(limits.lower[u].size()) + " lower and " +
+                  std::to_string(limits.upper[u].size()) + " upper entries");
+    bounds(k - 1) = (-limits.lower[u]).cwiseMin(limits.upper[u]).minCoeff();
+  }
+  return choose_pole(bounds, shares, dt_s, e0_rad, p_max);
 }
 
 std::string PoleChoice::to_string() const {

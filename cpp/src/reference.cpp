@@ -1,6 +1,7 @@
 #include "rrnn/reference.hpp"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -329,6 +330,56 @@ Result IkReference::advance(const Path& path, double t) noexcept {
   next_t_valid_ = result == Result::Working;
   next_t_ = t + h;
   return result;
+}
+
+ReferenceProfile profile_reference(const RobotModel& model, const Path& path,
+                                   const Eigen::VectorXd& theta0, const Limits& limits,
+                                   const IkReferenceConfig& config, double tail_s) {
+  IkReference ref(model, config);
+  ref.reset(theta0);
+  const int n = model.n_joints(), orders = config.orders;
+  if (!(std::isfinite(tail_s) && tail_s >= 0))
+    throw Error("profile_reference: tail_s is " + fmt(tail_s) + " s, must be finite and >= 0");
+  if (limits.orders() < orders)
+    throw Error("profile_reference: limits have orders 0.." + std::to_string(limits.orders()) +
+                ", the reference has orders 1.." + std::to_string(orders));
+  for (int k = 1; k <= orders; ++k) {
+    const std::size_t u = static_cast<std::size_t>(k);
+    if (limits.lower[u].size() != n || limits.upper[u].size() != n)
+      throw Error("profile_reference: limits of order " + std::to_string(k) + " have " +
+                  std::to_string(limits.lower[u].size()) + " lower and " +
+                  std::to_string(limits.upper[u].size()) + " upper entries for " +
+                  std::to_string(n) + " joints");
+  }
+  ReferenceProfile profile;
+  profile.orders = orders;
+  profile.peak = Eigen::MatrixXd::Zero(orders + 1, n);
+  const double end = path.duration() + tail_s;
+  // Every t = i dt <= end, with end / dt = 31000.000000000004 still counted as 31000.
+  const long steps = static_cast<long>(std::floor(end / config.dt * (1 + 1e-12))) + 1;
+  for (long i = 0; i < steps; ++i) {
+    const double t = static_cast<double>(i) * config.dt;
+    const Result result = ref.advance(path, t);
+    if (result != Result::Working)
+      throw Error("profile_reference: step " + std::to_string(i) + " at t = " + fmt(t) +
+                  " s failed (" + rrnn::to_string(result) + ")");
+    profile.peak = profile.peak.cwiseMax(ref.derivatives().cwiseAbs());
+    profile.max_task_error = std::max(profile.max_task_error, ref.task_error().norm());
+  }
+  profile.steps = static_cast<int>(steps);
+  profile.shares = Eigen::VectorXd::Zero(orders);
+  for (int k = 1; k <= orders; ++k) {
+    const std::size_t u = static_cast<std::size_t>(k);
+    for (int j = 0; j < n; ++j) {
+      const double b = std::min(-limits.lower[u](j), limits.upper[u](j));
+      if (std::isinf(b)) continue;  // no bound at this order
+      const double share =
+          b > 0 ? profile.peak(k, j) / b
+                : (profile.peak(k, j) > 0 ? std::numeric_limits<double>::infinity() : 0.0);
+      profile.shares(k - 1) = std::max(profile.shares(k - 1), share);
+    }
+  }
+  return profile;
 }
 
 }  // namespace rrnn

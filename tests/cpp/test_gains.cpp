@@ -743,4 +743,26 @@ TEST(ChoosePole, ValidatesArguments) {
             std::string::npos);
 }
 
+TEST(ChoosePole, FromLimitsTakesTheSmallestBoundOverJoints) {
+  rrnn::Limits limits = rrnn::Limits::symmetric(3, {2, 0.2, 0.1, 0.1});
+  limits.upper[2](1) = 0.05;   // joint 2, order 2: the smallest, on the upper side
+  limits.lower[3](0) = -0.04;  // joint 1, order 3: the smallest, on the lower side
+  VectorXd s(3);
+  s << 0.1, 0.2, 0.3;
+  VectorXd b(3);
+  b << 0.2, 0.05, 0.04;
+  const rrnn::PoleChoice from_limits = rrnn::choose_pole(limits, s, 1e-3, 0.1, 10.0);
+  const rrnn::PoleChoice from_vector = rrnn::choose_pole(b, s, 1e-3, 0.1, 10.0);
+  EXPECT_EQ(from_limits.bounds, b);
+  EXPECT_EQ(from_limits.p, from_vector.p);
+  EXPECT_EQ(from_limits.to_string(), from_vector.to_string());
+  const std::string m = thrown([&] { rrnn::choose_pole(limits, VectorXd::Zero(4), 1e-3); });
+  EXPECT_NE(m.find("limits have orders 0..3, the shares need bounds of orders 1..4"),
+            std::string::npos)
+      << m;
+  // An infinite share (zero bound, moving reference) counts as exceeded.
+  s(1) = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(rrnn::choose_pole(b, s, 1e-3).exceeded_orders, std::vector<int>{2});
+}
+
 }  // namespace

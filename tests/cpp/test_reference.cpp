@@ -400,7 +400,15 @@ TEST(IkReference, PresetsAreTrackedToANanometreAndUseTheDesignNoteShares) {
     Eigen::VectorXd shares(5);
     for (int k = 1; k <= 5; ++k)
       shares(k - 1) = run.peak[static_cast<std::size_t>(k)] / preset.bounds(k - 1);
-    const rrnn::PoleChoice pole = rrnn::choose_pole(preset.bounds, shares, 1e-3);
+    // profile_reference computes the same from the paper's Limits.
+    std::vector<double> b = {2.0};
+    for (int k = 0; k < 5; ++k) b.push_back(preset.bounds(k));
+    const rrnn::ReferenceProfile profile = rrnn::profile_reference(
+        iiwa(), preset.path, theta0(), rrnn::Limits::symmetric(7, b), IkReferenceConfig{}, 1.0);
+    EXPECT_EQ(profile.shares, shares);
+    EXPECT_EQ(profile.steps, static_cast<int>(std::lround(preset.path.duration() / 1e-3)) + 1001);
+    EXPECT_LE(profile.max_task_error, 1e-9);
+    const rrnn::PoleChoice pole = rrnn::choose_pole(rrnn::Limits::symmetric(7, b), shares, 1e-3);
     std::string text;
     for (int k = 0; k < 5; ++k) text += (k ? " " : "") + std::to_string(shares(k));
     RecordProperty(preset.name + "_shares", text);

@@ -4,6 +4,8 @@
 
 #include <Eigen/Core>
 
+#include "rrnn/limits.hpp"
+
 namespace rrnn {
 
 // Gain vectors hold k1..kN at indices 0..N-1 (gains(i) is k_(i+1)), N = number of orders, 1..8.
@@ -130,8 +132,14 @@ struct PoleChoice {
 /// shares: s_1..s_N, the fraction of each bound the reference itself uses. e0 (rad): start error;
 /// p_max (1/s): cap. Orders with s_k >= 1 are listed in exceeded_orders and left out of p_lin
 /// rather than giving p <= 0. Throws rrnn::Error unless bounds and shares have the same size
-/// 1..8, every b_k > 0 (not NaN), every s_k finite and >= 0, and dt_s, e0_rad, p_max finite > 0.
+/// 1..8, every b_k > 0 (not NaN), every s_k >= 0 (not NaN; +inf counts as exceeded), and dt_s,
+/// e0_rad, p_max finite > 0.
 PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& shares, double dt_s,
+                       double e0_rad = 0.1, double p_max = 1.0);
+/// The same with b_k, k = 1..N (N = shares.size()), read from `limits`: the smallest over the
+/// joints of min(-lower[k], upper[k]). Throws rrnn::Error if limits has fewer than N orders, or
+/// as above.
+PoleChoice choose_pole(const Limits& limits, const Eigen::VectorXd& shares, double dt_s,
                        double e0_rad = 0.1, double p_max = 1.0);
 
 }  // namespace rrnn

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "rrnn/chain_geometry.hpp"
+#include "rrnn/limits.hpp"
 #include "rrnn/result.hpp"
 #include "rrnn/robot_model.hpp"
 
@@ -145,5 +146,25 @@ class IkReference {
   double next_t_ = 0.0;  // s: t + h of the last advance(path, t)
   bool next_t_valid_ = false;
 };
+
+/// What a reference run along a path asks of each derivative order: the input of choose_pole.
+struct ReferenceProfile {
+  int orders = 0;
+  /// (N + 1) x n: max over the run of |theta_d^(k)| per joint (rad/s^k), row k = 0..N.
+  Eigen::MatrixXd peak;
+  /// s_k = max over joints of peak(k, j) / b_k(j), k = 1..N (index k - 1), with
+  /// b_k(j) = min(-lower[k](j), upper[k](j)); 0 where the bound is infinite.
+  Eigen::VectorXd shares;
+  double max_task_error = 0;  ///< m: max over the run of |r_d - f(theta_d)|
+  int steps = 0;              ///< advance() calls made
+};
+
+/// Runs an IkReference built from `config` along `path` from theta0, at t = i dt for
+/// t in [0, duration + tail_s], and collects the peaks of theta_d^(k) and the shares of `limits`
+/// (which must cover orders 1..N for the model's joints). Throws rrnn::Error for bad arguments or
+/// if a step fails (singular Jacobian, non-finite reference). Allocates; not for the control loop.
+ReferenceProfile profile_reference(const RobotModel& model, const Path& path,
+                                   const Eigen::VectorXd& theta0, const Limits& limits,
+                                   const IkReferenceConfig& config = {}, double tail_s = 1.0);
 
 }  // namespace rrnn
