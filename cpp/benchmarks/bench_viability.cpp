@@ -16,6 +16,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <memory>
 #include <random>
 #include <vector>
@@ -95,10 +96,10 @@ void BM_FilterInactive7(benchmark::State& state) {
 }
 BENCHMARK(BM_FilterInactive7);
 
-// Bang-bang ±2 b_N, each joint on its own period, so the filter clamps most steps.
+// Bang-bang ±2 b_N, then ±b_N, each joint on its own period, so the filter clamps most steps.
 double drive(long step, int joint) {
   const long period = 1500 + 700 * joint;
-  return (step / period) % 2 ? 0.4 : -0.4;
+  return ((step / period) % 2 ? 0.4 : -0.4) * ((step / (3 * period)) % 2 ? 1 : 0.5);
 }
 
 void BM_FilterActive7(benchmark::State& state) {
@@ -118,12 +119,19 @@ void BM_FilterActive7(benchmark::State& state) {
 }
 BENCHMARK(BM_FilterActive7);
 
+double thread_cpu_us() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e6 + ts.tv_nsec * 1e-3;
+}
+
 void BM_FilterWorstStep7(benchmark::State& state) {
   Arm arm(0.25);
   long i = 0, most_visited = 0, brakes = 0;
   double worst = 0;
   for (auto _ : state) {
-    const auto t0 = std::chrono::steady_clock::now();
+    // Thread CPU time: on a shared machine wall time would measure preemption, not the filter.
+    const double t0 = thread_cpu_us();
     for (int j = 0; j < kJoints; ++j) {
       double u;
       const auto o = arm.filters[j].filter(arm.x[j].data(), drive(i, j), u);
@@ -131,8 +139,7 @@ void BM_FilterWorstStep7(benchmark::State& state) {
       most_visited = std::max(most_visited, arm.filters[j].visited());
       arm.integrate(j, u);
     }
-    const auto t1 = std::chrono::steady_clock::now();
-    worst = std::max(worst, std::chrono::duration<double, std::micro>(t1 - t0).count());
+    worst = std::max(worst, thread_cpu_us() - t0);
     ++i;
   }
   state.counters["worst_us"] = worst;

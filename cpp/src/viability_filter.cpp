@@ -264,7 +264,6 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
   const double next = std::clamp(un, lo, hi);
   if (next == uc) return 2;
   uc = next;
-  for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + uc * gamma_[k];
   return 0;
 }
 
@@ -273,29 +272,94 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
 // that held at an earlier uc still holds: one pass over the rows, moving uc on each violated row,
 // finds the answer, and a second pass without a move proves it (or finds I empty). The set x is
 // in (`trusted`) needs no second pass: its I holds the brake, so it is not empty.
+namespace {
+
+// The hot loops with N known at compile time (unrolled, fixed-size).
+template <int N>
+inline bool row_violated_n(const Set& S, int i, const double* y) {
+  const double* w = &S.w[static_cast<std::size_t>(i) * N];
+  double v = 0, size = 1;
+  for (int k = 0; k < N; ++k) {
+    const double t = w[k] * y[k];
+    v += t;
+    size += std::abs(t);
+  }
+  const double tol = kRowTolerance * size;
+  return !(v <= S.hi[i] + tol && v >= S.lo[i] - tol);
+}
+
+template <int N>
+inline bool node_holds_n(const double* b, const double* y, const double* ay) {
+  double v = 0, spread = 0;
+  for (int k = 0; k < N; ++k) {
+    v += b[2 + k] * y[k];
+    spread += b[2 + N + k] * ay[k];
+  }
+  return v + spread <= b[1] && v - spread >= b[0];
+}
+
+}  // namespace
+
 template <bool Flat>
 bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, bool trusted,
                                    double& best) noexcept {
+  switch (n_) {
+    case 2:
+      return clamp_n<Flat, 2>(set, lo, hi, un, trusted, best);
+    case 3:
+      return clamp_n<Flat, 3>(set, lo, hi, un, trusted, best);
+    case 4:
+      return clamp_n<Flat, 4>(set, lo, hi, un, trusted, best);
+    case 5:
+      return clamp_n<Flat, 5>(set, lo, hi, un, trusted, best);
+    case 6:
+      return clamp_n<Flat, 6>(set, lo, hi, un, trusted, best);
+    case 7:
+      return clamp_n<Flat, 7>(set, lo, hi, un, trusted, best);
+    default:
+      return clamp_n<Flat, 8>(set, lo, hi, un, trusted, best);
+  }
+}
+
+// The admissible u of one set closest to un within [lo, hi]. Every row's admissible u is an
+// interval containing the set's interval I, and uc only moves from the nominal towards I, so a row
+// that held at an earlier uc still holds: one pass over the rows, moving uc on each violated row,
+// finds the answer, and a second pass without a move proves it (or finds I empty). The set x is
+// in (`trusted`) needs no second pass: its I holds the brake, so it is not empty.
+template <bool Flat, int N>
+bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool trusted,
+                              double& best) noexcept {
   const Set& S = table_->sets_[set];
   if (lo > hi) return false;
   double uc = std::clamp(un, lo, hi);
-  for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + uc * gamma_[k];
+  double ay[N];
+  auto place = [&] {
+    for (int k = 0; k < N; ++k) {
+      y_[k] = y0_[k] + uc * gamma_[k];
+      ay[k] = std::abs(y_[k]);
+    }
+  };
+  place();
   if (!Flat && warm_[set] >= 0) {
     ++visited_;
-    if (row_violated(S, warm_[set], y_.data(), n_, kRowTolerance) &&
-        tighten(set, warm_[set], un, lo, hi, uc) == 1)
-      return false;
+    if (row_violated_n<N>(S, warm_[set], y_.data())) {
+      if (tighten(set, warm_[set], un, lo, hi, uc) == 1) return false;
+      place();
+    }
   }
   const int rows = static_cast<int>(S.lo.size());
+  const double* box = S.box.data();
+  const ViabilityTable::Node* nodes = S.nodes.data();
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
     auto on_row = [&](int i) {  // false: the set's interval is empty
       ++visited_;
-      if (!row_violated(S, i, y_.data(), n_, kRowTolerance)) return true;
+      if (!row_violated_n<N>(S, i, y_.data())) return true;
       const int r = tighten(set, i, un, lo, hi, uc);
       if (r == 1) return false;
       if (r == 0) {
         moved = true;
+        place();
         if (!Flat) warm_[set] = i;
       }
       return true;
@@ -310,14 +374,9 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, boo
       while (top > 0) {
         const int id = stack[--top];
         if (++visited_ > budget_) return over_budget_ = true, false;
-        const double* b = &S.box[static_cast<std::size_t>(id) * (2 * n_ + 2)];
-        double v = 0, spread = 0;
-        for (int k = 0; k < n_; ++k) {
-          v += b[2 + k] * y_[k];
-          spread += b[2 + n_ + k] * std::abs(y_[k]);
-        }
-        if (v + spread <= b[1] && v - spread >= b[0]) continue;
-        const ViabilityTable::Node& nd = S.nodes[id];
+        if (node_holds_n<N>(box + static_cast<std::size_t>(id) * (2 * N + 2), y_.data(), ay))
+          continue;
+        const ViabilityTable::Node& nd = nodes[id];
         if (nd.leaf) {
           for (int i = nd.a; i < nd.a + nd.b; ++i)
             if (!on_row(i)) return false;

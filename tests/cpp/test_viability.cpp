@@ -11,11 +11,14 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <functional>
+#include <iterator>
 #include <memory>
 #include <random>
 #include <sstream>
@@ -419,6 +422,7 @@ TEST(Viability, TreeSearchEqualsFlatScan) {
     const auto t = ViabilityTable::build(b);
     const Chain chain(n, b.dt);
     ViabilityFilter tree(t), flat(t);
+    tree.set_budget(LONG_MAX);  // the budget's brake would be a legitimate difference
     std::vector<double> x = random_start(rng, *t);
     ASSERT_TRUE(tree.reset(x.data()));
     ASSERT_TRUE(flat.reset(x.data()));

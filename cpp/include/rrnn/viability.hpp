@@ -46,13 +46,13 @@ struct ViabilityOptions {
   /// Margin of the single "final resting angle" row (x_0 + G_∞ z), as a fraction of the angle
   /// scale (half the angle range when both sides are finite). Position rows whose distance to the
   /// G_∞ row is below the margin are dropped; a smaller margin means more rows, a larger one a
-  /// smaller set.
-  double position_margin = 1e-4;
+  /// smaller set (1e-3 of ±2 rad: the joints stop at least 2 mrad short of the angle bound).
+  double position_margin = 1e-3;
   /// Brake family: R = factor · ρ* for each factor, ρ* maximising the smallest bound fraction
   /// the brake can reach along each order's axis.
   std::vector<double> rho_factors = {1.0, 1e-2, 1e-4};
   /// Rows per leaf of the search tree.
-  int block_rows = 16;
+  int block_rows = 8;
   /// Longest allowed horizon (steps) of one output-admissible set; beyond it build() throws.
   long max_horizon = 4000000;
 };
@@ -173,7 +173,9 @@ class ViabilityFilter {
   /// Tree nodes plus rows tested by the last filter() call.
   long visited() const { return visited_; }
   int current_set() const { return current_; }
-  /// Budget of visited() per call; beyond it filter() returns the current set's brake.
+  /// Budget of visited() per call (default 2000, about 20 µs); beyond it filter() returns the
+  /// current set's brake, which is admissible. At N = 5, 1 ms, circle bounds, driven at the
+  /// boundary, 3e-5 of the calls need more than 1000 and none more than 2000.
   void set_budget(long budget) { budget_ = budget; }
   long budget() const { return budget_; }
   const ViabilityTable& table() const { return *table_; }
@@ -187,6 +189,8 @@ class ViabilityFilter {
   template <bool Flat>
   bool clamp_in_set(int set, double lo, double hi, double u_nom, bool trusted,
                     double& best) noexcept;
+  template <bool Flat, int N>
+  bool clamp_n(int set, double lo, double hi, double u_nom, bool trusted, double& best) noexcept;
   int tighten(int set, int row, double un, double& lo, double& hi, double& uc) noexcept;
   void scaled_parts(const double* x) noexcept;
 
@@ -194,7 +198,7 @@ class ViabilityFilter {
   int n_ = 1;
   int current_ = -1;
   long visited_ = 0;
-  long budget_ = 200000;
+  long budget_ = 2000;
   bool over_budget_ = false;
   double gap_ = 0;    // how empty (in units of b_N) the last set's interval came out
   double u_max_ = 0;  // b_N, rad/s^N
