@@ -100,7 +100,7 @@ IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& confi
     rot_k2_.push_back(joint.rotation * k * k);
     rot_axis_.push_back(joint.rotation * joint.axis);
     offset_.push_back(joint.translation);
-    prismatic_.push_back(joint.prismatic);
+    prismatic_.push_back(joint.prismatic ? 1 : 0);
   }
   const std::size_t cells = static_cast<std::size_t>(n_) * static_cast<std::size_t>(s);
   q_.assign(cells, 0.0);
@@ -245,6 +245,7 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
       gram.diagonal().array() += config_.damping * config_.damping;
       gram0_.compute(gram);
       if (gram0_.info() != Eigen::Success) return false;
+      gram0_inverse_ = gram0_.solve(Eigen::Matrix3d::Identity());
     }
 
     // rhs = r_d' + K_r (r_d - f) - J z, with z the null-space pull; G y = rhs, theta' = J^T y + z.
@@ -256,7 +257,7 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
       for (int i = 0; i <= m; ++i) rhs.noalias() -= jac_[i].lazyProduct(null_series_[m - i]);
     }
     for (int i = 1; i <= m; ++i) rhs.noalias() -= gram_[i] * y_[m - i];
-    y_[m] = gram0_.solve(rhs);
+    y_[m].noalias() = gram0_inverse_ * rhs;
     const double inv = 1.0 / (m + 1);
     for (int j = 0; j < n_; ++j) {
       double v = null_space_ ? null_series_[m](j) : 0.0;

@@ -120,7 +120,7 @@ class IkReference {
   // Per joint: R_j, R_j [a_j]x, R_j [a_j]x^2, R_j a_j and p_j (constants of the chain).
   std::vector<Eigen::Matrix3d> rot_, rot_k_, rot_k2_;
   std::vector<Eigen::Vector3d> rot_axis_, offset_;
-  std::vector<bool> prismatic_;
+  std::vector<char> prismatic_;  // not vector<bool>: read in the inner loops
 
   // Series workspace, index [j * (M + 1) + m]: joint angle, sin, cos; frame rotation after the
   // joint, joint motion E_j = R_j M_j(q_j), frame origin, world axis, tip minus origin.
@@ -133,7 +133,8 @@ class IkReference {
   std::vector<Eigen::Matrix3Xd> jac_;                         // 3 x n, index m
   std::vector<Eigen::VectorXd> null_series_;                  // n, index m
   Eigen::LLT<Eigen::Matrix3d> gram0_;
-  Eigen::MatrixXd series_[2];  // (M + 1) x n: a_0..a_M; [current] at t, [1 - current] at t + h
+  Eigen::Matrix3d gram0_inverse_;  // G_0^-1: every coefficient of y is then one product
+  Eigen::MatrixXd series_[2];      // (M + 1) x n: a_0..a_M; [current] at t, [1 - current] at t + h
   int current_ = 0;
 
   Eigen::VectorXd theta_, compensation_, next_theta_, next_compensation_;

@@ -33,8 +33,9 @@ inline void sincos(const double* x, double* s, double* c, int m) noexcept {
     ds += jx * c[m - j];
     dc -= jx * s[m - j];
   }
-  s[m] = ds / m;
-  c[m] = dc / m;
+  const double inv = 1.0 / m;
+  s[m] = ds * inv;
+  c[m] = dc * inv;
 }
 
 }  // namespace rrnn::taylor
