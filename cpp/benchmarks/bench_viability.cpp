@@ -127,23 +127,36 @@ double thread_cpu_us() {
 
 void BM_FilterWorstStep7(benchmark::State& state) {
   Arm arm(0.25);
-  long i = 0, most_visited = 0, brakes = 0;
-  double worst = 0;
+  long i = 0, most_visited = 0, most_visited_step = 0, brakes = 0;
+  std::vector<double> times;
+  times.reserve(static_cast<std::size_t>(state.max_iterations));
   for (auto _ : state) {
     // Thread CPU time: on a shared machine wall time would measure preemption, not the filter.
     const double t0 = thread_cpu_us();
+    long visited = 0;
     for (int j = 0; j < kJoints; ++j) {
       double u;
       const auto o = arm.filters[j].filter(arm.x[j].data(), drive(i, j), u);
       brakes += o == rrnn::FilterOutcome::Brake || o == rrnn::FilterOutcome::Infeasible;
       most_visited = std::max(most_visited, arm.filters[j].visited());
+      visited += arm.filters[j].visited();
       arm.integrate(j, u);
     }
-    worst = std::max(worst, thread_cpu_us() - t0);
+    times.push_back(thread_cpu_us() - t0);
+    most_visited_step = std::max(most_visited_step, visited);
     ++i;
   }
-  state.counters["worst_us"] = worst;
-  state.counters["most_visited"] = double(most_visited);
+  std::sort(times.begin(), times.end());
+  auto quantile = [&](double q) {
+    return times[std::min(times.size() - 1, static_cast<std::size_t>(q * times.size()))];
+  };
+  // The maximum includes interrupts and page faults charged to the thread; the high quantiles
+  // and the most rows + nodes visited in one 7-joint step describe the filter itself.
+  state.counters["worst_us"] = times.back();
+  state.counters["p99.99_us"] = quantile(0.9999);
+  state.counters["p99.9_us"] = quantile(0.999);
+  state.counters["most_visited_joint"] = double(most_visited);
+  state.counters["most_visited_step"] = double(most_visited_step);
   state.counters["brakes"] = double(brakes);
 }
 BENCHMARK(BM_FilterWorstStep7)->Iterations(120000);

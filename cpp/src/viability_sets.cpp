@@ -564,11 +564,10 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
   for (double lr = -8; lr <= 8.001; lr += 1.0) {
     const double v = objective(lr);
     grid.push_back(v);
-    // Once a step up in ρ gains nothing, the brakes only get lazier (and their horizons longer):
-    // the plateau's low end has been bracketed.
-    const bool flat = best > 0 && v < 1.001 * best;
+    // The fraction cannot exceed 1 (the box itself); once it is reached, or once it falls past
+    // its peak, larger ρ only gives lazier brakes with longer horizons.
     if (v > best) best = v, best_lr = lr;
-    if (flat) break;
+    if (best >= 0.999 || (best > 0 && v < 0.999 * best)) break;
   }
   if (best > 0) {
     int first = 0;

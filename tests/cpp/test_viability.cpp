@@ -301,10 +301,10 @@ TEST(Viability, RandomBoundsNeverLeaveTheBounds) {
     EXPECT_GT(tally.clamped, 0) << where;
     EXPECT_LE(tally.worst_ratio, 1.0) << where;
     std::printf(
-        "[ viability ] %s: %ld steps, clamped %ld, round-off brakes %ld, max visited %ld, "
-        "worst sample ratio %.9f\n",
+        "[ viability ] %s: %ld steps, clamped %ld, brakes (budget or round-off) %ld, max "
+        "visited %ld, worst sample ratio %.9f, worst inter-sample excess %.3g of a bound\n",
         where.c_str(), tally.steps, tally.clamped, tally.brake, tally.max_visited,
-        tally.worst_ratio);
+        tally.worst_ratio, tally.worst_inter);
   }
 }
 
