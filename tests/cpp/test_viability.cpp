@@ -173,7 +173,7 @@ const char* drive_name(Drive d) {
 struct Tally {
   long steps = 0, violations = 0, inter_sample = 0, infeasible = 0, brake = 0, clamped = 0;
   long max_visited = 0;
-  double worst_ratio = 0, worst_inter = 0;
+  double worst_ratio = 0, worst_state = 0, worst_inter = 0;
   std::string first_failure;
 };
 
@@ -255,10 +255,15 @@ void run_case(const std::shared_ptr<const ViabilityTable>& t, const std::vector<
     }
     chain.step(x, u);
     if (!(x[0] <= b.angle_upper && x[0] >= b.angle_lower)) ++tally.violations, fail("angle", s);
+    if (std::isfinite(b.angle_lower) && std::isfinite(b.angle_upper)) {
+      const double mid = 0.5 * (b.angle_lower + b.angle_upper);
+      tally.worst_state = std::max(tally.worst_state,
+                                   std::abs(x[0] - mid) / (0.5 * (b.angle_upper - b.angle_lower)));
+    }
     for (int k = 1; k < n; ++k) {
       const double bk = bound(b, k);
       if (!(std::abs(x[k]) <= bk)) ++tally.violations, fail("order " + std::to_string(k), s);
-      if (std::isfinite(bk)) tally.worst_ratio = std::max(tally.worst_ratio, std::abs(x[k]) / bk);
+      if (std::isfinite(bk)) tally.worst_state = std::max(tally.worst_state, std::abs(x[k]) / bk);
     }
   }
 }
@@ -300,11 +305,16 @@ TEST(Viability, RandomBoundsNeverLeaveTheBounds) {
     // The drives are adversarial: the filter must actually have acted.
     EXPECT_GT(tally.clamped, 0) << where;
     EXPECT_LE(tally.worst_ratio, 1.0) << where;
+    // States keep the stated tightening: at most 1 − 1e-6 of a bound, less the row tolerance
+    // (1e-12 of a row's terms; 1e-9 once the brake takes over from a state outside by round-off).
+    EXPECT_LE(tally.worst_state, 1 - 1e-6 + 1e-9)
+        << where << "; excess over 1 - 1e-6: " << tally.worst_state - (1 - 1e-6);
     std::printf(
         "[ viability ] %s: %ld steps, clamped %ld, brakes (budget or round-off) %ld, max "
-        "visited %ld, worst sample ratio %.9f, worst inter-sample excess %.3g of a bound\n",
+        "visited %ld, worst state sample 1 - %.3g of its bound, worst inter-sample excess %.3g "
+        "of a bound\n",
         where.c_str(), tally.steps, tally.clamped, tally.brake, tally.max_visited,
-        tally.worst_ratio, tally.worst_inter);
+        1 - tally.worst_state, tally.worst_inter);
   }
 }
 
