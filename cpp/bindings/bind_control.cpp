@@ -99,6 +99,23 @@ Eigen::Vector3d vec3(const Eigen::VectorXd& v, const char* name) {
   return v;
 }
 
+/// Why a Python step failed, in words: which quantity, what shape or value.
+std::string step_failure(const PyController& p, const TaskReference& ref, const JointState& s,
+                         Result r) {
+  const int N = p.controller->orders(), n = p.controller->model().n_joints();
+  if (s.derivatives.rows() != N + 1 || s.derivatives.cols() != n || s.compensation.size() != n) {
+    return "step: the state has derivatives of shape (" + std::to_string(s.derivatives.rows()) +
+           ", " + std::to_string(s.derivatives.cols()) + ") and compensation of " +
+           std::to_string(s.compensation.size()) + "; this controller needs (" +
+           std::to_string(N + 1) + ", " + std::to_string(n) + ") and " + std::to_string(n) +
+           " (make it with initial_state)";
+  }
+  if (!ref.position.allFinite()) return "step: the reference position (m) is not finite";
+  if (!ref.velocity.allFinite()) return "step: the reference velocity (m/s) is not finite";
+  return std::string("step: ") + to_string(r) + ": the new state would not be finite (unstable "
+                     "gains or an unreachable reference?); the state is unchanged";
+}
+
 py::dict stats_dict(const OrderStats& s) {
   py::dict d;
   d["available"] = s.available;
@@ -132,6 +149,7 @@ void bind_control(py::module_& m) {
       .def(py::init<>())
       .def_static("symmetric", &Limits::symmetric, py::arg("n_joints"), py::arg("bounds"),
                   "+-bounds[k] for every joint at order k.")
+
       .def_property_readonly(
           "lower", [](const Limits& L) { return stack(L.lower, L.n_joints()); },
           "(N + 1, n) lower bounds")
@@ -183,12 +201,13 @@ void bind_control(py::module_& m) {
           "step",
           [](PyController& p, const TaskReference& ref, JointState& s) -> const StepOutput& {
             const Result r = p.controller->step(ref, s, p.output);
-            if (is_error(r)) throw Error(std::string("step: ") + to_string(r));
+            if (is_error(r)) throw Error(step_failure(p, ref, s, r));
             return p.output;
           },
           py::arg("reference"), py::arg("state"), py::return_value_policy::copy,
           "One control period: advances `state` in place, returns what the step reported; "
           "raises RrnnError for a wrong shape, a non-finite reference or a non-finite result.")
+
       .def("__repr__", [](const PyController& p) { return p.controller->to_string(); });
 
   m.def("order_name", &order_name, py::arg("k"));
@@ -305,6 +324,9 @@ void bind_control(py::module_& m) {
       .field("q0", &SimulationOptions::q0, "(n,) start at rest (rad)")
       .finish();
 
+  m.def("fd_steps", &fd_steps, py::arg("fd_spacing"), py::arg("dt"),
+        "H / dt for a finite-difference spacing H (s) that is a whole multiple of dt (s).");
+
   py::class_<PyProgress>(m, "Progress", "Control steps done by a running simulate().")
       .def(py::init<>())
       .def_property_readonly(
@@ -354,6 +376,26 @@ void bind_control(py::module_& m) {
       },
       py::arg("controller"), py::arg("path"), py::arg("options"), py::arg("progress") = nullptr,
       py::arg("cancel") = nullptr);
+
+  // Wrong argument types raise RrnnError too (after the overloads above are all defined).
+  py::object limits = m.attr("Limits"), controller = m.attr("Controller"), path = m.attr("Path");
+  guard_arguments(limits, "__init__", "lower and upper bounds of shape (orders + 1, n_joints), "
+                  "rad/s^k", Callable::Method);
+  guard_arguments(limits, "symmetric", "n_joints and one bound per order (rad/s^k)",
+                  Callable::Static);
+  guard_arguments(controller, "initial_state", "q0, one angle per joint (rad)", Callable::Method);
+  guard_arguments(controller, "step", "a TaskReference and the JointState of initial_state",
+                  Callable::Method);
+  guard_arguments(path, "circle", "start (3,) m, radius (m), duration (s), timing name",
+                  Callable::Static);
+  guard_arguments(path, "square", "start (3,) m, side (m), duration (s), timing name",
+                  Callable::Static);
+  guard_arguments(path, "line", "start and end (3,) m, duration (s), timing name",
+                  Callable::Static);
+  guard_arguments(path, "waypoints", "points (m, 3) in m, duration (s), timing name",
+                  Callable::Static);
+  guard_arguments(m, "simulate", "a Controller, a Path and SimulationOptions",
+                  Callable::Function);
 }
 
 }  // namespace rrnn::py_bind

@@ -7,6 +7,7 @@
 #include <pybind11/stl.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <string>
 #include <type_traits>
@@ -130,6 +131,59 @@ class StructBinder {
   std::string name_;
   std::vector<std::string> fields_;
 };
+
+/// pybind11 answers arguments of the wrong type with a TypeError of its own ("incompatible
+/// function arguments"); this re-binds `scope.name` so that such a call raises the package's one
+/// error instead, saying what was expected. The original overloads, docstring and signature
+/// lines are kept. kind: a method or __init__ (self first), a static method, or a function.
+enum class Callable { Method, Static, Function };
+
+template <class Scope>
+void guard_arguments(Scope& scope, const char* name, const std::string& expected, Callable kind) {
+  const py::object original = scope.attr(name);
+  const std::string label = name;
+  auto translate = [label, expected](py::error_already_set& e, const py::args& args) {
+    if (e.matches(PyExc_TypeError) &&
+        std::string(e.what()).find("incompatible") != std::string::npos) {
+      // One line: numpy's repr of a 2-D array spans several.
+      std::string got;
+      for (char c : std::string(py::repr(args))) {
+        const bool space = std::isspace(static_cast<unsigned char>(c));
+        if (!(space && !got.empty() && got.back() == ' ')) got += space ? ' ' : c;
+      }
+      throw Error(label + ": expected " + expected + ", got " + got);
+    }
+    throw;
+  };
+  const py::object doc = original.attr("__doc__");
+  // The wrapper's own "(*args, **kwargs)" signature would hide the original's.
+  py::options options;
+  options.disable_function_signatures();
+  if (kind == Callable::Method) {
+    scope.attr(name) = py::cpp_function(
+        [original, translate](py::object self, py::args args, py::kwargs kw) -> py::object {
+          try {
+            return original(self, *args, **kw);
+          } catch (py::error_already_set& e) {
+            translate(e, args);
+            throw;
+          }
+        },
+        py::name(name), py::is_method(scope), py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
+  } else {
+    py::cpp_function f(
+        [original, translate](py::args args, py::kwargs kw) -> py::object {
+          try {
+            return original(*args, **kw);
+          } catch (py::error_already_set& e) {
+            translate(e, args);
+            throw;
+          }
+        },
+        py::name(name), py::scope(scope), py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
+    scope.attr(name) = kind == Callable::Static ? py::object(py::staticmethod(f)) : py::object(f);
+  }
+}
 
 /// Limits as (orders + 1, n) arrays, or from them.
 Limits limits_from(const Eigen::MatrixXd& lower, const Eigen::MatrixXd& upper);

@@ -60,6 +60,16 @@ double binomial(int n, int k) {
 
 }  // namespace
 
+long fd_steps(double fd_spacing, double dt) {
+  const double ratio = fd_spacing / dt;
+  const long steps = std::isfinite(ratio) ? std::lround(ratio) : 0;
+  if (!(fd_spacing > 0) || steps < 1 || std::abs(steps * dt - fd_spacing) > 1e-9 * fd_spacing) {
+    throw Error("simulate: finite-difference spacing H = " + fmt(fd_spacing) +
+                " s must be a positive multiple of dt = " + fmt(dt) + " s");
+  }
+  return steps;
+}
+
 Trace simulate(Controller& controller, const Path& path, const SimulationOptions& o) {
   const RobotModel& model = controller.model();
   const int n = model.n_joints();
@@ -85,12 +95,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
                 "and every order the controller " + controller.name() + " commands)");
   }
   o.limits.validate(n, N, model.joint_names());
-  const long fd_every = std::lround(o.fd_spacing / dt);
-  if (!(o.fd_spacing > 0) || fd_every < 1 ||
-      std::abs(fd_every * dt - o.fd_spacing) > 1e-9 * o.fd_spacing) {
-    throw Error("simulate: finite-difference spacing H = " + fmt(o.fd_spacing) +
-                " s must be a positive multiple of dt = " + fmt(dt) + " s");
-  }
+  const long fd_every = fd_steps(o.fd_spacing, dt);
   const double H = fd_every * dt;
   JointState state = controller.initial_state(o.q0);
   // A run is bounded by what one process can step and hold: refuse more than kMaxSteps steps or

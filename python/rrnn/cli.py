@@ -9,6 +9,7 @@ code 2, before anything is written; output files are written atomically.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import sys
 import threading
@@ -33,6 +34,24 @@ class CliError(click.ClickException):
 
 def _one_line(text) -> str:
     return " ".join(str(text).split()).removeprefix("rrnn: ")
+
+
+class _PositiveNumber(click.ParamType):
+    """A finite number > 0 (click's FloatRange lets nan and inf through)."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not (math.isfinite(number) and number > 0):
+            self.fail(f"{value!r} is not a finite number > 0", param, ctx)
+        return number
+
+
+POSITIVE = _PositiveNumber()
 
 
 def _fail(message: str):
@@ -125,7 +144,9 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
             fields["duration"] = SECONDS_PER_METRE * length
     scenario = _library("--urdf" if urdf else "", Scenario.preset, path, **fields)
     if q0 is not None:
-        scenario = scenario.replace(q0=_parse_floats(q0, "--q0", "comma-separated joint angles in rad"))
+        angles = _parse_floats(q0, "--q0", "comma-separated joint angles in rad")
+        scenario = scenario.replace(q0=angles)
+        _library("--q0", scenario.start)
     if limits_file is not None:
         robot = scenario.robot
         bounds = _library(f"--limits {limits_file}", lf.load_limits, limits_file, robot.n_joints,
@@ -137,6 +158,8 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
         _library(shown_gains, scenario._gains)
     _library(f"--limits {limits_file}" if limits_file else "--orders", scenario.limits)
     _library(f"--waypoints {waypoints_file}" if waypoints_file else "--path", scenario.make_path)
+    spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
+    _library(f"--fd-spacing {spacing:g}", rrnn._core.fd_steps, spacing, scenario.dt)
     setup = _library("", scenario.build)
     built = _library(shown_gains if method == "rrnn" else "--method " + method,
                      setup.controller.make, setup.robot._core)
@@ -223,6 +246,8 @@ _q0_option = click.option("--q0", default=None, metavar="Q1,…,Qn",
 def info(urdf, tip) -> None:
     """Print the robot (joints, limits in rad and rad/s, tip at its home pose in m) and the
     default scenario of `rrnn simulate`."""
+    if tip is not None and urdf is None:
+        _fail("--tip needs --urdf")
     s = _library("--urdf", Scenario, urdf=urdf, tip=tip)
     robot = s.robot
     pos, vel = robot.position_limits, robot.velocity_limits
@@ -255,11 +280,11 @@ def info(urdf, tip) -> None:
 _timing_option = click.option(
     "--timing", type=click.Choice(TIMINGS), default=None,
     help="Time law along the path: smooth (degree-11 smoothstep, default), sin2, const.")
-_dt_option = click.option("--dt", type=click.FloatRange(min=0, min_open=True), default=None,
+_dt_option = click.option("--dt", type=POSITIVE, default=None,
                           metavar="S",
                           help=f"Control step in s (default {rrnn.Rrnn().dt:g}).")
 _duration_option = click.option(
-    "--duration", type=click.FloatRange(min=0, min_open=True), default=None, metavar="S",
+    "--duration", type=POSITIVE, default=None, metavar="S",
     help="Duration of the motion in s (default: the preset's, circle 30 s, square 40 s).")
 _orders_option = click.option(
     "--orders", "-N", type=click.IntRange(1, MAX_ORDERS), default=rrnn.Rrnn().orders,
@@ -291,9 +316,9 @@ _quiet_option = click.option(
               help="Add J⁺ṙ_d inside the first target (RRNN and RNN; default off).")
 @_dt_option
 @_duration_option
-@click.option("--size", type=click.FloatRange(min=0, min_open=True), default=None, metavar="M",
+@click.option("--size", type=POSITIVE, default=None, metavar="M",
               help="Circle radius, square side or line length in m (default: the preset's).")
-@click.option("--fd-spacing", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--fd-spacing", type=POSITIVE, default=None,
               metavar="S", help="Spacing H in s of the finite-difference metrics, a multiple of "
                                 f"--dt (default {rrnn.SimulationOptions().fd_spacing:g}).")
 @click.option("--limits", "limits_file", type=click.Path(dir_okay=False, path_type=Path),
@@ -321,12 +346,20 @@ _quiet_option = click.option(
               help="Run RRNN gains that check_gains proves unstable (they diverge).")
 @click.option("--seed", type=int, default=None, metavar="N",
               help="Recorded with the run (metrics and log); nothing in a run is random.")
-@click.option("--log-rate", type=click.FloatRange(min=0, min_open=True), default=None,
+@click.option("--live", is_flag=True,
+              help="After the run, serve it to the Foxglove app over a WebSocket (ws://HOST:PORT, "
+                   "open it with 'Open connection' in Foxglove), paced at real time × --speed; "
+                   "Ctrl-C ends it. The log is written too.")
+@click.option("--speed", type=POSITIVE, default=1.0, show_default=True, metavar="X",
+              help="Playback rate of --live: simulated seconds per wall-clock second.")
+@click.option("--port", type=click.IntRange(0, 65535), default=8765, show_default=True,
+              help="TCP port of --live (0: any free port).")
+@click.option("--log-rate", type=POSITIVE, default=None,
               metavar="HZ", help="Sample rate of the joint states in the log in Hz (default: "
                                  "every recorded step).")
 def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration, size,
              fd_spacing, limits_file, waypoints_file, urdf, tip, q0, out, figures_dir, as_json,
-             quiet, allow_unstable, seed, log_rate) -> None:
+             quiet, allow_unstable, seed, live, speed, port, log_rate) -> None:
     """Simulate one method on one path and write an MCAP log.
 
     The defaults reproduce the paper's task (§5.1: bounds, path size and duration of the preset
@@ -352,9 +385,11 @@ def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration
 
     from rrnn import log
 
+    done = [0.0]
     written = _library(f"--out {out}", progress.run_with_progress,
-                       lambda: log.write(trace, out, rate_hz=log_rate), f"writing {out}",
-                       progress.enabled(quiet))
+                       lambda: log.write(trace, out, rate_hz=log_rate,
+                                         progress=lambda f: done.__setitem__(0, f)),
+                       f"writing {out}", progress.enabled(quiet), fraction=lambda: done[0])
     outputs = [Path(written)]
     if figures_dir is not None:
         outputs += _save_figures([trace], figures_dir, "--figures")
@@ -364,6 +399,13 @@ def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration
         click.echo(report.summary_text(trace))
     for f in outputs:
         _status(f"wrote {f}", quiet)
+    if live:
+        from rrnn import live as live_view
+
+        _library("--live", live_view.serve, trace, speed=speed, port=port, rate_hz=log_rate,
+                 wait_for_client=True, linger_s=None,
+                 on_start=lambda p: _status(f"live view: ws://127.0.0.1:{p} (Ctrl-C ends it)",
+                                            False))
 
 
 @main.command()

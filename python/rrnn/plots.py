@@ -96,6 +96,35 @@ def _cube_limits(ax, points: np.ndarray) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
+#: A drawn line keeps at most about this many points: a 40 000-sample trace then renders in a
+#: fraction of the time, and the peaks survive (see `envelope`).
+MAX_POINTS = 2000
+
+
+def envelope(t, values, max_points: int = MAX_POINTS):
+    """Thin a time series for drawing without hiding a peak: in each of max_points/2 buckets keep
+    the samples with the smallest and the largest value (per column), in time order. `values`
+    (T,) or (T, m); returns (t, values) of the kept samples (all of them when T is small)."""
+    t = np.asarray(t)
+    v = np.asarray(values)
+    if len(t) <= max_points:
+        return t, v
+    columns = v.reshape(len(t), -1)
+    # Each bucket keeps two samples per column: the budget is shared by the columns.
+    buckets = np.array_split(np.arange(len(t)), max(1, max_points // (2 * columns.shape[1])))
+    keep = set()
+    for b in buckets:
+        keep.update(b[np.argmin(columns[b], axis=0)].tolist())
+        keep.update(b[np.argmax(columns[b], axis=0)].tolist())
+    idx = np.array(sorted(keep | {0, len(t) - 1}))
+    return t[idx], v[idx]
+
+
+def _thin_path(points: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
+    step = max(1, len(points) // max_points)
+    return np.vstack([points[::step], points[-1:]])
+
+
 def tracking_figure(traces_or_trace) -> Figure:
     """Fig. 2: per trace, one column: the tool path (solid) against the desired path (dashed) in
     3D (m), and below it the position error e = r − r_d over time (mm): e_x, e_y, e_z and |e|."""
@@ -107,8 +136,9 @@ def tracking_figure(traces_or_trace) -> Figure:
     for c, tr in enumerate(traces):
         ee, ed = np.asarray(tr.ee), np.asarray(tr.ee_desired)
         ax = fig.add_subplot(2, cols, c + 1, projection="3d")
-        ax.plot(ed[:, 0], ed[:, 1], ed[:, 2], "k--", lw=1.2, label="desired")
-        ax.plot(ee[:, 0], ee[:, 1], ee[:, 2], "-", color="C0", lw=1.0, label="tool point")
+        pd, pa = _thin_path(ed), _thin_path(ee)
+        ax.plot(pd[:, 0], pd[:, 1], pd[:, 2], "k--", lw=1.2, label="desired")
+        ax.plot(pa[:, 0], pa[:, 1], pa[:, 2], "-", color="C0", lw=1.0, label="tool point")
         ax.scatter(*ee[0], color="C3", s=12, label="start")
         _cube_limits(ax, np.vstack([ee, ed]))
         ax.set_xlabel("x (m)")
@@ -121,8 +151,8 @@ def tracking_figure(traces_or_trace) -> Figure:
         e_mm = (ee - ed) * 1e3
         t = np.asarray(tr.t)
         for i, name in enumerate("xyz"):
-            ax.plot(t, e_mm[:, i], lw=0.9, label=f"$e_{name}$")
-        ax.plot(t, np.asarray(tr.error) * 1e3, "k", lw=0.9, label="$|e|$")
+            ax.plot(*envelope(t, e_mm[:, i]), lw=0.9, label=f"$e_{name}$")
+        ax.plot(*envelope(t, np.asarray(tr.error) * 1e3), "k", lw=0.9, label="$|e|$")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("error (mm)")
         m = tr.metrics or {}
@@ -154,7 +184,7 @@ def joint_orders_figure(trace) -> Figure:
         else:
             t, values, H = finite_differences(trace, k)
             source = f"FD at H = {H * 1e3:g} ms"
-        lines = ax.plot(t, values, lw=0.8)
+        lines = [ax.plot(*envelope(t, values[:, j]), lw=0.8)[0] for j in range(values.shape[1])]
         lo, hi = np.asarray(trace.lower[k], float), np.asarray(trace.upper[k], float)
         for bound in (lo, hi):
             finite = np.isfinite(bound)

@@ -100,6 +100,9 @@ class Scenario:
     robot: Optional[Robot] = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
+        if self.tip is not None and not self.urdf:
+            raise RrnnError(f"tip link {self.tip!r} needs a urdf (the shipped iiwa 14's tip is "
+                            "fixed)")
         if self.robot is None:
             self.robot = (Robot.from_urdf(self.urdf, tip=self.tip) if self.urdf
                           else Robot.iiwa14())
@@ -136,9 +139,11 @@ class Scenario:
         if name not in recipes:
             raise RrnnError(f"unknown scenario preset {name!r}; choose one of "
                             + ", ".join(cls.presets()))
+        _known_fields(overrides)
         return cls(name=name, **dict(recipes[name], **overrides))
 
     def replace(self, **changes) -> "Scenario":
+        _known_fields(changes)
         if ("urdf" in changes or "tip" in changes) and "robot" not in changes:
             changes["robot"] = None
         return dataclasses.replace(self, **changes)
@@ -147,9 +152,11 @@ class Scenario:
     def start(self) -> np.ndarray:
         """q0 (rad): the given start, or the robot model's home."""
         n = self.robot.n_joints
-        q0 = self.robot.home if self.q0 is None else np.asarray(self.q0, dtype=float)
+        q0 = self.robot.home if self.q0 is None else _floats(self.q0, "q0 (rad)")
         if q0.shape != (n,):
             raise RrnnError(f"q0 must have {n} entries (one per joint, rad), got shape {q0.shape}")
+        if not np.all(np.isfinite(q0)):
+            raise RrnnError(f"q0 (rad) must be finite, got {q0.tolist()}")
         return q0
 
     def start_position(self) -> np.ndarray:
@@ -227,7 +234,7 @@ class Scenario:
                                     f"only, not N = {self.orders}; use tuned gains or give k1..kN")
                 return list(p.square_gains if self.path == "square" else p.circle_gains)
             raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}")
-        k = [float(x) for x in np.asarray(self.gains, dtype=float).ravel()]
+        k = [float(x) for x in _floats(self.gains, "gains k1..kN (1/s)").ravel()]
         if len(k) != self.orders:
             raise RrnnError(f"{self.orders} orders need {self.orders} gains k1..k{self.orders}, "
                             f"got {len(k)}")
@@ -235,6 +242,8 @@ class Scenario:
 
     def build(self) -> Setup:
         """The objects `rrnn.simulate` takes."""
+        _positive(self.dt, "dt (s)")
+        _positive(self.duration, "duration (s)")
         q0 = self.start()
         options = _core.SimulationOptions(**self.options)
         if "record_every" not in self.options:
@@ -267,8 +276,28 @@ class Scenario:
         values["bounds"] = tuple(values.get("bounds", cls.bounds))
         for key in ("q0", "waypoints"):
             if values.get(key) is not None:
-                values[key] = np.asarray(values[key], dtype=float)
+                values[key] = _floats(values[key], key)
         return cls(robot=robot, **values)
+
+
+def _known_fields(values: dict) -> None:
+    unknown = set(values) - {f.name for f in dataclasses.fields(Scenario)}
+    if unknown:
+        raise RrnnError(f"Scenario has no field(s) {sorted(unknown)}; its fields are "
+                        + ", ".join(f.name for f in dataclasses.fields(Scenario)))
+
+
+def _floats(value, what: str) -> np.ndarray:
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise RrnnError(f"{what} must be numbers, got {value!r}") from None
+
+
+def _positive(value, what: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+            or not (math.isfinite(value) and value > 0):
+        raise RrnnError(f"{what} must be a finite number > 0, got {value!r}")
 
 
 def _plain(v):

@@ -59,7 +59,18 @@ class Trace:
 def make_controller(robot: Robot, config) -> _core.Controller:
     """The controller `config` (rrnn.Rrnn, rrnn.Pseudoinverse, …) describes, for `robot`: the
     stepping API for users who own their loop (`initial_state`, `step`)."""
+    _require_types(robot, config)
     return config.make(robot._core)
+
+
+def _require_types(robot, config, path=None) -> None:
+    if not isinstance(robot, Robot):
+        raise RrnnError(f"robot must be an rrnn.Robot, got {robot!r}")
+    if not hasattr(config, "make") or not hasattr(type(config), "method"):
+        raise RrnnError(f"controller must be a controller config such as rrnn.Rrnn(), got "
+                        f"{config!r}")
+    if path is not None and not isinstance(path, _core.Path):
+        raise RrnnError(f"path must be an rrnn.Path, got {path!r}")
 
 
 def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q0=None, *,
@@ -87,10 +98,11 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
         robot, controller, path, q0, options = scenario.build()
     if controller is None or path is None:
         raise RrnnError("simulate needs a robot, a controller config and a path (or a Scenario)")
-    if not hasattr(controller, "make") or not hasattr(type(controller), "method"):
-        raise RrnnError(f"controller must be a controller config such as rrnn.Rrnn(), got "
-                        f"{controller!r}")
-    q0 = robot.home if q0 is None else np.asarray(q0, dtype=float)
+    _require_types(robot, controller, path)
+    try:
+        q0 = robot.home if q0 is None else np.asarray(q0, dtype=float)
+    except (TypeError, ValueError):
+        raise RrnnError(f"q0 must be joint angles (rad), got {q0!r}") from None
     if options is None:
         options = _core.SimulationOptions()
         limits = getattr(controller, "limits", None)

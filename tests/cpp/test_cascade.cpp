@@ -630,7 +630,7 @@ TEST(CascadeOmega1, FifthOrderPinsTheFirstTargetAndMovesBack) {
   EXPECT_LT(first_inside, 10.0) << "θ2 did not come back into its box within 10 s";
 }
 
-// The honest finding (METHOD-NOTES §4): the cascade clamps targets, not states. Pinned at −b1,
+// The honest finding (docs/method.md §9): the cascade clamps targets, not states. Pinned at −b1,
 // w1 makes every inner level saturate; the integrated velocity overshoots the bound about 6×,
 // and θ2 sails through its whole box and out of the other side (below −2 rad) in a relay cycle.
 // This pins today's behaviour of the paper's structure; a viability filter on u would (and
@@ -651,7 +651,7 @@ TEST(CascadeOmega1, FifthOrderVelocityStateOvershootsItsBoundFinding) {
     min_theta = std::min(min_theta, s.derivatives(0, 1));
   }
   EXPECT_LT(min_velocity, -5 * 0.2) << "the velocity state no longer overshoots: update §4";
-  EXPECT_LT(min_theta, -2.0) << "θ2 no longer leaves the angle box: update METHOD-NOTES §4";
+  EXPECT_LT(min_theta, -2.0) << "θ2 no longer leaves the angle box: update docs/method.md §9";
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-// The simulator on the reference scenario of METHOD-NOTES §3: iiwa 14 from
+// The simulator on the reference scenario of docs/method.md §5: iiwa 14 from
 // θ0 = [0, 0.6, 0, −1.2, 0, 0.8, 0] rad, circle R = 0.15 m over 30 s through the start tool point
 // in the base y–z plane, smooth timing, bounds ±(2, 0.2, 0.1, 0.1, 0.2, 0.2) for orders 0..5,
 // tuned gains design_gains(N, 1 ms, ratio 2, λmax(J Jᵀ at θ0)). Checks the tracking and bound
@@ -225,7 +225,7 @@ TEST(SimulatorFiniteDifferences, PseudoinverseVelocityAgreesWithItsState) {
     EXPECT_GE(fd(j), st(j) - 2 * kH * acc(j)) << "joint " << j + 1;
   }
   EXPECT_GT(st.maxCoeff(), 0.05);
-  // METHOD-NOTES §5: a smooth start keeps the pseudoinverse within every bound of the circle.
+  // docs/method.md §8: a smooth start keeps the pseudoinverse within every bound of the circle.
   for (int k = 0; k <= 5; ++k) {
     EXPECT_EQ(tr.metrics.finite_differences[k].violations.sum(), 0) << "order " << k;
   }
@@ -466,7 +466,7 @@ TEST(SimulatorErrors, ControllerErrorCutsTheTraceAtTheLastGoodSample) {
 }
 
 // The paper's gains with no bounds at all are linearly unstable (a pair at Re ≈ +3376 1/s,
-// METHOD-NOTES §1): the state overflows within a fraction of a second and the run stops with
+// docs/method.md §6.2): the state overflows within a fraction of a second and the run stops with
 // ErrorNonFinite and a finite trace, instead of writing infinities.
 TEST(SimulatorErrors, UnboundedPaperGainsStopWithNonFinite) {
   rrnn::RrnnConfig c = tuned(5);
@@ -633,7 +633,7 @@ TEST(SimulatorOptions, LimitsOfTheWrongJointCountNameTheOrder) {
 // The paper's gains
 // ---------------------------------------------------------------------------------------------
 
-// k = (100, 1e4, 2e4, 2e4, 2e4): Routh–Hurwitz fails (METHOD-NOTES §1) and with saturation the
+// k = (100, 1e4, 2e4, 2e4, 2e4): Routh–Hurwitz fails (docs/method.md §6.2) and with saturation the
 // loop becomes a bounded nested relay cycle. The run finishes with finite values, but the error
 // is far beyond 100 mm and the velocity state breaks its bound; only the clamped top order holds,
 // and order 4 overshoots by at most one step of it (b5·dt).

@@ -92,16 +92,13 @@ CASES = [
      "unknown timing 'fast'"),
     ("Scenario method lqr", lambda e: rrnn.Scenario(method="lqr").build(), "unknown method 'lqr'"),
     ("Scenario q0 of 3", lambda e: rrnn.Scenario(q0=[0.0] * 3).build(), "q0 must have 7 entries"),
-    ("Scenario q0 NaN", lambda e: rrnn.Scenario(q0=[np.nan] * 7).build(), "q must be finite"),
-    ("Scenario q0 strings", lambda e: rrnn.Scenario(q0=STR_Q0).build(), "q0",
-     xfail("plain ValueError from numpy: could not convert string to float: 'a'",
-           raises=ValueError)),
+    ("Scenario q0 NaN", lambda e: rrnn.Scenario(q0=[np.nan] * 7).build(), "q0 (rad) must be finite"),
+    ("Scenario q0 strings", lambda e: rrnn.Scenario(q0=STR_Q0).build(), "q0"),
     ("Scenario gains abc", lambda e: rrnn.Scenario(gains="abc").build(), "gains must be 'tuned'"),
     ("Scenario 3 gains for N=5", lambda e: rrnn.Scenario(gains=[1, 2, 3]).build(),
      "5 orders need 5 gains"),
     ("Scenario gains with a string", lambda e: rrnn.Scenario(gains=[1, 2, "x", 4, 5]).build(),
-     "gains", xfail("plain ValueError from numpy: could not convert string to float: 'x'",
-                    raises=ValueError)),
+     "gains"),
     ("Scenario gains NaN", lambda e: _sim(gains=[np.nan] * 5), "gain k1 (1/s) must be finite"),
     ("Scenario gains negative", lambda e: _sim(gains=[-1.0] * 5),
      "gain k1 (1/s) must be finite and > 0"),
@@ -118,14 +115,10 @@ CASES = [
      "order 1 (velocity), joint 1 (iiwa_joint_1): lower bound is NaN"),
     ("Scenario size -1", lambda e: rrnn.Scenario(size=-1).build(), "radius must be > 0 m"),
     ("Scenario duration -1", lambda e: rrnn.Scenario(duration=-1).build(),
-     "duration must be > 0 s"),
-    ("Scenario dt 0", lambda e: rrnn.Scenario(dt=0).build(), "dt",
-     xfail("ZeroDivisionError: float division by zero in Scenario.build (record_every from dt)",
-           raises=ZeroDivisionError)),
-    ("Scenario dt NaN", lambda e: rrnn.Scenario(dt=float("nan")).build(), "dt",
-     xfail("plain ValueError: cannot convert float NaN to integer in Scenario.build",
-           raises=ValueError)),
-    ("Scenario dt -1 ms", lambda e: _sim(dt=-1e-3), "dt (s) must be finite and > 0"),
+     "duration (s) must be a finite number > 0"),
+    ("Scenario dt 0", lambda e: rrnn.Scenario(dt=0).build(), "dt"),
+    ("Scenario dt NaN", lambda e: rrnn.Scenario(dt=float("nan")).build(), "dt"),
+    ("Scenario dt -1 ms", lambda e: _sim(dt=-1e-3), "dt (s) must be a finite number > 0"),
     ("Scenario orders 9 at simulate", lambda e: _sim(orders=9), "orders N must be 1..8, got 9"),
     ("Scenario orders 0 at simulate", lambda e: _sim(orders=0), "orders N must be 1..8, got 0"),
     ("Scenario waypoints missing", lambda e: rrnn.Scenario(path="waypoints").build(),
@@ -164,24 +157,18 @@ CASES = [
      "cannot open URDF file"),
     ("Scenario urdf damaged", lambda e: rrnn.Scenario(urdf=str(e.dir / "bad.urdf")),
      "not a valid URDF"),
-    ("Scenario tip without urdf", lambda e: rrnn.Scenario(tip="nolink"), "tip",
-     xfail("no error: tip='nolink' is silently ignored without urdf (the robot's tip is "
-           "iiwa_link_ee); the CLI refuses the same input with '--tip needs --urdf'")),
+    ("Scenario tip without urdf", lambda e: rrnn.Scenario(tip="nolink"), "tip"),
     ("Scenario.limits(-1)", lambda e: rrnn.Scenario().limits(-1), "orders -1 must be >= 0"),
     # ---- Scenario.preset / from_dict
     ("Scenario.preset unknown name", lambda e: rrnn.Scenario.preset("nope"),
      "unknown scenario preset 'nope'"),
-    ("Scenario.preset unknown override", lambda e: rrnn.Scenario.preset("circle", bogus=1), "bogus",
-     xfail("TypeError: Scenario.__init__() got an unexpected keyword argument 'bogus' "
-           "(from_dict gives RrnnError for the same)", raises=TypeError)),
+    ("Scenario.preset unknown override", lambda e: rrnn.Scenario.preset("circle", bogus=1), "bogus"),
     ("Scenario.preset urdf missing",
      lambda e: rrnn.Scenario.preset("circle", urdf=str(e.dir / "none.urdf")),
      "cannot open URDF file"),
     ("Scenario.from_dict unknown field", lambda e: rrnn.Scenario.from_dict({"bogus": 1}),
      "scenario has unknown fields ['bogus']"),
-    ("Scenario.from_dict q0 strings", lambda e: rrnn.Scenario.from_dict({"q0": STR_Q0}), "q0",
-     xfail("plain ValueError from numpy: could not convert string to float: 'a'",
-           raises=ValueError)),
+    ("Scenario.from_dict q0 strings", lambda e: rrnn.Scenario.from_dict({"q0": STR_Q0}), "q0"),
     # ---- rrnn.simulate
     ("simulate paper-circle (gate)", lambda e: rrnn.simulate(rrnn.Scenario.preset("paper-circle")),
      "proven unstable"),
@@ -194,8 +181,7 @@ CASES = [
      lambda e: rrnn.simulate(e.robot, rrnn.Pseudoinverse(), e.path, [np.nan] * 7),
      "q0 of joint 1 (iiwa_joint_1) is not finite"),
     ("simulate q0 strings", lambda e: rrnn.simulate(e.robot, rrnn.Pseudoinverse(), e.path, STR_Q0),
-     "q0", xfail("plain ValueError from numpy: could not convert string to float: 'a'",
-                 raises=ValueError)),
+     "q0"),
     ("simulate duration -1",
      lambda e: rrnn.simulate(e.robot, rrnn.Pseudoinverse(), e.path, duration=-1.0),
      "duration must be > 0 s"),
@@ -208,11 +194,9 @@ CASES = [
          record_every=0, limits=rrnn.Limits(np.full((2, 7), -np.inf), np.full((2, 7), np.inf)))),
      "record_every (samples kept per control step) must be >= 1, got 0"),
     ("simulate path 'circle'", lambda e: rrnn.simulate(e.robot, rrnn.Pseudoinverse(), "circle"),
-     "path", xfail("TypeError from pybind11: simulate(): incompatible function arguments",
-                   raises=TypeError)),
+     "path"),
     ("simulate robot 'iiwa'", lambda e: rrnn.simulate("iiwa", rrnn.Pseudoinverse(), e.path),
-     "robot", xfail("AttributeError: 'str' object has no attribute 'home'",
-                    raises=AttributeError)),
+     "robot"),
     # ---- controller configs and make_controller
     ("Rrnn(orders=True)", lambda e: rrnn.Rrnn(orders=True), "Rrnn.orders must be an integer"),
     ("Rrnn(orders=2.5)", lambda e: rrnn.Rrnn(orders=2.5), "Rrnn.orders must be an integer"),
@@ -270,16 +254,13 @@ CASES = [
      lambda e: _make(e, rrnn.ProjectionRnn(epsilon=0.0)),
      "epsilon (s) must be finite and > 0"),
     ("make_controller config 'rrnn'", lambda e: _make(e, "rrnn"),
-     "controller", xfail("AttributeError: 'str' object has no attribute 'make' (rrnn.simulate "
-                         "gives RrnnError for the same)", raises=AttributeError)),
+     "controller"),
     # ---- the stepping API
     ("initial_state q0 of 3", lambda e: e.ctrl.initial_state(np.zeros(3)),
      "q0 has 3 entries, the model has 7 joints"),
     ("initial_state q0 NaN", lambda e: e.ctrl.initial_state(np.full(7, np.nan)),
      "q0 of joint 1 (iiwa_joint_1) is not finite"),
-    ("initial_state q0 of shape (2, 7)", lambda e: e.ctrl.initial_state(np.zeros((2, 7))), "q0",
-     xfail("TypeError from pybind11: initial_state(): incompatible function arguments",
-           raises=TypeError)),
+    ("initial_state q0 of shape (2, 7)", lambda e: e.ctrl.initial_state(np.zeros((2, 7))), "q0"),
     ("TaskReference position of 2",
      lambda e: rrnn.TaskReference(position=np.zeros(2), velocity=np.zeros(3)),
      "TaskReference.position must be"),
@@ -295,18 +276,13 @@ CASES = [
     ("step reference position NaN",
      lambda e: e.ctrl.step(rrnn.TaskReference(position=np.full(3, np.nan), velocity=np.zeros(3)),
                            e.ctrl.initial_state(e.robot.home)),
-     "position", xfail("the message does not name the quantity: 'rrnn: step: ErrorInvalidInput'",
-                       raises=AssertionError)),
+     "position"),
     ("step reference velocity NaN",
      lambda e: e.ctrl.step(rrnn.TaskReference(position=np.zeros(3), velocity=np.full(3, np.nan)),
                            e.ctrl.initial_state(e.robot.home)),
-     "velocity", xfail("the message does not name the quantity: 'rrnn: step: ErrorInvalidInput'",
-                       raises=AssertionError)),
-    ("step state of a 2-order cascade", lambda e: e.ctrl.step(e.ref, e.state_n2), "state",
-     xfail("the message does not name the quantity: 'rrnn: step: ErrorInvalidInput'",
-           raises=AssertionError)),
-    ("step state None", lambda e: e.ctrl.step(e.ref, None), "state",
-     xfail("TypeError from pybind11: step(): incompatible function arguments", raises=TypeError)),
+     "velocity"),
+    ("step state of a 2-order cascade", lambda e: e.ctrl.step(e.ref, e.state_n2), "state"),
+    ("step state None", lambda e: e.ctrl.step(e.ref, None), "state"),
     # ---- Limits
     ("Limits shapes (2, 7) and (3, 7)", lambda e: rrnn.Limits(np.zeros((2, 7)), np.zeros((3, 7))),
      "lower has shape (2, 7), upper (3, 7)"),
@@ -321,9 +297,7 @@ CASES = [
      "order 0 (angle): symmetric bound -1 rad must be >= 0"),
     ("Limits.symmetric NaN", lambda e: rrnn.Limits.symmetric(7, [np.nan]),
      "order 0 (angle): symmetric bound nan rad must be >= 0"),
-    ("Limits of strings", lambda e: rrnn.Limits("a", "b"), "lower",
-     xfail("TypeError from pybind11: __init__(): incompatible constructor arguments",
-           raises=TypeError)),
+    ("Limits of strings", lambda e: rrnn.Limits("a", "b"), "lower"),
     # ---- Robot
     ("Robot.from_urdf missing", lambda e: rrnn.Robot.from_urdf(e.dir / "none.urdf"),
      "none.urdf: cannot open URDF file"),
@@ -365,9 +339,7 @@ CASES = [
      "radius must be > 0 m, got -0.1"),
     ("Path.circle radius NaN", lambda e: rrnn.Path.circle(np.zeros(3), np.nan, 1.0),
      "radius must be finite"),
-    ("Path.circle radius 'x'", lambda e: rrnn.Path.circle(np.zeros(3), "x", 1.0), "radius",
-     xfail("TypeError from pybind11: circle(): incompatible function arguments",
-           raises=TypeError)),
+    ("Path.circle radius 'x'", lambda e: rrnn.Path.circle(np.zeros(3), "x", 1.0), "radius"),
     ("Path.circle duration 0", lambda e: rrnn.Path.circle(np.zeros(3), 0.1, 0.0),
      "duration must be > 0 s, got 0"),
     ("Path.circle timing fast", lambda e: rrnn.Path.circle(np.zeros(3), 0.1, 1.0, "fast"),
@@ -529,17 +501,15 @@ CLI_CASES = [
     (["simulate", "--path", "spiral"], "'--path'"),
     (["simulate", "--timing", "fast"], "'--timing'"),
     (["simulate", "--fd-spacing", "0.0015"],
-     "finite-difference spacing H = 0.0015 s must be a positive multiple of dt"),
-    (["simulate", "--dt", "0"], "'--dt': 0.0 is not in the range x>0"),
-    (["simulate", "--dt", "inf"], "dt (s) must be finite"),
-    (["simulate", "--dt", "nan"], "dt", xfail(
-        "exit code 1 and a traceback (Scenario.build: ValueError: cannot convert float NaN to "
-        "integer), not one line")),
-    (["simulate", "--duration", "nan"], "duration must be finite"),
-    (["simulate", "--size", "nan"], "radius must be finite"),
-    (["simulate", "--size", "-1"], "'--size': -1.0 is not in the range x>0"),
+     "--fd-spacing 0.0015: simulate: finite-difference spacing H = 0.0015 s must be a positive multiple of dt"),
+    (["simulate", "--dt", "0"], "'--dt': '0' is not a finite number > 0"),
+    (["simulate", "--dt", "inf"], "'--dt': 'inf' is not a finite number > 0"),
+    (["simulate", "--dt", "nan"], "dt"),
+    (["simulate", "--duration", "nan"], "'--duration': 'nan' is not a finite number > 0"),
+    (["simulate", "--size", "nan"], "'--size': 'nan' is not a finite number > 0"),
+    (["simulate", "--size", "-1"], "'--size': '-1' is not a finite number > 0"),
     (["simulate", "--out", "."], "it is a directory"),
-    (["simulate", *QUICK, "--log-rate", "nan"], "rate_hz (Hz) must be a finite number > 0"),
+    (["simulate", *QUICK, "--log-rate", "nan"], "'--log-rate': 'nan' is not a finite number > 0"),
     (["plot", "text.mcap"], "it is not an MCAP file"),
     (["plot", "empty.mcap"], "is empty (0 bytes)"),
     (["plot", "truncated.mcap"], "truncated"),
@@ -547,14 +517,10 @@ CLI_CASES = [
     (["info", "--urdf", "bad.urdf"], "bad.urdf: not a valid URDF"),
     (["info", "--urdf", "missing.urdf"], "missing.urdf: cannot open URDF file"),
     (["info", "--urdf", IIWA, "--tip", "nolink"], "unknown tip link 'nolink'"),
-    (["info", "--tip", "nolink"], "--tip", xfail(
-        "exit code 0: info ignores --tip without --urdf and prints the iiwa 14 "
-        "(simulate refuses it: '--tip needs --urdf')")),
+    (["info", "--tip", "nolink"], "--tip"),
     (["compare", "--out", "lohi.yaml"], "'lohi.yaml' is a file"),
     (["compare", "--orders", "9"], "9 is not in the range 1<=x<=8"),
-    (["compare", "--dt", "nan"], "dt", xfail(
-        "exit code 1 and a traceback (Scenario.build: ValueError: cannot convert float NaN to "
-        "integer), not one line")),
+    (["compare", "--dt", "nan"], "dt"),
 ]
 
 
@@ -614,28 +580,13 @@ OPTION_CASES = [
     (["simulate", "--gains", "nan,1,1,1,1"], "--gains nan,1,1,1,1"),
     (["simulate", "--gains", "paper"], "--gains paper"),
     (["simulate", "--q0", "a,b"], "--q0 'a,b'"),
-    (["simulate", "--q0", "0,0,0"], "--q0", xfail(
-        "shown after the wrong option: 'rrnn simulate: error: --path: q0 must have 7 entries "
-        "(one per joint, rad), got shape (3,)'")),
-    (["simulate", "--q0", "nan,0,0,0,0,0,0"], "--q0", xfail(
-        "shown after the wrong option: 'rrnn simulate: error: --path: q must be finite: entry 0 "
-        "is nan'")),
-    (["simulate", "--dt", "inf"], "--dt", xfail(
-        "shown after the wrong option: 'rrnn simulate: error: --gains tuned: cascade: dt (s) "
-        "must be finite and > 0, got inf'")),
-    (["simulate", "--duration", "nan"], "--duration", xfail(
-        "shown after the wrong option: 'rrnn simulate: error: --path: path circle: duration "
-        "must be finite, got nan'")),
-    (["simulate", "--size", "nan"], "--size", xfail(
-        "shown after the wrong option: 'rrnn simulate: error: --path: path circle: radius must "
-        "be finite, got nan'")),
-    (["simulate", "--fd-spacing", "0.0015"], "--fd-spacing", xfail(
-        "no option named: 'rrnn simulate: error: simulate: finite-difference spacing H = "
-        "0.0015 s must be a positive multiple of dt = 0.001 s'")),
-    (["simulate", *QUICK, "--log-rate", "nan"], "--log-rate", xfail(
-        "shown after the wrong option, and only after the run: 'rrnn simulate: error: --out "
-        "line-rrnn-N5.mcap: cannot write log 'line-rrnn-N5.mcap': rate_hz (Hz) must be a finite "
-        "number > 0, got nan'")),
+    (["simulate", "--q0", "0,0,0"], "--q0"),
+    (["simulate", "--q0", "nan,0,0,0,0,0,0"], "--q0"),
+    (["simulate", "--dt", "inf"], "--dt"),
+    (["simulate", "--duration", "nan"], "--duration"),
+    (["simulate", "--size", "nan"], "--size"),
+    (["simulate", "--fd-spacing", "0.0015"], "--fd-spacing 0.0015"),
+    (["simulate", *QUICK, "--log-rate", "nan"], "--log-rate"),
 ]
 
 
@@ -643,4 +594,6 @@ OPTION_CASES = [
 def test_cli_error_is_shown_after_the_option_at_fault(cwd, args, option):
     code, stdout, stderr, crashed = _invoke_in_process(args)
     assert code == 2 and not crashed, stderr
-    assert stderr.startswith(f"rrnn {args[0]}: error: {option}: "), stderr
+    # Library errors follow the option; values Click itself refuses say "Invalid value for".
+    assert stderr.startswith((f"rrnn {args[0]}: error: {option}: ",
+                              f"rrnn {args[0]}: error: Invalid value for '{option}'")), stderr

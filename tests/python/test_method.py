@@ -1,7 +1,7 @@
 """The method itself: the cascade step against an independent numpy oracle, the paper's gains,
 the tuned presets, the baselines, what the bounds do and do not guarantee, and randomized
 invariants. Numbers in comments are what these runs measured; the assertions are the claims
-(or, where the paper's claim is false, the honest finding; see the shared METHOD-NOTES.md, §1–5).
+(or, where the paper's claim is false, the honest finding; see docs/method.md §6–9).
 
 Two measures of "order k is within its bound" are used, as the simulator reports them:
 - states: the cascade's own states, the exact derivatives of the commanded piecewise polynomial;
@@ -34,7 +34,7 @@ LAMBDA_MARGIN = _core.Rrnn().lambda_margin  # the check covers λ ∈ [0, margin
 #: Scenario overrides that are fields of the controller config or of SimulationOptions.
 CONTROLLER_FIELDS = ("feedforward", "kappa", "allow_unstable", "gain", "epsilon")
 OPTION_FIELDS = ("record_every", "fd_spacing", "tolerance")
-LOW_GAINS = (1.0, 2.0, 4.0, 8.0, 16.0)  # METHOD-NOTES §4
+LOW_GAINS = (1.0, 2.0, 4.0, 8.0, 16.0)  # docs/method.md §9
 TOL = 1e-9  # the simulator's relative violation tolerance
 
 
@@ -548,7 +548,7 @@ def test_a_tight_bound_on_the_top_two_orders_is_held(k):
 
 
 def test_a_tight_order3_bound_is_not_held_honest_finding():
-    """Paper's claim: every order stays within its bound. Finding (METHOD-NOTES §4): the cascade
+    """Paper's claim: every order stays within its bound. Finding (docs/method.md §9): the cascade
     clamps only the targets; an active bound on an intermediate order is exceeded by the state.
     Tuned gains, bound at half the free peak: order-3 state ≈ 8× its bound, error ≈ 0.9 m."""
     base = PAPER_CIRCLE_BOUNDS

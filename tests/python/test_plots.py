@@ -86,14 +86,37 @@ def test_tracking_figure(traces):
     assert axes[1].get_ylabel() == "error (mm)" and axes[1].get_xlabel() == "t (s)"
     labels = [line.get_label() for line in axes[1].get_lines()]
     assert labels == ["$e_x$", "$e_y$", "$e_z$", "$|e|$"]
-    norm = axes[1].get_lines()[3].get_ydata()
-    np.testing.assert_allclose(norm, traces["rrnn"].error * 1e3)
+    line = axes[1].get_lines()[3]
+    assert_thinned_copy(line, traces["rrnn"].t, traces["rrnn"].error * 1e3)
     assert "max" in axes[1].get_title() and "mm" in axes[1].get_title()
     several = plots.tracking_figure(list(traces.values()))
     assert len(several.get_axes()) == 8
     assert "UNSTABLE" in several.get_axes()[6].get_title()  # creation order: 3D, error, 3D…
     with pytest.raises(ValueError):
         plots.tracking_figure([])
+
+
+def assert_thinned_copy(line, t, values):
+    """A drawn line is the series itself or its envelope: samples of it (same t, same value),
+    at most about plots.MAX_POINTS of them, with the series' own extremes kept."""
+    x, y = np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+    t, values = np.asarray(t), np.asarray(values)
+    idx = np.searchsorted(t, x)
+    np.testing.assert_array_equal(t[idx], x)
+    np.testing.assert_allclose(y, values[idx], rtol=1e-12, atol=0)
+    assert len(x) <= plots.MAX_POINTS + 8 or len(x) == len(t)
+    assert y.max() == values.max() and y.min() == values.min()
+
+
+def test_envelope_keeps_every_extreme_and_thins():
+    t = np.linspace(0, 1, 100_001)
+    v = np.sin(40 * t)
+    v[31_337] = 5.0  # a one-sample spike must survive
+    tt, vv = plots.envelope(t, v, max_points=500)
+    assert len(tt) <= 502 and vv.max() == 5.0 and vv.min() == v.min()
+    assert tt[0] == t[0] and tt[-1] == t[-1]
+    short_t, short_v = plots.envelope(t[:100], v[:100])
+    assert len(short_t) == 100
 
 
 def _dashed_levels(ax):
@@ -111,7 +134,7 @@ def test_joint_orders_figure_rrnn_states(traces):
         assert "FD" not in ax.get_title()
         solid = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
         assert len(solid) == 7
-        np.testing.assert_array_equal(solid[3].get_ydata(), tr.derivatives[k][:, 3])
+        assert_thinned_copy(solid[3], tr.t, tr.derivatives[k][:, 3])
     assert "rad/s$^{5}$" in axes[5].get_title()
     assert "iiwa_joint_7" in [t.get_text() for t in fig.legends[0].get_texts()]
 

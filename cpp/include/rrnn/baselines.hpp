@@ -45,25 +45,52 @@ struct ProjectionRnnConfig {
 std::unique_ptr<Controller> make_projection_rnn(const RobotModel& model,
                                                 const ProjectionRnnConfig& config);
 
+namespace detail {
+
+/// What both baselines share: a first-order state (θ, θ̇), the tool-point task, and the start and
+/// end of a step.
+class FirstOrderController : public Controller {
+ public:
+  int orders() const override { return 1; }
+  const RobotModel& model() const override { return task_.model(); }
+
+ protected:
+  explicit FirstOrderController(const RobotModel& model)
+      : task_(model), n_(model.n_joints()), q_(n_) {}
+  /// Checks shapes and reference and evaluates the task at θ; false for invalid input.
+  bool begin_step(const TaskReference& ref, const JointState& s, const StepOutput& out,
+                  Eigen::Vector3d& error) noexcept {
+    if (!shapes_fit(s, out, 1, n_) || !reference_finite(ref)) return false;
+    q_ = s.derivatives.row(0).transpose();
+    task_.update(q_);
+    error = task_.position() - ref.position;
+    return true;
+  }
+  void end_step(StepOutput& out, const Eigen::Vector3d& error, bool active) const noexcept {
+    out.tip_position = task_.position();
+    out.task_error = error;
+    out.bound_active = active;
+  }
+  TaskSpace task_;
+  int n_;
+  Eigen::VectorXd q_;
+};
+
+}  // namespace detail
+
 /// θ̇ = J⁺(ṙ_d + K(r_d − r)), J⁺ damped near singularities (PseudoinverseConfig); no limits.
-class Pseudoinverse final : public Controller {
+class Pseudoinverse final : public detail::FirstOrderController {
  public:
   /// Throws rrnn::Error for a gain, dt or damping that is not finite and > 0.
   Pseudoinverse(const RobotModel& model, const PseudoinverseConfig& c)
-      : c_(validated(c)), task_(model), n_(model.n_joints()), q_(n_), qd_(n_) {}
-  int orders() const override { return 1; }
+      : FirstOrderController(model), c_(validated(c)), qd_(n_) {}
   const char* name() const override { return "pinv"; }
   double dt() const override { return c_.dt; }
-  const RobotModel& model() const override { return task_.model(); }
 
   Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
-    if (!detail::shapes_fit(s, out, 1, n_) || !detail::reference_finite(ref)) {
-      return Result::ErrorInvalidInput;
-    }
-    q_ = s.derivatives.row(0).transpose();
-    task_.update(q_);
+    Eigen::Vector3d e;
+    if (!begin_step(ref, s, out, e)) return Result::ErrorInvalidInput;
     task_.update_pseudoinverse(c_.sigma0, c_.max_damping);
-    const Eigen::Vector3d e = task_.position() - ref.position;
     qd_.noalias() = task_.pseudoinverse() * (ref.velocity - c_.gain * e);
     if (!qd_.allFinite()) return Result::ErrorNonFinite;
     for (int j = 0; j < n_; ++j) {
@@ -72,9 +99,7 @@ class Pseudoinverse final : public Controller {
       s.derivatives(1, j) = qd_(j);
       out.increment(j) = delta;
     }
-    out.tip_position = task_.position();
-    out.task_error = e;
-    out.bound_active = false;
+    end_step(out, e, false);
     return Result::Working;
   }
 
@@ -83,30 +108,22 @@ class Pseudoinverse final : public Controller {
  private:
   static PseudoinverseConfig validated(const PseudoinverseConfig& c);
   PseudoinverseConfig c_;
-  TaskSpace task_;
-  int n_;
-  Eigen::VectorXd q_, qd_;
+  Eigen::VectorXd qd_;
 };
 
 /// ε ẇ = −w + P_Ω0(−k Jᵀ(r − r_d)), θ̇ = w (eq. 2–3), integrated exactly over each step.
-class ProjectionRnn final : public Controller {
+class ProjectionRnn final : public detail::FirstOrderController {
  public:
   /// Throws rrnn::Error for a bad gain, ε, κ or dt, or limits without orders 0 and 1.
   ProjectionRnn(const RobotModel& model, const ProjectionRnnConfig& c)
-      : c_(validated(model, c)), task_(model), n_(model.n_joints()), q_(n_), drive_(n_),
-        next_(2, n_), inc_(n_), decay_(std::exp(-c.dt / c.epsilon)) {}
-  int orders() const override { return 1; }
+      : FirstOrderController(model), c_(validated(model, c)), drive_(n_), next_(2, n_),
+        inc_(n_), decay_(std::exp(-c.dt / c.epsilon)) {}
   const char* name() const override { return "rnn"; }
   double dt() const override { return c_.dt; }
-  const RobotModel& model() const override { return task_.model(); }
 
   Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
-    if (!detail::shapes_fit(s, out, 1, n_) || !detail::reference_finite(ref)) {
-      return Result::ErrorInvalidInput;
-    }
-    q_ = s.derivatives.row(0).transpose();
-    task_.update(q_);
-    const Eigen::Vector3d e = task_.position() - ref.position;
+    Eigen::Vector3d e;
+    if (!begin_step(ref, s, out, e)) return Result::ErrorInvalidInput;
     drive_.noalias() = -c_.gain * (task_.jacobian().transpose() * e);
     if (c_.feedforward) {
       task_.update_pseudoinverse(c_.feedforward_damping, c_.feedforward_damping);
@@ -131,9 +148,7 @@ class ProjectionRnn final : public Controller {
       s.derivatives(1, j) = next_(1, j);
     }
     out.increment = inc_;
-    out.tip_position = task_.position();
-    out.task_error = e;
-    out.bound_active = active;
+    end_step(out, e, active);
     return Result::Working;
   }
 
@@ -142,9 +157,7 @@ class ProjectionRnn final : public Controller {
  private:
   static ProjectionRnnConfig validated(const RobotModel& model, const ProjectionRnnConfig& c);
   ProjectionRnnConfig c_;
-  TaskSpace task_;
-  int n_;
-  Eigen::VectorXd q_, drive_;
+  Eigen::VectorXd drive_;
   Eigen::MatrixXd next_;
   Eigen::VectorXd inc_;
   double decay_;

@@ -65,6 +65,10 @@ struct Trace {
   Metrics metrics;
 };
 
+/// The finite-difference spacing rule: H (s) must be a positive whole multiple of dt (to 1e-9
+/// relative). Returns H / dt; throws rrnn::Error naming both otherwise.
+long fd_steps(double fd_spacing_s, double dt_s);
+
 /// Runs `controller` along `path` from rest at options.q0 with the controller's fixed step.
 /// Arrays are allocated once up front; the loop allocates nothing. Throws rrnn::Error for bad
 /// options; a controller error (e.g. a non-finite state) ends the run early with `result` set
