@@ -246,8 +246,9 @@ TEST(IkReference, SeriesDerivativesEqualFiniteDifferencesOfALongDoubleRun) {
   //    delta off the path decays like exp(-K_r t), so its k-th derivative is K_r^k delta. With
   //    delta <= sqrt(n) ulp(|theta|_max) / 2 in joint space and at most cond(J) of it reaching
   //    the task, this floor is K_r^k sqrt(n) ulp(|theta|_max) / 2 cond(J). It is the round-off
-  //    of the problem, not of the method: measured errors follow 5e-16 K_r^k within 10 % for
-  //    k = 1..5 and do not change with H (0.05 vs 0.1 s) or the RK4 step (H/50 vs H/100).
+  //    of the problem, not of the method: the largest errors are (2..5)e-16 K_r^k rad/s^k at
+  //    every order k = 1..8 (a quarter to a half of this floor) and do not change with H
+  //    (0.05 vs 0.1 s) or the RK4 step (H/50 vs H/100).
   // Tolerance: 4 x the sum.
   const std::vector<FdCase> cases = {
       {5, 0.0, {7300, 11900, 21200}}, {5, 0.5, {7300, 21200}}, {8, 0.0, {11900}}};
