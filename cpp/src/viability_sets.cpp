@@ -25,7 +25,7 @@ using Eigen::VectorXd;
 
 namespace {
 
-constexpr std::uint32_t kFormatVersion = 1;
+constexpr std::uint32_t kFormatVersion = 2;
 constexpr char kMagic[8] = {'R', 'R', 'N', 'N', 'V', 'I', 'A', 'B'};
 
 std::string order_label(int k) {
@@ -59,6 +59,8 @@ struct Model {
   double angle_lo = -INFINITY, angle_hi = INFINITY;  // scaled, tightened
   bool angle = false;                                // any finite angle bound
   std::vector<bool> bounded;                         // k = 1..N−1 has a finite bound
+  VectorXd c;      // N−1 scaled bounds of z (1 − t, less the inter-sample excess)
+  double c_input;  // scaled bound of the brake's u
 };
 
 // Scales for orders without a bound: geometric interpolation (in log) between the nearest bounded
@@ -109,7 +111,8 @@ VectorXd choose_scales(const ViabilityBounds& b, double& offset, bool& trivial) 
   return s;
 }
 
-Model make_model(const ViabilityBounds& b, const VectorXd& s, double offset, double t) {
+Model make_model(const ViabilityBounds& b, const VectorXd& s, double offset, double t,
+                 bool between) {
   Model m;
   const int n = b.orders;
   m.n = n;
@@ -126,11 +129,35 @@ Model make_model(const ViabilityBounds& b, const VectorXd& s, double offset, dou
     m.B(i) = p[n - i] * bn / s(i);
   }
   m.angle = std::isfinite(b.angle_lower) || std::isfinite(b.angle_upper);
-  // Tightened by t of the angle scale (half the range when both sides are finite).
-  m.angle_lo = std::isfinite(b.angle_lower) ? (b.angle_lower - offset) / s(0) + t : -INFINITY;
-  m.angle_hi = std::isfinite(b.angle_upper) ? (b.angle_upper - offset) / s(0) - t : INFINITY;
   m.bounded.assign(n, false);
   for (int k = 1; k < n; ++k) m.bounded[k] = std::isfinite(b.rate(k - 1));
+  // Between samples x_k is a polynomial with x_k'' = x_(k+2); off its chord it moves by at most
+  // h²/8·max|x_(k+2)|, and x_(k+2) is itself held within its bound B_(k+2) (the bound, or the
+  // virtual one) at all times, orders N−1 (linear) and N (constant) exactly. Tightening order k
+  // by e_k = h²/8·B_(k+2) therefore keeps every order within its bound in continuous time.
+  std::vector<double> e(n, 0.0);
+  if (between)
+    for (int k = 0; k + 2 <= n; ++k) {
+      const double B = k + 2 == n ? bn : std::isfinite(b.rate(k + 1)) ? b.rate(k + 1) : s(k + 2);
+      e[k] = b.dt * b.dt / 8 * B;
+    }
+  m.c.resize(n - 1);
+  for (int k = 1; k < n; ++k) {
+    m.c(k - 1) = 1 - t - e[k] / s(k);
+    if (!(m.c(k - 1) > 0.5))
+      throw Error("viability: " + order_label(k) + " bound " + fmt(s(k)) +
+                  " cannot be held between samples: h^2/8 times the bound of order " +
+                  std::to_string(k + 2) + " is " + fmt(e[k]) +
+                  ", more than half of it; use a smaller dt or between_samples = false");
+  }
+  m.c_input = 1 - t;
+  // Tightened by t of the angle scale (half the range when both sides are finite).
+  const double t0 = t + e[0] / s(0);
+  m.angle_lo = std::isfinite(b.angle_lower) ? (b.angle_lower - offset) / s(0) + t0 : -INFINITY;
+  m.angle_hi = std::isfinite(b.angle_upper) ? (b.angle_upper - offset) / s(0) - t0 : INFINITY;
+  if (!(m.angle_lo < m.angle_hi))
+    throw Error("viability: " + order_label(0) + " bounds [" + fmt(b.angle_lower) + ", " +
+                fmt(b.angle_upper) + "] are narrower than their tightening");
   return m;
 }
 
@@ -178,13 +205,13 @@ MatrixXd lyapunov(const MatrixXd& A, bool& ok) {
   return P;
 }
 
-// max over the box |v_k| <= r of ‖v‖_P: a convex function peaks at a vertex (2^(N−1) <= 128).
-double box_radius(const MatrixXd& P, double r) {
+// max over the box |v_k| <= r_k of ‖v‖_P: a convex function peaks at a vertex (2^(N−1) <= 128).
+double box_radius(const MatrixXd& P, const VectorXd& r) {
   const int m = static_cast<int>(P.rows());
   double best = 0;
   VectorXd v(m);
   for (long mask = 0; mask < (1l << m); ++mask) {
-    for (int k = 0; k < m; ++k) v(k) = (mask >> k) & 1 ? r : -r;
+    for (int k = 0; k < m; ++k) v(k) = (mask >> k) & 1 ? r(k) : -r(k);
     best = std::max(best, v.dot(P * v));
   }
   return std::sqrt(best);
@@ -223,8 +250,9 @@ Scan scan(const Model& md, double rho, double t, double margin, long cap, RowSin
   const Eigen::LLT<MatrixXd> llt(P);
   if (llt.info() != Eigen::Success) return out;
   const MatrixXd Pinv = llt.solve(MatrixXd::Identity(m, m));
-  const double one = 1 - t;
-  const double RP = box_radius(P, one);
+  const VectorXd& c = md.c;  // the box |ẑ_k| <= c_k (the n = 0 rows)
+  const double RP = box_radius(P, c);
+  (void)t;
   auto pnorm_inv = [&](const RowVectorXd& w) {
     return std::sqrt(std::max(0.0, (w * Pinv).dot(w)));
   };
@@ -258,24 +286,27 @@ Scan scan(const Model& md, double rho, double t, double margin, long cap, RowSin
   RowVectorXd tmp(m);
   for (; step < cap && !(box_done && angle_done); ++step) {
     if (!box_done) {
-      double tail = 0;
+      bool implied = true;
       for (int f = 0; f <= m; ++f) {
         const RowVectorXd& w = fam[f];
-        tail = std::max(tail, pnorm_inv(w) * RP);
-        if (step == 0 || w.lpNorm<1>() > 1) {
+        const double cf = f < m ? c(f) : md.c_input;
+        implied = implied && pnorm_inv(w) * RP <= cf;
+        if (step == 0 || w.cwiseAbs().dot(c.transpose()) > cf) {
           for (int k = 0; k < m; ++k)
-            if (md.bounded[k + 1] && w(k) != 0) reach[k] = std::min(reach[k], 1 / std::abs(w(k)));
-          emit(0, w, -one, one, step, f < m ? f + 1 : n);
+            if (md.bounded[k + 1] && w(k) != 0)
+              reach[k] = std::min(reach[k], cf / (c(k) * std::abs(w(k))));
+          emit(0, w, -cf, cf, step, f < m ? f + 1 : n);
         }
       }
-      if (tail <= one) {
+      if (implied) {
         box_done = true;
         out.horizon = step;
       }
     }
     if (!angle_done) {
       const double tail = pnorm_inv(Gtail) * RP;
-      if (Gtail.lpNorm<1>() * one > margin) emit(1, Gn, md.angle_lo, md.angle_hi, step, 0);
+      if (Gtail.cwiseAbs().dot(c.transpose()) > margin)
+        emit(1, Gn, md.angle_lo, md.angle_hi, step, 0);
       if (tail <= margin) {
         angle_done = true;
         pos_steps = step;
@@ -396,6 +427,7 @@ std::uint64_t ViabilityTable::key_for(const ViabilityBounds& b, const ViabilityO
   for (double f : o.rho_factors) h.add(f);
   h.add(o.block_rows);
   h.add(o.max_horizon);
+  h.add(static_cast<std::uint8_t>(o.between_samples));
   return h.h;
 }
 
@@ -541,7 +573,7 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
     return table;
   }
   const double t = options.tightening;
-  const Model md = make_model(bounds, table->scale_, table->offset_, t);
+  const Model md = make_model(bounds, table->scale_, table->offset_, t, options.between_samples);
   const double margin = options.position_margin;
   const long cap = options.max_horizon;
 
@@ -726,6 +758,7 @@ void ViabilityTable::save(const std::string& path) const {
   w.vec(options_.rho_factors);
   w.put(options_.block_rows);
   w.put(options_.max_horizon);
+  w.put(static_cast<std::uint8_t>(options_.between_samples));
   for (int i = 0; i < bounds_.orders; ++i) w.put(scale_(i));
   w.put(offset_);
   w.put(static_cast<std::uint32_t>(sets_.size()));
@@ -784,6 +817,7 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::load(const std::string& pa
   r.vec(o.rho_factors, 16);
   o.block_rows = r.get<int>();
   o.max_horizon = r.get<long>();
+  o.between_samples = r.get<std::uint8_t>() != 0;
   if (key_for(b, o) != key) r.fail("is corrupt (its contents do not match its key)");
   t->key_ = key;
   const int n = b.orders;

@@ -173,7 +173,7 @@ const char* drive_name(Drive d) {
 struct Tally {
   long steps = 0, violations = 0, inter_sample = 0, infeasible = 0, brake = 0, clamped = 0;
   long max_visited = 0;
-  double worst_ratio = 0, worst_state = 0, worst_inter = 0;
+  double worst_ratio = 0, worst_state = 0, worst_inter = 0, worst_inter_between = 0;
   std::string first_failure;
 };
 
@@ -195,7 +195,12 @@ void run_case(const std::shared_ptr<const ViabilityTable>& t, const std::vector<
   const int n = b.orders;
   const double bn = b.rate(n - 1);
   const Chain chain(n, b.dt);
-  const std::vector<double> excess = stated_excess(b);
+  // With between_samples every order stays within its bound between samples too (up to
+  // round-off); without, within the stated excess.
+  std::vector<double> excess = stated_excess(b);
+  if (t->options().between_samples) {
+    for (int k = 0; k < n; ++k) excess[k] = 1e-12 * (k == 0 ? 1 + std::abs(x0[0]) : bound(b, k));
+  }
   std::uniform_real_distribution<double> U(-1, 1);
   std::uniform_int_distribution<int> hold(20, 600);
   ViabilityFilter f(t);
@@ -249,7 +254,9 @@ void run_case(const std::shared_ptr<const ViabilityTable>& t, const std::vector<
         const double bk = bound(b, k);
         if (!std::isfinite(bk)) continue;
         const double v = std::abs(chain.at(x, u, k, tau));
-        tally.worst_inter = std::max(tally.worst_inter, (v - bk) / bk);
+        double& worst =
+            t->options().between_samples ? tally.worst_inter_between : tally.worst_inter;
+        worst = std::max(worst, (v - bk) / bk);
         if (v > bk + excess[k]) ++tally.inter_sample, fail("order between samples", s);
       }
     }
@@ -291,7 +298,9 @@ TEST(Viability, RandomBoundsNeverLeaveTheBounds) {
     for (int i = 0; i < c.sets * case_factor(); ++i) {
       const ViabilityBounds b = random_bounds(rng, c.orders, c.dt, c.tau_exp);
       std::shared_ptr<const ViabilityTable> t;
-      ASSERT_NO_THROW(t = ViabilityTable::build(b)) << b.to_string();
+      rrnn::ViabilityOptions options;
+      options.between_samples = i % 2 == 0;  // both kinds of sets, alternately
+      ASSERT_NO_THROW(t = ViabilityTable::build(b, options)) << b.to_string();
       for (Drive d : drives) {
         run_case(t, random_start(rng, *t), d, c.steps, rng, tally);
         ++cases;
@@ -312,9 +321,9 @@ TEST(Viability, RandomBoundsNeverLeaveTheBounds) {
     std::printf(
         "[ viability ] %s: %ld steps, clamped %ld, brakes (budget or round-off) %ld, max "
         "visited %ld, worst state sample 1 - %.3g of its bound, worst inter-sample excess %.3g "
-        "of a bound\n",
+        "of a bound (sample-exact sets), %.3g (between_samples)\n",
         where.c_str(), tally.steps, tally.clamped, tally.brake, tally.max_visited,
-        1 - tally.worst_state, tally.worst_inter);
+        1 - tally.worst_state, tally.worst_inter, tally.worst_inter_between);
   }
 }
 

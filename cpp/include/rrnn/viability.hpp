@@ -53,6 +53,11 @@ struct ViabilityOptions {
   std::vector<double> rho_factors = {1.0, 1e-2, 1e-4};
   /// Rows per leaf of the search tree.
   int block_rows = 8;
+  /// Also hold every order within its bound between the samples, not only at them: order k
+  /// (k <= N − 2) is tightened by h²/8 times the bound of order k + 2 (orders N − 1 and N are
+  /// exact between samples). False: the design note's sample-exact sets, whose inter-sample
+  /// excess is at most that amount.
+  bool between_samples = true;
   /// Longest allowed horizon (steps) of one output-admissible set; beyond it build() throws.
   long max_horizon = 4000000;
 };
