@@ -229,13 +229,14 @@ struct RowSink {
 };
 
 // The brake u = −K̂ ẑ and its output-admissible set. Families of rows at step n on ŷ:
-// order k (k = 1..N−1): e_k Aⁿ, |·| <= 1 − t; input: −K̂ Aⁿ, |·| <= 1 − t; angle: (1, Ĝ_n).
-// A box/input row with ‖·‖₁ <= 1 is implied by the n = 0 box and dropped; from the first n at which
-// ‖w_n‖_{P⁻¹}·R_P <= 1 − t every later row is implied (‖Aᵐẑ‖_P <= ‖ẑ‖_P <= R_P on the box).
-// Angle rows: x̂_0 + Ĝ_n ẑ = (x̂_0 + Ĝ_∞ ẑ) − Ĝ_∞Aⁿẑ, so one row x̂_0 + Ĝ_∞ ẑ within the angle box
-// shrunk by the margin m implies every row with ‖Ĝ_∞Aⁿ‖₁(1 − t) <= m, and all rows from the n
-// at which ‖Ĝ_∞Aⁿ‖_{P⁻¹}·R_P <= m. Ĝ_∞ ẑ is invariant under the brake (it is where θ stops).
-Scan scan(const Model& md, double rho, double t, double margin, long cap, RowSink* sink,
+// order k (k = 1..N−1): |e_k Aⁿ ẑ| <= c_k; input: |K̂ Aⁿ ẑ| <= 1 − t; angle: (1, Ĝ_n)·ŷ in the
+// tightened angle box. A box/input row w with Σ|w_k| c_k <= its bound is implied by the n = 0 box
+// and dropped; from the first n at which ‖w_n‖_{P⁻¹}·R_P <= bound for every family, every later
+// row is implied (‖Aᵐẑ‖_P <= ‖ẑ‖_P <= R_P on the box). Angle rows: x̂_0 + Ĝ_n ẑ = (x̂_0 + Ĝ_∞ ẑ)
+// − Ĝ_∞Aⁿẑ, so one row x̂_0 + Ĝ_∞ ẑ within the angle box shrunk by the margin m implies every
+// angle row with Σ|(Ĝ_∞Aⁿ)_k| c_k <= m, and all rows from the n at which ‖Ĝ_∞Aⁿ‖_{P⁻¹}·R_P <= m.
+// Ĝ_∞ ẑ is invariant under the brake (it is where θ comes to rest).
+Scan scan(const Model& md, double rho, double margin, long cap, RowSink* sink,
           RowVectorXd* gain_out) {
   Scan out;
   const int n = md.n, m = n - 1;
@@ -252,7 +253,6 @@ Scan scan(const Model& md, double rho, double t, double margin, long cap, RowSin
   const MatrixXd Pinv = llt.solve(MatrixXd::Identity(m, m));
   const VectorXd& c = md.c;  // the box |ẑ_k| <= c_k (the n = 0 rows)
   const double RP = box_radius(P, c);
-  (void)t;
   auto pnorm_inv = [&](const RowVectorXd& w) {
     return std::sqrt(std::max(0.0, (w * Pinv).dot(w)));
   };
@@ -326,7 +326,6 @@ Scan scan(const Model& md, double rho, double t, double margin, long cap, RowSin
     if (!RowVectorXd(fam[m]).allFinite()) return out;
   }
   if (!(box_done && angle_done)) return out;
-  (void)pos_steps;
   if (angle) emit(1, Ginf, md.angle_lo + margin, md.angle_hi - margin, -1, 0);
   double obj = 1;
   for (int k = 0; k < m; ++k)
@@ -582,8 +581,7 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
   const int evals = 29;
   int done = 0;
   auto objective = [&](double lr) {
-    const Scan s =
-        scan(md, std::pow(10.0, lr), t, margin, std::min(cap, 2000000l), nullptr, nullptr);
+    const Scan s = scan(md, std::pow(10.0, lr), margin, std::min(cap, 2000000l), nullptr, nullptr);
     ++done;
     if (progress) progress(0.6 * std::min(1.0, double(done) / evals));
     return s.objective;
@@ -625,7 +623,7 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
     const double rho = std::pow(10.0, best_lr) * options.rho_factors[i];
     RowSink sink;
     RowVectorXd K;
-    const Scan s = scan(md, rho, t, margin, cap, &sink, &K);
+    const Scan s = scan(md, rho, margin, cap, &sink, &K);
     if (s.objective < 0) {
       if (i == 0)
         throw Error("viability: the brake with R = " + fmt(rho) + " needs more than " +
