@@ -644,6 +644,7 @@ class HeapProbe {
   }
   ~HeapProbe() {
     for (void* p : held_) std::free(p);
+    mallopt(M_MXFAST, 64 * sizeof(std::size_t) / 4);  // glibc's default, for the other tests
   }
   HeapProbe(const HeapProbe&) = delete;
   HeapProbe& operator=(const HeapProbe&) = delete;
