@@ -172,11 +172,16 @@ void bind_control(py::module_& m) {
                               "Tool-point reference: position (m) and velocity (m/s).")
       .field("position", &TaskReference::position, "(3,) m")
       .field("velocity", &TaskReference::velocity, "(3,) m/s")
+      .field("now", &TaskReference::now, "(3, 10): r_d^(k) at t, column k (m/s^k)")
+      .field("next", &TaskReference::next, "(3, 10): r_d^(k) at t + dt")
+      .field("order", &TaskReference::order, "highest filled column of now and next")
       .finish();
   StructBinder<JointState>(m, "JointState",
                            "What a controller integrates: row k of derivatives = theta^(k).")
       .field("derivatives", &JointState::derivatives, "(N + 1, n) rad/s^k")
       .field("compensation", &JointState::compensation, "(n,) rad, Kahan residual of theta")
+      .field("measured", &JointState::measured,
+             "(n,) measured theta (rad) fed back instead of row 0; empty: row 0")
       .finish();
   StructBinder<StepOutput>(m, "StepOutput", "What one step reported.")
       .field("increment", &StepOutput::increment, "(n,) theta(t + dt) - theta(t), rad")
@@ -293,12 +298,13 @@ void bind_control(py::module_& m) {
            },
            py::arg("t"))
       .def("reference",
-           [](const Path& p, double t) {
+           [](const Path& p, double t, double dt, int order) {
              TaskReference ref;
-             p.sample(t, ref.position, ref.velocity);
+             sample_reference(p, t, dt, order, ref);
              return ref;
            },
-           py::arg("t"), "The TaskReference at t (s).")
+           py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
+           "The TaskReference at t (s): r_d^(0..order) at t and at t + dt (s).")
       .def_property_readonly("duration", &Path::duration)
       .def_property_readonly("kind", [](const Path& p) { return std::string(to_string(p.kind())); })
       .def_property_readonly("timing",
@@ -322,6 +328,16 @@ void bind_control(py::module_& m) {
              "relative: |x| > bound (1 + tol) counts as a violation")
       .field("limits", &SimulationOptions::limits, "bounds the metrics compare against")
       .field("q0", &SimulationOptions::q0, "(n,) start at rest (rad)")
+      .field("start_offset", &SimulationOptions::start_offset,
+             "(n,) rad: the arm starts at q0 + this, the reference at q0; empty: none")
+      .field("noise_sigma", &SimulationOptions::noise_sigma,
+             "rad: white noise on the measured theta the controller feeds back")
+      .field("noise_seed", &SimulationOptions::noise_seed, "seed of that noise")
+      .field("reference_step_time", &SimulationOptions::reference_step_time,
+             "s: from then on r_d moves by reference_step; < 0: never")
+      .field("reference_step", &SimulationOptions::reference_step, "(3,) m")
+      .field("settle_error", &SimulationOptions::settle_error,
+             "m: error below which the run counts as settled")
       .finish();
 
   m.def("fd_steps", &fd_steps, py::arg("fd_spacing"), py::arg("dt"),
@@ -353,6 +369,9 @@ void bind_control(py::module_& m) {
         metrics["max_error"] = tr.metrics.max_error;
         metrics["rms_error"] = tr.metrics.rms_error;
         metrics["fd_spacing"] = tr.metrics.fd_spacing;
+        metrics["final_error"] = tr.metrics.final_error;
+        metrics["settle_time"] = tr.metrics.settle_time;
+        metrics["relay_fraction"] = tr.metrics.relay_fraction;
         py::list states, fds;
         for (const auto& s : tr.metrics.states) states.append(stats_dict(s));
         for (const auto& s : tr.metrics.finite_differences) fds.append(stats_dict(s));

@@ -1,12 +1,17 @@
 #include <cmath>
+#include <limits>
 #include <sstream>
+#include <vector>
 
 #include "format.hpp"
 #include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/robust_cascade.hpp"
 #include "rrnn/task_lambda.hpp"
+
+#include <Eigen/Eigenvalues>
 
 namespace rrnn {
 namespace {
@@ -29,7 +34,37 @@ const char* yes(bool b) { return b ? "true" : "false"; }
 
 template <int N>
 std::unique_ptr<Controller> cascade(const RobotModel& m, const RrnnConfig& c) {
-  return std::make_unique<Cascade<N>>(m, c);
+  if (c.structure == "paper") return std::make_unique<Cascade<N>>(m, c);
+  return std::make_unique<RobustCascade<N>>(m, c);
+}
+
+/// One joint's error chain under the joint-space cascade's linear zone: e^(N) = −Σ a_m e^(m),
+/// continuous (Routh–Hurwitz, largest real part) and under the zero-order hold at dt (spectral
+/// radius of Φ + Γ K).
+GainReport joint_space_report(const Eigen::VectorXd& gains, double dt) {
+  const int N = static_cast<int>(gains.size());
+  const Eigen::VectorXd poly = joint_characteristic_polynomial(gains);  // highest power first
+  GainReport r;
+  r.orders = N;
+  r.dt_s = dt;
+  r.routh_sign_changes = routh_hurwitz_rhp_roots(poly);
+  Eigen::MatrixXd A = Eigen::MatrixXd::Zero(N, N), Ad = Eigen::MatrixXd::Zero(N, N);
+  for (int i = 0; i + 1 < N; ++i) A(i, i + 1) = 1.0;
+  for (int m = 0; m < N; ++m) A(N - 1, m) = -poly(N - m);
+  r.max_real_part = Eigen::EigenSolver<Eigen::MatrixXd>(A, false).eigenvalues().real().maxCoeff();
+  // Φ_ij = dt^(j−i)/(j−i)!, Γ_i = dt^(N−i)/(N−i)!, u = −Σ a_m e^(m).
+  std::vector<double> p(N + 1, 1.0);
+  for (int m = 1; m <= N; ++m) p[m] = p[m - 1] * dt / m;
+  for (int i = 0; i < N; ++i) {
+    for (int j = i; j < N; ++j) Ad(i, j) = p[j - i];
+    for (int m = 0; m < N; ++m) Ad(i, m) -= p[N - i] * poly(N - m);
+  }
+  r.spectral_radius =
+      Eigen::EigenSolver<Eigen::MatrixXd>(Ad, false).eigenvalues().cwiseAbs().maxCoeff();
+  r.inner_max_real_part = -std::numeric_limits<double>::infinity();
+  r.continuous_stable = r.routh_sign_changes == 0 && r.max_real_part < 0;
+  r.discrete_stable = r.spectral_radius < 1.0;
+  return r;
 }
 
 }  // namespace
@@ -61,11 +96,16 @@ StepOutput Controller::make_output() const {
 
 std::string RrnnConfig::to_string() const {
   std::ostringstream o;
-  o << "orders=" << orders << ", gains=" << list(gains) << ", dt=" << fmt(dt)
+  o << "orders=" << orders << ", structure=" << structure << ", gains=" << list(gains)
+    << ", dt=" << fmt(dt)
     << " s, kappa=" << fmt(kappa) << " 1/s, feedforward=" << yes(feedforward)
     << ", damping=" << fmt(damping) << " m, design_ratio=" << fmt(design_ratio)
     << ", design_min_dt=" << fmt(design_min_dt) << " s, lambda_max=" << fmt(lambda_max)
-    << ", lambda_margin=" << fmt(lambda_margin) << ", allow_unstable=" << yes(allow_unstable);
+    << ", lambda_margin=" << fmt(lambda_margin) << ", allow_unstable=" << yes(allow_unstable)
+    << ", pole=" << fmt(pole) << " 1/s, pole_max=" << fmt(pole_max)
+    << " 1/s, start_error=" << fmt(start_error) << " rad, reference_shares="
+    << list(reference_shares) << ", ik_gain=" << fmt(ik_gain) << " 1/s, null_gain="
+    << fmt(null_gain) << " 1/s";
   return o.str();
 }
 
@@ -80,11 +120,58 @@ std::string ProjectionRnnConfig::to_string() const {
          ", feedforward_damping=" + fmt(feedforward_damping) + " m";
 }
 
+namespace {
+
+void require_gains(const RrnnConfig& c) {
+  if (c.gains.size() != c.orders) {
+    throw Error("cascade: " + std::to_string(c.orders) + " orders need " +
+                std::to_string(c.orders) + " gains k1..k" + std::to_string(c.orders) + ", got " +
+                std::to_string(c.gains.size()));
+  }
+  for (int i = 0; i < c.gains.size(); ++i) {
+    require_positive(c.gains(i), "cascade: gain k" + std::to_string(i + 1) + " (1/s)");
+  }
+}
+
+ResolvedGains resolve_robust(const RobotModel& model, const RrnnConfig& c) {
+  ResolvedGains r;
+  if (c.gains.size() == 0) {
+    double p = c.pole;
+    if (p == 0.0) {
+      const Eigen::VectorXd shares = c.reference_shares.size() == 0
+                                         ? Eigen::VectorXd::Zero(c.orders)
+                                         : c.reference_shares;
+      if (shares.size() != c.orders) {
+        throw Error("cascade: reference_shares has " + std::to_string(shares.size()) +
+                    " entries; " + std::to_string(c.orders) + " orders need s_1..s_" +
+                    std::to_string(c.orders));
+      }
+      c.limits.validate(model.n_joints(), c.orders, model.joint_names());
+      r.pole = choose_pole(c.limits, shares, c.dt, c.start_error, c.pole_max);
+      p = r.pole.p;
+    }
+    require_positive(p, "cascade: pole p (1/s)");
+    r.gains = pole_placement_gains(c.orders, p);
+    r.designed = true;
+  } else {
+    require_gains(c);
+    r.gains = c.gains;
+  }
+  r.report = joint_space_report(r.gains, c.dt);
+  return r;
+}
+
+}  // namespace
+
 ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& c) {
   if (c.orders < 1 || c.orders > 8) {
     throw Error("cascade: orders N must be 1..8, got " + std::to_string(c.orders));
   }
   require_positive(c.dt, "cascade: dt (s)");
+  if (c.structure != "robust" && c.structure != "paper") {
+    throw Error("cascade: structure must be 'robust' or 'paper', got '" + c.structure + "'");
+  }
+  if (c.structure == "robust") return resolve_robust(model, c);
   require_positive(c.lambda_margin, "cascade: lambda_margin");
   if (!(std::isfinite(c.lambda_max) && c.lambda_max >= 0)) {
     throw Error("cascade: lambda_max must be finite and >= 0 (0: at the home configuration), got " +
@@ -102,14 +189,7 @@ ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& c) {
                            r.lambda_max);
     r.designed = true;
   } else {
-    if (c.gains.size() != c.orders) {
-      throw Error("cascade: " + std::to_string(c.orders) + " orders need " +
-                  std::to_string(c.orders) + " gains k1..k" + std::to_string(c.orders) + ", got " +
-                  std::to_string(c.gains.size()));
-    }
-    for (int i = 0; i < c.gains.size(); ++i) {
-      require_positive(c.gains(i), "cascade: gain k" + std::to_string(i + 1) + " (1/s)");
-    }
+    require_gains(c);
     r.gains = c.gains;
   }
   r.report = check_gains(r.gains, c.dt, c.lambda_margin * r.lambda_max);
@@ -122,9 +202,23 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
   if (config.feedforward) require_positive(config.damping, "cascade: damping (m)");
   config.limits.validate(model.n_joints(), config.orders, model.joint_names());
   if (!resolved.report.stable() && !config.allow_unstable) {
+    const std::string why =
+        config.structure == "paper"
+            ? resolved.report.to_string()
+            : "joint-space loop: largest real part " + fmt(resolved.report.max_real_part) +
+                  " 1/s, discrete spectral radius " + fmt(resolved.report.spectral_radius);
     throw Error("cascade: gains k1..k" + std::to_string(config.orders) + " = " +
                 list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
-                " s (they run only if unstable gains are allowed): " + resolved.report.to_string());
+                " s (they run only if unstable gains are allowed): " + why);
+  }
+  if (config.structure == "robust") {
+    if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
+      throw Error("cascade: ik_gain (1/s) must be finite and >= 0, got " + fmt(config.ik_gain));
+    }
+    if (!(std::isfinite(config.null_gain) && config.null_gain >= 0)) {
+      throw Error("cascade: null_gain (1/s) must be finite and >= 0, got " +
+                  fmt(config.null_gain));
+    }
   }
   RrnnConfig c = config;
   c.gains = resolved.gains;

@@ -1,7 +1,9 @@
 #include "rrnn/simulator.hpp"
 
 #include <cmath>
+#include <algorithm>
 #include <limits>
+#include <random>
 #include <sstream>
 
 #include "format.hpp"
@@ -60,6 +62,16 @@ double binomial(int n, int k) {
 
 }  // namespace
 
+void sample_reference(const Path& path, double t, double dt, int order,
+                      TaskReference& ref) noexcept {
+  path.sample(t, ref.position, ref.velocity);
+  ref.order = std::min(order, kMaxReferenceOrder);
+  if (ref.order > 1) {
+    path.sample_derivatives(t, ref.order, ref.now.leftCols(ref.order + 1));
+    path.sample_derivatives(t + dt, ref.order, ref.next.leftCols(ref.order + 1));
+  }
+}
+
 long fd_steps(double fd_spacing, double dt) {
   const double ratio = fd_spacing / dt;
   const long steps = std::isfinite(ratio) ? std::lround(ratio) : 0;
@@ -98,6 +110,26 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   const long fd_every = fd_steps(o.fd_spacing, dt);
   const double H = fd_every * dt;
   JointState state = controller.initial_state(o.q0);
+  if (o.start_offset.size() != 0) {
+    if (o.start_offset.size() != n || !o.start_offset.allFinite()) {
+      throw Error("simulate: start_offset must have one finite angle per joint (" +
+                  std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()));
+    }
+    state.derivatives.row(0) += o.start_offset.transpose();
+  }
+  if (!(std::isfinite(o.noise_sigma) && o.noise_sigma >= 0)) {
+    throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma));
+  }
+  if (!(std::isfinite(o.settle_error) && o.settle_error > 0)) {
+    throw Error("simulate: settle_error (m) must be finite and > 0, got " + fmt(o.settle_error));
+  }
+  if (!std::isfinite(o.reference_step_time) || !o.reference_step.allFinite()) {
+    throw Error("simulate: the reference step (time in s, size in m) must be finite");
+  }
+  std::mt19937_64 noise_rng(o.noise_seed);
+  std::normal_distribution<double> noise(0.0, 1.0);
+  if (o.noise_sigma > 0) state.measured = state.derivatives.row(0).transpose();
+  const int reference_order = controller.reference_order();
   // A run is bounded by what one process can step and hold: refuse more than kMaxSteps steps or
   // a trace larger than kMaxTraceBytes with a message, instead of overflowing the step count or
   // dying in the allocator.
@@ -152,7 +184,9 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     if (k > 0) hpow[k] = hpow[k - 1] * H;
   }
 
-  double sum_sq = 0.0, max_err = 0.0;
+  double sum_sq = 0.0, max_err = 0.0, settle_time = 0.0, final_error = 0.0;
+  const long relay_from = steps - static_cast<long>(std::ceil(0.3 * steps));
+  long relay_steps = 0, relay_hits = 0;
   long err_count = 0;
   TaskReference ref;
   StepOutput out = controller.make_output();
@@ -171,9 +205,21 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     for (int k = 0; k < std::min(nc, N + 1); ++k) {
       for (int j = 0; j < n; ++j) st[k].add(j, state.derivatives(k, j));
     }
-    path.sample(t, r_d, rd_dot);
-    ref.position = r_d;
-    ref.velocity = rd_dot;
+    sample_reference(path, t, dt, reference_order, ref);
+    if (o.reference_step_time >= 0) {
+      // A step in the desired position: the derivatives do not see it (a kink of the reference).
+      if (t >= o.reference_step_time) {
+        ref.position += o.reference_step;
+        ref.now.col(0) += o.reference_step;
+      }
+      if (t + dt >= o.reference_step_time) ref.next.col(0) += o.reference_step;
+    }
+    r_d = ref.position;
+    if (o.noise_sigma > 0) {
+      for (int j = 0; j < n; ++j) {
+        state.measured(j) = state.derivatives(0, j) + o.noise_sigma * noise(noise_rng);
+      }
+    }
     if (o.cancel != nullptr && (i & 255) == 0 && o.cancel->load(std::memory_order_relaxed)) {
       tr.result = Result::Cancelled;
       tr.message = "cancelled at t = " + fmt(t) + " s";
@@ -190,6 +236,20 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     }
     const double err = out.task_error.norm();
     tr.bound_active_steps += out.bound_active ? 1 : 0;
+    if (err >= o.settle_error) settle_time = t + dt;
+    final_error = err;
+    if (i >= relay_from) {
+      ++relay_steps;
+      bool at_bound = false;
+      for (int j = 0; j < n && !at_bound; ++j) {
+        const double u = state.derivatives(nc, j);
+        const double lo = nc <= N ? o.limits.lower[nc](j) : -INFINITY;
+        const double hi = nc <= N ? o.limits.upper[nc](j) : INFINITY;
+        at_bound = (std::isfinite(hi) && u >= hi * (1 - 1e-9) && hi > 0) ||
+                   (std::isfinite(lo) && u <= lo * (1 - 1e-9) && lo < 0);
+      }
+      relay_hits += at_bound ? 1 : 0;
+    }
     sum_sq += err * err;
     max_err = std::max(max_err, err);
     ++err_count;
@@ -247,6 +307,9 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   tr.error.conservativeResize(recorded);
   tr.metrics.max_error = max_err;
   tr.metrics.rms_error = err_count ? std::sqrt(sum_sq / err_count) : 0.0;
+  tr.metrics.final_error = final_error;
+  tr.metrics.settle_time = settle_time;
+  tr.metrics.relay_fraction = relay_steps ? static_cast<double>(relay_hits) / relay_steps : 0.0;
   tr.metrics.fd_spacing = H;
   for (int k = 0; k <= N; ++k) {
     tr.metrics.states.push_back(st[k].s);

@@ -77,7 +77,11 @@ class Scenario:
         controller: further fields of the method's config, by name (e.g. feedforward, kappa,
             allow_unstable for "rrnn"; gain for "pinv"; gain, epsilon for "rnn").
         options: further fields of rrnn.SimulationOptions (record_every, fd_spacing, tolerance).
-        seed: recorded with the run; nothing in a simulation is random.
+        start_offset: {joint (1-based): rad}: the arm starts this far from q0 while the path stays
+            where q0 puts it (a start off the path).
+        noise: rad, white noise on the measured θ the controller feeds back (seeded by seed).
+        reference_step: (t in s, (dx, dy, dz) in m): the desired position jumps by that much at t.
+        seed: seeds the noise; recorded with the run.
     """
 
     name: str = "custom"
@@ -96,6 +100,9 @@ class Scenario:
     tip: Optional[str] = None
     controller: dict = field(default_factory=dict)
     options: dict = field(default_factory=dict)
+    start_offset: dict = field(default_factory=dict)
+    noise: float = 0.0
+    reference_step: Optional[tuple] = None
     seed: Optional[int] = None
     robot: Optional[Robot] = field(default=None, repr=False, compare=False)
 
@@ -221,6 +228,8 @@ class Scenario:
             values["limits"] = self.limits(self.orders if "orders" in cls.fields else 1)
         if "gains" in cls.fields:
             values["gains"] = self._gains()
+            if self.gains == "paper":
+                values.setdefault("structure", "paper")  # the paper's gains mean its structure
         return cls(**values)
 
     def _gains(self) -> list:
@@ -251,7 +260,47 @@ class Scenario:
         options.duration = self.duration
         options.q0 = q0
         options.limits = self.limits(self.orders)
-        return Setup(self.robot, self.controller_config(), self.make_path(), q0, options)
+        options.start_offset = self._start_offset()
+        if not (isinstance(self.noise, (int, float)) and not isinstance(self.noise, bool)
+                and math.isfinite(self.noise) and self.noise >= 0):
+            raise RrnnError(f"noise (rad) must be a finite number >= 0, got {self.noise!r}")
+        options.noise_sigma = float(self.noise)
+        options.noise_seed = 0 if self.seed is None else int(self.seed) % 2**64
+        if self.reference_step is not None:
+            try:
+                when, size = self.reference_step
+                options.reference_step_time = float(when)
+                options.reference_step = [float(x) for x in size]
+            except (TypeError, ValueError):
+                raise RrnnError("reference_step must be (t in s, (dx, dy, dz) in m), got "
+                                f"{self.reference_step!r}") from None
+        path = self.make_path()
+        config = self.controller_config()
+        if isinstance(config, _core.Rrnn) and config.structure == "robust" \
+                and len(config.gains) == 0 and config.pole == 0 \
+                and len(config.reference_shares) == 0:
+            # The pole is sized from the share of each bound the reference itself uses.
+            profile = _core.profile_reference(self.robot._core, path, q0, options.limits,
+                                              config.orders, config.dt, config.ik_gain)
+            config.reference_shares = profile["shares"]
+        return Setup(self.robot, config, path, q0, options)
+
+    def _start_offset(self) -> list:
+        n = self.robot.n_joints
+        offset = [0.0] * n
+        items = self.start_offset.items() if isinstance(self.start_offset, dict) else None
+        if items is None:
+            raise RrnnError(f"start_offset must be {{joint (1..{n}): rad}}, got "
+                            f"{self.start_offset!r}")
+        for joint, rad in items:
+            j = int(joint) if str(joint).isdigit() else -1
+            if not 1 <= j <= n:
+                raise RrnnError(f"start_offset: joint {joint!r} is not in 1..{n}")
+            value = float(_floats(rad, f"start_offset of joint {j} (rad)"))
+            if not math.isfinite(value):
+                raise RrnnError(f"start_offset of joint {j} (rad) must be finite, got {rad!r}")
+            offset[j - 1] = value
+        return offset if any(offset) else []
 
     # ----------------------------------------------------------------- serialisation
     def to_dict(self) -> dict:
@@ -263,6 +312,9 @@ class Scenario:
         d["gains"] = self.gains if isinstance(self.gains, str) else [float(x) for x in self.gains]
         d["controller"] = {k: _plain(v) for k, v in self.controller.items()}
         d["options"] = {k: _plain(v) for k, v in self.options.items()}
+        d["start_offset"] = {str(k): float(v) for k, v in self.start_offset.items()}
+        d["reference_step"] = None if self.reference_step is None else \
+            [float(self.reference_step[0]), [float(x) for x in self.reference_step[1]]]
         return d
 
     @classmethod

@@ -319,6 +319,7 @@ void expect_allocation_free(rrnn::Controller& ctl) {
 
 void check_cascade(int orders, bool feedforward) {
   rrnn::RrnnConfig c;
+  c.structure = "paper";  // these tests are about the paper's structure
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(orders);
@@ -352,6 +353,7 @@ TEST(RealtimeStep, ProjectionRnn) {
 // The rejection paths are real-time too: an invalid input must not allocate either.
 TEST(RealtimeStep, InvalidInputDoesNotAllocate) {
   rrnn::RrnnConfig c;
+  c.structure = "paper";  // these tests are about the paper's structure
   c.orders = 5;
   c.gains = rrnn::design_gains(5, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(5);

@@ -7,21 +7,31 @@
 #include <cmath>
 #include <memory>
 #include <sstream>
+#include <string>
 
 #include "rrnn/controller.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/limits.hpp"
+#include "rrnn/reference.hpp"
 #include "rrnn/task_space.hpp"
 
 namespace rrnn {
 
-/// The paper's cascade (eq. 5–8, 10): targets w1 = P_Ω1(−k1 Jᵀ(r − r_d) [+ J⁺ ṙ_d]),
-/// w(i+1) = P_Ω(i+1)(−k(i+1)(x_i − w_i)), top derivative u = w_N, chain integrated exactly under a
-/// zero-order hold of u. Every default of the cascade is stated here and nowhere else.
+/// The cascade of the paper (eq. 5–8, 10), in one of two structures:
+/// - "robust" (default, robust_cascade.hpp): a joint reference θ_d from exact higher-order
+///   differential IK (IkReference), feed-forward θ_d^(k) at every order, a joint-space first
+///   stage, and pole-placement gains sized from the bounds; holds from perturbed starts.
+/// - "paper": targets w1 = P_Ω1(−k1 Jᵀ(r − r_d) [+ J⁺ ṙ_d]), w(i+1) = P_Ω(i+1)(−k(i+1)(x_i − w_i)),
+///   as published (for the reproduction; fragile off the nominal trajectory, docs/method.md §9).
+/// In both, u = w_N and the chain is integrated exactly under a zero-order hold of u. Every default
+/// of the cascade is stated here and nowhere else.
 struct RrnnConfig {
   int orders = 5;            ///< N, 1..8
-  /// k1..kN (1/s; k1 in 1/s per unit of λ(J Jᵀ)). Empty: designed by design_gains for
-  /// max(dt, design_min_dt) with `design_ratio` and λmax at the model's home configuration.
+  std::string structure = "robust";  ///< "robust" or "paper"
+  /// k1..kN (1/s). Empty: designed — robust: pole_placement_gains(N, p) with p = `pole` or
+  /// choose_pole(limits, reference_shares, dt, start_error, pole_max); paper: design_gains for
+  /// max(dt, design_min_dt) with `design_ratio` and λmax at the model's home configuration (k1 is
+  /// then in 1/s per unit of λ(J Jᵀ)).
   Eigen::VectorXd gains;
   Limits limits;             ///< orders 0..N
   double dt = 1e-3;          ///< s
@@ -40,6 +50,19 @@ struct RrnnConfig {
   double lambda_margin = 1.25;
   /// Build even if check_gains proves the gains unstable (to reproduce the paper's gains).
   bool allow_unstable = false;
+  /// Robust structure: the pole p (1/s) of every designed gain's loop; 0: choose_pole.
+  double pole = 0.0;
+  double pole_max = 1.0;     ///< 1/s: cap of the chosen pole
+  double start_error = 0.1;  ///< rad: the largest joint start error the linear zone absorbs
+  /// s_k = max|θ_d^(k)|/b_k (k = 1..N) the reference itself uses (profile_reference); empty: 0.
+  Eigen::VectorXd reference_shares;
+  /// K_r (1/s) of the joint reference's IK. Lower than IkReference's own default (10): K_r^k
+  /// multiplies a kink of r_d in θ_d^(k), and at 10 a 1e-8 m step of r_d drives θ_d^(5) to its
+  /// bound (7.8 µm of error, against 0.01 µm at 1); the reference is exact, so K_r only corrects
+  /// round-off and a start off the path.
+  double ik_gain = 1.0;
+  double null_gain = IkReferenceConfig{}.null_gain;  ///< 1/s: joint centring in the null space
+  Eigen::VectorXd null_target;  ///< rad: the centring target; empty: middle of the joint limits
   /// Paste-able C++ (`RrnnConfig{orders=5, …}` style) with round-trip numbers.
   std::string to_string() const;
 };
@@ -51,9 +74,12 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
 /// The gains make_rrnn would run (designed or given) and their check: for reports.
 struct ResolvedGains {
   Eigen::VectorXd gains;       ///< k1..kN (1/s)
-  double lambda_max = 0.0;     ///< λmax(J Jᵀ) used (m²/rad²)
-  GainReport report;           ///< over λ ∈ [0, lambda_margin · lambda_max]
-  bool designed = false;       ///< design_gains made them
+  double lambda_max = 0.0;     ///< λmax(J Jᵀ) used (m²/rad²); paper structure only
+  /// Paper: check_gains over λ ∈ [0, lambda_margin · lambda_max]. Robust: the joint-space loop
+  /// (Routh–Hurwitz and the discrete spectral radius of one joint's error chain).
+  GainReport report;
+  bool designed = false;       ///< the library designed them
+  PoleChoice pole;             ///< robust, designed: how p was chosen
 };
 ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& config);
 
@@ -129,7 +155,11 @@ class Cascade final : public Controller {
       return Result::ErrorInvalidInput;
     }
     bool active = false;
-    q_ = s.derivatives.row(0).transpose();
+    if (s.measured.size() == n_) {
+      q_ = s.measured;
+    } else {
+      q_ = s.derivatives.row(0).transpose();
+    }
     task_.update(q_);
     const Eigen::Vector3d e = task_.position() - ref.position;
     drive_.noalias() = -gains_(0) * (task_.jacobian().transpose() * e);
@@ -141,7 +171,7 @@ class Cascade final : public Controller {
     for (int j = 0; j < n_; ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
       double lo, hi;
-      velocity_box(x(0), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
+      velocity_box(q_(j), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
       double w = std::clamp(drive_(j), lo, hi);
       active |= w != drive_(j);
       for (int i = 1; i < N; ++i) {

@@ -9,10 +9,21 @@
 
 namespace rrnn {
 
-/// What the tool point should do now: position (m) and velocity (m/s) in the base frame.
+/// Highest derivative of r_d a TaskReference carries: the robust cascade of N = 8 orders reads
+/// r_d^(0..N+1).
+constexpr int kMaxReferenceOrder = 9;
+using ReferenceSeries = Eigen::Matrix<double, 3, kMaxReferenceOrder + 1>;
+
+/// What the tool point should do now: position (m) and velocity (m/s) in the base frame, and, for
+/// a controller whose reference_order() is above 1, the derivatives r_d^(k) (m/s^k, column k =
+/// 0..order) at t (`now`) and at t + dt (`next`: such a controller runs its joint reference one
+/// step ahead). Path::sample_reference fills all of it.
 struct TaskReference {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();
   Eigen::Vector3d velocity = Eigen::Vector3d::Zero();
+  ReferenceSeries now = ReferenceSeries::Zero();
+  ReferenceSeries next = ReferenceSeries::Zero();
+  int order = 1;  ///< highest column of `now` and `next` that is filled (1: none beyond ṙ_d)
 };
 
 /// What a controller integrates (the input of its next step), owned by the caller and
@@ -25,6 +36,9 @@ struct JointState {
   /// Compensated-summation residual of θ (rad): with gain products near 1e13 an increment can
   /// fall below one ulp of θ, and plain summation then drifts (docs/method.md §4).
   Eigen::VectorXd compensation;
+  /// Optional measured θ (rad), one per joint: the cascades feed it back instead of row 0 (the
+  /// commanded θ), e.g. encoder readings with their noise. Empty: feed back row 0.
+  Eigen::VectorXd measured;
 
   int orders() const { return static_cast<int>(derivatives.rows()) - 1; }
   int n_joints() const { return static_cast<int>(derivatives.cols()); }
@@ -58,7 +72,8 @@ inline double kahan_add(double sum, double value, double& compensation) {
 /// State and output have the shape a controller of `orders` orders for `n` joints writes into.
 inline bool shapes_fit(const JointState& s, const StepOutput& out, int orders, int n) {
   return s.derivatives.rows() == orders + 1 && s.derivatives.cols() == n &&
-         s.compensation.size() == n && out.increment.size() == n;
+         s.compensation.size() == n && out.increment.size() == n &&
+         (s.measured.size() == 0 || (s.measured.size() == n && s.measured.allFinite()));
 }
 
 inline bool reference_finite(const TaskReference& r) {
@@ -77,6 +92,8 @@ class Controller {
   virtual const char* name() const = 0;
   virtual double dt() const = 0;
   virtual const RobotModel& model() const = 0;
+  /// Highest derivative of r_d the step reads from its TaskReference (1: position and velocity).
+  virtual int reference_order() const { return 1; }
   /// At rest at q0 (rad): every derivative of order ≥ 1 zero. Throws rrnn::Error on a size
   /// mismatch or a non-finite entry.
   virtual JointState initial_state(const Eigen::VectorXd& q0) const;

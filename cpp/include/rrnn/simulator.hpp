@@ -17,6 +17,18 @@ struct SimulationOptions {
   double tolerance = 1e-9;      ///< relative: |x| > bound (1 + tol) counts as a violation
   Limits limits;                ///< bounds the metrics compare against, orders 0..N
   Eigen::VectorXd q0;           ///< start (rad), at rest
+  /// rad, one per joint or empty: the arm starts at rest at q0 + start_offset while the
+  /// controller's reference (and the path, placed by the caller) start at q0.
+  Eigen::VectorXd start_offset;
+  /// rad: white noise of this standard deviation on the measured θ the controller feeds back
+  /// (JointState::measured); 0: none. Seeded by noise_seed, so a run is repeatable.
+  double noise_sigma = 0.0;
+  unsigned long noise_seed = 0;
+  /// s: from this time on, the desired position is moved by reference_step (m); < 0: never.
+  double reference_step_time = -1.0;
+  Eigen::Vector3d reference_step = Eigen::Vector3d::Zero();
+  /// m: the error below which a run counts as settled (Metrics::settle_time).
+  double settle_error = 1e-4;
   /// If set, the number of control steps done so far is stored here every 1024 steps (relaxed
   /// atomic), so another thread can show progress while the loop runs.
   std::atomic<long>* progress = nullptr;
@@ -41,6 +53,12 @@ struct OrderStats {
 struct Metrics {
   double max_error = 0.0;       ///< m, tool-point position error
   double rms_error = 0.0;       ///< m
+  double final_error = 0.0;     ///< m, at the last step
+  /// s: the time after which the error stays below options.settle_error (0: always below).
+  double settle_time = 0.0;
+  /// Share of the steps in the last 30 % of the run in which some joint's top order was at its
+  /// bound (|u| ≥ b_N (1 − 1e-9)): near 1 in a relay limit cycle, 0 when tracking.
+  double relay_fraction = 0.0;
   double fd_spacing = 0.0;      ///< H (s) used for `finite_differences`
   /// Index k = 0..N. (a) From the controller's own states (exact derivatives for the cascade).
   std::vector<OrderStats> states;
@@ -64,6 +82,11 @@ struct Trace {
   long bound_active_steps = 0;      ///< steps in which some clamp of the controller acted
   Metrics metrics;
 };
+
+/// Fills `ref` at t (s) from `path`: position, velocity and, for order > 1, r_d^(0..order) at t
+/// and at t + dt (s). No allocation.
+void sample_reference(const Path& path, double t, double dt, int order,
+                      TaskReference& ref) noexcept;
 
 /// The finite-difference spacing rule: H (s) must be a positive whole multiple of dt (to 1e-9
 /// relative). Returns H / dt; throws rrnn::Error naming both otherwise.
