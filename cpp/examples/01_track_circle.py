@@ -19,8 +19,8 @@ state = controller.initial_state(q0)  # advanced in place by every step
 max_error = 0.0  # m
 max_abs = np.zeros(len(bounds))  # max |θ^(k)| over joints and time, rad/s^k
 for i in range(30000):
-    position, velocity = path.sample(i * config.dt)
-    out = controller.step(rrnn.TaskReference(position=position, velocity=velocity), state)
+    # r_d and its derivatives at t and t + dt: the cascade runs its joint reference one step ahead.
+    out = controller.step(path.reference(i * config.dt, config.dt), state)
     max_error = max(max_error, float(np.linalg.norm(out.task_error)))
     for k, d in enumerate(state.derivatives):
         max_abs[k] = max(max_abs[k], float(np.abs(d).max()))

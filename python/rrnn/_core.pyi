@@ -68,7 +68,11 @@ class TaskReference:
     fields: ClassVar[Tuple[str, ...]]
     position: np.ndarray  # (3,) m
     velocity: np.ndarray  # (3,) m/s
-    def __init__(self, *, position: ArrayLike = ..., velocity: ArrayLike = ...) -> None: ...
+    now: np.ndarray  # (3, 10): r_d^(k) at t, column k (m/s^k)
+    next: np.ndarray  # (3, 10): r_d^(k) at t + dt (the robust cascade runs one step ahead)
+    order: int  # highest filled column of now and next
+    def __init__(self, *, position: ArrayLike = ..., velocity: ArrayLike = ...,
+                 now: ArrayLike = ..., next: ArrayLike = ..., order: int = ...) -> None: ...
     def replace(self, **changes: Any) -> "TaskReference": ...
 
 class JointState:
@@ -78,7 +82,9 @@ class JointState:
     fields: ClassVar[Tuple[str, ...]]
     derivatives: np.ndarray  # (N + 1, n) rad/s^k; row 0 = θ (rad)
     compensation: np.ndarray  # (n,) rad, Kahan residual of θ
-    def __init__(self, *, derivatives: ArrayLike = ..., compensation: ArrayLike = ...) -> None: ...
+    measured: np.ndarray  # (n,) measured θ (rad) fed back instead of row 0; empty: row 0
+    def __init__(self, *, derivatives: ArrayLike = ..., compensation: ArrayLike = ...,
+                 measured: ArrayLike = ...) -> None: ...
     def replace(self, **changes: Any) -> "JointState": ...
 
 class StepOutput:
@@ -119,6 +125,7 @@ class Rrnn:
     fields: ClassVar[Tuple[str, ...]]
     method: ClassVar[str]  # "rrnn", its key in CONTROLLERS
     orders: int  # N, the number of orders (1..8)
+    structure: str  # "robust" (default) or "paper"
     gains: np.ndarray  # k1..kN (1/s); empty: designed at make()
     limits: Limits  # bounds of orders 0..N (rad/s^k)
     dt: float  # control step (s)
@@ -130,11 +137,21 @@ class Rrnn:
     lambda_max: float  # λmax(J Jᵀ) for design and check (m²); 0: at the model's home
     lambda_margin: float  # the check covers this much more λ (factor)
     allow_unstable: bool  # build even if check_gains proves the gains unstable
-    def __init__(self, *, orders: int = ..., gains: ArrayLike = ..., limits: Limits = ...,
-                 dt: float = ..., kappa: float = ..., feedforward: bool = ...,
-                 damping: float = ..., design_ratio: float = ..., design_min_dt: float = ...,
-                 lambda_max: float = ..., lambda_margin: float = ...,
-                 allow_unstable: bool = ...) -> None: ...
+    pole: float  # robust: pole p (1/s) of the designed gains; 0: chosen from the bounds
+    pole_max: float  # robust: cap of the chosen pole (1/s)
+    start_error: float  # robust: joint start error (rad) the linear zone absorbs
+    reference_shares: np.ndarray  # robust: s_k = max|θ_d^(k)|/b_k, k = 1..N; empty: 0
+    ik_gain: float  # robust: K_r (1/s) of the joint reference's IK
+    null_gain: float  # robust: joint centring gain (1/s); 0: off
+    null_target: np.ndarray  # robust: centring target (rad); empty: middle of the limits
+    def __init__(self, *, orders: int = ..., structure: str = ..., gains: ArrayLike = ...,
+                 limits: Limits = ..., dt: float = ..., kappa: float = ...,
+                 feedforward: bool = ..., damping: float = ..., design_ratio: float = ...,
+                 design_min_dt: float = ..., lambda_max: float = ...,
+                 lambda_margin: float = ..., allow_unstable: bool = ..., pole: float = ...,
+                 pole_max: float = ..., start_error: float = ...,
+                 reference_shares: ArrayLike = ..., ik_gain: float = ...,
+                 null_gain: float = ..., null_target: ArrayLike = ...) -> None: ...
     def replace(self, **changes: Any) -> "Rrnn": ...
     def make(self, robot: "Robot") -> Controller: ...
     # RrnnError for bad input and for gains check_gains proves unstable (unless allow_unstable)
@@ -233,7 +250,8 @@ class Path:
     def waypoints(points: ArrayLike, duration: float, timing: str = "smooth") -> "Path": ...
     # points (m, 3) m, visited in order over `duration` s
     def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]: ...  # t s -> r_d (3,) m, ṙ_d (3,) m/s
-    def reference(self, t: float) -> TaskReference: ...  # the TaskReference at t (s)
+    def reference(self, t: float, dt: float = ..., order: int = ...) -> TaskReference: ...
+    # r_d^(0..order) at t and at t + dt (s)
     @property
     def duration(self) -> float: ...  # s
     @property
@@ -255,8 +273,17 @@ class SimulationOptions:
     tolerance: float  # relative: |x| > bound (1 + tol) counts as a violation
     limits: Limits  # bounds the metrics compare against (rad/s^k)
     q0: np.ndarray  # (n,) start at rest (rad)
+    start_offset: np.ndarray  # (n,) rad: the arm starts at q0 + this, the reference at q0
+    noise_sigma: float  # rad: white noise on the measured θ the controller feeds back
+    noise_seed: int  # seed of that noise
+    reference_step_time: float  # s: from then on r_d moves by reference_step; < 0: never
+    reference_step: np.ndarray  # (3,) m
+    settle_error: float  # m: error below which the run counts as settled
     def __init__(self, *, duration: float = ..., record_every: int = ..., fd_spacing: float = ...,
-                 tolerance: float = ..., limits: Limits = ..., q0: ArrayLike = ...) -> None: ...
+                 tolerance: float = ..., limits: Limits = ..., q0: ArrayLike = ...,
+                 start_offset: ArrayLike = ..., noise_sigma: float = ..., noise_seed: int = ...,
+                 reference_step_time: float = ..., reference_step: ArrayLike = ...,
+                 settle_error: float = ...) -> None: ...
     def replace(self, **changes: Any) -> "SimulationOptions": ...
 
 class Progress:
@@ -325,6 +352,10 @@ def check_gains(gains: ArrayLike, dt: float, lambda_max: float, grid: int = 64) 
 def characteristic_polynomial(gains: ArrayLike, lambda_: float) -> np.ndarray: ...
 # D_N(s) of the loop linearised at λ = lambda_ (m²): N + 1 coefficients, highest power first
 def fd_steps(fd_spacing: float, dt: float) -> int: ...
+def profile_reference(robot: Robot, path: Path, q0: ArrayLike, limits: Limits, orders: int,
+                      dt: float, ik_gain: float) -> Dict[str, Any]: ...
+# peaks of θ_d^(k) along path from q0 ("peak", (N+1, n)), "shares" s_k of limits, "steps",
+# "max_task_error_m"
 # H / dt for a finite-difference spacing H (s) that is a whole multiple of dt (s); RrnnError else
 def task_lambda_max(robot: Robot, q: ArrayLike) -> float: ...
 # λmax(J Jᵀ) of the position Jacobian at q (n,) rad; m²

@@ -277,6 +277,7 @@ class Scenario:
         path = self.make_path()
         config = self.controller_config()
         if isinstance(config, _core.Rrnn) and config.structure == "robust" \
+                and 1 <= config.orders <= MAX_ORDERS \
                 and len(config.gains) == 0 and config.pole == 0 \
                 and len(config.reference_shares) == 0:
             # The pole is sized from the share of each bound the reference itself uses.

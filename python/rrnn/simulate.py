@@ -11,6 +11,7 @@ import numpy as np
 
 from rrnn import _core
 from rrnn.errors import RrnnError
+from rrnn.jsonutil import json_safe
 from rrnn.robot import Robot
 from rrnn.scenarios import Scenario
 
@@ -164,10 +165,10 @@ def _metrics(trace: Trace, raw, info: dict, built, options) -> dict:
         "settle_time_s": m["settle_time"],
         "relay_fraction": m["relay_fraction"],
         "structure": info.get("structure"),
-        "pole": info.get("pole"),
+        "pole": json_safe(info.get("pole")),
         "bound_active_steps": int(raw.bound_active_steps),
         "gains": None if trace.gains is None else [float(g) for g in trace.gains],
-        "gain_check": info.get("gain_check"),
+        "gain_check": json_safe(info.get("gain_check")),
         "within_bounds_states": within("states"),
         "within_bounds_finite_differences": within("finite_differences"),
         "per_order": per_order,

@@ -502,8 +502,9 @@ def test_sigterm_during_the_log_write_leaves_no_file(tmp_path):
 
     exe = Path(sys.executable).with_name("rrnn")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "rrnn.cli"]
+    # 400 s of motion: a log write of several seconds, so the signal lands inside it.
     proc = subprocess.Popen(cmd + ["simulate", "--path", "square", "--orders", "5", "--quiet",
-                                   "--out", "run.mcap"], cwd=tmp_path,
+                                   "--duration", "400", "--out", "run.mcap"], cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and proc.poll() is None:

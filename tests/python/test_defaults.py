@@ -53,15 +53,15 @@ def test_no_builder_module_restates_a_cpp_default():
 def test_a_preset_builds_configs_whose_other_fields_are_the_cpp_defaults():
     setup = rrnn.Scenario.preset("circle").build()
     default = rrnn.Rrnn()
-    set_by_the_scenario = {"orders", "dt", "limits", "gains"}
+    set_by_the_scenario = {"orders", "dt", "limits", "gains", "reference_shares"}
     for f in rrnn.Rrnn.fields:
         if f not in set_by_the_scenario:
-            assert getattr(setup.controller, f) == getattr(default, f), f
+            assert repr(getattr(setup.controller, f)) == repr(getattr(default, f)), f
     for method in ("pinv", "rnn"):
         config = rrnn.Scenario.preset("circle", method=method).controller_config()
         for f in type(config).fields:
             if f not in set_by_the_scenario:
-                assert getattr(config, f) == getattr(type(config)(), f), (method, f)
+                assert repr(getattr(config, f)) == repr(getattr(type(config)(), f)), (method, f)
     assert setup.options.fd_spacing == rrnn.SimulationOptions().fd_spacing
     assert setup.options.tolerance == rrnn.SimulationOptions().tolerance
 

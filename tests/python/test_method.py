@@ -32,7 +32,9 @@ PAPER_CIRCLE_GAINS = tuple(_core.paper.circle_gains)
 PAPER_SQUARE_GAINS = tuple(_core.paper.square_gains)
 LAMBDA_MARGIN = _core.Rrnn().lambda_margin  # the check covers λ ∈ [0, margin · λmax]
 #: Scenario overrides that are fields of the controller config or of SimulationOptions.
-CONTROLLER_FIELDS = ("feedforward", "kappa", "allow_unstable", "gain", "epsilon")
+#: This file tests the paper's cascade structure (the robust default is tested in test_robust.py).
+PAPER = "paper"
+CONTROLLER_FIELDS = ("structure", "feedforward", "kappa", "allow_unstable", "gain", "epsilon")
 OPTION_FIELDS = ("record_every", "fd_spacing", "tolerance")
 LOW_GAINS = (1.0, 2.0, 4.0, 8.0, 16.0)  # docs/method.md §9
 TOL = 1e-9  # the simulator's relative violation tolerance
@@ -72,6 +74,8 @@ def _run_cached(key):
     preset, method, orders, items = key
     overrides = {k: _unhash(v) for k, v in items}
     controller = {k: overrides.pop(k) for k in CONTROLLER_FIELDS if k in overrides}
+    if method == "rrnn":
+        controller.setdefault("structure", PAPER)
     options = {k: overrides.pop(k) for k in OPTION_FIELDS if k in overrides}
     options.setdefault("fd_spacing", FD_SPACING)
     if orders is not None:
@@ -83,6 +87,7 @@ def _run_cached(key):
 
 def rrnn_controller(N, gains, lower, upper, dt, **fields):
     """The cascade for the iiwa from flat arrays (make_controller of an rrnn.Rrnn config)."""
+    fields.setdefault("structure", PAPER)
     config = rrnn.Rrnn(orders=N, gains=np.asarray(gains, float), limits=rrnn.Limits(lower, upper),
                        dt=dt, **fields)
     return rrnn.make_controller(_robot(), config)
@@ -342,7 +347,8 @@ def _numpy_spectral_radius(gains, dt, lambdas):
 
 @pytest.mark.parametrize("preset,expected", [("paper-circle", 3.4e3), ("paper-square", 9.2e3)])
 def test_paper_gains_are_unstable(preset, expected):
-    sc = S.Scenario.preset(preset, robot=_robot(), controller={"allow_unstable": True})
+    sc = S.Scenario.preset(preset, robot=_robot(), controller={"allow_unstable": True,
+                                                               "structure": PAPER})
     lam_max = _lambda_max_at_start(sc)
     lam = LAMBDA_MARGIN * lam_max
     gains = PAPER_CIRCLE_GAINS if preset == "paper-circle" else PAPER_SQUARE_GAINS
@@ -386,7 +392,7 @@ def test_paper_gains_refused_without_allow_unstable():
 
 @pytest.mark.parametrize("dt", [1e-3, 1e-2])
 def test_ratio_two_design_is_stable(dt):
-    sc = S.Scenario.preset("circle", robot=_robot(), dt=dt)
+    sc = S.Scenario.preset("circle", robot=_robot(), dt=dt, controller={"structure": PAPER})
     lam_max = _lambda_max_at_start(sc)
     lam = LAMBDA_MARGIN * lam_max
     gains = np.asarray(_core.design_gains(5, dt, 2.0, lam_max))
@@ -597,7 +603,7 @@ def test_every_supported_order_runs(N):
 
 @pytest.mark.parametrize("N", [0, 9])
 def test_unsupported_orders_are_refused(N):
-    sc = S.Scenario.preset("circle", robot=_robot())
+    sc = S.Scenario.preset("circle", robot=_robot(), controller={"structure": PAPER})
     with pytest.raises(rrnn.RrnnError, match=rf"\b1\.\.8\b.*\b{N}\b"):
         rrnn.simulate(sc.replace(method="rrnn", orders=N))
     lim = np.ones((N + 1, 7))

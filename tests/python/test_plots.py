@@ -18,7 +18,10 @@ def traces():
     """The square task scaled down (5 cm side in 10 s: the paper's speed), every method, and the
     paper's gains for a second (unstable, run anyway)."""
     s = Scenario.preset("square", size=0.05, duration=10.0, orders=5)
-    runs = {m: rrnn.simulate(s.replace(method=m)) for m in ("rrnn", "pinv", "rnn")}
+    runs = {m: rrnn.simulate(s.replace(method=m)) for m in ("pinv", "rnn")}
+    # The paper's structure comes to rest by the end (the robust one still lags this fast,
+    # small square at t = T), so every finite-difference window is visible in the samples.
+    runs["rrnn"] = rrnn.simulate(s.replace(controller={"structure": "paper"}))
     runs["paper"] = rrnn.simulate(s.replace(method="rrnn", gains="paper", duration=1.0,
                                             controller={"allow_unstable": True}))
     return runs
