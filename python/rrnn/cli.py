@@ -104,10 +104,21 @@ def _parse_floats(text: str, option: str, expected: str) -> list:
     return values
 
 
+def _parse_offsets(items) -> dict:
+    offsets = {}
+    for item in items or ():
+        joint, sep, rad = item.partition("=")
+        if not sep or not joint.strip().isdigit():
+            _fail(f"--start-offset {item!r}: expected J=RAD, J the joint (1-based), RAD in rad")
+        offsets[int(joint)] = _parse_floats(rad, f"--start-offset {item}", "an angle in rad")[0]
+    return offsets
+
+
 def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None, size=None,
                     gains=None, feedforward=None, fd_spacing=None, limits_file=None,
                     waypoints_file=None, allow_unstable=False, urdf=None, tip=None, q0=None,
-                    seed=None) -> Scenario:
+                    seed=None, structure=None, start_offset=(), noise=None,
+                    reference_step=None) -> Scenario:
     """The preset named like the path, with the options given on the command line; everything
     simulate() checks before its loop is checked here, before any output is written."""
     from rrnn import limits_file as lf
@@ -121,6 +132,8 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
         fields["gains"] = key if key in ("tuned", "paper") else \
             _parse_floats(gains, "--gains", "'tuned', 'paper' or comma-separated k1,…,kN in 1/s")
     controller = {}
+    if structure is not None:
+        controller["structure"] = structure
     if feedforward is not None:
         controller["feedforward"] = feedforward
     if allow_unstable:
@@ -143,6 +156,16 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
                       f"{len(pts)} points has zero length (m)")
             fields["duration"] = SECONDS_PER_METRE * length
     scenario = _library("--urdf" if urdf else "", Scenario.preset, path, **fields)
+    if start_offset:
+        scenario = scenario.replace(start_offset=_parse_offsets(start_offset))
+        _library("--start-offset", scenario._start_offset)
+    if noise is not None:
+        scenario = scenario.replace(noise=noise)
+    if reference_step is not None:
+        values = _parse_floats(reference_step, "--reference-step", "T,DX,DY,DZ (s, then m)")
+        if len(values) != 4:
+            _fail(f"--reference-step {reference_step!r}: expected T,DX,DY,DZ (s, then m)")
+        scenario = scenario.replace(reference_step=(values[0], values[1:]))
     if q0 is not None:
         angles = _parse_floats(q0, "--q0", "comma-separated joint angles in rad")
         scenario = scenario.replace(q0=angles)
@@ -308,9 +331,21 @@ _quiet_option = click.option(
               help="rrnn: the recursive RNN; pinv: pseudoinverse baseline (no bounds); rnn: "
                    "projection RNN baseline (velocity target clamped to the velocity and "
                    "converted angle boxes).")
+@click.option("--structure", type=click.Choice(["robust", "paper"]), default=None,
+              help="RRNN structure: robust (default: exact joint reference with feed-forward at "
+                   "every order, pole-placement gains) or paper (the published cascade, for the "
+                   "reproduction; --gains paper implies it).")
 @click.option("--gains", default=None, metavar="tuned|paper|k1,…,kN",
               help="RRNN gains in 1/s: 'tuned' (default; designed and proven stable at "
                    "construction), 'paper' (§5.1, N = 5 only; proven unstable) or N numbers.")
+@click.option("--start-offset", multiple=True, metavar="J=RAD",
+              help="Start joint J (1-based) RAD rad away from the start pose, the path staying "
+                   "where the start pose puts it; repeatable.")
+@click.option("--noise", type=click.FloatRange(min=0), default=None, metavar="SIGMA",
+              help="White noise of SIGMA rad on the measured joint angles the controller feeds "
+                   "back, seeded by --seed.")
+@click.option("--reference-step", default=None, metavar="T,DX,DY,DZ",
+              help="At T s the desired position jumps by (DX, DY, DZ) m.")
 @_timing_option
 @click.option("--feedforward/--no-feedforward", default=None,
               help="Add J⁺ṙ_d inside the first target (RRNN and RNN; default off).")
@@ -357,7 +392,8 @@ _quiet_option = click.option(
 @click.option("--log-rate", type=POSITIVE, default=None,
               metavar="HZ", help="Sample rate of the joint states in the log in Hz (default: "
                                  "every recorded step).")
-def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration, size,
+def simulate(path_name, orders, method, structure, gains, start_offset, noise, reference_step,
+             timing, feedforward, dt, duration, size,
              fd_spacing, limits_file, waypoints_file, urdf, tip, q0, out, figures_dir, as_json,
              quiet, allow_unstable, seed, live, speed, port, log_rate) -> None:
     """Simulate one method on one path and write an MCAP log.
@@ -375,8 +411,12 @@ def simulate(path_name, orders, method, gains, timing, feedforward, dt, duration
                                duration=duration, size=size, gains=gains, feedforward=feedforward,
                                fd_spacing=fd_spacing, limits_file=limits_file,
                                waypoints_file=waypoints_file, allow_unstable=allow_unstable,
-                               urdf=urdf, tip=tip, q0=q0, seed=seed)
+                               urdf=urdf, tip=tip, q0=q0, seed=seed, structure=structure,
+                               start_offset=start_offset, noise=noise,
+                               reference_step=reference_step)
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
+    if method == "rrnn" and structure == "paper" and scenario.gains != "paper":
+        suffix += "-paper-structure"
     out = out if out is not None else Path(f"{path_name}-{method}-N{orders}{suffix}.mcap")
     _library("--out", files.check_target, out, "log")
     if figures_dir is not None:
@@ -429,6 +469,8 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     common = dict(orders=orders, timing=timing, dt=dt, duration=duration)
     traces = [_simulate(_build_scenario(path_name, method=m, **common), quiet)
               for m in methods()]
+    traces.insert(1, _simulate(_build_scenario(path_name, method="rrnn", structure="paper",
+                                               **common), quiet))
     notes = []
     if orders == len(rrnn.paper.circle_gains):
         paper = _build_scenario(path_name, method="rrnn", gains="paper", allow_unstable=True,

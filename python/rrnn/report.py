@@ -9,9 +9,19 @@ from typing import Iterable, Optional
 
 import numpy as np
 
+from rrnn import _core
+
 METHOD_NAMES = {"rrnn": "RRNN", "pinv": "pseudoinverse", "rnn": "RNN"}
 #: What a value that does not exist (an unbounded order's ratio, a method's missing state) shows.
 NOT_AVAILABLE = "n/a"
+
+
+#: The error a run counts as settled below (mm): the simulator's default settle_error.
+SETTLED_MM = _core.SimulationOptions().settle_error * 1e3
+
+
+def _g(x) -> str:
+    return NOT_AVAILABLE if x is None else f"{x:.4g}"
 
 
 def format_ratio(ratio: Optional[float], violations: int = 0, unbounded: bool = False) -> str:
@@ -29,6 +39,12 @@ def format_ratio(ratio: Optional[float], violations: int = 0, unbounded: bool = 
 
 
 # ------------------------------------------------------------------------------- labels
+
+
+def _paper_structure_only(trace) -> bool:
+    """The RRNN in the paper's structure with gains that are not the paper's (those imply it)."""
+    return (trace.method == "rrnn" and (trace.metrics or {}).get("structure") == "paper"
+            and gains_kind(trace) != "paper")
 
 
 def gains_kind(trace) -> Optional[str]:
@@ -50,6 +66,8 @@ def trace_label(trace) -> str:
     name = METHOD_NAMES.get(trace.method, trace.method)
     if trace.method == "rrnn":
         label = f"{name} N={trace.orders}, {gains_kind(trace)} gains"
+        if _paper_structure_only(trace):
+            label += ", paper structure"
     else:
         label = name
     if is_unstable(trace):
@@ -61,6 +79,8 @@ def trace_stem(trace) -> str:
     """A file-name stem: <path>-<method>-N<orders>[-<gains>] (gains when not tuned)."""
     task = trace.scenario.path if trace.scenario is not None else "run"
     stem = f"{task}-{trace.method}-N{trace.orders}"
+    if _paper_structure_only(trace):
+        stem += "-paper-structure"
     kind = gains_kind(trace)
     if kind not in (None, "tuned"):
         stem += f"-{kind}"
@@ -188,9 +208,20 @@ def summary_text(trace) -> str:
         lines.append("gains k1..k{} (1/s): {}  [check_gains: {}]".format(
             len(m["gains"]), ", ".join(f"{g:.4g}" for g in m["gains"]), verdict))
     if m.get("seed") is not None:
-        lines.append(f"seed: {m['seed']} (nothing in this run is random)")
+        noisy = s is not None and s.noise > 0
+        lines.append(f"seed: {m['seed']} (" + ("seeds the measurement noise)" if noisy
+                                               else "nothing in this run is random)"))
+    if m.get("pole"):
+        pole = m["pole"]
+        lines.append(f"structure {m.get('structure')}: every pole at -{pole['p']:.4g} 1/s "
+                     f"(bound by {pole['binding']}; p_lin {_g(pole['p_lin'])}, "
+                     f"p_max {_g(pole['p_max'])}, 0.1/dt {_g(pole['p_dt'])} 1/s)")
+    elif m.get("structure"):
+        lines.append(f"structure {m['structure']}")
     lines.append(f"tool-point error: max {m['max_error_m'] * 1e3:.4g} mm, "
-                 f"RMS {m['rms_error_m'] * 1e3:.4g} mm")
+                 f"RMS {m['rms_error_m'] * 1e3:.4g} mm, final {m['final_error_m'] * 1e3:.3g} mm, "
+                 f"below {SETTLED_MM:g} mm from t = {m['settle_time_s']:.4g} s; "
+                 f"relay {m['relay_fraction'] * 100:.3g} % of the last 30 % of steps")
     fd_head = f"max |FD| (H={H * 1e3:g} ms)"
     rows = [("k", "variable", "unit", "bound", "max |state|", "/bound", fd_head, "/bound", "")]
     names = list(trace.robot.joint_names) if trace.robot is not None else []

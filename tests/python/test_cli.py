@@ -258,16 +258,18 @@ def test_compare_writes_the_figures_and_the_table(tmp_path):
     assert result.exit_code == 0, result.output
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["joints-circle-pinv-N5.png", "joints-circle-rnn-N5.png",
+                     "joints-circle-rrnn-N5-paper-structure.png",
                      "joints-circle-rrnn-N5-paper.png", "joints-circle-rrnn-N5.png",
                      "metrics.md", "tracking-circle.png"]
     for name in names[:-2] + names[-1:]:
         assert_png(tmp_path / name)
     md = (tmp_path / "metrics.md").read_text()
     assert "| RRNN N=5, paper gains (UNSTABLE) |" in md and "**UNSTABLE**" in md
-    for label in ("RRNN N=5, tuned gains", "pseudoinverse", "RNN"):
+    for label in ("RRNN N=5, tuned gains", "RRNN N=5, tuned gains, paper structure",
+                  "pseudoinverse", "RNN"):
         assert f"| {label} |" in md
     assert "UNSTABLE" in result.stdout
-    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 4
+    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 5
 
 
 def test_compare_skips_the_paper_gains_for_other_orders(tmp_path):

@@ -166,7 +166,7 @@ def test_joint_orders_figure_per_joint_and_missing_bounds():
 def test_save_figures(traces, tmp_path):
     written = plots.save_figures([traces["rrnn"], traces["paper"]], tmp_path)
     names = [p.name for p in written]
-    assert names == ["tracking-square.png", "joints-square-rrnn-N5.png",
+    assert names == ["tracking-square.png", "joints-square-rrnn-N5-paper-structure.png",
                      "joints-square-rrnn-N5-paper.png"]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)  # no temporary files
     for p in written:
@@ -198,7 +198,8 @@ def test_metrics_table_markdown(traces):
     assert lines[0] == "# square: 5 orders, timing smooth, 10 s, dt = 1 ms"
     header = next(line for line in lines if line.startswith("| run | gains"))
     assert "max error (mm)" in header and "RMS error (mm)" in header
-    rows = [line for line in lines if line.startswith("| RRNN N=5, tuned gains | 0 angle")]
+    rows = [line for line in lines
+            if line.startswith("| RRNN N=5, tuned gains, paper structure | 0 angle")]
     assert len(rows) == 1 and "| ±2 |" in rows[0]
     pinv_accel = next(line for line in lines if line.startswith("| pseudoinverse | 2 acc"))
     assert pinv_accel.split(" | ")[3:6] == ["n/a", "n/a", "n/a"]  # no state of order 2
@@ -207,7 +208,8 @@ def test_metrics_table_markdown(traces):
     assert "**UNSTABLE**" in paper and "**no**" in paper
     m = traces["rrnn"].metrics
     k1 = f"{m['gains'][0]:.4g}, "
-    summary = next(line for line in lines if line.startswith(f"| RRNN N=5, tuned gains | {k1}"))
+    summary = next(line for line in lines
+                   if line.startswith(f"| RRNN N=5, tuned gains, paper structure | {k1}"))
     assert f"| {m['max_error_m'] * 1e3:.4g} | {m['rms_error_m'] * 1e3:.4g} |" in summary
     assert "FD spacing H = 10 ms." in md
     n_order_rows = sum(1 for line in lines if line.count("|") == 10 and "(rad" in line)
@@ -215,7 +217,8 @@ def test_metrics_table_markdown(traces):
 
 
 def test_labels_and_bounds_text(traces):
-    assert plots.trace_label(traces["rrnn"]) == "RRNN N=5, tuned gains"
+    assert plots.trace_label(traces["rrnn"]) == "RRNN N=5, tuned gains, paper structure"
+    assert plots.trace_stem(traces["rrnn"]) == "square-rrnn-N5-paper-structure"
     assert plots.trace_label(traces["paper"]) == "RRNN N=5, paper gains (UNSTABLE)"
     assert plots.trace_label(traces["rnn"]) == "RNN"
     assert plots.trace_stem(traces["paper"]) == "square-rrnn-N5-paper"
