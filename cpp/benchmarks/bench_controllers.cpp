@@ -61,7 +61,10 @@ const std::vector<rrnn::TaskReference>& references() {
   static const std::vector<rrnn::TaskReference> refs = [] {
     const long steps = static_cast<long>(kDuration / kDt + 0.5);
     std::vector<rrnn::TaskReference> r(steps);
-    for (long i = 0; i < steps; ++i) circle().sample(i * kDt, r[i].position, r[i].velocity);
+    // Every order the robust cascade reads (r_d^(0..9) at t and t + dt); the others read two.
+    for (long i = 0; i < steps; ++i) {
+      rrnn::sample_reference(circle(), i * kDt, kDt, rrnn::kMaxReferenceOrder, r[i]);
+    }
     return r;
   }();
   return refs;
@@ -85,6 +88,16 @@ std::unique_ptr<rrnn::Controller> make_rrnn(int orders, bool feedforward, double
   c.limits = limits(orders, high);
   c.dt = kDt;
   c.feedforward = feedforward;
+  return rrnn::make_rrnn(model(), c);
+}
+
+/// The robust structure (the default): IkReference + joint-space cascade, all poles at -1 1/s.
+std::unique_ptr<rrnn::Controller> make_robust(int orders) {
+  rrnn::RrnnConfig c;
+  c.orders = orders;
+  c.limits = limits(orders);
+  c.dt = kDt;
+  c.pole = 1.0;
   return rrnn::make_rrnn(model(), c);
 }
 
@@ -178,6 +191,15 @@ BENCHMARK(BM_Step_Rrnn)
     ->Args({6, 0})
     ->Args({7, 0})
     ->Args({8, 0});
+
+/// The robust step beside the paper-structure step above: reference generator (Taylor series of
+/// the IK through the chain) + cascade, per 7-joint step.
+void BM_Step_Robust(benchmark::State& state) {
+  const int n = static_cast<int>(state.range(0));
+  auto c = make_robust(n);
+  run_steps(state, *c, "robust/" + std::to_string(n));
+}
+BENCHMARK(BM_Step_Robust)->ArgName("N")->Arg(1)->Arg(3)->Arg(5)->Arg(8);
 
 /// The same with orders 6..8 bounded by ±high (1/s^k) instead of ±1. With ±1, the N = 8 cascade
 /// saturates its top order and diverges on this circle (θ leaves its box: angle_box_ratio > 1),

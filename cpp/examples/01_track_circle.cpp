@@ -4,6 +4,7 @@
 #include <rrnn/kinematics.hpp>
 #include <rrnn/paper.hpp>
 #include <rrnn/path.hpp>
+#include <rrnn/simulator.hpp>
 
 #include <iostream>
 
@@ -28,11 +29,12 @@ int main(int argc, char** argv) {
   rrnn::TaskReference ref;
   double max_error = 0.0;  // m
   for (int i = 0; i < 30000; ++i) {
-    path.sample(i * config.dt, ref.position, ref.velocity);
+    // r_d and its derivatives at t and t + dt: the cascade runs its joint reference a step ahead.
+    rrnn::sample_reference(path, i * config.dt, config.dt, controller->reference_order(), ref);
     if (rrnn::is_error(controller->step(ref, state, out))) return 1;
     max_error = std::max(max_error, out.task_error.norm());
   }
   std::cout << controller->to_string() << "\nmax tool-point error: " << max_error * 1e3
             << " mm\n";
-  return max_error < 0.01 ? 0 : 1;
+  return max_error < 1e-5 ? 0 : 1;
 }

@@ -28,6 +28,7 @@
 #include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
+#include "rrnn/simulator.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
@@ -205,13 +206,14 @@ StepRun run_steps(rrnn::Controller& ctl, int steps = 200) {
   rrnn::JointState s = ctl.initial_state(theta0());
   rrnn::StepOutput step_out = ctl.make_output();
   rrnn::TaskReference ref;
-  path.sample(0.0, ref.position, ref.velocity);
+  rrnn::sample_reference(path, 0.0, ctl.dt(), ctl.reference_order(), ref);
   StepRun out;
   if (rrnn::is_error(ctl.step(ref, s, step_out))) ++out.errors;  // warm-up
   {
     AllocationCounter counter;
     for (int m = 1; m < steps; ++m) {
-      path.sample(m * ctl.dt(), ref.position, ref.velocity);
+      // Sampling r_d^(0..N+1) at t and t + dt is part of the loop, so it is counted too.
+      rrnn::sample_reference(path, m * ctl.dt(), ctl.dt(), ctl.reference_order(), ref);
       if (rrnn::is_error(ctl.step(ref, s, step_out))) ++out.errors;
     }
     counter.stop();
@@ -327,6 +329,23 @@ void check_cascade(int orders, bool feedforward) {
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   expect_allocation_free(*ctl);
 }
+
+// The robust structure: IkReference's Taylor series, the cascade and the reference sampling of
+// every order, per step.
+void check_robust(int orders, double null_gain) {
+  rrnn::RrnnConfig c;
+  c.orders = orders;
+  c.limits = box_limits(orders, 1.0);
+  c.null_gain = null_gain;
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  ASSERT_EQ(ctl->reference_order(), orders + 1);
+  expect_allocation_free(*ctl);
+}
+
+TEST(RealtimeStep, RobustN1) { check_robust(1, 0.0); }
+TEST(RealtimeStep, RobustN5) { check_robust(5, 0.0); }
+TEST(RealtimeStep, RobustN5NullSpace) { check_robust(5, 0.5); }
+TEST(RealtimeStep, RobustN8) { check_robust(8, 0.0); }
 
 TEST(RealtimeStep, CascadeN1) { check_cascade(1, false); }
 TEST(RealtimeStep, CascadeN5) { check_cascade(5, false); }

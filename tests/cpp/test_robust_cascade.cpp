@@ -1,0 +1,94 @@
+// The robust cascade from C++: the default structure of make_rrnn, its designed gains, and the
+// start it survives (the numbers of every perturbation are in tests/python/test_robust.py).
+#include <gmock/gmock.h>
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "rrnn/cascade.hpp"
+#include "rrnn/gains.hpp"
+#include "rrnn/path.hpp"
+#include "rrnn/robust_cascade.hpp"
+#include "rrnn/simulator.hpp"
+#include "support.hpp"
+
+namespace {
+
+using namespace rrnn_test;
+
+rrnn::RrnnConfig robust(int orders) {
+  rrnn::RrnnConfig c;
+  c.orders = orders;
+  c.limits = box_limits(orders, 1.0);
+  return c;
+}
+
+rrnn::Trace run_circle(rrnn::Controller& ctl, const Eigen::VectorXd& offset, int orders) {
+  rrnn::SimulationOptions o;
+  o.q0 = theta0();
+  o.start_offset = offset;
+  o.limits = box_limits(orders, 1.0);
+  o.record_every = 10;
+  o.duration = 30.0;
+  const rrnn::Path path = rrnn::Path::circle(tip_at(theta0()), 0.15, 30.0, rrnn::Timing::Smooth);
+  return rrnn::simulate(ctl, path, o);
+}
+
+TEST(RobustCascade, IsTheDefaultStructure) {
+  auto ctl = rrnn::make_rrnn(iiwa(), robust(5));
+  EXPECT_NE(dynamic_cast<rrnn::RobustCascade<5>*>(ctl.get()), nullptr) << ctl->to_string();
+  EXPECT_EQ(ctl->reference_order(), 6);
+}
+
+TEST(RobustCascade, DesignedGainsPutEveryPoleAtMinusP) {
+  for (int N = 1; N <= 8; ++N) {
+    rrnn::RrnnConfig c = robust(N);
+    c.pole = 0.7;
+    const rrnn::ResolvedGains r = rrnn::resolve_gains(iiwa(), c);
+    ASSERT_TRUE(r.designed);
+    const Eigen::VectorXd poly = rrnn::joint_characteristic_polynomial(r.gains);
+    for (int m = 0; m <= N; ++m) {
+      double binomial = 1;
+      for (int i = 1; i <= m; ++i) binomial = binomial * (N - m + i) / i;
+      EXPECT_NEAR(poly(m), binomial * std::pow(0.7, m), 1e-12 * binomial * std::pow(0.7, m))
+          << "N = " << N << ", s^" << N - m;
+    }
+    EXPECT_TRUE(r.report.stable()) << "N = " << N;
+  }
+}
+
+TEST(RobustCascade, TracksTheCircleToMicrometresAndAbsorbsATenthOfARadian) {
+  auto ctl = rrnn::make_rrnn(iiwa(), robust(5));
+  const rrnn::Trace exact = run_circle(*ctl, Eigen::VectorXd(), 5);
+  ASSERT_EQ(exact.result, rrnn::Result::Finished) << exact.message;
+  EXPECT_LT(exact.metrics.max_error, 2e-6);
+  Eigen::VectorXd offset = Eigen::VectorXd::Zero(7);
+  offset(0) = 0.1;  // rad on joint 1: ~7 cm at the tool
+  const rrnn::Trace off = run_circle(*ctl, offset, 5);
+  ASSERT_EQ(off.result, rrnn::Result::Finished) << off.message;
+  EXPECT_GT(off.metrics.max_error, 0.04);
+  EXPECT_LT(off.metrics.settle_time, 16.0);
+  EXPECT_LT(off.metrics.final_error, 1e-9);
+  EXPECT_LT(off.metrics.relay_fraction, 0.05);
+  for (int k = 0; k <= 5; ++k) {
+    EXPECT_EQ(off.metrics.states[k].violations.sum(), 0) << "order " << k;
+  }
+}
+
+TEST(RobustCascade, StepWithoutHigherDerivativesIsInvalidInput) {
+  auto ctl = rrnn::make_rrnn(iiwa(), robust(3));
+  rrnn::JointState s = ctl->initial_state(theta0());
+  rrnn::StepOutput out = ctl->make_output();
+  rrnn::TaskReference ref;  // order 1: no r_d^(2..4)
+  ref.position = tip_at(theta0());
+  EXPECT_EQ(ctl->step(ref, s, out), rrnn::Result::ErrorInvalidInput);
+}
+
+TEST(RobustCascade, RefusesAnUnknownStructure) {
+  rrnn::RrnnConfig c = robust(5);
+  c.structure = "fast";
+  EXPECT_THAT(error_of([&] { rrnn::make_rrnn(iiwa(), c); }),
+              testing::HasSubstr("structure must be 'robust' or 'paper', got 'fast'"));
+}
+
+}  // namespace
