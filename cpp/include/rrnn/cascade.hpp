@@ -116,6 +116,40 @@ struct ZohChain {
   }
 };
 
+/// The per-joint zero-order-hold step both cascade structures share: θ accumulated with
+/// compensation, the new state buffered until the whole step is known to be finite.
+template <int N>
+class ChainStepper {
+ public:
+  using Vec = Eigen::Matrix<double, N, 1>;
+  ChainStepper(double dt, int n) : chain_(dt), next_(N + 1, n), increment_(n), compensation_(n) {}
+  const ZohChain<N>& chain() const { return chain_; }
+  /// Joint j from state x (orders 0..N−1) with u held over the step; `compensation` is the joint's
+  /// Kahan residual before the step.
+  void integrate(int j, const Vec& x, double u, double compensation) {
+    const double delta = chain_.increment(x, u);
+    const Vec y = chain_.phi * x + chain_.gamma * u;
+    compensation_(j) = compensation;
+    next_(0, j) = detail::kahan_add(x(0), delta, compensation_(j));
+    for (int i = 1; i < N; ++i) next_(i, j) = y(i);
+    next_(N, j) = u;
+    increment_(j) = delta;
+  }
+  /// Writes the step into the state and the output; false (both untouched) if not finite.
+  bool commit(JointState& s, StepOutput& out) {
+    if (!next_.allFinite()) return false;
+    s.derivatives = next_;
+    s.compensation = compensation_;
+    out.increment = increment_;
+    return true;
+  }
+
+ private:
+  ZohChain<N> chain_;
+  Eigen::MatrixXd next_;
+  Eigen::VectorXd increment_, compensation_;
+};
+
 /// The recursive RNN with N orders for an n-joint arm, tracking the tool-point position (m = 3).
 template <int N>
 class Cascade final : public Controller {
@@ -126,15 +160,12 @@ class Cascade final : public Controller {
   Cascade(const RobotModel& model, const RrnnConfig& config)
       : config_(config),
         task_(model),
-        chain_(config.dt),
         n_(model.n_joints()),
+        stepper_(config.dt, n_),
         lower_(N + 1, n_),
         upper_(N + 1, n_),
         q_(n_),
-        drive_(n_),
-        next_(N + 1, n_),
-        increment_(n_),
-        compensation_(n_) {
+        drive_(n_) {
     static_assert(N >= 1 && N <= 8, "the cascade supports 1..8 orders");
     for (int i = 0; i < N; ++i) gains_(i) = config.gains(i);
     for (int k = 0; k <= N; ++k) {
@@ -147,7 +178,7 @@ class Cascade final : public Controller {
   const char* name() const override { return "rrnn"; }
   double dt() const override { return config_.dt; }
   const RobotModel& model() const override { return task_.model(); }
-  const ZohChain<N>& chain() const { return chain_; }
+  const ZohChain<N>& chain() const { return stepper_.chain(); }
   const RrnnConfig& config() const { return config_; }
 
   Result step(const TaskReference& ref, JointState& s, StepOutput& out) noexcept override {
@@ -179,20 +210,9 @@ class Cascade final : public Controller {
         w = std::clamp(target, lower_(i + 1, j), upper_(i + 1, j));
         active |= w != target;
       }
-      const double u = w;
-      const double delta = chain_.increment(x, u);
-      const Vec y = chain_.phi * x + chain_.gamma * u;
-      // Compensated θ += δ, kept aside until the whole step is known to be finite.
-      compensation_(j) = s.compensation(j);
-      next_(0, j) = detail::kahan_add(x(0), delta, compensation_(j));
-      for (int i = 1; i < N; ++i) next_(i, j) = y(i);
-      next_(N, j) = u;
-      increment_(j) = delta;
+      stepper_.integrate(j, x, w, s.compensation(j));
     }
-    if (!next_.allFinite()) return Result::ErrorNonFinite;
-    s.derivatives = next_;
-    s.compensation = compensation_;
-    out.increment = increment_;
+    if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
     out.tip_position = task_.position();
     out.task_error = e;
     out.bound_active = active;
@@ -205,13 +225,11 @@ class Cascade final : public Controller {
  private:
   RrnnConfig config_;
   TaskSpace task_;
-  ZohChain<N> chain_;
   int n_;
+  ChainStepper<N> stepper_;
   Vec gains_;
   Eigen::MatrixXd lower_, upper_;  // (N+1) × n, row k = order k
   Eigen::VectorXd q_, drive_;
-  Eigen::MatrixXd next_;
-  Eigen::VectorXd increment_, compensation_;
 };
 
 }  // namespace rrnn

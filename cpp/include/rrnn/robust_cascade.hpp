@@ -26,15 +26,12 @@ class RobustCascade final : public Controller {
   RobustCascade(const RobotModel& model, const RrnnConfig& config)
       : config_(config),
         task_(model),
-        chain_(config.dt),
         reference_(model, reference_config(config)),
         n_(model.n_joints()),
+        stepper_(config.dt, n_),
         lower_(N + 1, n_),
         upper_(N + 1, n_),
-        q_(n_),
-        next_(N + 1, n_),
-        increment_(n_),
-        compensation_(n_) {
+        q_(n_) {
     for (int i = 0; i < N; ++i) gains_(i) = config.gains(i);
     for (int k = 0; k <= N; ++k) {
       lower_.row(k) = config.limits.lower[k].transpose();
@@ -90,18 +87,9 @@ class RobustCascade final : public Controller {
         w = std::clamp(target, lower_(i, j), upper_(i, j));
         active |= w != target;
       }
-      const double delta = chain_.increment(x, w);
-      const Vec y = chain_.phi * x + chain_.gamma * w;
-      compensation_(j) = s.compensation(j);
-      next_(0, j) = detail::kahan_add(x(0), delta, compensation_(j));
-      for (int i = 1; i < N; ++i) next_(i, j) = y(i);
-      next_(N, j) = w;
-      increment_(j) = delta;
+      stepper_.integrate(j, x, w, s.compensation(j));
     }
-    if (!next_.allFinite()) return Result::ErrorNonFinite;
-    s.derivatives = next_;
-    s.compensation = compensation_;
-    out.increment = increment_;
+    if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
     out.tip_position = task_.position();
     out.task_error = task_.position() - ref.now.col(0);
     out.bound_active = active;
@@ -125,16 +113,14 @@ class RobustCascade final : public Controller {
 
   RrnnConfig config_;
   TaskSpace task_;
-  ZohChain<N> chain_;
   // The reference is the controller's own memory of the path (like the integrator state of a
   // filter), restarted by initial_state: hence mutable.
   mutable IkReference reference_;
   int n_;
+  ChainStepper<N> stepper_;
   Vec gains_;
   Eigen::MatrixXd lower_, upper_;
   Eigen::VectorXd q_;
-  Eigen::MatrixXd next_;
-  Eigen::VectorXd increment_, compensation_;
 };
 
 }  // namespace rrnn
