@@ -65,7 +65,12 @@ void bind_cascade(py::module_& m) {
         c.orders = orders;
         c.dt = dt;
         c.task_gain = ik_gain;
-        const ReferenceProfile p = profile_reference(*shared_model_of(robot), path, q0, limits, c);
+        const auto model = shared_model_of(robot);
+        ReferenceProfile p;
+        {
+          py::gil_scoped_release release;  // long paths take seconds; signals stay responsive
+          p = profile_reference(*model, path, q0, limits, c);
+        }
         py::dict d;
         d["peak"] = p.peak;
         d["shares"] = p.shares;

@@ -9,6 +9,7 @@ code 2, before anything is written; output files are written atomically.
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 import threading
@@ -54,15 +55,42 @@ def _simulate(scenario: Scenario, quiet: bool):
     steps = rrnn.Progress()
     total = max(1, round(scenario.duration / scenario.dt))
     cancel = rrnn.Cancel()
-    previous = _on_signals(lambda signum, frame: cancel.set())
+    outcome = {}
+
+    def work():
+        try:
+            outcome["trace"] = rrnn.simulate(scenario, progress=steps, cancel=cancel)
+        except BaseException as exc:  # handed to the main thread
+            outcome["error"] = exc
+
+    # The run steps in a worker thread (the C++ loop releases the GIL) so that the main thread
+    # stays in Python, where signal handlers run: Ctrl-C and SIGTERM then end the command at
+    # once, and the cancel flag stops the loop within 256 steps.
+    worker = threading.Thread(target=work, name="rrnn-simulate", daemon=True)
+
+    def wait():
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.02)
+        if "error" in outcome:
+            raise outcome["error"]
+        return outcome["trace"]
+
+    def on_signal(signum, frame):
+        # Nothing is written yet, so there is nothing to clean up; leave at once rather than
+        # unwinding past a worker still inside the C++ loop (it sees the flag and stops too).
+        cancel.set()
+        click.echo("rrnn: interrupted", err=True)
+        sys.stderr.flush()
+        os._exit(128 + signum)
+
+    previous = _on_signals(on_signal)
     try:
-        trace = progress.run_with_progress(
-            lambda: _library("", rrnn.simulate, scenario, progress=steps, cancel=cancel), label,
-            progress.enabled(quiet), fraction=lambda: steps.steps / total)
+        trace = progress.run_with_progress(lambda: _library("", wait), label,
+                                           progress.enabled(quiet),
+                                           fraction=lambda: steps.steps / total)
     finally:
         _restore_signals(previous)
-    if cancel.is_set:
-        raise KeyboardInterrupt
     if scenario.seed is not None:
         trace.metrics["seed"] = scenario.seed
     return trace

@@ -150,7 +150,7 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
     _library(f"--waypoints {waypoints_file}" if waypoints_file else "--path", scenario.make_path)
     spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
     _library(f"--fd-spacing {spacing:g}", rrnn._core.fd_steps, spacing, scenario.dt)
-    setup = _library("", scenario.build)
+    setup = _library("", scenario.build, profile=False)  # the run itself profiles the path
     built = _library(shown_gains if method == "rrnn" else "--method " + method,
                      setup.controller.make, setup.robot._core)
     check = built.info.get("gain_check")

@@ -249,8 +249,10 @@ class Scenario:
                             f"got {len(k)}")
         return k
 
-    def build(self) -> Setup:
-        """The objects `rrnn.simulate` takes."""
+    def build(self, profile: bool = True) -> Setup:
+        """The objects `rrnn.simulate` takes. `profile`: size the robust cascade's pole from the
+        share of each bound the reference uses (a run of the joint reference along the whole
+        path); False leaves the shares empty (a quick check of every other field)."""
         _positive(self.dt, "dt (s)")
         _positive(self.duration, "duration (s)")
         q0 = self.start()
@@ -276,7 +278,7 @@ class Scenario:
                                 f"{self.reference_step!r}") from None
         path = self.make_path()
         config = self.controller_config()
-        if isinstance(config, _core.Rrnn) and config.structure == "robust" \
+        if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
                 and 1 <= config.orders <= MAX_ORDERS \
                 and len(config.gains) == 0 and config.pole == 0 \
                 and len(config.reference_shares) == 0:

@@ -5,6 +5,7 @@ import json
 import math
 import os
 import re
+import signal
 import subprocess
 import sys
 import time
@@ -606,3 +607,25 @@ def test_parse_waypoints():
         with pytest.raises(limits_file.InputFileError, match=None) as err:
             limits_file.parse_waypoints(text, source="w.csv")
         assert message in str(err.value)
+
+
+@pytest.mark.parametrize("signum,code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_a_long_simulation_within_a_fifth_of_a_second(tmp_path, signum, code):
+    """The C++ loop polls the cancel flag the handler sets: no waiting for the run to end."""
+    exe = Path(sys.executable).with_name("rrnn")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "rrnn.cli"]
+    # 2 000 s of motion at 1 kHz: tens of seconds of stepping, far longer than the test waits.
+    proc = subprocess.Popen(cmd + ["simulate", "--path", "circle", "--duration", "2000",
+                                   "--quiet", "--out", "run.mcap"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    time.sleep(2.0)  # start-up and the reference profile, then the loop
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    sent = time.monotonic()
+    proc.send_signal(signum)
+    proc.wait(timeout=30)
+    elapsed = time.monotonic() - sent
+    stderr = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.returncode == code, stderr
+    assert elapsed < 0.2, elapsed
+    assert list(tmp_path.iterdir()) == []
