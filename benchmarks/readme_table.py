@@ -90,8 +90,9 @@ class NumpyPaperCascade:
     robot.jacobian), everything else (targets, clamps, zero-order-hold integration, Kahan sum)
     here."""
 
-    def __init__(self, robot, gains, limits, dt: float, kappa: float = 1.0):
+    def __init__(self, robot, gains, limits, dt: float, kappa: float = 1.0, kinematics=None):
         self.robot = robot
+        self.kin = kinematics  # NumpyKinematics, or None: rrnn's robot.forward_kinematics/jacobian
         self.k = np.asarray(gains, float)
         self.N = len(self.k)
         self.lower = np.array(limits.lower, float)  # (N+1, n)
@@ -112,8 +113,13 @@ class NumpyPaperCascade:
         """x: (N+1, n) derivatives θ..θ^(N); comp: (n,) Kahan residuals. Returns the new pair."""
         N, k, lo_, hi_ = self.N, self.k, self.lower, self.upper
         q = x[0]
-        e = self.robot.forward_kinematics(q)[:3, 3] - r_d
-        drive = -k[0] * (self.robot.jacobian(q)[:3].T @ e)
+        if self.kin is None:
+            e = self.robot.forward_kinematics(q)[:3, 3] - r_d
+            drive = -k[0] * (self.robot.jacobian(q)[:3].T @ e)
+        else:
+            p, J = self.kin.position_jacobian(q)
+            e = p - r_d
+            drive = -k[0] * (J.T @ e)
         lo = np.minimum(np.maximum(lo_[1], self.kappa * (lo_[0] - q)), hi_[1])
         hi = np.maximum(np.minimum(hi_[1], self.kappa * (hi_[0] - q)), lo_[1])
         w = np.clip(drive, lo, hi)
@@ -129,6 +135,69 @@ class NumpyPaperCascade:
         nxt[1:N] = y[1:N]
         nxt[N] = w
         return nxt, new_comp
+
+
+class NumpyKinematics:
+    """Tip position and 3×n position Jacobian of a serial chain in plain numpy, from the robot's
+    URDF (joint origins xyz/rpy, revolute axes; fixed joints folded in): the "numpy FK of your
+    own" variant, so that the numpy step calls nothing of rrnn."""
+
+    def __init__(self, robot):
+        import xml.etree.ElementTree as ET
+
+        root = ET.fromstring(robot.urdf)
+        by_child = {j.find("child").get("link"): j for j in root.findall("joint")}
+        chain, link = [], robot.tip_link
+        while link != robot.base_link:
+            j = by_child[link]
+            chain.append(j)
+            link = j.find("parent").get("link")
+        chain.reverse()
+        self.steps = []  # (4×4 origin, axis or None)
+        for j in chain:
+            o = j.find("origin")
+            xyz = [float(v) for v in (o.get("xyz", "0 0 0") if o is not None else "0 0 0").split()]
+            rpy = [float(v) for v in (o.get("rpy", "0 0 0") if o is not None else "0 0 0").split()]
+            T = np.eye(4)
+            T[:3, :3] = self._rpy(*rpy)
+            T[:3, 3] = xyz
+            ax = j.find("axis")
+            axis = None
+            if j.get("type") in ("revolute", "continuous"):
+                axis = np.array([float(v) for v in (ax.get("xyz") if ax is not None else "1 0 0")
+                                 .split()])
+                axis /= np.linalg.norm(axis)
+            self.steps.append((T, axis))
+
+    @staticmethod
+    def _rpy(r, p, y):
+        cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+        return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                         [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                         [-sp, cp * sr, cp * cr]])
+
+    @staticmethod
+    def _axis_angle(a, t):
+        c, s = np.cos(t), np.sin(t)
+        K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+        return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+    def position_jacobian(self, q):
+        T = np.eye(4)
+        origins, axes = [], []
+        i = 0
+        for origin, axis in self.steps:
+            T = T @ origin
+            if axis is not None:
+                origins.append(T[:3, 3].copy())
+                axes.append(T[:3, :3] @ axis)
+                R = np.eye(4)
+                R[:3, :3] = self._axis_angle(axis, q[i])
+                T = T @ R
+                i += 1
+        p = T[:3, 3]
+        J = np.cross(np.array(axes), p - np.array(origins)).T
+        return p, J
 
 
 def cpu_per_call(fn, calls: int, repeats: int) -> float:
@@ -154,15 +223,26 @@ def python_steps(calls: int, repeats: int) -> dict:
     dt = config.dt
     refs = [path.reference(i * dt, dt) for i in range(3000)]
     cas = NumpyPaperCascade(robot, gains, limits, dt, config.kappa)
+    nkin = NumpyKinematics(robot)
+    cas_np = NumpyPaperCascade(robot, gains, limits, dt, config.kappa, nkin)
+    fk_err = 0.0
+    for q in [robot.home, *np.random.default_rng(0).uniform(-2.0, 2.0, (5, 7))]:
+        p, J = nkin.position_jacobian(q)
+        fk_err = max(fk_err, float(np.max(np.abs(p - robot.forward_kinematics(q)[:3, 3]))),
+                     float(np.max(np.abs(J - robot.jacobian(q)[:3]))))
 
     # Agreement check: 3 s of the circle, both from the home pose.
     state = ctrl.initial_state(robot.home)
     x = np.array(state.derivatives, float)
     comp = np.zeros(7)
+    x2, comp2 = x.copy(), comp.copy()
     for ref in refs:
         ctrl.step(ref, state)
         x, comp = cas.step(np.asarray(ref.position), x, comp)
+        x2, comp2 = cas_np.step(np.asarray(ref.position), x2, comp2)
     agree = float(np.max(np.abs(np.array(state.derivatives) - x)))
+    agree2 = float(np.max(np.abs(np.array(state.derivatives) - x2)))
+    agree2_q = float(np.max(np.abs(np.array(state.derivatives)[0] - x2[0])))
 
     # Timing: each steps along the circle from where the check ended (real states, wrapping).
     i = [0]
@@ -179,9 +259,17 @@ def python_steps(calls: int, repeats: int) -> dict:
         sx[0], sx[1] = cas.step(positions[j[0] % 3000], sx[0], sx[1])
         j[0] += 1
 
+    sx2 = [x2, comp2]
+
+    def np_step2():
+        sx2[0], sx2[1] = cas_np.step(positions[j[0] % 3000], sx2[0], sx2[1])
+        j[0] += 1
+
     t_cpp = cpu_per_call(cpp_step, calls * 10, repeats)
     t_np = cpu_per_call(np_step, calls, repeats)
-    return {"numpy": t_np, "binding": t_cpp, "agree": agree}
+    t_np2 = cpu_per_call(np_step2, calls, repeats)
+    return {"numpy": t_np, "numpy_fk": t_np2, "binding": t_cpp, "agree": agree,
+            "agree_fk": agree2, "agree_fk_q": agree2_q, "fk_err": fk_err}
 
 
 # ------------------------------------------------------------------------------ end to end
@@ -280,6 +368,10 @@ def main() -> int:
     rows.append(("numpy paper step, N = 5 (FK, J from rrnn)", py["numpy"],
                  f"{fmt(r3)} × C++ step; {fmt(py['numpy'] / py['binding'])} × "
                  f"ctrl.step from Python", "≥ 500× C++ step", verdict(r3 >= 500)))
+    r3b = py["numpy_fk"] / step_ff0
+    rows.append(("numpy paper step, N = 5 (FK, J in numpy too)", py["numpy_fk"],
+                 f"{fmt(r3b)} × C++ step; {fmt(py['numpy_fk'] / py['binding'])} × "
+                 f"ctrl.step from Python", "≥ 500× C++ step", verdict(r3b >= 500)))
     rows.append(("`ctrl.step(ref, state)` from Python, paper N = 5", py["binding"],
                  f"{fmt(py['binding'] / step_ff0)} × C++ step", "", ""))
     rows.append(("C++ step alone (BM_Step_Rrnn/N:5/ff:0) — baseline", step_ff0, "1", "", ""))
@@ -315,7 +407,12 @@ def main() -> int:
                f"(rrnn's C++ kinematics behind them, one binding call each); the targets, "
                f"clamps, zero-order-hold update and Kahan sum in numpy. It agrees with "
                f"`ctrl.step` to "
-               f"{py['agree']:.2g} rad (max over the state, 3000 steps of the circle).")
+               f"{py['agree']:.2g} (max over the state θ..θ⁽⁵⁾, 3000 steps of the circle). "
+               f"\"FK, J in numpy too\": the same step with the tip position and position "
+               f"Jacobian computed in numpy from the URDF (matches rrnn's to {py['fk_err']:.2g} at "
+               f"home and 5 random poses) agrees with `ctrl.step` to {py['agree_fk']:.2g} over all "
+               f"orders and {py['agree_fk_q']:.2g} rad in θ: the paper cascade's gains (Π k ≈ "
+               f"1e12) amplify round-off-level differences of the kinematics.")
     print("\n".join(out))
     return 0
 
