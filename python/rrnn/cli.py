@@ -30,6 +30,15 @@ class _Group(click.Group):
     """Runs in non-standalone mode and reports every Click error as one line on stderr."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        given = sys.argv[1:] if args is None else list(args)
+        if not given:
+            # No command: the usage where a person reads it, one line of error, exit 2.
+            with click.Context(self, info_name=prog_name or "rrnn") as ctx:
+                click.echo(ctx.get_help())
+            click.echo("rrnn: error: missing command (see 'rrnn --help')", err=True)
+            if standalone_mode:
+                sys.exit(2)
+            return 2
         try:
             rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
@@ -203,7 +212,12 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
     if method == "rrnn" and structure == "paper" and scenario.gains != "paper":
         suffix += "-paper-structure"
-    out = out if out is not None else Path(f"{path_name}-{method}-N{orders}{suffix}.mcap")
+    default_name = f"{path_name}-{method}-N{orders}{suffix}.mcap"
+    if out is not None and out.endswith(os.sep):
+        if not Path(out).is_dir():
+            _fail(f"--out {out}: directory {out!r} does not exist")
+        out = Path(out) / default_name  # a directory: the default name inside it
+    out = Path(out) if out is not None else Path(default_name)
     _library("--out", files.check_target, out, "log")
     if figures_dir is not None:
         _library("--figures", files.check_directory, figures_dir, "figure")

@@ -237,7 +237,7 @@ def simulate_options(command):
         _urdf_option,
         _tip_option,
         _q0_option,
-        click.option("--out", "out", type=click.Path(path_type=Path), default=None, metavar="FILE.mcap",
+        click.option("--out", "out", type=click.Path(), default=None, metavar="FILE.mcap",
                   help="MCAP log to write (default: <path>-<method>-N<orders>[-<gains>].mcap here)."),
         click.option("--figures", "figures_dir", type=click.Path(file_okay=False, path_type=Path),
                   default=None, metavar="DIR", help="Also write the figures (PNG) into this existing "

@@ -27,6 +27,9 @@ SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
 #: at full rate but recorded at this rate; the metrics use every step).
 TRACE_RATE_HZ = 1000.0
+#: m: a start whose position Jacobian's smallest singular value is below this is refused; the
+#: robust cascade's reference inverts J Jᵀ without damping.
+SINGULAR_SIGMA_M = 1e-5
 
 _RRNN = _core.Rrnn()
 _OPTIONS = _core.SimulationOptions()
@@ -278,6 +281,7 @@ class Scenario:
                                 f"{self.reference_step!r}") from None
         path = self.make_path()
         config = self.controller_config()
+        self._check_plausible(q0, path, options.limits)
         if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
                 and 1 <= config.orders <= MAX_ORDERS \
                 and len(config.gains) == 0 and config.pole == 0 \
@@ -287,6 +291,33 @@ class Scenario:
                                               config.orders, config.dt, config.ik_gain)
             config.reference_shares = profile["shares"]
         return Setup(self.robot, config, path, q0, options)
+
+    def _check_plausible(self, q0: np.ndarray, path, limits) -> None:
+        """What would make a run meaningless, refused before it starts: a start outside the
+        model's joint limits, a singular start, a velocity bound of 0 (no motion possible) and a
+        path beyond the arm's reach (the sum of its link lengths, measured at q0)."""
+        robot = self.robot
+        lo, hi = robot.position_limits
+        for j, (q, a, b) in enumerate(zip(q0, lo, hi)):
+            if not a <= q <= b:
+                raise RrnnError(f"q0 of joint {j + 1} ({robot.joint_names[j]}) is {q:.6g} rad, "
+                                f"outside the model's joint limits [{a:.6g}, {b:.6g}] rad")
+        if limits.orders >= 1:
+            zero = np.flatnonzero((limits.lower[1] == 0) & (limits.upper[1] == 0))
+            if len(zero) == robot.n_joints:
+                raise RrnnError("every joint's velocity bound is 0 rad/s: no motion is possible")
+        sigma = np.linalg.svd(robot.jacobian(q0)[:3], compute_uv=False)
+        if sigma[-1] < SINGULAR_SIGMA_M:
+            raise RrnnError(f"the start q0 is singular: the position Jacobian's smallest singular "
+                            f"value is {sigma[-1]:.3g} m (below {SINGULAR_SIGMA_M:g} m)")
+        poses = np.array([p[:3, 3] for p in robot.link_poses(q0).values()])
+        reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
+        base = poses[0]
+        times = np.linspace(0.0, path.duration, 512)
+        far = max(float(np.linalg.norm(path.sample(t)[0] - base)) for t in times)
+        if far > reach:
+            raise RrnnError(f"the path reaches {far:.4g} m from the base, beyond the arm's reach "
+                            f"of {reach:.4g} m (the sum of its link lengths)")
 
     def _start_offset(self) -> list:
         n = self.robot.n_joints

@@ -629,3 +629,33 @@ def test_a_signal_stops_a_long_simulation_within_a_fifth_of_a_second(tmp_path, s
     assert proc.returncode == code, stderr
     assert elapsed < 0.2, elapsed
     assert list(tmp_path.iterdir()) == []
+
+
+def test_no_command_prints_the_usage_and_one_error_line():
+    result = CliRunner().invoke(main, [])
+    assert result.exit_code == 2
+    assert result.stdout.startswith("Usage: ")
+    assert result.stderr.splitlines() == ["rrnn: error: missing command (see 'rrnn --help')"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--q0", "0,3,0,0,0,0,0"], "q0 of joint 2 (iiwa_joint_2) is 3 rad, outside the model's"),
+    (["--q0", "0,0,0,0,0,0,0"], "the start q0 is singular"),
+    (["--size", "5"], "beyond the arm's reach of 1.306 m"),
+    (["--limits", "zero_velocity.yaml"], "no motion is possible"),
+])
+def test_implausible_runs_are_refused_before_they_start(tmp_path, args, message):
+    (tmp_path / "zero_velocity.yaml").write_text("orders: {0: 2.0, 1: 0.0}\n")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    result = invoke(["simulate", *args], cwd=tmp_path)
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], result.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_out_ending_in_a_separator_writes_into_that_directory(tmp_path):
+    (tmp_path / "logs").mkdir()
+    result = invoke(["simulate", *QUICK, "--out", "logs" + os.sep], cwd=tmp_path)
+    assert result.exit_code == 0, result.output
+    assert [p.name for p in (tmp_path / "logs").iterdir()] == ["line-rrnn-N5.mcap"]
