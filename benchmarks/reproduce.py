@@ -74,7 +74,12 @@ def rows() -> list:
     both = lambda **kw: {t: (t, dict(kw)) for t in TASKS}  # noqa: E731
     unstable = dict(allow_unstable=True)
     ff = dict(feedforward=True)
+    robust = dict(structure="robust")
     return [
+        dict(key="robust", label="RRNN, robust (the default, docs/method.md §11)", method="rrnn",
+             cases=both(controller=robust)),
+        dict(key="robust_10ms", label="RRNN, robust, dt = 10 ms", method="rrnn",
+             cases=both(dt=DT_COARSE, controller=robust)),
         dict(key="paper", label="RRNN, paper gains (§5.1)", method="rrnn",
              cases={t: ("paper-" + t, dict(controller=unstable)) for t in TASKS}),
         dict(key="paper_alt", label="RRNN, paper square gains read k1,k3..k6", method="rrnn",
@@ -131,6 +136,10 @@ def _order_summary(per_order: list, kind: str) -> list:
 
 def run_case(preset: str, overrides: dict, method: str, timing: str, traces: list | None = None
              ) -> dict:
+    if method == "rrnn":  # the reproduction rows are the paper's structure unless they say not
+        controller = dict(overrides.get("controller", {}))
+        controller.setdefault("structure", "paper")
+        overrides = dict(overrides, controller=controller)
     scenario = rrnn.Scenario.preset(preset, timing=timing, method=method, orders=ORDERS,
                                     **overrides)
     t0 = time.perf_counter()
