@@ -194,3 +194,29 @@ def test_stepping_api_runs_the_robust_cascade():
     with pytest.raises(rrnn.RrnnError, match="step"):
         ctrl.step(rrnn.TaskReference(position=r0), state)  # no derivatives: order 1 < N + 1
     assert _core.Rrnn().structure == "robust"
+
+
+def test_the_null_space_term_keeps_an_avoidable_angle_bound_away():
+    """|θ| ≤ 1.25 rad on the circle: the elbow (joint 4, home −1.2 rad) would reach it. Without
+    the null-space term the cascade's Ω1 clamp holds it at millimetres of error; centring joint 4
+    on −1.0 rad in the reference's null space avoids the bound, and no clamp ever acts."""
+    bounds = (1.25,) + tuple(rrnn.paper.circle_bounds[1:])
+    clamped = run(bounds=bounds)
+    assert clamped.metrics["bound_active_steps"] > 0
+    assert clamped.metrics["max_error_m"] > 1e-3
+    target = rrnn.Robot.iiwa14().home.copy()
+    target[3] = -1.0
+    avoided = run(bounds=bounds, controller={"null_gain": 0.02, "null_target": list(target)})
+    assert avoided.metrics["bound_active_steps"] == 0
+    assert avoided.metrics["max_error_m"] <= 2 * UM, avoided.metrics["max_error_m"]
+    assert_bounds_and_no_relay(avoided)
+    assert_bounds_and_no_relay(clamped)
+
+
+@pytest.mark.parametrize("preset", ["circle", "square", "line", "waypoints"])
+def test_the_joint_reference_stays_on_every_preset_path(preset):
+    setup = rrnn.Scenario.preset(preset).build()
+    profile = _core.profile_reference(setup.robot._core, setup.path, setup.q0,
+                                      setup.options.limits, setup.controller.orders,
+                                      setup.controller.dt, setup.controller.ik_gain)
+    assert profile["max_task_error_m"] <= 1e-9, profile["max_task_error_m"]
