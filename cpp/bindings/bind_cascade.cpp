@@ -56,6 +56,8 @@ void bind_cascade(py::module_& m) {
       .field("null_gain", &RrnnConfig::null_gain, "robust: joint centring gain (1/s); 0: off")
       .field("null_target", &RrnnConfig::null_target,
              "robust: centring target (rad); empty: middle of the joint limits")
+      .field("strict", &RrnnConfig::strict,
+             "robust: viability filter on the top derivative (every order held at every sample)")
       .finish();
   m.def(
       "profile_reference",

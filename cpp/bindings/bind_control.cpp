@@ -188,6 +188,7 @@ void bind_control(py::module_& m) {
       .field("tip_position", &StepOutput::tip_position, "(3,) m, at the step's start")
       .field("task_error", &StepOutput::task_error, "(3,) r - r_d, m")
       .field("bound_active", &StepOutput::bound_active, "some clamp acted")
+      .field("filter_active", &StepOutput::filter_active, "the strict filter changed some u")
       .finish();
 
   m.attr("CONTROLLERS") = py::dict();
@@ -364,6 +365,7 @@ void bind_control(py::module_& m) {
       .def_readonly("ee_desired", &Trace::ee_desired)
       .def_readonly("error", &Trace::error)
       .def_readonly("bound_active_steps", &Trace::bound_active_steps)
+      .def_readonly("filter_active_steps", &Trace::filter_active_steps)
       .def_property_readonly("metrics", [](const Trace& tr) {
         py::dict metrics;
         metrics["max_error"] = tr.metrics.max_error;

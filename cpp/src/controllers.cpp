@@ -105,7 +105,7 @@ std::string RrnnConfig::to_string() const {
     << ", pole=" << fmt(pole) << " 1/s, pole_max=" << fmt(pole_max)
     << " 1/s, start_error=" << fmt(start_error) << " rad, reference_shares="
     << list(reference_shares) << ", ik_gain=" << fmt(ik_gain) << " 1/s, null_gain="
-    << fmt(null_gain) << " 1/s";
+    << fmt(null_gain) << " 1/s, strict=" << yes(strict);
   return o.str();
 }
 
@@ -210,6 +210,9 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
     throw Error("cascade: gains k1..k" + std::to_string(config.orders) + " = " +
                 list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
                 " s (they run only if unstable gains are allowed): " + why);
+  }
+  if (config.strict && config.structure != "robust") {
+    throw Error("cascade: strict mode (the viability filter) needs the robust structure");
   }
   if (config.structure == "robust") {
     if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {

@@ -236,6 +236,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     }
     const double err = out.task_error.norm();
     tr.bound_active_steps += out.bound_active ? 1 : 0;
+    tr.filter_active_steps += out.filter_active ? 1 : 0;
     if (err >= o.settle_error) settle_time = t + dt;
     final_error = err;
     if (i >= relay_from) {

@@ -95,8 +95,10 @@ class StepOutput:
     tip_position: np.ndarray  # (3,) m, at the step's start
     task_error: np.ndarray  # (3,) r − r_d, m
     bound_active: bool  # some clamp acted
+    filter_active: bool  # the strict viability filter changed some joint's top derivative
     def __init__(self, *, increment: ArrayLike = ..., tip_position: ArrayLike = ...,
-                 task_error: ArrayLike = ..., bound_active: bool = ...) -> None: ...
+                 task_error: ArrayLike = ..., bound_active: bool = ...,
+                 filter_active: bool = ...) -> None: ...
     def replace(self, **changes: Any) -> "StepOutput": ...
 
 # ---------------------------------------------------------------------------- controllers
@@ -144,6 +146,7 @@ class Rrnn:
     ik_gain: float  # robust: K_r (1/s) of the joint reference's IK
     null_gain: float  # robust: joint centring gain (1/s); 0: off
     null_target: np.ndarray  # robust: centring target (rad); empty: middle of the limits
+    strict: bool  # robust: viability filter on u (every order held at every sample)
     def __init__(self, *, orders: int = ..., structure: str = ..., gains: ArrayLike = ...,
                  limits: Limits = ..., dt: float = ..., kappa: float = ...,
                  feedforward: bool = ..., damping: float = ..., design_ratio: float = ...,
@@ -151,7 +154,8 @@ class Rrnn:
                  lambda_margin: float = ..., allow_unstable: bool = ..., pole: float = ...,
                  pole_max: float = ..., start_error: float = ...,
                  reference_shares: ArrayLike = ..., ik_gain: float = ...,
-                 null_gain: float = ..., null_target: ArrayLike = ...) -> None: ...
+                 null_gain: float = ..., null_target: ArrayLike = ...,
+                 strict: bool = ...) -> None: ...
     def replace(self, **changes: Any) -> "Rrnn": ...
     def make(self, robot: "Robot") -> Controller: ...
     # RrnnError for bad input and for gains check_gains proves unstable (unless allow_unstable)
@@ -326,6 +330,8 @@ class RawTrace:
     def error(self) -> np.ndarray: ...  # (T,) |ee − ee_desired|, m
     @property
     def bound_active_steps(self) -> int: ...  # steps in which some clamp acted
+    @property
+    def filter_active_steps(self) -> int: ...  # steps in which the strict filter acted
     @property
     def metrics(self) -> Dict[str, Any]: ...
     # "max_error", "rms_error" (m), "fd_spacing" (s); "states", "finite_differences": per order

@@ -74,26 +74,32 @@ def atomic_output(target, what: str = "file"):
     any exception (KeyboardInterrupt included) the temporary file is removed."""
     target = check_target(target, what)
     remove_stale_temps(target.parent)
-    for _ in range(16):
-        tmp = target.parent / f".rrnn-{secrets.token_hex(4)}.tmp"
-        try:
-            fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
-            break
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise RrnnError(f"cannot write {what} {str(target)!r}: {exc.strerror}") from None
-    else:
-        raise RrnnError(f"cannot write {what} {str(target)!r}: no free temporary name")
+    tmp = None
+    created = False
     try:
+        # The temporary's name is known before it exists, so a signal arriving at any point
+        # (even right after os.open) finds it in the clean-up below.
+        for _ in range(16):
+            tmp = target.parent / f".rrnn-{secrets.token_hex(4)}.tmp"
+            try:
+                fd = os.open(tmp, os.O_RDWR | os.O_CREAT | os.O_EXCL, 0o666)
+                created = True
+                break
+            except FileExistsError:
+                continue
+            except OSError as exc:
+                raise RrnnError(f"cannot write {what} {str(target)!r}: {exc.strerror}") from None
+        else:
+            raise RrnnError(f"cannot write {what} {str(target)!r}: no free temporary name")
         with os.fdopen(fd, "w+b") as stream:
             yield stream
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, target)
     except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+        if created or tmp is not None and os.path.lexists(tmp):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
         raise
 
 

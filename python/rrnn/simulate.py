@@ -167,6 +167,7 @@ def _metrics(trace: Trace, raw, info: dict, built, options) -> dict:
         "structure": info.get("structure"),
         "pole": json_safe(info.get("pole")),
         "bound_active_steps": int(raw.bound_active_steps),
+        "filter_active_steps": int(raw.filter_active_steps),
         "gains": None if trace.gains is None else [float(g) for g in trace.gains],
         "gain_check": json_safe(info.get("gain_check")),
         "within_bounds_states": within("states"),

@@ -332,11 +332,12 @@ void check_cascade(int orders, bool feedforward) {
 
 // The robust structure: IkReference's Taylor series, the cascade and the reference sampling of
 // every order, per step.
-void check_robust(int orders, double null_gain) {
+void check_robust(int orders, double null_gain, bool strict = false) {
   rrnn::RrnnConfig c;
   c.orders = orders;
   c.limits = box_limits(orders, 1.0);
   c.null_gain = null_gain;
+  c.strict = strict;
   auto ctl = rrnn::make_rrnn(iiwa(), c);
   ASSERT_EQ(ctl->reference_order(), orders + 1);
   expect_allocation_free(*ctl);
@@ -346,6 +347,7 @@ TEST(RealtimeStep, RobustN1) { check_robust(1, 0.0); }
 TEST(RealtimeStep, RobustN5) { check_robust(5, 0.0); }
 TEST(RealtimeStep, RobustN5NullSpace) { check_robust(5, 0.5); }
 TEST(RealtimeStep, RobustN8) { check_robust(8, 0.0); }
+TEST(RealtimeStep, RobustN5Strict) { check_robust(5, 0.0, true); }
 
 TEST(RealtimeStep, CascadeN1) { check_cascade(1, false); }
 TEST(RealtimeStep, CascadeN5) { check_cascade(5, false); }

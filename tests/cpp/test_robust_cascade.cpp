@@ -75,6 +75,26 @@ TEST(RobustCascade, TracksTheCircleToMicrometresAndAbsorbsATenthOfARadian) {
   }
 }
 
+// Strict mode: the circle at twice the speed needs more than the bounds; the viability filter
+// keeps every order of every joint inside its bound at every sample anyway.
+TEST(RobustCascade, StrictModeHoldsEveryOrderOfAnInfeasibleReference) {
+  rrnn::RrnnConfig c = robust(5);
+  c.strict = true;
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  rrnn::SimulationOptions o;
+  o.q0 = theta0();
+  o.limits = box_limits(5, 1.0);
+  o.record_every = 10;
+  const rrnn::Path fast =
+      rrnn::Path::circle(tip_at(theta0()), 0.15, 15.0, rrnn::Timing::Smooth);
+  const rrnn::Trace tr = rrnn::simulate(*ctl, fast, o);
+  ASSERT_EQ(tr.result, rrnn::Result::Finished) << tr.message;
+  EXPECT_GT(tr.filter_active_steps, 0);
+  for (int k = 0; k <= 5; ++k) {
+    EXPECT_EQ(tr.metrics.states[k].violations.sum(), 0) << "order " << k;
+  }
+}
+
 TEST(RobustCascade, StepWithoutHigherDerivativesIsInvalidInput) {
   auto ctl = rrnn::make_rrnn(iiwa(), robust(3));
   rrnn::JointState s = ctl->initial_state(theta0());

@@ -220,3 +220,33 @@ def test_the_joint_reference_stays_on_every_preset_path(preset):
                                       setup.options.limits, setup.controller.orders,
                                       setup.controller.dt, setup.controller.ik_gain)
     assert profile["max_task_error_m"] <= 1e-9, profile["max_task_error_m"]
+
+
+# ---------------------------------------------------------------------- strict (opt-in)
+
+
+def test_strict_mode_is_bit_identical_where_nothing_is_active():
+    plain, strict = run(), run(controller={"strict": True})
+    assert strict.metrics["filter_active_steps"] == 0
+    np.testing.assert_array_equal(strict.q, plain.q)
+    np.testing.assert_array_equal(strict.derivatives, plain.derivatives)
+
+
+def test_strict_mode_holds_every_order_of_an_infeasible_reference():
+    """The circle at twice the speed needs more than the bounds: without the filter the clipped
+    targets let the lower orders overshoot 8×; with it every order of every joint stays inside
+    its bound at every sample (the reference is clipped, not re-timed: the error is large)."""
+    fast = dict(duration=15.0)
+    plain = run(**fast)
+    assert not plain.metrics["within_bounds_states"]
+    strict = run(controller={"strict": True}, **fast)
+    assert strict.metrics["filter_active_steps"] > 0
+    assert strict.metrics["within_bounds_states"]
+    for o in strict.metrics["per_order"]:
+        assert o["states"]["max_ratio"] <= 1 + 1e-9, (o["order"], o["states"]["max_ratio"])
+
+
+def test_strict_mode_needs_the_robust_structure():
+    with pytest.raises(rrnn.RrnnError, match="strict mode"):
+        rrnn.simulate(rrnn.Scenario.preset("circle",
+                                           controller={"strict": True, "structure": "paper"}))

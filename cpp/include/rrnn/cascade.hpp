@@ -63,6 +63,10 @@ struct RrnnConfig {
   double ik_gain = 1.0;
   double null_gain = IkReferenceConfig{}.null_gain;  ///< 1/s: joint centring in the null space
   Eigen::VectorXd null_target;  ///< rad: the centring target; empty: middle of the joint limits
+  /// Robust structure: pass the top derivative through the viability filter (viability.hpp), so
+  /// every order 0..N of every joint stays inside its bound at every sample (recursively
+  /// feasible from a viable start). Off by default for now.
+  bool strict = false;
   /// Paste-able C++ (`RrnnConfig{orders=5, …}` style) with round-trip numbers.
   std::string to_string() const;
 };

@@ -57,6 +57,8 @@ struct StepOutput {
   Eigen::Vector3d task_error = Eigen::Vector3d::Zero();
   /// Some clamp of the step changed the value it was given (a bound was active).
   bool bound_active = false;
+  /// The strict viability filter replaced some joint's top derivative.
+  bool filter_active = false;
 };
 
 namespace detail {

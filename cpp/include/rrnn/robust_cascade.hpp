@@ -4,10 +4,14 @@
 // with feed-forward at every order, and a joint-space first stage.
 #include <Eigen/Core>
 #include <algorithm>
+#include <map>
+#include <memory>
 #include <string>
+#include <vector>
 
 #include "rrnn/cascade.hpp"
 #include "rrnn/reference.hpp"
+#include "rrnn/viability.hpp"
 
 namespace rrnn {
 
@@ -38,6 +42,16 @@ class RobustCascade final : public Controller {
       upper_.row(k) = config.limits.upper[k].transpose();
     }
     reference_.reset(model.home());
+    if (config.strict) {
+      // One table per distinct bound set: joints with equal bounds share it.
+      std::map<std::uint64_t, std::shared_ptr<const ViabilityTable>> tables;
+      for (int j = 0; j < n_; ++j) {
+        const ViabilityBounds b = ViabilityBounds::from_limits(config.limits, j, config.dt);
+        auto& table = tables[ViabilityTable::key_for(b)];
+        if (!table) table = ViabilityTable::build(b);
+        filters_.emplace_back(table);
+      }
+    }
   }
 
   int orders() const override { return N; }
@@ -52,6 +66,11 @@ class RobustCascade final : public Controller {
   JointState initial_state(const Eigen::VectorXd& q0) const override {
     JointState s = Controller::initial_state(q0);
     reference_.reset(q0);
+    for (int j = 0; j < static_cast<int>(filters_.size()); ++j) {
+      const Vec x = s.derivatives.col(j).template head<N>();
+      filters_[j].table().require_viable(x.data(), j);  // rrnn::Error naming order and bound
+      filters_[j].reset(x.data());
+    }
     return s;
   }
   /// Restarts the joint reference at `theta_d` (rad) without touching a state: for a start off
@@ -72,7 +91,7 @@ class RobustCascade final : public Controller {
     q_ = s.derivatives.row(0).transpose();
     task_.update_position_only(q_);
     if (s.measured.size() == n_) q_ = s.measured;
-    bool active = false;
+    bool active = false, filtered = false;
     for (int j = 0; j < n_; ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
       double lo, hi;
@@ -87,9 +106,15 @@ class RobustCascade final : public Controller {
         w = std::clamp(target, lower_(i, j), upper_(i, j));
         active |= w != target;
       }
+      if (!filters_.empty()) {
+        double u = w;
+        if (filters_[j].filter(x.data(), w, u) != FilterOutcome::Passed) filtered = true;
+        w = u;
+      }
       stepper_.integrate(j, x, w, s.compensation(j));
     }
     if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
+    out.filter_active = filtered;
     out.tip_position = task_.position();
     out.task_error = task_.position() - ref.now.col(0);
     out.bound_active = active;
@@ -116,6 +141,7 @@ class RobustCascade final : public Controller {
   // The reference is the controller's own memory of the path (like the integrator state of a
   // filter), restarted by initial_state: hence mutable.
   mutable IkReference reference_;
+  mutable std::vector<ViabilityFilter> filters_;  // strict mode: one per joint, warm-started
   int n_;
   ChainStepper<N> stepper_;
   Vec gains_;

@@ -80,6 +80,7 @@ struct Trace {
   Eigen::MatrixXd ee, ee_desired;   ///< m, (T × 3)
   Eigen::VectorXd error;            ///< m, |ee − ee_desired|, (T)
   long bound_active_steps = 0;      ///< steps in which some clamp of the controller acted
+  long filter_active_steps = 0;     ///< steps in which the strict filter changed some u
   Metrics metrics;
 };
 
