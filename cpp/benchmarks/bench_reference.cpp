@@ -29,92 +29,9 @@
 #include "rrnn/path.hpp"
 #include "rrnn/reference.hpp"
 
-#if defined(__GLIBC__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-#define RRNN_BENCH_COUNT_MALLOC 1
-#endif
-
-namespace {
-
-thread_local bool g_armed = false;
-thread_local long g_allocations = 0;
-
-inline void note() {
-  if (g_armed) ++g_allocations;
-}
-
-}  // namespace
-
-// Replaceable allocation functions, forwarding to malloc (counted once, here or below).
-void* operator new(std::size_t size) {
-  note();
-  if (void* p = std::malloc(size ? size : 1)) return p;
-  throw std::bad_alloc();
-}
-void* operator new[](std::size_t size) { return operator new(size); }
-void* operator new(std::size_t size, const std::nothrow_t&) noexcept {
-  note();
-  return std::malloc(size ? size : 1);
-}
-void* operator new[](std::size_t size, const std::nothrow_t& tag) noexcept {
-  return operator new(size, tag);
-}
-void* operator new(std::size_t size, std::align_val_t align) {
-  note();
-  void* p = nullptr;
-  const std::size_t a = std::max(static_cast<std::size_t>(align), sizeof(void*));
-  if (posix_memalign(&p, a, size ? size : 1) != 0) throw std::bad_alloc();
-  return p;
-}
-void* operator new[](std::size_t size, std::align_val_t align) { return operator new(size, align); }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete[](void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
-void operator delete(void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::align_val_t) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::free(p); }
-
-#ifdef RRNN_BENCH_COUNT_MALLOC
-// Eigen allocates through std::malloc directly, so the malloc family is interposed too,
-// forwarding to glibc's own entry points.
-extern "C" {
-void* __libc_malloc(std::size_t);
-void* __libc_calloc(std::size_t, std::size_t);
-void* __libc_realloc(void*, std::size_t);
-void* __libc_memalign(std::size_t, std::size_t);
-void __libc_free(void*);
-void* malloc(std::size_t size) {
-  note();
-  return __libc_malloc(size);
-}
-void* calloc(std::size_t n, std::size_t size) {
-  note();
-  return __libc_calloc(n, size);
-}
-void* realloc(void* p, std::size_t size) {
-  note();
-  return __libc_realloc(p, size);
-}
-void free(void* p) { __libc_free(p); }
-void* memalign(std::size_t align, std::size_t size) {
-  note();
-  return __libc_memalign(align, size);
-}
-void* aligned_alloc(std::size_t align, std::size_t size) {
-  note();
-  return __libc_memalign(align, size);
-}
-int posix_memalign(void** out, std::size_t align, std::size_t size) {
-  note();
-  if (align < sizeof(void*) || (align & (align - 1)) != 0) return EINVAL;
-  void* p = __libc_memalign(align, size);
-  if (!p) return ENOMEM;
-  *out = p;
-  return 0;
-}
-}  // extern "C"
-#endif
+// The allocation counter of the real-time tests (it replaces the allocation functions of this
+// binary; see its header).
+#include "../../tests/cpp/allocation_counter.hpp"
 
 namespace {
 
@@ -216,11 +133,10 @@ void BM_IkReference_Advance(benchmark::State& state) {
   int i = 1;
   long errors = 0, allocations = 0;
   for (auto _ : state) {
-    g_allocations = 0;
-    g_armed = true;
+    AllocationCounter counter;
     const rrnn::Result r = ref.advance(circle(), i * kDt);
-    g_armed = false;
-    allocations += g_allocations;
+    counter.stop();
+    allocations += counter.total();
     errors += rrnn::is_error(r);
     benchmark::DoNotOptimize(ref.derivatives().data());
     if (++i == kSteps) {
@@ -262,11 +178,10 @@ void BM_IkReference_AdvanceNoReuse(benchmark::State& state) {
   for (auto _ : state) {
     now = samples[i];
     now(0, 0) = std::nextafter(now(0, 0), 1.0);  // 1 ulp off: defeats the reuse check
-    g_allocations = 0;
-    g_armed = true;
+    AllocationCounter counter;
     benchmark::DoNotOptimize(ref.advance(now, samples[i + 1]));
-    g_armed = false;
-    allocations += g_allocations;
+    counter.stop();
+    allocations += counter.total();
     if (++i == kSteps) {
       state.PauseTiming();
       ref.reset(theta0());
