@@ -1,0 +1,218 @@
+"""rrnn.certify and `rrnn certify`: the seeded generator, the invariants it checks (strict mode
+holds every order of every joint inside its bound; a non-strict run on the same cases is caught
+and reproduced), the local pool and Dask giving the same summary, and the CI certification of
+10 000 cases."""
+
+import copy
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import rrnn
+from rrnn import certify as cert
+from rrnn.cli_certify import EXIT_VIOLATION, certify
+
+
+def _strip(summary):
+    return {k: v for k, v in summary.items() if k not in cert.TIMING_KEYS}
+
+
+# ------------------------------------------------------------------------------ generator
+def test_same_seed_same_cases_and_another_seed_others():
+    a, b = cert.generate(60, 11), cert.generate(60, 11)
+    assert json.dumps(a) == json.dumps(b)
+    c = cert.generate(60, 12)
+    assert json.dumps(a) != json.dumps(c)
+
+
+def test_a_case_depends_on_its_index_not_on_the_count():
+    short, long = cert.generate(10, 4, pool=3), cert.generate(30, 4, pool=3)
+    assert json.dumps(short) == json.dumps(long[:10])
+    assert json.dumps(cert.generate(5, 4, pool=3, start=10)) == json.dumps(long[10:15])
+
+
+def test_generator_covers_every_order_step_timing_and_path_within_its_ranges(iiwa):
+    cases = cert.generate(300, 1)
+    sc = [c["scenario"] for c in cases]
+    assert {s["orders"] for s in sc} == set(range(1, 9))
+    assert {s["dt"] for s in sc} == {0.5e-3, 1e-3, 2e-3, 5e-3, 10e-3}
+    assert {s["timing"] for s in sc} == {"smooth", "sin2", "const"}
+    assert {s["path"] for s in sc} == {"circle", "square", "line", "waypoints"}
+    lo, hi = iiwa.position_limits
+    offsets = []
+    for s in sc:
+        assert s["controller"]["strict"] is True
+        b = s["bounds"]
+        assert len(b) == s["orders"] + 1 and all(x > 0 for x in b)
+        q0 = np.asarray(s["q0"])
+        assert np.all(q0 >= lo) and np.all(q0 <= hi)
+        start = q0.copy()
+        for j, rad in s["start_offset"].items():
+            start[int(j) - 1] += rad
+            offsets.append(abs(rad))
+        # The start (offset included) is at rest inside the angle bound: inside the viable set.
+        assert np.all(np.abs(start) < b[0] * (1 - 1e-3))
+        assert cert.MIN_DURATION_S <= s["duration"] <= cert.MAX_DURATION_S
+        if s["path"] == "waypoints":
+            steps = np.linalg.norm(np.diff(np.vstack([np.zeros(3), s["waypoints"]]), axis=0),
+                                   axis=1)
+            assert np.all(steps <= cert.SIZE_RANGE_M[1] * (1 + 1e-12))
+        else:
+            assert cert.SIZE_RANGE_M[0] * (1 - 1e-12) <= s["size"] <= cert.SIZE_RANGE_M[1]
+    assert 0 < max(offsets) <= cert.MAX_START_OFFSET_RAD
+    assert {s["noise"] for s in sc} == set(cert.NOISE_LEVELS_RAD)
+    feasible = [c["feasible_estimate"] for c in cases]
+    assert any(feasible) and not all(feasible)
+
+
+def test_bounds_of_a_pool_span_three_decades_per_order():
+    for orders, dt in ((3, 10e-3), (8, 0.5e-3)):
+        sets = np.array([cert.bound_set(0, orders, dt, j) for j in range(400)])
+        ratios = sets[:, 2:] / sets[:, 1:-1]  # b_k / b_(k-1) = 1 / τ_k (1/s)
+        spread = np.log10(ratios.max(axis=0) / ratios.min(axis=0))
+        assert np.all(spread > 2.8), spread
+
+
+def test_every_case_is_a_scenario_that_round_trips_through_json():
+    for case in cert.generate(20, 3):
+        text = cert.scenario_json(case["scenario"])
+        again = rrnn.Scenario.from_dict(json.loads(text))
+        assert json.dumps(again.to_dict()) == json.dumps(case["scenario"])
+
+
+# -------------------------------------------------------------------------------- runner
+def test_a_reused_controller_runs_a_case_exactly_as_a_fresh_one_and_as_rrnn_simulate():
+    cases = [c for c in cert.generate(40, 9, pool=1) if c["scenario"]["orders"] in (3, 5)][:6]
+    first = [cert.run_case(c) for c in cases]      # builds (or reuses) per bound set
+    again = [cert.run_case(c) for c in cases]      # every controller reused
+    fresh = [cert.run_case(c, reuse=False) for c in cases]
+    for a, b, f, c in zip(first, again, fresh, cases):
+        for key in ("ok", "max_ratio", "filter_active_steps", "steps", "max_error_m"):
+            assert a[key] == b[key] == f[key], key
+        trace = cert.reproduce(c["scenario"])
+        ratios = [o["states"]["max_ratio"] for o in trace.metrics["per_order"]]
+        assert ratios == a["max_ratio"]
+        assert trace.metrics["filter_active_steps"] == a["filter_active_steps"]
+
+
+def test_a_few_hundred_cases_hold_every_order_of_every_joint():
+    summary = cert.certify(300, 21, workers=2)
+    assert summary["cases"] == 300
+    assert summary["violations"] == 0, [f["problems"] for f in summary["failures"]]
+    assert summary["failures"] == []
+    assert {o["order"] for o in summary["worst_ratio_per_order"]} == set(range(9))
+    for o in summary["worst_ratio_per_order"]:
+        assert o["max_ratio"] <= 1 + cert.TOLERANCE
+    # The cases reach the bounds: the filter acts, and some order is driven onto its bound.
+    assert summary["filter_active_cases"] > 0
+    assert max(o["max_ratio"] for o in summary["worst_ratio_per_order"]) > 0.999
+    assert math.isfinite(summary["max_tracking_error_m"])
+
+
+def _violating_non_strict_case(seed=5, search=60):
+    """The first generated case that, with the filter turned off, breaks a bound."""
+    for case in cert.generate(search, seed):
+        broken = copy.deepcopy(case)
+        broken["scenario"]["controller"]["strict"] = False
+        result = cert.run_case(broken)
+        if not result["ok"]:
+            return case, broken, result
+    raise AssertionError(f"no case of the first {search} breaks a bound without the filter")
+
+
+def test_a_broken_invariant_is_reported_with_a_reproduction_that_violates_again():
+    case, broken, result = _violating_non_strict_case()
+    assert cert.run_case(case)["ok"]  # the same case in strict mode holds
+    assert any("exceeds its bound" in p for p in result["problems"])
+    summary = cert.summarize([cert._slim(result)], 1, 5, 1.0)
+    assert summary["violations"] == 1
+    failure = summary["failures"][0]
+    text = cert.scenario_json(failure["scenario"])
+    trace = rrnn.simulate(rrnn.Scenario.from_dict(json.loads(text)))
+    assert not trace.metrics["within_bounds_states"]
+    assert sum(o["states"]["violations_total"] for o in trace.metrics["per_order"]) > 0
+
+
+def test_a_non_finite_value_is_a_violation():
+    case = cert.generate(1, 2)[0]
+    result = cert.run_case(case)
+    raw = type("Raw", (), {})()
+    raw.result, raw.message, raw.steps, raw.filter_active_steps = \
+        rrnn._core.Result.Finished, "", 10, 0
+    n = 7
+    orders = case["scenario"]["orders"]
+    state = {"available": True, "ratio": [0.5] * n, "max_abs": [0.1] * n, "violations": [0] * n}
+    bad = dict(state, max_abs=[float("nan")] + [0.1] * (n - 1))
+    raw.metrics = {"states": [state] * orders + [bad], "max_error": 1e-3, "final_error": 1e-3}
+    raw.q = raw.error = np.zeros((2, n))
+    raw.derivatives = [np.zeros((2, n))]
+    limits = rrnn.Scenario.from_dict(case["scenario"]).limits()
+    problems = cert._check(raw, limits, dict(result, max_ratio=[None] * (orders + 1)))
+    assert any("NaN/Inf" in p for p in problems)
+    raw.metrics = dict(raw.metrics, states=[state] * (orders + 1), max_error=float("inf"))
+    problems = cert._check(raw, limits, dict(result, max_ratio=[None] * (orders + 1)))
+    assert any("max tracking error (m) is not finite" in p for p in problems)
+
+
+# ---------------------------------------------------------------------------------- Dask
+def test_a_dask_local_cluster_gives_the_summary_of_the_local_pool():
+    distributed = pytest.importorskip("distributed")
+    local = cert.certify(120, 8, workers=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster, \
+            distributed.Client(cluster) as client:
+        remote = cert.certify(120, 8, scheduler=client)
+    assert remote["scheduler"].startswith(("inproc://", "tcp://"))
+    assert _strip(remote) == _strip(local)
+    assert remote["violations"] == 0
+
+
+# ----------------------------------------------------------------------------------- CLI
+def test_cli_json_has_cases_and_violations_and_exits_0():
+    r = CliRunner().invoke(certify, ["--cases", "30", "--seed", "3", "--workers", "1",
+                                     "--json"])
+    assert r.exit_code == 0, r.output
+    summary = json.loads(r.output)
+    assert summary["cases"] == 30 and summary["violations"] == 0
+    assert _strip(summary) == _strip(cert.certify(30, 3, workers=1))
+
+
+def test_cli_text_summary_exits_1_and_prints_a_reproduction_on_a_violation(monkeypatch):
+    _, broken, _ = _violating_non_strict_case()
+    monkeypatch.setattr(cert, "generate", lambda cases, seed, pool=None: [broken])
+    r = CliRunner().invoke(certify, ["--cases", "1", "--workers", "1"])
+    assert r.exit_code == EXIT_VIOLATION, r.output
+    assert "violations: 1" in r.output
+    line = next(x for x in r.output.splitlines() if "reproduce:" in x)
+    text = line.split("r'''", 1)[1].rsplit("'''", 1)[0]
+    trace = rrnn.simulate(rrnn.Scenario.from_dict(json.loads(text)))
+    assert not trace.metrics["within_bounds_states"]
+
+
+def test_without_dask_only_scheduler_fails_in_one_line_naming_the_extra(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed → ImportError
+    r = CliRunner().invoke(certify, ["--cases", "5", "--scheduler", "tcp://127.0.0.1:1"])
+    assert r.exit_code == 2
+    assert "rrnn[dask]" in r.output and len(r.output.strip().splitlines()) == 1
+    code = ("import sys; sys.modules['distributed'] = sys.modules['dask'] = None\n"
+            "import rrnn, rrnn.certify, rrnn.cli_certify\n"
+            "s = rrnn.certify.certify(8, 1, workers=1)\n"
+            "assert s['cases'] == 8 and s['violations'] == 0, s\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+
+
+# ----------------------------------------------------------------- CI certification
+def test_ci_certifies_10000_cases_with_no_violation():
+    """The CI certification (issue 9): 10 000 seeded cases on 2 local workers, every order of
+    every joint inside its bound at every sample. A few minutes on 2 cores."""
+    summary = cert.certify(10_000, 2026, workers=2)
+    assert summary["cases"] == 10_000
+    assert summary["violations"] == 0, [f["problems"] for f in summary["failures"][:5]]
+    assert all(o["max_ratio"] <= 1 + cert.TOLERANCE for o in summary["worst_ratio_per_order"])
+    assert summary["filter_active_cases"] > 0
