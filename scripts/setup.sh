@@ -19,7 +19,7 @@ PYTHON=${PYTHON:-python3}
 # Build tools go into the venv so the C++ build and the wheel use the same CMake and pybind11;
 # the runtime dependencies come from pyproject.toml.
 .venv/bin/python -m pip install -q "scikit-build-core>=0.10" "pybind11>=2.12" "cmake>=3.20" ninja
-.venv/bin/python -m pip install -q --no-build-isolation ".[test]"
+.venv/bin/python -m pip install -q --no-build-isolation ".[test,dask]"
 
 if [ "${RRNN_SETUP_SKIP_MAIN:-0}" != 1 ]; then
   .venv/bin/rrnn simulate --path square --orders 5
