@@ -57,9 +57,10 @@ from rrnn.jsonutil import json_safe as _json_safe
 #: Field name of derivative order k in /joint_state and (with _lower / _upper) in /bounds.
 ORDER_FIELDS = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "d6", "d7",
                 "d8")
-#: /tf is written at most this often (Hz): smooth in a 3D view, and at 100 Hz it was 1 MB of a
-#: 40 s log.
-TF_MAX_RATE_HZ = 50.0
+#: /tf is written at most this often (Hz): film rate, at which the iiwa's tool point moves at
+#: most ~2 mm between frames on the paper's paths; 50 Hz cost 0.26 MB more of the 40 s square's
+#: log (10.24 against 9.98 MB) and 100 Hz 1 MB more.
+TF_MAX_RATE_HZ = 25.0
 #: Period (s) of the growing /path/actual messages and of the repeated /bounds.
 PATH_PERIOD_S = 1.0
 BOUNDS_PERIOD_S = 1.0
@@ -180,26 +181,64 @@ def _bounds_fields(top: int) -> list:
     return names
 
 
-#: Value precision of /joint_state and /tool: "float64" (default) is exact; "float32" keeps ~7
-#: significant digits and halves those channels (t, bounds and metrics stay float64).
-PRECISIONS = {"float64": ("<f8", _TYPE_DOUBLE), "float32": ("<f4", _TYPE_FLOAT)}
+#: Value precision of /joint_state and /tool: the numpy type of each group of values. t, bounds
+#: and metrics are always float64.
+#:   "float64": every value exact.
+#:   "mixed" (the log's default): the joint positions (order 0) and the tool points in float64,
+#:     since they carry micrometre errors of metre-sized values; the derivatives (orders >= 1) and
+#:     error_norm in float32, each relative to its own magnitude (2**-23 ≈ 1.2e-7), which no plot
+#:     shows and which shrinks the 40 s square's log by 40 %.
+#:   "float32": every value of /joint_state and /tool in float32.
+#: float32 values are rounded toward zero (see `to_float32`).
+PRECISIONS = {
+    "float64": {"position": "<f8", "derivatives": "<f8", "point": "<f8", "error": "<f8"},
+    "mixed": {"position": "<f8", "derivatives": "<f4", "point": "<f8", "error": "<f4"},
+    "float32": {"position": "<f4", "derivatives": "<f4", "point": "<f4", "error": "<f4"},
+}
+_WIRE_TYPE = {"<f8": _TYPE_DOUBLE, "<f4": _TYPE_FLOAT}
+_FLOAT32_MAX = float(np.finfo(np.float32).max)
+
+
+class Float32RangeError(_core.RrnnError):
+    """A value to be stored as float32 is beyond float32's range."""
+
+
+def to_float32(values) -> np.ndarray:
+    """`values` as float32, rounded toward zero: |stored| <= |exact|, so a value within bounds
+    that contain 0 (every derivative bound does) stays within them after rounding. Off by less
+    than one float32 step (relative 2**-23); NaN and ±inf stay as they are.
+
+    Raises ValueError (naming the first such value) for a finite value beyond float32's range
+    (±3.4e38), which float32 cannot store."""
+    x = np.asarray(values, dtype=float)
+    with np.errstate(over="ignore"):
+        f = x.astype(np.float32)
+    big = np.isinf(f) & np.isfinite(x)
+    if big.any():
+        where = np.unravel_index(np.flatnonzero(big)[0], x.shape)
+        raise ValueError(f"value {float(x[where])!r} at index {tuple(int(i) for i in where)} is beyond "
+                         f"float32's range (|value| <= {_FLOAT32_MAX:.6g})")
+    away = np.abs(f.astype(float)) > np.abs(x)
+    f[away] = np.nextafter(f[away], np.float32(0))
+    return f
 
 
 def _descriptor_set(precision: str) -> bytes:
     """All rrnn.* messages in one file, rrnn/rrnn.proto (proto3: repeated doubles are packed).
     Every order's field exists in the schema; a log fills those of its orders."""
-    real = PRECISIONS[precision][1]
+    types = {group: _WIRE_TYPE[dtype] for group, dtype in PRECISIONS[precision].items()}
     vector = _message_descriptor("Vector3", [
-        _field_descriptor(a, i + 1, real) for i, a in enumerate("xyz")])
+        _field_descriptor(a, i + 1, types["point"]) for i, a in enumerate("xyz")])
     joint_state = _message_descriptor("JointState", [
         _field_descriptor("t", 1, _TYPE_DOUBLE),
-        *(_field_descriptor(name, k + 2, real, repeated=True)
+        *(_field_descriptor(name, k + 2, types["position" if k == 0 else "derivatives"],
+                            repeated=True)
           for k, name in enumerate(ORDER_FIELDS))])
     tool = _message_descriptor("ToolPoint", [
         _field_descriptor("t", 1, _TYPE_DOUBLE),
         *(_field_descriptor(name, i + 2, _TYPE_MESSAGE, type_name=".rrnn.Vector3")
           for i, name in enumerate(("actual", "desired"))),
-        _field_descriptor("error_norm", 5, real)])
+        _field_descriptor("error_norm", 5, types["error"])])
     bounds = _message_descriptor("Bounds", [
         _field_descriptor("joint_names", 1, _TYPE_STRING, repeated=True),
         *(_field_descriptor(name, i + 2, _TYPE_DOUBLE, repeated=True)
@@ -294,7 +333,14 @@ class Layout:
         for column, data in self.constants.items():
             table[column] = data
         for column in self.values:
-            table[column] = values[column]
+            data = values[column]
+            if self.dtype[column].base == np.float32:
+                try:
+                    data = to_float32(data)
+                except ValueError as exc:
+                    raise Float32RangeError(f"field {column!r} (index: message, value): {exc}; "
+                                            "precision 'float64' stores it") from None
+            table[column] = data
         buffer = table.tobytes()
         size = self.size
         return [buffer[i:i + size] for i in range(0, count * size, size)]
@@ -321,14 +367,16 @@ _VECTOR3 = [("x", 1, None), ("y", 2, None), ("z", 3, None)]
 
 def joint_state_layout(top: int, n_joints: int, precision: str = "float64") -> Layout:
     """rrnn.JointState with orders 0..top of n_joints joints."""
+    types = PRECISIONS[precision]
     return Layout([("t", 1, None, "<f8")]
-                  + [(ORDER_FIELDS[k], k + 2, n_joints) for k in range(top + 1)],
-                  PRECISIONS[precision][0])
+                  + [(ORDER_FIELDS[k], k + 2, n_joints,
+                      types["position" if k == 0 else "derivatives"]) for k in range(top + 1)])
 
 
 def tool_layout(precision: str = "float64") -> Layout:
+    types = PRECISIONS[precision]
     return Layout([("t", 1, None, "<f8"), ("actual", 2, _VECTOR3), ("desired", 3, _VECTOR3),
-                   ("error_norm", 5, None)], PRECISIONS[precision][0])
+                   ("error_norm", 5, None, types["error"])], types["point"])
 
 
 def encode_joint_states(t: np.ndarray, derivatives: np.ndarray,

@@ -34,8 +34,10 @@ RUN_METADATA = "rrnn.run"
 URDF_ATTACHMENT = "robot.urdf"
 #: Version of the channel layout; read refuses other versions with a clear message.
 LOG_FORMAT = 2
-#: Messages between two progress callbacks.
-_PROGRESS_EVERY = 2048
+#: Target uncompressed size (bytes) of an MCAP chunk.
+CHUNK_SIZE = 16 << 20
+#: Messages between two progress callbacks (the 40 s square has ~82 000).
+_PROGRESS_EVERY = 1024
 
 
 class LogError(InputFileError):
@@ -45,7 +47,7 @@ class LogError(InputFileError):
 # ------------------------------------------------------------------------------------- writing
 def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
           progress: Optional[Callable[[float], None]] = None,
-          compression: Optional[str] = "zstd", precision: str = "float64") -> pathlib.Path:
+          compression: Optional[str] = "zstd", precision: str = "mixed") -> pathlib.Path:
     """Write `trace` as an MCAP log at `path` and return the path.
 
     rate_hz: logging rate (Hz) of /joint_state and /tool. None = every sample of the trace.
@@ -53,15 +55,23 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
     spacing (s); a rate above the sample rate keeps every sample. /tf is decimated further, to
     at most rrnn.foxglove.TF_MAX_RATE_HZ. `read` reproduces the trace at the logged rate.
 
-    progress: called with the fraction (0..1) of the messages written, about every 2000
+    progress: called with the fraction (0..1) of the messages written, about every 1000
     messages, and with 1.0 once the file is in place.
 
     compression: "zstd" (default), "lz4" or None, for the MCAP chunks.
 
-    precision: "float64" (default) stores /joint_state and /tool exactly; "float32" rounds
-    their values to float (~7 significant digits; t, bounds and metrics stay exact), for a file
-    about half the size (the 40 s square: ~15 MB → ~8 MB). `read` then returns the rounded
-    values.
+    precision: how /joint_state and /tool store their values (rrnn.foxglove.PRECISIONS; t,
+    bounds and metrics are always exact):
+      "mixed" (default): joint positions (order 0) and tool points (actual, desired) exact in
+        float64; the derivatives (orders >= 1) and error_norm in float32, rounded toward zero,
+        i.e. within one float32 step (relative 2**-23 ≈ 1.2e-7) of the exact value and never
+        farther from 0, so a derivative within its bounds stays within them. The 40 s square:
+        15.2 MB in float64 → 8.5 MB. A run with a derivative beyond float32's range (±3.4e38, a
+        diverged run) is written in float64 instead; the metadata records which.
+      "float64": every value exact (the 40 s square: 15.2 MB).
+      "float32": positions and tool points in float32 too (~7 significant digits, so a
+        micrometre error of a 1 m tool position is rounded by ~0.06 µm).
+    `read` returns exactly the values stored, float32 ones converted to float64.
 
     The file is written through `rrnn.files.atomic_output`: a temporary `.rrnn-<8 hex>.tmp` next
     to `path`, renamed into place once complete, so an exception or interrupt (KeyboardInterrupt
@@ -70,7 +80,7 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
 
     Raises rrnn.RrnnError (a ValueError) if the directory does not exist or is not writable or
     `path` is a directory, device, pipe or socket; LogError for a bad rate_hz, compression or
-    precision, or an empty trace.
+    precision, an empty trace, or (precision "float32") a value beyond float32's range.
     """
     import foxglove
     from foxglove.mcap import MCAPCompression, MCAPWriteOptions
@@ -81,7 +91,13 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
         raise LogError(f"compression must be 'zstd', 'lz4' or None, got {compression!r}")
     try:
         stride = fg.sample_stride(trace, rate_hz)
-        all_streams = fg.streams(trace, stride, precision)
+        try:
+            all_streams = fg.streams(trace, stride, precision)
+        except fg.Float32RangeError:
+            if precision != "mixed":
+                raise
+            precision = "float64"  # a diverged run: exact rather than not at all
+            all_streams = fg.streams(trace, stride, precision)
     except _core.RrnnError as exc:
         raise LogError(f"cannot write log {str(target)!r}: {exc}") from None
     robot = fg.robot_of(trace)
@@ -99,9 +115,11 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
 
     with files.atomic_output(target, "log") as stream:
         context = foxglove.Context()  # a private context: no other sink sees these channels
-        # 4 MB chunks: 2 % smaller than 1 MB ones, and still one read per seek in Foxglove.
+        # 16 MB chunks (uncompressed): the 40 s square's log is 9.91 MB against 9.98 MB with 4
+        # MB and 10.19 MB with 1 MB chunks, and a seek in Foxglove still decompresses one chunk.
+        # zstd at its default level 3: level 5 saves 2 % more but costs 0.2 s of a 0.8 s run.
         options = MCAPWriteOptions(compression=codecs[compression], profile="",
-                                   chunk_size=4 << 20, compression_threads=0)
+                                   chunk_size=CHUNK_SIZE, compression_threads=0)
         with foxglove.open_mcap(stream, context=context, writer_options=options) as writer:
             if trace.scenario is not None:
                 writer.write_metadata(SCENARIO_METADATA, _json_values(trace.scenario.to_dict()))

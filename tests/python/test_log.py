@@ -81,10 +81,29 @@ def _messages(path, topic):
     return out
 
 
-def _assert_same_trace(back, trace):
+def _stored(trace, precision):
+    """The arrays of `trace` as a log of `precision` stores them: float32 groups rounded toward
+    zero (fg.to_float32, checked on its own in test_to_float32_rounds_toward_zero)."""
+    types = fg.PRECISIONS[precision]
+
+    def held(values, group):
+        values = np.asarray(values, dtype=float)
+        return fg.to_float32(values).astype(float) if types[group] == "<f4" else values
+
+    d = np.asarray(trace.derivatives, dtype=float)
+    derivatives = np.concatenate([held(d[:1], "position"), held(d[1:], "derivatives")])
+    return {"t": trace.t, "q": held(trace.q, "position"), "derivatives": derivatives,
+            "ee": held(trace.ee, "point"), "ee_desired": held(trace.ee_desired, "point"),
+            "error": held(trace.error, "error"), "lower": trace.lower, "upper": trace.upper}
+
+
+def _assert_same_trace(back, trace, precision="mixed"):
+    """`back` holds exactly what a log of `precision` stores of `trace`."""
+    expected = _stored(trace, precision)
     for name in ARRAYS:
-        np.testing.assert_array_equal(getattr(back, name), getattr(trace, name), err_msg=name)
+        np.testing.assert_array_equal(getattr(back, name), expected[name], err_msg=name)
         assert getattr(back, name).shape == getattr(trace, name).shape, name
+        assert getattr(back, name).dtype == np.float64, name
     if trace.gains is None:
         assert back.gains is None
     else:
@@ -112,10 +131,56 @@ def _assert_same_scenario(back, scenario):
 
 # ----------------------------------------------------------------------------------- round trip
 def test_round_trip_rrnn(circle, circle_log):
+    # The default precision ("mixed"): positions, tool points, t and bounds bit for bit; the
+    # derivatives and error_norm as float32 stores them, rounded toward zero.
     back = log.read(circle_log)
-    _assert_same_trace(back, circle)
+    _assert_same_trace(back, circle, "mixed")
     _assert_same_scenario(back.scenario, circle.scenario)
     assert len(back.t) == len(circle.t) == 2000  # default rate: every sample
+    for name in ("t", "q", "ee", "ee_desired", "lower", "upper"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name), err_msg=name)
+    np.testing.assert_array_equal(back.derivatives[0], circle.derivatives[0])
+    exact, held = circle.derivatives[1:], back.derivatives[1:]
+    assert not np.array_equal(held, exact)  # float32 really is stored
+    step = np.spacing(np.abs(exact).astype(np.float32)).astype(float)  # one float32 step
+    assert np.all(np.abs(held - exact) < step)
+    assert np.all(np.abs(held) <= np.abs(exact)) and np.all(held * exact >= 0)
+    # Toward zero: every derivative the run held within its bounds is within them in the log.
+    lo, hi = circle.lower[1:, None, :], circle.upper[1:, None, :]
+    inside = (exact >= lo) & (exact <= hi)
+    assert inside.mean() > 0.9
+    assert ((held >= lo) & (held <= hi))[inside].all()
+
+
+def test_round_trip_float64_is_exact(circle, tmp_path):
+    back = log.read(log.write(circle, tmp_path / "f64.mcap", precision="float64"))
+    for name in ARRAYS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name), err_msg=name)
+    assert back.metrics == circle.metrics
+
+
+def test_to_float32_rounds_toward_zero():
+    # The float32 of largest magnitude not beyond the value: representable, not farther from 0,
+    # and the next float32 away from 0 overshoots. Normal, subnormal and edge values.
+    rng = np.random.default_rng(7)
+    tiny = float(np.finfo(np.float32).smallest_subnormal)
+    x = np.concatenate([rng.normal(size=2000) * 10.0 ** rng.integers(-40, 38, 2000),
+                        [0.0, -0.0, 1.0, -1.0, 0.1, -0.1, 1 / 3, tiny, -tiny, tiny / 3,
+                         float(np.finfo(np.float32).max), 3.4e38, 1.5e-45, 1e-300]])
+    r = fg.to_float32(x)
+    assert r.dtype == np.float32
+    r64 = r.astype(float)
+    assert np.all(np.abs(r64) <= np.abs(x))
+    assert np.all(r64 * x >= 0)
+    with np.errstate(over="ignore"):  # the step beyond float32's largest value is inf
+        away = np.nextafter(r, np.copysign(np.inf, x).astype(np.float32)).astype(float)
+    assert np.all(np.abs(away) > np.abs(x))
+    exact = x == x.astype(np.float32).astype(float)  # representable values stay as they are
+    np.testing.assert_array_equal(r64[exact], x[exact])
+    special = fg.to_float32([np.inf, -np.inf, np.nan])
+    assert special[0] == np.inf and special[1] == -np.inf and np.isnan(special[2])
+    with pytest.raises(ValueError, match=r"1e\+39 at index \(1,\).*float32's range"):
+        fg.to_float32([1.0, 1e39])
 
 
 def test_round_trip_baseline_with_array_fields(tmp_path):
@@ -129,7 +194,7 @@ def test_round_trip_baseline_with_array_fields(tmp_path):
     trace = rrnn.simulate(scenario)
     assert np.isinf(trace.upper[2:]).all()
     back = log.read(log.write(trace, tmp_path / "wp.mcap"))
-    _assert_same_trace(back, trace)
+    _assert_same_trace(back, trace, "mixed")
     _assert_same_scenario(back.scenario, scenario)
     assert back.gains is None
 
@@ -140,7 +205,7 @@ def test_round_trip_without_scenario(tmp_path):
     trace = rrnn.simulate(robot, controller, path, q0, options=options)
     assert trace.scenario is None
     back = log.read(log.write(trace, tmp_path / "bare.mcap"))
-    _assert_same_trace(back, trace)
+    _assert_same_trace(back, trace, "mixed")
     assert back.scenario is None
     assert (back.robot.urdf, back.robot.base_link, back.robot.tip_link) == \
         (robot.urdf, robot.base_link, robot.tip_link)
@@ -149,35 +214,67 @@ def test_round_trip_without_scenario(tmp_path):
 def test_rate_hz_subsamples(circle, tmp_path):
     back = log.read(log.write(circle, tmp_path / "c100.mcap", rate_hz=100))
     assert len(back.t) == 200  # 1/10 of the 2000 samples
+    stored = _stored(circle, "mixed")
     for name in ("t", "q", "ee", "ee_desired", "error"):
-        np.testing.assert_array_equal(getattr(back, name), getattr(circle, name)[::10])
-    np.testing.assert_array_equal(back.derivatives, circle.derivatives[:, ::10])
+        np.testing.assert_array_equal(getattr(back, name), stored[name][::10], err_msg=name)
+    np.testing.assert_array_equal(back.derivatives, stored["derivatives"][:, ::10])
     assert back.metrics == circle.metrics
-    assert len(_messages(tmp_path / "c100.mcap", "/tf")) == 100  # 50 Hz at most
+    assert len(_messages(tmp_path / "c100.mcap", "/tf")) == 50  # 25 Hz at most
 
 
 def test_float32_precision_rounds_values_only(circle, circle_log, tmp_path):
     path = log.write(circle, tmp_path / "f32.mcap", precision="float32")
     back = log.read(path)
-    # Each value is the float nearest to the exact one; times, bounds and metrics stay exact.
+    # Each value is the float32 next to the exact one toward zero; times, bounds and metrics
+    # stay exact.
+    _assert_same_trace(back, circle, "float32")
     for name in ("q", "derivatives", "ee", "ee_desired", "error"):
-        exact = getattr(circle, name)
-        np.testing.assert_array_equal(getattr(back, name),
-                                      exact.astype(np.float32).astype(float), err_msg=name)
-        assert getattr(back, name).dtype == np.float64
+        assert not np.array_equal(getattr(back, name), getattr(circle, name)), name
     for name in ("t", "lower", "upper"):
         np.testing.assert_array_equal(getattr(back, name), getattr(circle, name), err_msg=name)
     assert back.metrics == circle.metrics
     # What Foxglove sees: float fields in the stored schema.
     (_, decoded), *_ = _messages(path, "/joint_state")
-    assert decoded.DESCRIPTOR.fields_by_name["velocity"].type == \
-        decoded.DESCRIPTOR.fields_by_name["velocity"].TYPE_FLOAT
-    assert decoded.DESCRIPTOR.fields_by_name["t"].type == \
-        decoded.DESCRIPTOR.fields_by_name["t"].TYPE_DOUBLE
-    np.testing.assert_array_equal(decoded.velocity, circle.derivatives[1, 0].astype(np.float32))
-    assert path.stat().st_size < 0.75 * circle_log.stat().st_size
+    fields = decoded.DESCRIPTOR.fields_by_name
+    assert fields["velocity"].type == fields["position"].type == fields["velocity"].TYPE_FLOAT
+    assert fields["t"].type == fields["t"].TYPE_DOUBLE
+    np.testing.assert_array_equal(decoded.velocity, fg.to_float32(circle.derivatives[1, 0]))
+    f64 = log.write(circle, tmp_path / "f64.mcap", precision="float64").stat().st_size
+    assert path.stat().st_size < circle_log.stat().st_size < 0.8 * f64
     with pytest.raises(log.LogError, match="precision"):
         log.write(circle, tmp_path / "x.mcap", precision="float16")
+
+
+def test_mixed_precision_schema(circle, circle_log):
+    # Default: position and the tool points are doubles in the schema, higher orders floats.
+    (_, decoded), *_ = _messages(circle_log, "/joint_state")
+    fields = decoded.DESCRIPTOR.fields_by_name
+    double, single = fields["t"].TYPE_DOUBLE, fields["t"].TYPE_FLOAT
+    assert fields["t"].type == fields["position"].type == double
+    assert {fields[name].type for name in fg.ORDER_FIELDS[1:]} == {single}
+    (_, tool), *_ = _messages(circle_log, "/tool")
+    tool_fields = tool.DESCRIPTOR.fields_by_name
+    assert tool_fields["error_norm"].type == single
+    assert {f.type for f in tool_fields["actual"].message_type.fields} == {double}
+    with open(circle_log, "rb") as f:
+        metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert json.loads(metadata["rrnn.run"]["precision"]) == "mixed"
+
+
+def test_values_beyond_float32(circle, tmp_path):
+    # A derivative float32 cannot store: "mixed" writes that log in float64, "float32" refuses.
+    derivatives = circle.derivatives.copy()
+    derivatives[2, 5, 3] = -1e39
+    huge = dataclasses.replace(circle, derivatives=derivatives)
+    path = log.write(huge, tmp_path / "huge.mcap")
+    with open(path, "rb") as f:
+        metadata = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
+    assert json.loads(metadata["rrnn.run"]["precision"]) == "float64"
+    back = log.read(path)
+    np.testing.assert_array_equal(back.derivatives, derivatives)
+    with pytest.raises(log.LogError, match=r"'acceleration'.*-1e\+39 at index \(5, 3\)"):
+        log.write(huge, tmp_path / "f32.mcap", precision="float32")
+    assert not (tmp_path / "f32.mcap").exists()
 
 
 @pytest.mark.parametrize("rate", [0, -5.0, math.nan, math.inf, "100", True])
@@ -213,13 +310,13 @@ def test_channels_schemas_and_encodings(circle_log):
             official = getattr(messages, name.split(".")[1]).get_schema()
             assert schema.data == bytes(official.data), topic
         else:
-            assert schema.data == fg.DESCRIPTOR_SET, topic
+            assert schema.data == fg.DESCRIPTOR_SETS["mixed"], topic
     counts = summary.statistics.channel_message_counts
     ids = {t: c.id for t, c in by_topic.items()}
     assert counts[ids["/metrics"]] == counts[ids["/path/desired"]] == 1
     assert counts[ids["/scene"]] == 2
     assert counts[ids["/joint_state"]] == counts[ids["/tool"]] == 2000
-    assert counts[ids["/tf"]] == 100  # 1 kHz samples, /tf at 50 Hz
+    assert counts[ids["/tf"]] == 50  # 1 kHz samples, /tf at 25 Hz
     assert counts[ids["/bounds"]] == 3  # t = 0, 1 s and the end: a line in a plot
 
 
@@ -228,11 +325,12 @@ def test_joint_state_fields_decode_to_the_trace(circle, circle_log):
     fields = [f.name for f in msgs[0][1].DESCRIPTOR.fields]
     assert fields == ["t", *fg.ORDER_FIELDS]
     times = np.round(circle.t * 1e9).astype(np.int64)
+    stored = _stored(circle, "mixed")
     for i, (message, decoded) in enumerate(msgs):
         assert message.log_time == message.publish_time == times[i]
         assert decoded.t == circle.t[i]
         for k, name in enumerate(fg.ORDER_FIELDS[:6]):
-            np.testing.assert_array_equal(getattr(decoded, name), circle.derivatives[k, i])
+            np.testing.assert_array_equal(getattr(decoded, name), stored["derivatives"][k, i])
         assert list(decoded.d6) == []  # orders above the run's top order stay empty
     tool = _messages(circle_log, "/tool")
     for i in (0, 777, 1999):
@@ -240,7 +338,7 @@ def test_joint_state_fields_decode_to_the_trace(circle, circle_log):
         np.testing.assert_array_equal([d.actual.x, d.actual.y, d.actual.z], circle.ee[i])
         np.testing.assert_array_equal([d.desired.x, d.desired.y, d.desired.z],
                                       circle.ee_desired[i])
-        assert d.error_norm == circle.error[i]
+        assert d.error_norm == stored["error"][i]
 
 
 def test_bounds_per_order_fields(tmp_path):
