@@ -8,11 +8,13 @@ code 2, before anything is written; output files are written atomically.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 from typing import Optional
 
@@ -30,32 +32,136 @@ class _Group(click.Group):
     """Runs in non-standalone mode and reports every Click error as one line on stderr."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        _guard_standard_descriptors()
         given = sys.argv[1:] if args is None else list(args)
-        if not given:
-            # No command: the usage where a person reads it, one line of error, exit 2.
-            with click.Context(self, info_name=prog_name or "rrnn") as ctx:
-                click.echo(ctx.get_help())
-            click.echo("rrnn: error: missing command (see 'rrnn --help')", err=True)
-            if standalone_mode:
-                sys.exit(2)
-            return 2
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            code = self._run(given, prog_name, complete_var, **extra)
+        if code == 0:
+            _report_warnings(caught, given)
+        if standalone_mode:
+            sys.exit(code)
+        return code
+
+    def _run(self, given, prog_name, complete_var, **extra) -> int:
         try:
-            rv = super().main(args=args, prog_name=prog_name, complete_var=complete_var,
+            if "--version" in given:
+                _need_stdout("print the version")
+            elif not given or any(a in ("-h", "--help") for a in given):
+                _need_stdout("print the usage")
+            if not given:
+                # No command: the usage where a person reads it, one line of error, exit 2.
+                with click.Context(self, info_name=prog_name or "rrnn") as ctx:
+                    click.echo(ctx.get_help())
+                _fail_stdout_if_broken()
+                click.echo("rrnn: error: missing command (see 'rrnn --help')", err=True)
+                return 2
+            rv = super().main(args=given, prog_name=prog_name, complete_var=complete_var,
                               standalone_mode=False, **extra)
-            code = rv if isinstance(rv, int) else 0
+            _fail_stdout_if_broken()
+            return rv if isinstance(rv, int) else 0
         except click.ClickException as exc:
             ctx = getattr(exc, "ctx", None)
             where = ctx.command_path if ctx is not None else "rrnn"
             hint = f" (see '{ctx.command_path} --help')" if isinstance(exc, click.UsageError) \
                 and ctx is not None else ""
             click.echo(f"{where}: error: {_one_line(exc.format_message())}{hint}", err=True)
-            code = exc.exit_code
+            return exc.exit_code
         except (click.Abort, KeyboardInterrupt):
             click.echo("rrnn: interrupted", err=True)
-            code = 130
-        if standalone_mode:
-            sys.exit(code)
-        return code
+            return 130
+        except OSError as exc:
+            # An OS error no check foresaw (stdout on a full device or a closed pipe while
+            # Click prints help, a file vanishing under us): one line, not a traceback.
+            _silence_stdout()
+            command = next((a for a in given if a in self.commands), None)
+            where = f"rrnn {command}" if command else "rrnn"
+            if getattr(exc, "filename", None) is None:
+                what = "cannot write to standard output"
+            else:
+                what = f"{files.shown(exc.filename)}"
+            click.echo(f"{where}: error: {what}: {exc.strerror or exc}", err=True)
+            return 2
+
+
+def _guard_standard_descriptors() -> None:
+    """Open /dev/null on a closed fd 0, 1 or 2 (``>&-``): else the first file this process opens
+    (a log's temporary) would get that number, and anything printed to it would land inside."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            null = os.open(os.devnull, os.O_RDWR)
+            if null != fd:
+                os.dup2(null, fd)
+                os.close(null)
+
+
+def _need_stdout(what: str) -> None:
+    """Fail before anything runs when the command has to print and stdout is closed."""
+    if sys.stdout is None:
+        _fail(f"cannot {what}: standard output is closed; redirect it (e.g. > /dev/null)"
+              + (" or pass --quiet" if "summary" in what else ""))
+
+
+def _silence_stdout() -> None:
+    """After a failed write to stdout, point fd 1 at /dev/null: what is still buffered then
+    goes nowhere at exit instead of failing a second time with a traceback."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, fd)
+    os.close(null)
+
+
+def _fail_stdout_if_broken() -> None:
+    """Flush stdout now, so a full device or a closed pipe is reported as one error line."""
+    if sys.stdout is None:
+        return
+    try:
+        sys.stdout.flush()
+    except OSError as exc:
+        _silence_stdout()
+        _fail(f"cannot write to standard output: {exc.strerror or exc}")
+
+
+def _emit(text: str) -> None:
+    """Print `text` and flush: inside files.all_or_none() a failure to print (full device,
+    closed pipe) keeps every file of the command from being written."""
+    try:
+        click.echo(text)
+    except OSError as exc:
+        _silence_stdout()
+        _fail(f"cannot write to standard output: {exc.strerror or exc}")
+    _fail_stdout_if_broken()
+
+
+def _report_warnings(caught, given) -> None:
+    """Warnings of a command that succeeded, one line each (repeats dropped), without the file
+    and source line of the dependency that raised them."""
+    command = next((a for a in given if a in main.commands), None)
+    where = f"rrnn {command}" if command else "rrnn"
+    seen = set()
+    for w in caught:
+        line = f"{where}: warning: {w.category.__name__}: {_one_line(w.message)}"
+        if line not in seen:
+            seen.add(line)
+            click.echo(line, err=True)
+
+
+@contextlib.contextmanager
+def _harmless_warnings_silenced():
+    """Drawing figures of a diverged run (inf and NaN samples) makes numpy and matplotlib warn
+    about values they then leave out of the plot, which is what a figure of such a run should
+    show; nothing for the user to act on."""
+    import numpy as np
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        warnings.simplefilter("ignore", UserWarning)
+        yield
 
 
 def _simulate(scenario: Scenario, quiet: bool):
@@ -126,7 +232,8 @@ def _status(message: str, quiet: bool) -> None:
 def _save_figures(traces, directory: Path, option: str) -> list:
     from rrnn import plots
 
-    return _library(f"{option} {directory}", plots.save_figures, traces, directory)
+    with _harmless_warnings_silenced():
+        return _library(f"{option} {directory}", plots.save_figures, traces, directory)
 
 
 def _on_sigterm(signum, frame):
@@ -154,6 +261,7 @@ def main() -> None:
 def info(urdf, tip) -> None:
     """Print the robot (joints, limits in rad and rad/s, tip at its home pose in m) and the
     default scenario of `rrnn simulate`."""
+    _need_stdout("print the robot")
     if tip is not None and urdf is None:
         _fail("--tip needs --urdf")
     s = _library("--urdf", Scenario, urdf=urdf, tip=tip)
@@ -213,9 +321,13 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
     if method == "rrnn" and structure == "paper" and scenario.gains != "paper":
         suffix += "-paper-structure"
     default_name = f"{path_name}-{method}-N{orders}{suffix}.mcap"
+    if as_json:
+        _need_stdout("print the JSON metrics")
+    elif not quiet:
+        _need_stdout("print the summary")
     if out is not None and out.endswith(os.sep):
-        if not Path(out).is_dir():
-            _fail(f"--out {out}: directory {out!r} does not exist")
+        if not _library(f"--out {out}", lambda: Path(out).is_dir()):
+            _fail(f"--out {out}: directory {files.shown(out)} does not exist")
         out = Path(out) / default_name  # a directory: the default name inside it
     out = Path(out) if out is not None else Path(default_name)
     _library("--out", files.check_target, out, "log")
@@ -226,17 +338,19 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
     from rrnn import log
 
     done = [0.0]
-    written = _library(f"--out {out}", progress.run_with_progress,
-                       lambda: log.write(trace, out, rate_hz=log_rate,
-                                         progress=lambda f: done.__setitem__(0, f)),
-                       f"writing {out}", progress.enabled(quiet), fraction=lambda: done[0])
-    outputs = [Path(written)]
-    if figures_dir is not None:
-        outputs += _save_figures([trace], figures_dir, "--figures")
-    if as_json:
-        click.echo(json.dumps(json_safe(trace.metrics), indent=2, allow_nan=False))
-    elif not quiet:
-        click.echo(report.summary_text(trace))
+    # The log, the figures and what is printed succeed together or leave nothing new behind.
+    with files.all_or_none():
+        written = _library(f"--out {out}", progress.run_with_progress,
+                           lambda: log.write(trace, out, rate_hz=log_rate,
+                                             progress=lambda f: done.__setitem__(0, f)),
+                           f"writing {out}", progress.enabled(quiet), fraction=lambda: done[0])
+        outputs = [Path(written)]
+        if figures_dir is not None:
+            outputs += _save_figures([trace], figures_dir, "--figures")
+        if as_json:
+            _emit(json.dumps(json_safe(trace.metrics), indent=2, allow_nan=False))
+        elif not quiet:
+            _emit(report.summary_text(trace))
     for f in outputs:
         _status(f"wrote {f}", quiet)
     if live:
@@ -266,6 +380,8 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     as PNG — Fig. 2 (tool path and error) and Figs. 3–8 (joint variables of orders 0..N with
     their bounds) — and a Markdown table of the metrics (metrics.md)."""
     _library("--out", files.check_directory, out_dir)
+    if not quiet:
+        _need_stdout("print the summary")
     common = dict(orders=orders, timing=timing, dt=dt, duration=duration)
     traces = [_simulate(_build_scenario(path_name, method=m, **common), quiet)
               for m in methods()]
@@ -282,22 +398,24 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     else:
         notes.append(f"RRNN with the paper's gains: skipped (the paper gives gains for N = "
                      f"{len(rrnn.paper.circle_gains)}, not {orders})")
-    outputs = _save_figures(traces, out_dir, "--out")
     table = report.metrics_table_markdown(traces)
     if notes:
         table += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     md = Path(out_dir) / "metrics.md"
-    outputs.append(_library(f"--out {out_dir}", files.write_text, md, table, "table"))
-    if not quiet:
-        for tr in traces:
-            m = tr.metrics
-            ok = m["within_bounds_states"] and m["within_bounds_finite_differences"]
-            flag = "UNSTABLE gains; " if report.is_unstable(tr) else ""
-            click.echo(f"{report.trace_label(tr):<36} max error {m['max_error_m'] * 1e3:10.4g} "
-                       f"mm, RMS {m['rms_error_m'] * 1e3:10.4g} mm, {flag}"
-                       f"{'within bounds' if ok else 'BOUNDS VIOLATED'}")
-        for n in notes:
-            click.echo(n)
+    lines = []
+    for tr in traces:
+        m = tr.metrics
+        ok = m["within_bounds_states"] and m["within_bounds_finite_differences"]
+        flag = "UNSTABLE gains; " if report.is_unstable(tr) else ""
+        lines.append(f"{report.trace_label(tr):<36} max error {m['max_error_m'] * 1e3:10.4g} "
+                     f"mm, RMS {m['rms_error_m'] * 1e3:10.4g} mm, {flag}"
+                     f"{'within bounds' if ok else 'BOUNDS VIOLATED'}")
+    # The figures, metrics.md and the summary: all of them, or no file new or changed.
+    with files.all_or_none():
+        outputs = _save_figures(traces, out_dir, "--out")
+        outputs.append(_library(f"--out {out_dir}", files.write_text, md, table, "table"))
+        if not quiet:
+            _emit("\n".join(lines + notes))
     for f in outputs:
         _status(f"wrote {f}", quiet)
 
@@ -315,13 +433,49 @@ def plot(logs, out_dir, quiet) -> None:
     from rrnn import log
 
     _library("--out", files.check_directory, out_dir)
-    traces = [_library(str(f), log.read, f) for f in logs]
-    written = _save_figures(traces, out_dir, "--out")
     if not quiet:
-        for f, tr in zip(logs, traces):
-            click.echo(f"{f}:\n{report.summary_text(tr)}")
+        _need_stdout("print the summary")
+    traces = [_read_log(f) for f in logs]
+    with files.all_or_none():
+        written = _drawn(logs, lambda: _save_figures(traces, out_dir, "--out"))
+        if not quiet:
+            _emit("\n".join(f"{f}:\n{_drawn(logs, report.summary_text, tr)}"
+                             for f, tr in zip(logs, traces)))
     for f in written:
         _status(f"wrote {f}", quiet)
+
+
+#: What a log whose records were edited by hand (CRCs recomputed) can make the reader or the
+#: figures raise, beyond the LogError of a damaged file.
+_EDITED_LOG_ERRORS = (KeyError, TypeError, IndexError, ValueError, AttributeError,
+                      ZeroDivisionError, OverflowError)
+
+
+def _read_log(path: Path):
+    from rrnn import log
+
+    try:
+        return log.read(path)
+    except rrnn.RrnnError as exc:
+        _fail(str(exc))
+    except OSError as exc:
+        _fail(f"cannot read log {files.shown(path)}: {exc.strerror or exc}")
+    except _EDITED_LOG_ERRORS as exc:
+        _fail(f"{files.shown(path)}: its records do not fit together (edited by hand?): "
+              f"{type(exc).__name__}: {_one_line(exc)}")
+
+
+def _drawn(logs, fn, *args):
+    """fn(*args) on traces read from `logs`; an inconsistency the reader let through (a
+    hand-edited log) is one error line naming the logs."""
+    try:
+        return fn(*args)
+    except _EDITED_LOG_ERRORS as exc:
+        if isinstance(exc, rrnn.RrnnError):
+            raise
+        names = ", ".join(files.shown(f) for f in logs)
+        _fail(f"{names}: the log's records do not fit together (edited by hand?): "
+              f"{type(exc).__name__}: {_one_line(exc)}")
 
 
 def run(argv: Optional[list] = None) -> int:

@@ -14,7 +14,9 @@ SPINNER = "|/-\\"
 
 def enabled(quiet: bool) -> bool:
     """Only for a person watching: not quiet, stdout and stderr both terminals."""
-    return not quiet and sys.stdout.isatty() and sys.stderr.isatty()
+    # A closed stream (``>&-``) is None in sys.
+    return (not quiet and sys.stdout is not None and sys.stderr is not None
+            and sys.stdout.isatty() and sys.stderr.isatty())
 
 
 def run_with_progress(fn, label: str, enabled: bool, stream=None, delay: float = PROGRESS_DELAY_S,
