@@ -30,19 +30,23 @@ from rrnn.report import (METHOD_NAMES, fd_spacing, format_bound, gains_kind,  # 
                          is_unstable, metrics_table_markdown, order_unit, trace_label, trace_stem)
 
 
+_SUPERSCRIPTS = str.maketrans("0123456789()", "⁰¹²³⁴⁵⁶⁷⁸⁹⁽⁾")
+
+
 def order_symbol(k: int) -> str:
-    """Mathtext symbol of θ^(k)."""
+    """θ^(k) as plain Unicode text: θ, θ̇, θ̈, θ⁽³⁾… Not mathtext, whose parser took a tenth of
+    `rrnn plot`."""
     if k == 0:
-        return r"$\theta$"
+        return "θ"
     if k == 1:
-        return r"$\dot\theta$"
+        return "θ\u0307"  # combining dot above
     if k == 2:
-        return r"$\ddot\theta$"
-    return rf"$\theta^{{({k})}}$"
+        return "θ\u0308"  # combining diaeresis
+    return "θ" + f"({k})".translate(_SUPERSCRIPTS)
 
 
-def _unit_tex(k: int) -> str:
-    return "rad" if k == 0 else ("rad/s" if k == 1 else rf"rad/s$^{{{k}}}$")
+def _unit_text(k: int) -> str:
+    return "rad" if k == 0 else ("rad/s" if k == 1 else "rad/s" + str(k).translate(_SUPERSCRIPTS))
 
 
 # ------------------------------------------------------------------------ finite differences
@@ -107,22 +111,38 @@ def envelope(t, values, max_points: int = MAX_POINTS):
     (T,) or (T, m); returns (t, values) of the kept samples (all of them when T is small)."""
     t = np.asarray(t)
     v = np.asarray(values)
-    if len(t) <= max_points:
+    n = len(t)
+    if n <= max_points:
         return t, v
-    columns = v.reshape(len(t), -1)
+    columns = v.reshape(n, -1)
     # Each bucket keeps two samples per column: the budget is shared by the columns.
-    buckets = np.array_split(np.arange(len(t)), max(1, max_points // (2 * columns.shape[1])))
-    keep = set()
-    for b in buckets:
-        keep.update(b[np.argmin(columns[b], axis=0)].tolist())
-        keep.update(b[np.argmax(columns[b], axis=0)].tolist())
-    idx = np.array(sorted(keep | {0, len(t) - 1}))
+    buckets = max(1, max_points // (2 * columns.shape[1]))
+    size = -(-n // buckets)
+    # Equal buckets as one (buckets, size) grid of indices; the last one is padded with the
+    # last sample, which adds no extreme that is not in the series.
+    grid = np.minimum(np.arange(buckets * size), n - 1).reshape(buckets, size)
+    cells = columns[grid]                                   # (buckets, size, m)
+    rows = np.arange(buckets)[:, None]
+    picks = [grid[rows, cells.argmin(axis=1)], grid[rows, cells.argmax(axis=1)]]
+    idx = np.unique(np.concatenate([p.ravel() for p in picks] + [np.array([0, n - 1])]))
     return t[idx], v[idx]
 
 
 def _thin_path(points: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     step = max(1, len(points) // max_points)
     return np.vstack([points[::step], points[-1:]])
+
+
+def _margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float,
+             bottom: float, hgap: float, wgap: float) -> None:
+    """Place a rows × cols grid with margins and gaps given in inches. A fixed layout instead of
+    matplotlib's constrained one, which measured every text of a figure before drawing it and
+    took 40 % of `rrnn plot`."""
+    width, height = fig.get_size_inches()
+    axes_w = (width - left - right - (cols - 1) * wgap) / cols
+    axes_h = (height - top - bottom - (rows - 1) * hgap) / rows
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, wspace=wgap / axes_w, hspace=hgap / axes_h)
 
 
 def tracking_figure(traces_or_trace) -> Figure:
@@ -132,7 +152,10 @@ def tracking_figure(traces_or_trace) -> Figure:
     if not traces:
         raise ValueError("tracking_figure needs at least one trace")
     cols = len(traces)
-    fig = Figure(figsize=(4.8 * cols, 8.2), layout="constrained")
+    fig = Figure(figsize=(4.8 * cols, 8.2))
+    # Left of each column: tick labels up to "−0.00025" (ScalarFormatter switches to an offset
+    # beyond that) and the axis label.
+    _margins(fig, 2, cols, left=0.95, right=0.2, top=0.35, bottom=0.5, hgap=0.55, wgap=1.0)
     for c, tr in enumerate(traces):
         ee, ed = np.asarray(tr.ee), np.asarray(tr.ee_desired)
         ax = fig.add_subplot(2, cols, c + 1, projection="3d")
@@ -151,8 +174,8 @@ def tracking_figure(traces_or_trace) -> Figure:
         e_mm = (ee - ed) * 1e3
         t = np.asarray(tr.t)
         for i, name in enumerate("xyz"):
-            ax.plot(*envelope(t, e_mm[:, i]), lw=0.9, label=f"$e_{name}$")
-        ax.plot(*envelope(t, np.asarray(tr.error) * 1e3), "k", lw=0.9, label="$|e|$")
+            ax.plot(*envelope(t, e_mm[:, i]), lw=0.9, label=name)
+        ax.plot(*envelope(t, np.asarray(tr.error) * 1e3), "k", lw=0.9, label="|e|")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("error (mm)")
         m = tr.metrics or {}
@@ -172,7 +195,9 @@ def joint_orders_figure(trace) -> Figure:
     n_states = np.asarray(trace.derivatives).shape[0]
     cols = 2 if n_panels > 1 else 1
     rows = math.ceil(n_panels / cols)
-    fig = Figure(figsize=(6.2 * cols, 2.6 * rows + 0.8), layout="constrained")
+    fig = Figure(figsize=(6.2 * cols, 2.6 * rows + 0.8))
+    # Bottom: x label, then the joint legend below the panels.
+    _margins(fig, rows, cols, left=0.95, right=0.2, top=0.6, bottom=0.85, hgap=0.7, wgap=1.0)
     axes = [fig.add_subplot(rows, cols, k + 1) for k in range(n_panels)]
     n = trace.n_joints
     names = list(trace.robot.joint_names) if trace.robot.n_joints == n else \
@@ -195,14 +220,14 @@ def joint_orders_figure(trace) -> Figure:
             else:
                 for j in np.flatnonzero(finite):
                     ax.axhline(bound[j], color=f"C{j % 10}", ls="--", lw=0.8)
-        title = f"({PANEL_LETTERS[k]}) {order_symbol(k)} ({_unit_tex(k)})"
+        title = f"({PANEL_LETTERS[k]}) {order_symbol(k)} ({_unit_text(k)})"
         if source != "state":
             title += f" — {source}"
         ax.set_title(title, fontsize=9)
         ax.set_xlabel("t (s)")
-        ax.set_ylabel(f"{order_symbol(k)} ({_unit_tex(k)})")
+        ax.set_ylabel(f"{order_symbol(k)} ({_unit_text(k)})")
         ax.grid(True, alpha=0.3)
-    fig.legend(lines, names, loc="outside lower center", ncol=min(n, 8), fontsize=8)
+    fig.legend(lines, names, loc="lower center", ncol=min(n, 8), fontsize=8)
     fig.suptitle(f"{trace.scenario.path}: {trace_label(trace)} — joint variables of orders "
                  f"0..{trace.orders}, bounds dashed", fontsize=10)
     return fig

@@ -88,7 +88,7 @@ def test_tracking_figure(traces):
     assert len(axes) == 2 and axes[0].name == "3d"
     assert axes[1].get_ylabel() == "error (mm)" and axes[1].get_xlabel() == "t (s)"
     labels = [line.get_label() for line in axes[1].get_lines()]
-    assert labels == ["$e_x$", "$e_y$", "$e_z$", "$|e|$"]
+    assert labels == ["x", "y", "z", "|e|"]
     line = axes[1].get_lines()[3]
     assert_thinned_copy(line, traces["rrnn"].t, traces["rrnn"].error * 1e3)
     assert "max" in axes[1].get_title() and "mm" in axes[1].get_title()
@@ -138,7 +138,9 @@ def test_joint_orders_figure_rrnn_states(traces):
         solid = [line for line in ax.get_lines() if line.get_linestyle() == "-"]
         assert len(solid) == 7
         assert_thinned_copy(solid[3], tr.t, tr.derivatives[k][:, 3])
-    assert "rad/s$^{5}$" in axes[5].get_title()
+    assert axes[5].get_title() == "(f) θ⁽⁵⁾ (rad/s⁵)"
+    assert [ax.get_ylabel() for ax in axes[:3]] == ["θ (rad)", "θ\u0307 (rad/s)",
+                                                    "θ\u0308 (rad/s²)"]
     assert "iiwa_joint_7" in [t.get_text() for t in fig.legends[0].get_texts()]
 
 
@@ -178,6 +180,31 @@ def test_save_figures(traces, tmp_path):
     assert [p.name for p in twice][1:] == ["joints-square-rnn-N5.png", "joints-square-rnn-N5-2.png"]
     with pytest.raises(ValueError, match="does not exist"):
         plots.save_figures(traces["rrnn"], tmp_path / "nope")
+
+
+def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
+    # Plain Unicode text and fixed margins: mathtext's parser and the constrained layout's
+    # measuring pass took half of `rrnn plot`. No panel (ticks, labels, title included) may
+    # cross the figure's edge or another panel, nor the joint legend.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.text import Text
+
+    for fig in (plots.tracking_figure(list(traces.values())),
+                *(plots.joint_orders_figure(tr) for tr in traces.values())):
+        assert fig.get_layout_engine() is None
+        texts = [t.get_text() for t in fig.findobj(Text)]
+        assert texts and not [t for t in texts if "$" in t]
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        box = fig.bbox
+        extents = [a.get_tightbbox(renderer) for a in fig.get_axes() + fig.legends]
+        for e in extents:
+            assert e.x0 >= box.x0 - 1 and e.x1 <= box.x1 + 1, e
+            assert e.y0 >= box.y0 - 1 and e.y1 <= box.y1 + 1, e
+        for i, a in enumerate(extents):
+            for b in extents[i + 1:]:
+                assert not a.overlaps(b), (a, b)
 
 
 def test_figures_are_not_pyplot_figures(traces):
