@@ -5,6 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -113,7 +114,8 @@ struct ZohChain {
 
   /// θ increment over the step, δ = Σ_{j≥1} Φ_0j x_j + Γ_0 u, formed without θ itself so it
   /// keeps its own precision.
-  double increment(const Vec& x, double u) const {
+  template <typename Derived>
+  double increment(const Eigen::MatrixBase<Derived>& x, double u) const {
     double d = gamma(0) * u;
     for (int j = N - 1; j >= 1; --j) d += phi(0, j) * x(j);
     return d;
@@ -131,17 +133,37 @@ class ChainStepper {
   /// Joint j from state x (orders 0..N−1) with u held over the step; `compensation` is the joint's
   /// Kahan residual before the step.
   void integrate(int j, const Vec& x, double u, double compensation) {
-    const double delta = chain_.increment(x, u);
-    const Vec y = chain_.phi * x + chain_.gamma * u;
-    compensation_(j) = compensation;
-    next_(0, j) = detail::kahan_add(x(0), delta, compensation_(j));
-    for (int i = 1; i < N; ++i) next_(i, j) = y(i);
-    next_(N, j) = u;
+    integrate(j, x.data(), u, compensation);
+  }
+  /// The same with x read from N contiguous doubles (a column of JointState::derivatives), so
+  /// the caller need not copy the state out first.
+  void integrate(int j, const double* x, double u, double compensation) {
+    if (j == 0) finite_ = true;
+    const Eigen::Map<const Vec> xv(x);
+    const double delta = chain_.increment(xv, u);
+    double* next = next_.data() + static_cast<Eigen::Index>(j) * (N + 1);
+    double c = compensation;
+    next[0] = detail::kahan_add(x[0], delta, c);
+    // Rows 1..N−1 of Φ x + Γ u; Φ is upper triangular with a unit diagonal, so the terms below
+    // the diagonal (exact zeros) are skipped.
+    for (int i = 1; i < N; ++i) {
+      double y = x[i];
+      for (int k = i + 1; k < N; ++k) y += chain_.phi(i, k) * x[k];
+      next[i] = y + chain_.gamma(i) * u;
+    }
+    next[N] = u;
+    // Finite iff |v| ≤ DBL_MAX (false for NaN): branch-free, checked as the step is formed
+    // rather than by a second pass over the whole state.
+    bool ok = true;
+    for (int i = 0; i <= N; ++i) ok &= std::abs(next[i]) <= std::numeric_limits<double>::max();
+    finite_ = finite_ && ok;
+    compensation_(j) = c;
     increment_(j) = delta;
   }
   /// Writes the step into the state and the output; false (both untouched) if not finite.
+  /// Call after integrate() for every joint 0..n−1 of the step.
   bool commit(JointState& s, StepOutput& out) {
-    if (!next_.allFinite()) return false;
+    if (!finite_) return false;
     s.derivatives = next_;
     s.compensation = compensation_;
     out.increment = increment_;
@@ -152,6 +174,7 @@ class ChainStepper {
   ZohChain<N> chain_;
   Eigen::MatrixXd next_;
   Eigen::VectorXd increment_, compensation_;
+  bool finite_ = false;
 };
 
 /// The recursive RNN with N orders for an n-joint arm, tracking the tool-point position (m = 3).
@@ -168,8 +191,7 @@ class Cascade final : public Controller {
         stepper_(config.dt, n_),
         lower_(N + 1, n_),
         upper_(N + 1, n_),
-        q_(n_),
-        drive_(n_) {
+        q_(n_) {
     static_assert(N >= 1 && N <= 8, "the cascade supports 1..8 orders");
     for (int i = 0; i < N; ++i) gains_(i) = config.gains(i);
     for (int k = 0; k <= N; ++k) {
@@ -189,28 +211,32 @@ class Cascade final : public Controller {
     if (!detail::shapes_fit(s, out, N, n_) || !detail::reference_finite(ref)) {
       return Result::ErrorInvalidInput;
     }
-    bool active = false;
+    // Column j of the (column-major) derivatives is joint j's θ..θ^(N), contiguous: read in place.
+    const double* state = s.derivatives.data();
     if (s.measured.size() == n_) {
       q_ = s.measured;
     } else {
-      q_ = s.derivatives.row(0).transpose();
+      for (int j = 0; j < n_; ++j) q_(j) = state[j * (N + 1)];
     }
     task_.update(q_);
     const Eigen::Vector3d e = task_.position() - ref.position;
-    drive_.noalias() = -gains_(0) * (task_.jacobian().transpose() * e);
+    // −k1 Jᵀ e + J⁺ ṙ_d = Jᵀ g with one 3-vector g: J⁺ ṙ_d = Jᵀ (J Jᵀ + μ² I)⁻¹ ṙ_d.
+    Eigen::Vector3d g = -gains_(0) * e;
     if (config_.feedforward) {
-      task_.update_pseudoinverse(config_.damping, config_.damping);
-      drive_.noalias() += task_.pseudoinverse() * ref.velocity;
+      g += task_.damped_gram_solve(config_.damping, config_.damping, ref.velocity);
     }
+    const Matrix3Xd& J = task_.jacobian();
     const double kappa = config_.kappa;
+    bool active = false;
     for (int j = 0; j < n_; ++j) {
-      const Vec x = s.derivatives.col(j).template head<N>();
+      const double* x = state + j * (N + 1);
+      const double drive = J.col(j).dot(g);
       double lo, hi;
       velocity_box(q_(j), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
-      double w = std::clamp(drive_(j), lo, hi);
-      active |= w != drive_(j);
+      double w = std::clamp(drive, lo, hi);
+      active |= w != drive;
       for (int i = 1; i < N; ++i) {
-        const double target = -gains_(i) * (x(i) - w);
+        const double target = -gains_(i) * (x[i] - w);
         w = std::clamp(target, lower_(i + 1, j), upper_(i + 1, j));
         active |= w != target;
       }
@@ -233,7 +259,7 @@ class Cascade final : public Controller {
   ChainStepper<N> stepper_;
   Vec gains_;
   Eigen::MatrixXd lower_, upper_;  // (N+1) × n, row k = order k
-  Eigen::VectorXd q_, drive_;
+  Eigen::VectorXd q_;
 };
 
 }  // namespace rrnn

@@ -90,6 +90,60 @@ class TaskSpace {
     return sigma_min;
   }
 
+  /// y = (J Jᵀ + μ² I)⁻¹ v, so that the damped J⁺ v of update_pseudoinverse(sigma0,
+  /// max_damping) is Jᵀ y (the same μ²), without forming J⁺: for a feed-forward that needs J⁺
+  /// times one vector. λ_min(J Jᵀ) ≥ det / e₂ (e₂ the sum of the principal 2×2 minors, ≥ the
+  /// product of the two larger eigenvalues), and that bound decides: det ≥ σ0² e₂ proves
+  /// σ_min ≥ σ0 (no damping) from the cofactors the solve needs anyway, so the eigenvalue is
+  /// computed only where the bound cannot exclude σ_min < σ0 — near a singularity. μ² is
+  /// continuous at σ_min = σ0 (it is 0 there), so rounding in the test cannot make a jump.
+  /// `damped` (optional) reports whether μ² > 0. Fixed cost, no allocation.
+  Eigen::Vector3d damped_gram_solve(double sigma0, double max_damping, const Eigen::Vector3d& v,
+                                    bool* damped = nullptr) const {
+    const int n = static_cast<int>(J_.cols());
+    const double* c = J_.data();
+    double a00 = 0, a01 = 0, a02 = 0, a11 = 0, a12 = 0, a22 = 0;
+    for (int j = 0; j < n; ++j, c += 3) {
+      a00 += c[0] * c[0];
+      a01 += c[0] * c[1];
+      a02 += c[0] * c[2];
+      a11 += c[1] * c[1];
+      a12 += c[1] * c[2];
+      a22 += c[2] * c[2];
+    }
+    double c00 = a11 * a22 - a12 * a12, c01 = a02 * a12 - a01 * a22, c02 = a01 * a12 - a02 * a11;
+    double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12, c22 = a00 * a11 - a01 * a01;
+    double det = a00 * c00 + a01 * c01 + a02 * c02;
+    bool is_damped = false;
+    // Written so that a NaN (det or e₂) takes the exact branch and propagates.
+    if (!(det >= sigma0 * sigma0 * (c00 + c11 + c22))) {
+      Eigen::Matrix3d A;
+      A << a00, a01, a02, a01, a11, a12, a02, a12, a22;
+      const double sigma_min = std::sqrt(std::max(symmetric3_min_eigenvalue(A), 0.0));
+      if (sigma_min < sigma0) {
+        const double r = sigma_min / sigma0;
+        const double mu2 = max_damping * max_damping * (1.0 - r * r);
+        is_damped = mu2 > 0.0;
+        a00 += mu2;
+        a11 += mu2;
+        a22 += mu2;
+        c00 = a11 * a22 - a12 * a12;
+        c01 = a02 * a12 - a01 * a22;
+        c02 = a01 * a12 - a02 * a11;
+        c11 = a00 * a22 - a02 * a02;
+        c12 = a01 * a02 - a00 * a12;
+        c22 = a00 * a11 - a01 * a01;
+        det = a00 * c00 + a01 * c01 + a02 * c02;
+      }
+    }
+    if (damped) *damped = is_damped;
+    // The adjugate of a symmetric matrix is symmetric: A⁻¹ = adj(A) / det.
+    const double inv = 1.0 / det;
+    return Eigen::Vector3d((c00 * v(0) + c01 * v(1) + c02 * v(2)) * inv,
+                           (c01 * v(0) + c11 * v(1) + c12 * v(2)) * inv,
+                           (c02 * v(0) + c12 * v(1) + c22 * v(2)) * inv);
+  }
+
   const Eigen::Vector3d& position() const { return r_; }
   const Matrix3Xd& jacobian() const { return J_; }
   const Eigen::Matrix<double, Eigen::Dynamic, 3>& pseudoinverse() const { return pinv_; }
