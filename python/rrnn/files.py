@@ -88,6 +88,7 @@ def check_target(target, what: str = "file") -> pathlib.Path:
         too_long = _name_too_long(target, directory, what)
         if too_long is not None:
             raise too_long
+        _probe(directory, f"cannot write {what} {shown(target)}{link}")
         if target.is_dir():
             raise RrnnError(f"cannot write {what} {shown(target)}{link}: it is a directory")
         if os.path.lexists(target) and not target.is_file():
@@ -99,6 +100,21 @@ def check_target(target, what: str = "file") -> pathlib.Path:
     return target
 
 
+def _probe(directory: pathlib.Path, message: str) -> None:
+    """Create and remove a temporary file in `directory`: what os.access cannot tell (a
+    read-only file system, a kernel file system, root's mode-bit override) shows here, before
+    any work is done rather than after it."""
+    tmp = directory / f".rrnn-{secrets.token_hex(4)}.tmp"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except FileExistsError:
+        return
+    except OSError as exc:
+        raise RrnnError(f"{message}: {exc.strerror or exc}") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
 def check_directory(directory, what: str = "output") -> pathlib.Path:
     """`directory` exists and is writable; else RrnnError saying why."""
     directory = pathlib.Path(directory)
@@ -108,6 +124,7 @@ def check_directory(directory, what: str = "output") -> pathlib.Path:
                             "directory")
         if not os.access(directory, os.W_OK | os.X_OK):
             raise RrnnError(f"{what} directory {shown(directory)} is not writable")
+        _probe(directory, f"{what} directory {shown(directory)} is not writable")
     except OSError as exc:
         raise RrnnError(f"{what} directory {shown(directory)}: {exc.strerror or exc}") from None
     return directory
