@@ -9,8 +9,14 @@ opcode 0x02 = time: u64 ns. Everything stays on loopback and is bounded in time.
 
 import asyncio
 import json
+import os
+import re
+import signal
 import struct
+import subprocess
+import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -51,9 +57,10 @@ def _start(trace, **options):
     return ports[0], thread, stop, result
 
 
-async def _client(port):
+async def _client(port, until_ns=None):
     """Connect, subscribe to every advertised channel; return (subprotocol, channels by id,
-    first message per channel id, time frames seen)."""
+    first message per channel id, time frames seen) once every channel has sent a message and a
+    time frame arrived (one at or after until_ns, if given)."""
     uri = f"ws://127.0.0.1:{port}"
     async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
                                   max_size=None, open_timeout=TIMEOUT_S) as ws:
@@ -79,7 +86,8 @@ async def _client(port):
                 first.setdefault(subscriptions[sub], (log_time, bytes(frame[13:])))
             elif frame[0] == 0x02:
                 times.append(struct.unpack_from("<Q", frame, 1)[0])
-            if channels and set(first) == set(channels) and times:
+            if channels and set(first) == set(channels) and times and \
+                    (until_ns is None or times[-1] >= until_ns):
                 return ws.subprotocol, channels, first, times
         return ws.subprotocol, channels, first, times
 
@@ -132,3 +140,53 @@ def test_playback_is_paced(trace):
 def test_bad_arguments(trace, options, match):
     with pytest.raises(rrnn.RrnnError, match=match):
         live.serve(trace, **options)
+
+
+def test_cli_live_end_to_end(tmp_path):
+    # `rrnn simulate --live --speed 4` as a user runs it: a separate process writes its log,
+    # announces the port, serves the whole run to a Foxglove client at 4× real time, and ends
+    # on Ctrl-C with the exit status of an interrupt and nothing left behind but the log.
+    out = tmp_path / "live.mcap"
+    duration = 2.0
+    with subprocess.Popen(
+            [sys.executable, "-m", "rrnn.cli", "simulate", "--path", "circle", "--orders", "3",
+             "--duration", str(duration), "--live", "--speed", "4", "--port", "0", "--quiet",
+             "--out", str(out)],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"}) as proc:
+        try:
+            port, deadline = None, time.monotonic() + TIMEOUT_S
+            while port is None and time.monotonic() < deadline:
+                line = proc.stderr.readline()
+                if not line:
+                    break
+                found = re.search(r"live view: ws://127\.0\.0\.1:(\d+)", line)
+                port = int(found.group(1)) if found else None
+            assert port, f"no live view announced; exit {proc.poll()}"
+            back = rrnn.log.read(out)  # the log is written before the live view starts
+            started = time.monotonic()
+            end_ns = int(np.round(back.t[-1] * 1e9))
+            subprotocol, channels, first, times = asyncio.run(_client(port, until_ns=end_ns))
+            played = time.monotonic() - started
+            assert proc.poll() is None  # still serving after the end, until Ctrl-C
+            proc.send_signal(signal.SIGINT)
+            rc = proc.wait(TIMEOUT_S)
+            stderr = proc.stderr.read()
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert rc == 130, stderr
+    assert "Traceback" not in stderr
+    assert {c["topic"] for c in channels.values()} == TOPICS
+    assert set(first) == set(channels)
+    assert times[-1] == end_ns  # the whole run was played
+    # Paced: 2 s of simulated time at 4× take at least 0.5 s (the client subscribed first).
+    assert back.t[-1] > 0.99 * duration and played >= back.t[-1] / 4
+    by_topic = {c["topic"]: c for c in channels.values()}
+    log_time, payload = first[by_topic["/joint_state"]["id"]]
+    table = fg.joint_state_layout(3, 7).decode([payload])
+    i = int(np.searchsorted(np.round(back.t * 1e9).astype(np.int64), log_time))
+    assert table["t"][0] == back.t[i]
+    np.testing.assert_array_equal(table["position"][0], back.q[i])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["live.mcap"]
