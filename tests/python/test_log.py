@@ -293,6 +293,32 @@ def test_progress_reaches_one(circle, tmp_path):
     assert seen[-1] == 1.0
 
 
+def test_write_progress_bar_shows_a_percentage(circle, tmp_path, monkeypatch):
+    # As `rrnn simulate` draws it once a write takes longer than its delay: the bar follows
+    # the writer's own fraction, intermediate percentages included.
+    import io
+
+    from rrnn import progress
+
+    monkeypatch.setattr(log, "_PROGRESS_EVERY", 50)
+    done = [0.0]
+    seen = []
+
+    def report(f):
+        done[0] = f
+        seen.append(f)
+        time.sleep(0.002)  # slow enough for the bar to draw between reports
+
+    stream = io.StringIO()
+    progress.run_with_progress(
+        lambda: log.write(circle, tmp_path / "bar.mcap", progress=report), "writing bar.mcap",
+        True, stream=stream, delay=0.0, interval=0.005, fraction=lambda: done[0])
+    shown = [int(x) for x in re.findall(r"writing bar\.mcap \[[#.]+\] +(\d+) %", stream.getvalue())]
+    assert any(0 < x < 100 for x in shown), stream.getvalue()[:300]
+    assert shown == sorted(shown)
+    assert seen[-1] == 1.0
+
+
 # ------------------------------------------------------------------------- channels and schemas
 def test_channels_schemas_and_encodings(circle_log):
     from foxglove import messages
