@@ -9,6 +9,7 @@ code 2, before anything is written; output files are written atomically.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import signal
@@ -318,6 +319,11 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
                                start_offset=start_offset, noise=noise,
                                reference_step=reference_step)
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
+    if not isinstance(scenario.gains, str):
+        # Gains given by value: a short digest of them, so runs with different gains keep
+        # their own logs (and the name stays far below NAME_MAX whatever was given).
+        digest = hashlib.sha256(repr([float(g) for g in scenario.gains]).encode()).hexdigest()
+        suffix += f"-gains-{digest[:6]}"
     if method == "rrnn" and structure == "paper" and scenario.gains != "paper":
         suffix += "-paper-structure"
     default_name = f"{path_name}-{method}-N{orders}{suffix}.mcap"

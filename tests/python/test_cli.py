@@ -129,6 +129,18 @@ def test_default_output_name_in_the_current_directory(tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["line-rnn-N3.mcap"]
 
 
+def test_default_names_of_runs_that_differ_in_gains_differ(tmp_path):
+    for gains in (None, "paper", "0.2,0.5,1,2,5", "0.2,0.5,1,2,6"):
+        args = ["simulate", *QUICK, "-q"] + (["--gains", gains, "--allow-unstable"] if gains
+                                             else [])
+        result = invoke(args, cwd=tmp_path)
+        assert result.exit_code == 0, result.stderr
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert len(names) == 4, names
+    assert "line-rrnn-N5.mcap" in names and "line-rrnn-N5-paper.mcap" in names
+    assert sum(n.startswith("line-rrnn-N5-gains-") for n in names) == 2
+
+
 def test_figures_and_log_rate(tmp_path):
     out = tmp_path / "run.mcap"
     result = invoke(["simulate", *QUICK, "--method", "pinv", "--figures", str(tmp_path),
