@@ -8,9 +8,12 @@ targets: end to end simulate + log < 1 s, log <= 10 MB, read back < 1 s.
 Measured (median of --repeat rounds, each round times every variant once, interleaved):
 
 * simulate        rrnn.simulate(Scenario.preset("square", orders=5))             the baseline
-* write           rrnn.log.write: protobuf messages through the foxglove-sdk's compiled MCAP writer
-* write (lz4)      the same with lz4 chunks
-* write (float32)  the same with precision="float32" (joint state and tool rounded to float)
+* write           rrnn.log.write: protobuf messages through the foxglove-sdk's compiled MCAP writer,
+                  default precision "mixed" (positions and tool points float64, derivatives and
+                  error_norm float32 rounded toward zero)
+* write (float64)  the same with precision="float64": every value exact
+* write (lz4)      the same as write with lz4 chunks
+* write (float32)  the same with precision="float32" (positions and tool points float32 too)
 * py-mcap writer  the same message bytes through the pure-Python `mcap` Writer (zstd chunks):
                   what the compiled writer saves
 * json encode     only json.dumps of the /joint_state and /tool messages as the old JSON log
@@ -145,6 +148,8 @@ def main() -> None:
         record("simulate", seconds)
         run = trace
         record("write", _timed(lambda run=run: log.write(run, target))[0])
+        record("write (float64)", _timed(lambda run=run: log.write(run, work / "f64.mcap",
+                                                                   precision="float64"))[0])
         record("write (lz4)", _timed(lambda run=run: log.write(run, work / "lz4.mcap",
                                                                compression="lz4"))[0])
         record("write (float32)", _timed(lambda run=run: log.write(run, work / "f32.mcap",
@@ -187,6 +192,9 @@ def main() -> None:
                   f"{'yes' if median['CLI simulate'] < TARGET_END_TO_END_S else 'no'} |\n")
     out.write(f"| log <= {TARGET_SIZE_MB} MB | {size_mb:.2f} MB | "
               f"{'yes' if size_mb <= TARGET_SIZE_MB else 'no'} |\n")
+    f64_mb = (work / "f64.mcap").stat().st_size / 1e6
+    out.write(f"| log <= {TARGET_SIZE_MB} MB, precision float64 | {f64_mb:.2f} MB | "
+              f"{'yes' if f64_mb <= TARGET_SIZE_MB else 'no'} |\n")
     f32_mb = (work / "f32.mcap").stat().st_size / 1e6
     out.write(f"| log <= {TARGET_SIZE_MB} MB, precision float32 | {f32_mb:.2f} MB | "
               f"{'yes' if f32_mb <= TARGET_SIZE_MB else 'no'} |\n")
