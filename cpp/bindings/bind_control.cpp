@@ -9,9 +9,11 @@
 #include "controller_binding.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/gains.hpp"
+#include "rrnn/governor.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/paper.hpp"
 #include "rrnn/path.hpp"
+#include "rrnn/governor.hpp"
 #include "rrnn/simulator.hpp"
 #include "rrnn/task_lambda.hpp"
 #include "structs.hpp"
@@ -307,6 +309,11 @@ void bind_control(py::module_& m) {
            py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
            "The TaskReference at t (s): r_d^(0..order) at t and at t + dt (s).")
       .def_property_readonly("duration", &Path::duration)
+      .def_property_readonly("rest_times", &Path::rest_times,
+                             "s: times at rest (0, corners or waypoints, the end)")
+      .def("distance_to", [](const Path& p, const Eigen::VectorXd& point) {
+             return p.distance_to(vec3(point, "point"));
+           }, py::arg("point"), "Distance (m) from a point (3,) m to the geometric path")
       .def_property_readonly("kind", [](const Path& p) { return std::string(to_string(p.kind())); })
       .def_property_readonly("timing",
                              [](const Path& p) { return std::string(to_string(p.timing())); })
@@ -374,6 +381,8 @@ void bind_control(py::module_& m) {
         metrics["final_error"] = tr.metrics.final_error;
         metrics["settle_time"] = tr.metrics.settle_time;
         metrics["relay_fraction"] = tr.metrics.relay_fraction;
+        metrics["contour_error"] = tr.metrics.contour_error;
+        metrics["end_lag"] = tr.metrics.end_lag;
         py::list states, fds;
         for (const auto& s : tr.metrics.states) states.append(stats_dict(s));
         for (const auto& s : tr.metrics.finite_differences) fds.append(stats_dict(s));
@@ -385,7 +394,7 @@ void bind_control(py::module_& m) {
   m.def(
       "simulate",
       [](PyController& p, const Path& path, const SimulationOptions& options, PyProgress* progress,
-         PyCancel* cancel) {
+         PyCancel* cancel, const Governor* governor) {
         SimulationOptions o = options;
         if (progress != nullptr) {
           progress->steps.store(0);
@@ -393,10 +402,11 @@ void bind_control(py::module_& m) {
         }
         if (cancel != nullptr) o.cancel = &cancel->requested;
         py::gil_scoped_release release;
-        return simulate(*p.controller, path, o);
+        // The governor re-times its own copy of the path; `path` is then only the geometry.
+        return governor ? simulate(*p.controller, *governor, o) : simulate(*p.controller, path, o);
       },
       py::arg("controller"), py::arg("path"), py::arg("options"), py::arg("progress") = nullptr,
-      py::arg("cancel") = nullptr);
+      py::arg("cancel") = nullptr, py::arg("governor") = nullptr);
 
   // Wrong argument types raise RrnnError too (after the overloads above are all defined).
   py::object limits = m.attr("Limits"), controller = m.attr("Controller"), path = m.attr("Path");

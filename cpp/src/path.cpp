@@ -445,6 +445,33 @@ void Path::sample_derivatives(
 }
 
 double Path::duration() const noexcept { return duration_; }
+
+std::vector<double> Path::rest_times() const {
+  std::vector<double> times{0.0};
+  for (std::size_t i = 1; i < segments_.size(); ++i) times.push_back(segments_[i].t_begin);
+  times.push_back(duration_);
+  return times;
+}
+
+double Path::distance_to(const Eigen::Vector3d& point) const noexcept {
+  if (kind_ == PathKind::Circle) {
+    // radius_u_ = R u and radius_v_ = R v with u, v orthonormal.
+    const double r = size_;
+    const Eigen::Vector3d w = point - centre_;
+    const double a = w.dot(radius_u_) / r;
+    const double b = w.dot(radius_v_) / r;
+    const double out_of_plane = (w - (a / r) * radius_u_ - (b / r) * radius_v_).norm();
+    return std::hypot(out_of_plane, std::hypot(a, b) - r);
+  }
+  double best = std::numeric_limits<double>::infinity();
+  for (const Segment& seg : segments_) {
+    const double length2 = seg.delta.squaredNorm();
+    double s = length2 > 0 ? (point - seg.from).dot(seg.delta) / length2 : 0.0;
+    s = std::clamp(s, 0.0, 1.0);
+    best = std::min(best, (point - ((1.0 - s) * seg.from + s * seg.to)).norm());
+  }
+  return best;
+}
 PathKind Path::kind() const noexcept { return kind_; }
 Timing Path::timing() const noexcept { return timing_; }
 const std::vector<Eigen::Vector3d>& Path::vertices() const noexcept { return vertices_; }

@@ -1,5 +1,7 @@
 #include "rrnn/simulator.hpp"
 
+#include "rrnn/governor.hpp"
+
 #include <cmath>
 #include <algorithm>
 #include <limits>
@@ -82,7 +84,10 @@ long fd_steps(double fd_spacing, double dt) {
   return steps;
 }
 
-Trace simulate(Controller& controller, const Path& path, const SimulationOptions& o) {
+namespace {
+
+Trace run(Controller& controller, const Path& path, const Governor* governor,
+          const SimulationOptions& o) {
   const RobotModel& model = controller.model();
   const int n = model.n_joints();
   const int nc = controller.orders();
@@ -92,7 +97,9 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     throw Error("simulate: duration must be > 0 s (or 0 for the path's duration), got " +
                 fmt(o.duration));
   }
-  const double duration = o.duration > 0 ? o.duration : path.duration();
+  // A re-timed reference reaches the path's end later: the run covers the same part of the path.
+  const double duration =
+      (o.duration > 0 ? o.duration : path.duration()) + (governor ? governor->end_lag() : 0.0);
   if (o.record_every < 1) {
     throw Error("simulate: record_every (samples kept per control step) must be >= 1, got " +
                 std::to_string(o.record_every));
@@ -184,7 +191,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     if (k > 0) hpow[k] = hpow[k - 1] * H;
   }
 
-  double sum_sq = 0.0, max_err = 0.0, settle_time = 0.0, final_error = 0.0;
+  double sum_sq = 0.0, max_err = 0.0, settle_time = 0.0, final_error = 0.0, contour = 0.0;
   const long relay_from = steps - static_cast<long>(std::ceil(0.3 * steps));
   long relay_steps = 0, relay_hits = 0;
   long err_count = 0;
@@ -205,7 +212,11 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
     for (int k = 0; k < std::min(nc, N + 1); ++k) {
       for (int j = 0; j < n; ++j) st[k].add(j, state.derivatives(k, j));
     }
-    sample_reference(path, t, dt, reference_order, ref);
+    if (governor) {
+      governor->sample(t, dt, reference_order, ref);
+    } else {
+      sample_reference(path, t, dt, reference_order, ref);
+    }
     if (o.reference_step_time >= 0) {
       // A step in the desired position: the derivatives do not see it (a kink of the reference).
       if (t >= o.reference_step_time) {
@@ -235,6 +246,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
       break;
     }
     const double err = out.task_error.norm();
+    contour = std::max(contour, path.distance_to(out.tip_position));
     tr.bound_active_steps += out.bound_active ? 1 : 0;
     tr.filter_active_steps += out.filter_active ? 1 : 0;
     if (err >= o.settle_error) settle_time = t + dt;
@@ -312,11 +324,24 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   tr.metrics.settle_time = settle_time;
   tr.metrics.relay_fraction = relay_steps ? static_cast<double>(relay_hits) / relay_steps : 0.0;
   tr.metrics.fd_spacing = H;
+  tr.metrics.contour_error = contour;
+  tr.metrics.end_lag = governor ? governor->end_lag() : 0.0;
   for (int k = 0; k <= N; ++k) {
     tr.metrics.states.push_back(st[k].s);
     tr.metrics.finite_differences.push_back(fd[k].s);
   }
   return tr;
+}
+
+}  // namespace
+
+Trace simulate(Controller& controller, const Path& path, const SimulationOptions& options) {
+  return run(controller, path, nullptr, options);
+}
+
+Trace simulate(Controller& controller, const Governor& governor,
+               const SimulationOptions& options) {
+  return run(controller, governor.path(), &governor, options);
 }
 
 }  // namespace rrnn

@@ -264,6 +264,35 @@ class Path:
     def timing(self) -> str: ...  # "smooth", "sin2", "const"
     @property
     def vertices(self) -> np.ndarray: ...  # (m, 3) m: corners / waypoints
+    @property
+    def rest_times(self) -> List[float]: ...  # s: 0, each corner or waypoint, the end
+    def distance_to(self, point: ArrayLike) -> float: ...  # (3,) m -> m to the geometric path
+
+class Governor:
+    """A path re-timed so that its joint reference needs at most `share` of every bound,
+    stopping exactly at each rest point (docs/method.md §12)."""
+
+    def __init__(self, robot: Any, path: Path, q0: ArrayLike, limits: Limits, orders: int,
+                 dt: float, share: float = ..., min_box: float = ...,
+                 check_samples: int = ..., ik_gain: float = ...) -> None: ...
+    # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s
+    @property
+    def identity(self) -> bool: ...  # True: the path's own timing is kept, bit for bit
+    @property
+    def end_time(self) -> float: ...  # s: when the re-timed reference reaches the path's end
+    @property
+    def end_lag(self) -> float: ...  # s: end_time − the path's duration
+    @property
+    def path(self) -> Path: ...
+    @property
+    def planned_shares(self) -> np.ndarray: ...  # (N,) max |θ_d^(k)| / b_k planned, k = 1..N
+    @property
+    def pieces(self) -> List[Dict[str, Any]]: ...
+    # per rest-to-rest piece: s_begin, s_end (s of path time), t_begin, t_end (s), speed (ṡ),
+    # up, down (box widths of the ramps, s)
+    def progress(self, t: float, order: int = 1) -> np.ndarray: ...  # s(t), s^(k)(t), k ≤ order
+    def reference(self, t: float, dt: float = ..., order: int = ...) -> TaskReference: ...
+    # r_d^(0..order) of the re-timed path at t and t + dt (s)
 
 # --------------------------------------------------------------------------- simulation
 
@@ -334,12 +363,13 @@ class RawTrace:
     def filter_active_steps(self) -> int: ...  # steps in which the strict filter acted
     @property
     def metrics(self) -> Dict[str, Any]: ...
-    # "max_error", "rms_error" (m), "fd_spacing" (s); "states", "finite_differences": per order
+    # "max_error", "rms_error", "contour_error" (m), "fd_spacing", "end_lag" (s); "states", "finite_differences": per order
     # k a dict with "available" and, if so, per joint "max_abs" (rad/s^k), "ratio",
     # "violations" (samples), "violation_time" (s), "resolution" (rad/s^k)
 
 def simulate(controller: Controller, path: Path, options: SimulationOptions,
-             progress: Optional[Progress] = None, cancel: Optional[Cancel] = None) -> RawTrace: ...
+             progress: Optional[Progress] = None, cancel: Optional[Cancel] = None,
+             governor: Optional[Governor] = None) -> RawTrace: ...
 # the fixed-step loop in C++, GIL released
 
 # -------------------------------------------------------------------------------- gains

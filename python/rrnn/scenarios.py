@@ -22,6 +22,8 @@ from rrnn.robot import Robot
 PATHS = ("circle", "square", "line", "waypoints")
 TIMINGS = ("smooth", "sin2", "const")
 MAX_ORDERS = 8
+# What a Scenario's `governor` dict may set (rrnn.Governor's keyword arguments).
+GOVERNOR_SETTINGS = ("share", "min_box", "check_samples")
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
 SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side_m)
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
@@ -57,6 +59,7 @@ class Setup(NamedTuple):
     path: _core.Path
     q0: np.ndarray
     options: _core.SimulationOptions
+    governor: Optional[Any] = None  # an rrnn.Governor re-timing `path`, or None
 
 
 @dataclass
@@ -85,6 +88,10 @@ class Scenario:
         noise: rad, white noise on the measured θ the controller feeds back (seeded by seed).
         reference_step: (t in s, (dx, dy, dz) in m): the desired position jumps by that much at t.
         seed: seeds the noise; recorded with the run.
+        governor: re-time the path so the joint reference stays within a share of every bound
+            (rrnn.Governor, docs/method.md §12): None (default) does so for the strict robust
+            RRNN, True for any method, False never; a dict ({"share": 0.8, "min_box": 0.002,
+            "check_samples": 400}) turns it on with those settings.
     """
 
     name: str = "custom"
@@ -107,6 +114,7 @@ class Scenario:
     noise: float = 0.0
     reference_step: Optional[tuple] = None
     seed: Optional[int] = None
+    governor: Union[None, bool, dict] = None
     robot: Optional[Robot] = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
@@ -233,6 +241,8 @@ class Scenario:
             values["gains"] = self._gains()
             if self.gains == "paper":
                 values.setdefault("structure", "paper")  # the paper's gains mean its structure
+            if values.get("structure") == "paper":
+                values.setdefault("strict", False)  # the paper's structure has no filter
         return cls(**values)
 
     def _gains(self) -> list:
@@ -282,15 +292,47 @@ class Scenario:
         path = self.make_path()
         config = self.controller_config()
         self._check_plausible(q0, path, options.limits)
+        governor = self.make_governor(config, path, q0, options.limits)
         if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
                 and 1 <= config.orders <= MAX_ORDERS \
                 and len(config.gains) == 0 and config.pole == 0 \
                 and len(config.reference_shares) == 0:
-            # The pole is sized from the share of each bound the reference itself uses.
-            profile = _core.profile_reference(self.robot._core, path, q0, options.limits,
-                                              config.orders, config.dt, config.ik_gain)
-            config.reference_shares = profile["shares"]
-        return Setup(self.robot, config, path, q0, options)
+            # The pole is sized from the share of each bound the reference itself uses: that of
+            # the re-timed path where the governor re-times it.
+            if governor is not None and not governor.identity:
+                config.reference_shares = governor.planned_shares
+            else:
+                profile = _core.profile_reference(self.robot._core, path, q0, options.limits,
+                                                  config.orders, config.dt, config.ik_gain)
+                config.reference_shares = profile["shares"]
+        return Setup(self.robot, config, path, q0, options, governor)
+
+    def make_governor(self, config, path, q0, limits):
+        """The rrnn.Governor this scenario's `governor` field asks for (None: no re-timing)."""
+        wanted = self.governor
+        if isinstance(wanted, bool) or wanted is None:
+            settings = {}
+        elif isinstance(wanted, dict):
+            settings = dict(wanted)
+            unknown = set(settings) - set(GOVERNOR_SETTINGS)
+            if unknown:
+                raise RrnnError(f"governor settings {sorted(unknown)} are unknown; the settings "
+                                f"are {', '.join(GOVERNOR_SETTINGS)}")
+        else:
+            raise RrnnError(f"governor must be None, True, False or a dict of settings, got "
+                            f"{wanted!r}")
+        strict_rrnn = isinstance(config, _core.Rrnn) and config.structure == "robust" \
+            and config.strict
+        if wanted is False or (wanted is None and not strict_rrnn):
+            return None
+        rrnn_config = isinstance(config, _core.Rrnn)
+        orders = config.orders if rrnn_config else self.orders
+        ik_gain = config.ik_gain if rrnn_config else _RRNN.ik_gain
+        try:
+            return _core.Governor(self.robot._core, path, q0, limits, orders, self.dt,
+                                  ik_gain=ik_gain, **settings)
+        except TypeError as exc:
+            raise RrnnError(f"governor settings {settings!r}: {exc}") from None
 
     def _check_plausible(self, q0: np.ndarray, path, limits) -> None:
         """What would make a run meaningless, refused before it starts: a start outside the

@@ -77,7 +77,8 @@ def _require_types(robot, config, path=None) -> None:
 def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q0=None, *,
              duration: Optional[float] = None, options: Optional[_core.SimulationOptions] = None,
              progress: Optional[_core.Progress] = None,
-             cancel: Optional[_core.Cancel] = None) -> Trace:
+             cancel: Optional[_core.Cancel] = None,
+             governor: Optional[_core.Governor] = None) -> Trace:
     """Run `controller` (a config: rrnn.Rrnn, rrnn.Pseudoinverse, rrnn.ProjectionRnn) on `robot`
     along `path` from rest at `q0` (rad; default: the robot's home). The loop runs in C++.
 
@@ -90,13 +91,14 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
 
     `options.limits` are the bounds the metrics use (default: the controller's own). `progress`
     counts control steps while the loop runs; `cancel.set()` (e.g. from a signal handler) stops
-    it, and simulate raises KeyboardInterrupt. Raises rrnn.RrnnError for bad input, including
+    it, and simulate raises KeyboardInterrupt. `governor` (an rrnn.Governor built for `path`)
+    feeds the controller the re-timed path instead; a Scenario brings its own. Raises rrnn.RrnnError for bad input, including
     cascade gains check_gains proves unstable (unless allow_unstable) and a non-finite state.
     """
     scenario = None
     if isinstance(robot, Scenario):
         scenario = robot
-        robot, controller, path, q0, options = scenario.build()
+        robot, controller, path, q0, options, governor = scenario.build()
     if controller is None or path is None:
         raise RrnnError("simulate needs a robot, a controller config and a path (or a Scenario)")
     _require_types(robot, controller, path)
@@ -113,7 +115,9 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
     if duration is not None:
         options.duration = duration
     built = make_controller(robot, controller)
-    raw = _core.simulate(built, path, options, progress, cancel)
+    if governor is not None and not isinstance(governor, _core.Governor):
+        raise RrnnError(f"governor must be an rrnn.Governor, got {governor!r}")
+    raw = _core.simulate(built, path, options, progress, cancel, governor)
     if raw.result == _core.Result.Cancelled:
         raise KeyboardInterrupt(raw.message)
     if raw.result != _core.Result.Finished:
@@ -130,6 +134,10 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
                   ee=raw.ee, ee_desired=raw.ee_desired, error=raw.error,
                   lower=limits.lower, upper=limits.upper, gains=gains, robot=robot)
     trace.metrics = _metrics(trace, raw, info, built, options)
+    trace.metrics["governor"] = None if governor is None else {
+        "identity": governor.identity, "end_lag_s": governor.end_lag,
+        "planned_shares": [float(x) for x in governor.planned_shares],
+        "pieces": len(governor.pieces)}
     return trace
 
 
@@ -164,6 +172,8 @@ def _metrics(trace: Trace, raw, info: dict, built, options) -> dict:
         "final_error_m": m["final_error"],
         "settle_time_s": m["settle_time"],
         "relay_fraction": m["relay_fraction"],
+        "contour_error_m": m["contour_error"],
+        "end_lag_s": m["end_lag"],
         "structure": info.get("structure"),
         "pole": json_safe(info.get("pole")),
         "bound_active_steps": int(raw.bound_active_steps),

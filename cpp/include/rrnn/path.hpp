@@ -82,6 +82,12 @@ class Path {
                           Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept;
   /// Total duration T (s).
   double duration() const noexcept;
+  /// Times (s) at which the path is at rest, in order: 0, each square corner or waypoint, T.
+  /// The circle has only its two ends.
+  std::vector<double> rest_times() const;
+  /// Distance (m) from `point` (m) to the geometric path, the set of every r_d(t): for the circle
+  /// the distance to the circle in its plane, otherwise to the nearest segment. No allocation.
+  double distance_to(const Eigen::Vector3d& point) const noexcept;
   PathKind kind() const noexcept;
   Timing timing() const noexcept;
   /// The corner/waypoint list (m) for plotting and logs: square gives its 5 corners as a closed

@@ -60,6 +60,12 @@ struct Metrics {
   /// bound (|u| ≥ b_N (1 − 1e-9)): near 1 in a relay limit cycle, 0 when tracking.
   double relay_fraction = 0.0;
   double fd_spacing = 0.0;      ///< H (s) used for `finite_differences`
+  /// m: max over the run of the tool point's distance from the geometric path (Path::distance_to),
+  /// whatever the timing.
+  double contour_error = 0.0;
+  /// s: how much later than the path's own timing the reference reaches the path's end (the
+  /// governor's re-timing; 0 without one).
+  double end_lag = 0.0;
   /// Index k = 0..N. (a) From the controller's own states (exact derivatives for the cascade).
   std::vector<OrderStats> states;
   /// (b) From finite differences of the interval-mean velocity at spacing H, with the arm at rest
@@ -98,5 +104,10 @@ long fd_steps(double fd_spacing_s, double dt_s);
 /// options; a controller error (e.g. a non-finite state) ends the run early with `result` set
 /// and the trace cut at the last finite sample.
 Trace simulate(Controller& controller, const Path& path, const SimulationOptions& options);
+
+class Governor;
+/// The same along the governor's re-timed path: the run lasts options.duration (0: the path's
+/// duration) plus the governor's end lag, and Metrics::end_lag reports that lag.
+Trace simulate(Controller& controller, const Governor& governor, const SimulationOptions& options);
 
 }  // namespace rrnn

@@ -1,0 +1,80 @@
+// rrnn.Governor: the re-timed reference (cpp/include/rrnn/governor.hpp).
+#include <pybind11/eigen.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include "common.hpp"
+#include "rrnn/governor.hpp"
+#include "rrnn/simulator.hpp"
+
+namespace rrnn::py_bind {
+
+void bind_governor(py::module_& m) {
+  py::class_<Governor>(m, "Governor",
+                       "A path re-timed so that its joint reference needs at most share * b_k "
+                       "of every bound, stopping exactly at each rest point (docs/method.md §12).")
+      .def(py::init([](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
+                       const Limits& limits, int orders, double dt, double share, double min_box,
+                       int check_samples, double ik_gain) {
+             GovernorConfig c;
+             c.share = share;
+             c.min_box = min_box;
+             c.check_samples = check_samples;
+             c.ik_gain = ik_gain;
+             // rrnn.Robot wraps the compiled robot as `_core`; either will do.
+             const auto model =
+                 shared_model_of(py::hasattr(robot, "_core") ? robot.attr("_core") : robot);
+             py::gil_scoped_release release;  // planning profiles the whole path
+             return new Governor(*model, path, q0, limits, orders, dt, c);
+           }),
+           py::arg("robot"), py::arg("path"), py::arg("q0"), py::arg("limits"),
+           py::arg("orders"), py::arg("dt"), py::arg("share") = GovernorConfig{}.share,
+           py::arg("min_box") = GovernorConfig{}.min_box,
+           py::arg("check_samples") = GovernorConfig{}.check_samples,
+           py::arg("ik_gain") = GovernorConfig{}.ik_gain)
+      .def_property_readonly("identity", &Governor::identity)
+      .def_property_readonly("end_time", &Governor::end_time)
+      .def_property_readonly("end_lag", &Governor::end_lag)
+      .def_property_readonly("path", &Governor::path)
+      .def_property_readonly("planned_shares", &Governor::planned_shares)
+      .def_property_readonly("pieces",
+                             [](const Governor& g) {
+                               py::list out;
+                               for (const GovernorPiece& p : g.pieces()) {
+                                 py::dict d;
+                                 d["s_begin"] = p.s_begin;
+                                 d["s_end"] = p.s_end;
+                                 d["t_begin"] = p.t_begin;
+                                 d["t_end"] = p.t_end;
+                                 d["speed"] = p.speed;
+                                 d["up"] = p.up;
+                                 d["down"] = p.down;
+                                 out.append(d);
+                               }
+                               return out;
+                             })
+      .def(
+          "progress",
+          [](const Governor& g, double t, int order) {
+            if (order < 0 || order > kMaxPathOrder) {
+              throw Error("Governor.progress: order must be in 0.." +
+                          std::to_string(kMaxPathOrder) + ", got " + std::to_string(order));
+            }
+            Eigen::VectorXd out(order + 1);
+            g.progress(t, order, out.data());
+            return out;
+          },
+          py::arg("t"), py::arg("order") = 1, "s(t) and s^(k)(t), k = 1..order (s/s^k)")
+      .def(
+          "reference",
+          [](const Governor& g, double t, double dt, int order) {
+            TaskReference ref;
+            g.sample(t, dt, order, ref);
+            return ref;
+          },
+          py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
+          "The TaskReference at t (s): r_d^(0..order) of the re-timed path at t and t + dt.")
+      .def("__repr__", &Governor::to_string);
+}
+
+}  // namespace rrnn::py_bind

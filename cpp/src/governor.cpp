@@ -1,0 +1,546 @@
+#include "rrnn/governor.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <random>
+#include <sstream>
+
+#include "format.hpp"
+#include "rrnn/error.hpp"
+#include "rrnn/reference.hpp"
+#include "rrnn/simulator.hpp"
+
+namespace rrnn {
+namespace {
+
+using detail::fmt;
+constexpr int kMaxK = kMaxPathOrder;  // highest derivative of s(t) handled
+constexpr int kGovernorMaxOrders = 8;  // as the cascade (RrnnConfig::orders)
+
+/// G_p(x) = Σ_S sign_S (x − shift_S)_+^p / p! for p = 0..P into g[0..P]: with ṡ = v/ΠT · G_N,
+/// s^(k) = v/ΠT · G_{N+1−k} for the ramp ṡ = v (step ∗ box_T1 ∗ … ∗ box_TN).
+void box_sums(const std::vector<double>& shift, const std::vector<double>& sign, double x, int P,
+              double* g) {
+  for (int p = 0; p <= P; ++p) g[p] = 0;
+  for (std::size_t i = 0; i < shift.size(); ++i) {
+    const double y = x - shift[i];
+    if (!(y > 0)) continue;
+    double term = sign[i];
+    g[0] += term;
+    for (int p = 1; p <= P; ++p) {
+      term *= y / p;
+      g[p] += term;
+    }
+  }
+}
+
+void subset_sums(const std::vector<double>& widths, std::vector<double>& shift,
+                 std::vector<double>& sign) {
+  const std::size_t m = widths.size();
+  shift.assign(std::size_t{1} << m, 0.0);
+  sign.assign(std::size_t{1} << m, 1.0);
+  for (std::size_t mask = 0; mask < shift.size(); ++mask) {
+    for (std::size_t i = 0; i < m; ++i) {
+      if (mask & (std::size_t{1} << i)) {
+        shift[mask] += widths[i];
+        sign[mask] = -sign[mask];
+      }
+    }
+  }
+}
+
+/// The joint reference of the path at its own timing, sampled every dt: row-major
+/// [sample][order 1..N][joint], and what one needs to check a re-timing against the bounds.
+struct Profile {
+  int orders = 0, n = 0;
+  double dt = 0;
+  long samples = 0;
+  std::vector<double> values;
+  Eigen::MatrixXd bound;  // N × n: share · min(−lower, upper) of orders 1..N (inf: none)
+
+  const double* at(double s, long first, long last) const {
+    long i = std::lround(s / dt);
+    i = std::clamp(i, first, last);
+    return values.data() + static_cast<std::size_t>(i) * orders * n;
+  }
+};
+
+/// Largest |θ_d^(k)| / (share b_k) over the given s-samples of a ramp, k = 1..N, into ratio.
+/// sd[i*(N+1) + k] = s^(k) at sample i.
+double check_samples(const Profile& prof, const std::vector<double>& sd, int count, long first,
+                     long last, double* ratio) {
+  const int N = prof.orders;
+  double bell[kMaxK + 2][kMaxK + 2];
+  double worst = 0;
+  for (int i = 0; i < count; ++i) {
+    const double* x = &sd[static_cast<std::size_t>(i) * (N + 1)];  // x[k] = s^(k)
+    // Partial Bell polynomials B_{k,l}(s', s'', …) by B_{k,l} = Σ_m C(k−1, m−1) x_m B_{k−m,l−1}.
+    for (int k = 0; k <= N; ++k)
+      for (int l = 0; l <= N; ++l) bell[k][l] = 0;
+    bell[0][0] = 1;
+    for (int k = 1; k <= N; ++k) {
+      for (int l = 1; l <= k; ++l) {
+        double sum = 0, binom = 1;  // C(k−1, m−1)
+        for (int m = 1; m <= k - l + 1; ++m) {
+          sum += binom * x[m] * bell[k - m][l - 1];
+          binom = binom * (k - m) / m;
+        }
+        bell[k][l] = sum;
+      }
+    }
+    const double* q = prof.at(x[0], first, last);
+    for (int k = 1; k <= N; ++k) {
+      for (int j = 0; j < prof.n; ++j) {
+        double v = 0;
+        for (int l = 1; l <= k; ++l) v += q[(l - 1) * prof.n + j] * bell[k][l];
+        const double r = std::abs(v) / prof.bound(k - 1, j);
+        if (r > ratio[k - 1]) ratio[k - 1] = r;
+        if (r > worst) worst = r;
+      }
+    }
+  }
+  return worst;
+}
+
+}  // namespace
+
+std::string GovernorConfig::to_string() const {
+  std::ostringstream out;
+  out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
+      << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain) << " 1/s)";
+  return out.str();
+}
+
+double GovernorPiece::up_duration() const {
+  double d = 0;
+  for (double w : up) d += w;
+  return d;
+}
+double GovernorPiece::down_duration() const {
+  double d = 0;
+  for (double w : down) d += w;
+  return d;
+}
+
+namespace {
+
+/// Plans one ramp of a piece: box widths whose composed joint reference stays within the
+/// profile's bounds, searched for the shortest total.
+class RampDesigner {
+ public:
+  RampDesigner(const Profile& prof, const GovernorConfig& config, long first, long last)
+      : prof_(prof), config_(config), first_(first), last_(last) {}
+
+  /// Checks a ramp 0 → v (up = true: starting at s_anchor; else landing at s_anchor).
+  double check(const std::vector<double>& widths, double v, double s_anchor, bool up,
+               double* ratio) {
+    const int N = prof_.orders;
+    subset_sums(widths, shift_, sign_);
+    double product = 1, duration = 0;
+    for (double w : widths) {
+      product *= w;
+      duration += w;
+    }
+    const double scale = v / product;
+    const int count = std::max(16, config_.check_samples);
+    sd_.resize(static_cast<std::size_t>(count) * (N + 1));
+    double g[kMaxK + 2];
+    for (int i = 0; i < count; ++i) {
+      const double tau = duration * (i + 0.5) / count;
+      box_sums(shift_, sign_, tau, N + 1, g);
+      double* x = &sd_[static_cast<std::size_t>(i) * (N + 1)];
+      if (up) {
+        x[0] = s_anchor + scale * g[N + 1];
+        for (int k = 1; k <= N; ++k) x[k] = scale * g[N + 1 - k];
+      } else {
+        x[0] = s_anchor - scale * g[N + 1];
+        for (int k = 1; k <= N; ++k) x[k] = ((k % 2) ? 1.0 : -1.0) * scale * g[N + 1 - k];
+      }
+    }
+    double local[kMaxK] = {0};
+    const double worst = check_samples(prof_, sd_, count, first_, last_, local);
+    if (ratio)
+      for (int k = 0; k < N; ++k) ratio[k] = std::max(ratio[k], local[k]);
+    return worst;
+  }
+
+  /// Shortest widths found for a ramp to speed v.
+  std::vector<double> design(double v, double s_anchor, bool up) {
+    const int N = prof_.orders;
+    const int free = N - 1;  // the last box only shapes θ_d^(N+1), which no bound limits
+    std::vector<double> best;
+    double best_sum = std::numeric_limits<double>::infinity();
+    auto widths_for = [&](const std::vector<double>& shape, double a) {
+      std::vector<double> w(N);
+      for (int i = 0; i < free; ++i) w[i] = std::max(config_.min_box, a * shape[i]);
+      w[N - 1] = config_.min_box;
+      return w;
+    };
+    auto fits = [&](const std::vector<double>& w) {
+      return check(w, v, s_anchor, up, nullptr) <= 1.0;
+    };
+    if (free == 0) return widths_for({}, 0);
+    // Shapes: geometric ratios and a seeded random set (deterministic plans).
+    std::vector<std::vector<double>> shapes;
+    for (double r : {0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8}) {
+      std::vector<double> shape(free);
+      for (int i = 0; i < free; ++i) shape[i] = std::pow(r, i);
+      shapes.push_back(shape);
+    }
+    std::mt19937_64 rng(12345);
+    std::normal_distribution<double> normal(0.0, 0.7);
+    const int random_shapes = N <= 5 ? 24 : 8;
+    for (int t = 0; t < random_shapes; ++t) {
+      std::vector<double> shape(free);
+      for (double& x : shape) x = std::exp(normal(rng));
+      shapes.push_back(shape);
+    }
+    for (const auto& shape : shapes) {
+      // Bisection on the scale a: larger a, smaller derivatives of s.
+      double hi = 1.0;
+      int grow = 0;
+      while (!fits(widths_for(shape, hi)) && grow < 40) {
+        hi *= 2;
+        ++grow;
+      }
+      if (grow == 40) continue;
+      double lo = hi / 2;
+      if (grow == 0) {
+        lo = hi;
+        while (lo > 1e-4 && fits(widths_for(shape, lo / 2))) lo /= 2;
+        hi = lo;
+        lo = hi / 2;
+      }
+      for (int it = 0; it < 14; ++it) {
+        const double mid = std::sqrt(lo * hi);
+        (fits(widths_for(shape, mid)) ? hi : lo) = mid;
+      }
+      const std::vector<double> w = widths_for(shape, hi);
+      double sum = 0;
+      for (double x : w) sum += x;
+      if (sum < best_sum) {
+        best_sum = sum;
+        best = w;
+      }
+    }
+    if (best.empty()) return best;
+    // Refinement: shrink one box at a time while the ramp still fits.
+    for (double f : {0.8, 0.9, 0.95}) {
+      for (int i = 0; i < free; ++i) {
+        for (int tries = 0; tries < 8; ++tries) {
+          std::vector<double> w = best;
+          w[i] = std::max(config_.min_box, w[i] * f);
+          if (w[i] == best[i] || !fits(w)) break;
+          best = w;
+        }
+      }
+    }
+    return best;
+  }
+
+ private:
+  const Profile& prof_;
+  const GovernorConfig& config_;
+  long first_, last_;
+  std::vector<double> shift_, sign_, sd_;
+};
+
+}  // namespace
+
+Governor::Governor(const RobotModel& model, const Path& path, const Eigen::VectorXd& q0,
+                   const Limits& limits, int orders, double dt, const GovernorConfig& config)
+    : path_(path), config_(config), orders_(orders), dt_(dt) {
+  if (orders < 1 || orders > kGovernorMaxOrders) {
+    throw Error("governor: orders must be in 1.." + std::to_string(kGovernorMaxOrders) + ", got " +
+                std::to_string(orders));
+  }
+  if (!(std::isfinite(dt) && dt > 0)) throw Error("governor: dt must be > 0 s, got " + fmt(dt));
+  if (!(config.share > 0 && config.share <= 1)) {
+    throw Error("governor: share must be in (0, 1], got " + fmt(config.share));
+  }
+  if (!(std::isfinite(config.min_box) && config.min_box > 0)) {
+    throw Error("governor: min_box must be > 0 s, got " + fmt(config.min_box));
+  }
+  if (config.check_samples < 16 || config.check_samples > 1000000) {
+    throw Error("governor: check_samples must be in 16..1000000, got " +
+                std::to_string(config.check_samples));
+  }
+  if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
+    throw Error("governor: ik_gain must be finite and >= 0 1/s, got " + fmt(config.ik_gain));
+  }
+  limits.validate(model.n_joints(), orders, model.joint_names());
+  plan(model, q0, limits);
+}
+
+void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Limits& limits) {
+  const int N = orders_;
+  const int n = model.n_joints();
+  Profile prof;
+  prof.orders = N;
+  prof.n = n;
+  prof.dt = dt_;
+  prof.bound.resize(N, n);
+  for (int k = 1; k <= N; ++k) {
+    for (int j = 0; j < n; ++j) {
+      prof.bound(k - 1, j) =
+          config_.share * std::min(-limits.lower[k](j), limits.upper[k](j));
+    }
+  }
+  // The joint reference along the path at its own timing, as the controller's would be.
+  IkReferenceConfig ik;
+  ik.orders = N;
+  ik.dt = dt_;
+  ik.task_gain = config_.ik_gain;
+  IkReference reference(model, ik);
+  reference.reset(q0);
+  const double T = path_.duration();
+  prof.samples = static_cast<long>(std::floor(T / dt_ + 1e-9)) + 1;
+  prof.values.resize(static_cast<std::size_t>(prof.samples) * N * n);
+  Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(N, n);
+  for (long i = 0; i < prof.samples; ++i) {
+    const double t = i * dt_;
+    const Result r = reference.advance(path_, t);
+    if (is_error(r)) {
+      throw Error("governor: the joint reference along " + path_.to_string() + " failed at t = " +
+                  fmt(t) + " s: " + rrnn::to_string(r) + " (a singular configuration on the path?)");
+    }
+    const Eigen::MatrixXd& d = reference.derivatives();
+    double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
+    for (int k = 1; k <= N; ++k) {
+      for (int j = 0; j < n; ++j) {
+        row[(k - 1) * n + j] = d(k, j);
+        peak(k - 1, j) = std::max(peak(k - 1, j), std::abs(d(k, j)));
+      }
+    }
+  }
+  planned_shares_ = Eigen::VectorXd::Zero(N);
+
+  // Identity: the path's own timing is C^5 at its rest points and within share · b_k.
+  bool within = true;
+  for (int k = 1; k <= N; ++k) {
+    for (int j = 0; j < n; ++j) {
+      const double r = peak(k - 1, j) / prof.bound(k - 1, j);
+      planned_shares_(k - 1) = std::max(planned_shares_(k - 1), r);
+      within &= r <= 1.0;
+    }
+  }
+  identity_ = within && path_.timing() == Timing::Smooth && N <= 5;
+  if (identity_) {
+    end_time_ = T;
+    for (int k = 0; k < N; ++k) planned_shares_(k) *= config_.share;
+    return;
+  }
+  planned_shares_.setZero();
+
+  const std::vector<double> rests = path_.rest_times();
+  double t_wall = 0;
+  for (std::size_t p = 0; p + 1 < rests.size(); ++p) {
+    GovernorPiece piece;
+    piece.s_begin = rests[p];
+    piece.s_end = rests[p + 1];
+    const double L = piece.s_end - piece.s_begin;
+    // Profile samples of this piece: a sample at a rest point belongs to the piece it starts.
+    const long first = std::clamp(static_cast<long>(std::ceil(piece.s_begin / dt_ - 1e-9)), 0L,
+                                  prof.samples - 1);
+    const long last = std::clamp(static_cast<long>(std::ceil(piece.s_end / dt_ - 1e-9)) - 1,
+                                 first, prof.samples - 1);
+    // Cruise: v^k |θ_p^(k)| ≤ share b_k over the piece.
+    double v_max = 1.0;
+    for (long i = first; i <= last; ++i) {
+      const double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
+      for (int k = 1; k <= N; ++k) {
+        for (int j = 0; j < n; ++j) {
+          const double q = std::abs(row[(k - 1) * n + j]);
+          if (q > 0) v_max = std::min(v_max, std::pow(prof.bound(k - 1, j) / q, 1.0 / k));
+        }
+      }
+    }
+    // A little below the cruise limit, so that a ramp ending at v has room for s̈, s⃛, ….
+    double v = v_max < 1.0 ? 0.97 * v_max : 1.0;
+    RampDesigner designer(prof, config_, first, last);
+    auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down) {
+      up = designer.design(speed, piece.s_begin, true);
+      down = designer.design(speed, piece.s_end, false);
+      if (up.empty() || down.empty()) return false;
+      double d = 0;
+      for (double w : up) d += w;
+      for (double w : down) d += w;
+      return speed * d / 2 <= L;
+    };
+    std::vector<double> up, down;
+    if (!fit(v, up, down)) {
+      // A piece too short for both ramps at v: the largest speed at which they fit.
+      double lo = 0, hi = v;
+      std::vector<double> up_lo, down_lo;
+      for (int it = 0; it < 12; ++it) {
+        const double mid = 0.5 * (lo + hi);
+        std::vector<double> u, d;
+        if (fit(mid, u, d)) {
+          lo = mid;
+          up_lo = u;
+          down_lo = d;
+        } else {
+          hi = mid;
+        }
+      }
+      if (up_lo.empty()) {
+        throw Error("governor: no re-timing of the piece s in [" + fmt(piece.s_begin) + ", " +
+                    fmt(piece.s_end) + "] s of " + path_.to_string() +
+                    " keeps the joint reference within share " + fmt(config_.share) +
+                    " of the bounds");
+      }
+      v = lo;
+      up = up_lo;
+      down = down_lo;
+    }
+    piece.speed = v;
+    piece.up = up;
+    piece.down = down;
+    // Record the share the plan uses: ramps as checked, cruise exactly.
+    double ratio[kMaxK] = {0};
+    designer.check(up, v, piece.s_begin, true, ratio);
+    designer.check(down, v, piece.s_end, false, ratio);
+    for (long i = first; i <= last; ++i) {
+      const double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
+      for (int k = 1; k <= N; ++k) {
+        for (int j = 0; j < n; ++j) {
+          ratio[k - 1] = std::max(ratio[k - 1], std::abs(row[(k - 1) * n + j]) *
+                                                    std::pow(v, k) / prof.bound(k - 1, j));
+        }
+      }
+    }
+    for (int k = 0; k < N; ++k) {
+      planned_shares_(k) = std::max(planned_shares_(k), ratio[k] * config_.share);
+    }
+    piece.t_begin = t_wall;
+    piece.t_end = t_wall + L / v + 0.5 * (piece.up_duration() + piece.down_duration());
+    t_wall = piece.t_end;
+    pieces_.push_back(piece);
+    RampTable ru, rd;
+    subset_sums(up, ru.shift, ru.sign);
+    subset_sums(down, rd.shift, rd.sign);
+    ru.inv_product = rd.inv_product = 1;
+    for (double w : up) ru.inv_product /= w;
+    for (double w : down) rd.inv_product /= w;
+    ru.duration = piece.up_duration();
+    rd.duration = piece.down_duration();
+    up_.push_back(std::move(ru));
+    down_.push_back(std::move(rd));
+  }
+  end_time_ = t_wall;
+}
+
+void Governor::progress(double t, int K, double* out) const noexcept {
+  K = std::clamp(K, 0, kMaxK);
+  for (int k = 0; k <= K; ++k) out[k] = 0;
+  if (identity_) {
+    out[0] = std::clamp(t, 0.0, path_.duration());
+    if (K >= 1 && t >= 0 && t < path_.duration()) out[1] = 1;
+    return;
+  }
+  if (!(t > 0)) {  // before the start (and NaN: the caller's finiteness check reports it)
+    out[0] = std::isnan(t) ? t : 0.0;
+    return;
+  }
+  if (t >= end_time_) {
+    out[0] = path_.duration();
+    return;
+  }
+  std::size_t p = 0;
+  while (p + 1 < pieces_.size() && t >= pieces_[p].t_end) ++p;
+  const GovernorPiece& piece = pieces_[p];
+  const int N = orders_;
+  const double tau = t - piece.t_begin;
+  const double v = piece.speed;
+  double g[kMaxK + 2];
+  const RampTable& up = up_[p];
+  const RampTable& down = down_[p];
+  if (tau < up.duration) {
+    box_sums(up.shift, up.sign, tau, N + 1, g);
+    const double scale = v * up.inv_product;
+    out[0] = piece.s_begin + scale * g[N + 1];
+    for (int k = 1; k <= std::min(K, N + 1); ++k) out[k] = scale * g[N + 1 - k];
+  } else if (t > piece.t_end - down.duration) {
+    const double rest = piece.t_end - t;  // time to the landing
+    box_sums(down.shift, down.sign, rest, N + 1, g);
+    const double scale = v * down.inv_product;
+    out[0] = piece.s_end - scale * g[N + 1];
+    for (int k = 1; k <= std::min(K, N + 1); ++k) {
+      out[k] = ((k % 2) ? 1.0 : -1.0) * scale * g[N + 1 - k];
+    }
+  } else {
+    out[0] = piece.s_begin + v * (0.5 * up.duration + (tau - up.duration));
+    if (K >= 1) out[1] = v;
+  }
+  out[0] = std::clamp(out[0], piece.s_begin, piece.s_end);
+}
+
+void Governor::sample(double t, double dt, int order, TaskReference& ref) const noexcept {
+  if (identity_) {
+    sample_reference(path_, t, dt, order, ref);
+    return;
+  }
+  ref.order = std::min(order, kMaxReferenceOrder);
+  const int K = std::max(ref.order, 1);
+  // r(t + τ) = p(s(t + τ)): Taylor coefficients of p composed with those of s (Faà di Bruno).
+  auto compose = [&](double time, ReferenceSeries& series) {
+    double s[kMaxK + 1];
+    progress(time, K, s);
+    Eigen::Matrix<double, 3, kMaxK + 1> p;
+    path_.sample_derivatives(s[0], K, p.leftCols(K + 1));
+    double delta[kMaxK + 1];  // coefficients of s(t + τ) − s(t)
+    delta[0] = 0;
+    double f = 1;
+    for (int m = 1; m <= K; ++m) {
+      f *= m;
+      delta[m] = s[m] / f;
+    }
+    double power[kMaxK + 1][kMaxK + 1];  // power[j][m]: coefficient m of delta^j
+    for (int m = 0; m <= K; ++m) power[1][m] = delta[m];
+    for (int j = 2; j <= K; ++j) {
+      for (int m = 0; m <= K; ++m) {
+        double sum = 0;
+        for (int a = 1; a < m; ++a) sum += power[j - 1][a] * delta[m - a];
+        power[j][m] = sum;
+      }
+    }
+    series.col(0) = p.col(0);
+    double m_factorial = 1;
+    for (int m = 1; m <= K; ++m) {
+      m_factorial *= m;
+      Eigen::Vector3d c = Eigen::Vector3d::Zero();
+      double j_factorial = 1;
+      for (int j = 1; j <= m; ++j) {
+        j_factorial *= j;
+        if (power[j][m] != 0) c += (power[j][m] / j_factorial) * p.col(j);
+      }
+      series.col(m) = m_factorial * c;
+    }
+  };
+  compose(t, ref.now);
+  ref.position = ref.now.col(0);
+  ref.velocity = ref.now.col(1);
+  if (ref.order > 1) compose(t + dt, ref.next);
+}
+
+std::string Governor::to_string() const {
+  std::ostringstream out;
+  out << "Governor(" << path_.to_string() << ", N=" << orders_ << ", dt=" << fmt(dt_) << " s, "
+      << config_.to_string();
+  if (identity_) {
+    out << ", identity)";
+    return out.str();
+  }
+  out << ", end_lag=" << fmt(end_lag()) << " s, pieces=[";
+  for (std::size_t i = 0; i < pieces_.size(); ++i) {
+    const GovernorPiece& p = pieces_[i];
+    out << (i ? ", " : "") << "{s=" << fmt(p.s_begin) << ".." << fmt(p.s_end)
+        << " s, v=" << fmt(p.speed) << ", ramps " << fmt(p.up_duration()) << " / "
+        << fmt(p.down_duration()) << " s}";
+  }
+  out << "])";
+  return out.str();
+}
+
+}  // namespace rrnn
