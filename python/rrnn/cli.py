@@ -212,6 +212,20 @@ def _simulate(scenario: Scenario, quiet: bool):
     return trace
 
 
+def _check_fd_span(scenario: Scenario, given: bool, has_option: bool = True) -> None:
+    """The finite difference of order N needs N + 1 samples H apart: a run shorter than N·H has
+    no finite-difference value for order N, which would print as a measured 0."""
+    spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
+    span = scenario.orders * spacing
+    if span > scenario.duration:
+        option = f"--fd-spacing {spacing:g}" if given else \
+            f"--duration {scenario.duration:g}"
+        _fail(f"{option}: the finite difference of order N = {scenario.orders} at spacing "
+              f"H = {spacing:g} s spans N·H = {span:g} s, longer than the {scenario.duration:g} s "
+              "run; give " + (f"--fd-spacing ≤ {scenario.duration / scenario.orders:g} s or "
+                              if has_option else "") + f"--duration ≥ {span:g} s")
+
+
 def _on_signals(handler) -> dict:
     """SIGINT and SIGTERM set the simulator's cancel flag while the C++ loop runs (Python signal
     handlers only run between bytecodes, so the flag is what stops the loop)."""
@@ -318,6 +332,7 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
                                urdf=urdf, tip=tip, q0=q0, seed=seed, structure=structure,
                                start_offset=start_offset, noise=noise,
                                reference_step=reference_step)
+    _check_fd_span(scenario, fd_spacing is not None)
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
     if not isinstance(scenario.gains, str):
         # Gains given by value: a short digest of them, so runs with different gains keep
@@ -389,6 +404,7 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     if not quiet:
         _need_stdout("print the summary")
     common = dict(orders=orders, timing=timing, dt=dt, duration=duration)
+    _check_fd_span(_build_scenario(path_name, method="pinv", **common), False, has_option=False)
     traces = [_simulate(_build_scenario(path_name, method=m, **common), quiet)
               for m in methods()]
     traces.insert(1, _simulate(_build_scenario(path_name, method="rrnn", structure="paper",

@@ -213,6 +213,11 @@ CASES = [
     (["plot", "urdf_edited.mcap", "--out", "figs"], "pipe", "SHA-256"),
     (["plot", "good.mcap", "flipped.mcap", "--out", "figs"], "pipe", "flipped.mcap"),
     *[(["plot", name, "--out", "figs"], "pipe", name) for name in EDITS],
+    # --- a finite-difference spacing the run is too short for (it would print as a measured 0)
+    (["simulate", *QUICK, "--fd-spacing", "5"], "pipe", "--fd-spacing 5: the finite difference"),
+    (["simulate", "--path", "line", "--size", "0.02", "--duration", "0.04"], "pipe",
+     "--duration 0.04: the finite difference of order N = 5"),
+    (["compare", "--duration", "0.02"], "pipe", "give --duration ≥ 0.05 s"),
     # --- no command, a warning from a dependency next to an error
     ([], "pipe", "rrnn: error: missing command"),
     (["simulate", "--size", "1e308"], "pipe", "beyond the arm's reach"),
