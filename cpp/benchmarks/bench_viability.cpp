@@ -9,8 +9,10 @@
 //                          ride the boundary of the viable set (counter: clamped fraction)
 //   BM_FilterWorstStep7    the same drive, timing every 7-joint step: counters worst_us, and the
 //                          most rows + nodes one joint visited
-//   BM_TableBuild          build() of the table (counters: bytes, rows)
+//   BM_TableBuild/N        build() of the table for N = 3, 5, 8 at 1 ms (counters: bytes, rows)
+//   BM_TableLoad           load() of the N = 5 table from a file, as the disk cache does
 #include <benchmark/benchmark.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -18,7 +20,9 @@
 #include <cmath>
 #include <ctime>
 #include <memory>
+#include <cstdio>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "rrnn/cascade.hpp"
@@ -30,14 +34,15 @@ constexpr int kN = 5;
 constexpr int kJoints = 7;
 constexpr double kDt = 1e-3;  // s
 
-rrnn::ViabilityBounds circle_bounds() {
+rrnn::ViabilityBounds circle_bounds(int n = kN) {
+  const double rate[8] = {0.2, 0.1, 0.1, 0.2, 0.2, 0.2, 0.2, 0.2};  // rad/s^k, orders 1..8
   rrnn::ViabilityBounds b;
-  b.orders = kN;
+  b.orders = n;
   b.dt = kDt;
   b.angle_lower = -2;
   b.angle_upper = 2;
-  b.rate.resize(kN);
-  b.rate << 0.2, 0.1, 0.1, 0.2, 0.2;
+  b.rate.resize(n);
+  for (int k = 0; k < n; ++k) b.rate(k) = rate[k];
   return b;
 }
 
@@ -164,12 +169,26 @@ BENCHMARK(BM_FilterWorstStep7)->Iterations(120000);
 void BM_TableBuild(benchmark::State& state) {
   std::shared_ptr<const rrnn::ViabilityTable> t;
   for (auto _ : state) {
-    t = rrnn::ViabilityTable::build(circle_bounds());
+    t = rrnn::ViabilityTable::build(circle_bounds(static_cast<int>(state.range(0))));
     benchmark::DoNotOptimize(t);
   }
   state.counters["bytes"] = double(t->bytes());
   state.counters["rows"] = double(t->rows());
 }
-BENCHMARK(BM_TableBuild)->Unit(benchmark::kMillisecond)->Iterations(3);
+BENCHMARK(BM_TableBuild)->Arg(3)->Arg(5)->Arg(8)->Unit(benchmark::kMillisecond)->Iterations(3);
+
+// What a disk-cache hit costs instead of a build (page cache warm after the first iteration).
+void BM_TableLoad(benchmark::State& state) {
+  const std::string path = "/tmp/rrnn_bench_viability_" + std::to_string(getpid()) + ".bin";
+  table()->save(path);
+  std::shared_ptr<const rrnn::ViabilityTable> t;
+  for (auto _ : state) {
+    t = rrnn::ViabilityTable::load(path, table()->key());
+    benchmark::DoNotOptimize(t);
+  }
+  std::remove(path.c_str());
+  state.counters["bytes"] = double(t->bytes());
+}
+BENCHMARK(BM_TableLoad)->Unit(benchmark::kMillisecond)->Iterations(5);
 
 }  // namespace

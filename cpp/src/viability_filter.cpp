@@ -2,6 +2,7 @@
 // admissible u of a set is an interval, found by clamping the nominal and moving it onto each row
 // that the tree search reports violated; the union over the sets gives the closest admissible u.
 #include <algorithm>
+#include <array>
 #include <climits>
 #include <cmath>
 #include <limits>
@@ -45,13 +46,11 @@ inline bool row_violated(const Set& S, int i, const double* y, int n, double rel
 }
 
 // Depth-first search for a violated row: a node whose box bound |(w − c)·ŷ| <= Σ r_k|ŷ_k| keeps
-// every row below it inside [max lo, min hi] is skipped. −1: none; −2: budget spent.
-int tree_violated(const Set& S, int n, const double* y, double rel, int* stack, long& visited,
-                  long budget) {
-  int top = 0;
-  stack[top++] = 0;
-  while (top > 0) {
-    const int id = stack[--top];
+// every row below it inside [max lo, min hi] is skipped. The preorder layout makes it stackless:
+// skip to next[id], or descend to id + 1. −1: none; −2: budget spent.
+int tree_violated(const Set& S, int n, const double* y, double rel, long& visited, long budget) {
+  const int count = static_cast<int>(S.nodes.size());
+  for (int id = 0; id < count;) {
     if (++visited > budget) return -2;
     const double* b = &S.box[static_cast<std::size_t>(id) * (2 * n + 2)];
     double v = 0, spread = 0;
@@ -59,26 +58,20 @@ int tree_violated(const Set& S, int n, const double* y, double rel, int* stack, 
       v += b[2 + k] * y[k];
       spread += b[2 + n + k] * std::abs(y[k]);
     }
-    if (v + spread <= b[1] && v - spread >= b[0]) continue;
     const ViabilityTable::Node& nd = S.nodes[id];
+    if (v + spread <= b[1] && v - spread >= b[0]) {
+      id = S.next[id];
+      continue;
+    }
     if (nd.leaf) {
       for (int i = nd.a; i < nd.a + nd.b; ++i) {
         ++visited;
         if (row_violated(S, i, y, n, rel)) return i;
       }
+      id = S.next[id];
     } else {
-      if (nd.b >= 0) stack[top++] = nd.b;
-      stack[top++] = nd.a;
+      ++id;
     }
-  }
-  return -1;
-}
-
-int flat_violated(const Set& S, int n, const double* y, double rel, long& visited) {
-  const int rows = static_cast<int>(S.lo.size());
-  for (int i = 0; i < rows; ++i) {
-    ++visited;
-    if (row_violated(S, i, y, n, rel)) return i;
   }
   return -1;
 }
@@ -104,10 +97,8 @@ int ViabilityTable::set_containing(const double* x) const {
   double y[8];
   scaled_state(*this, x, y);
   for (int i = 0; i < sets(); ++i) {
-    std::vector<int> stack(sets_[i].depth + 2);
     long visited = 0;
-    if (tree_violated(sets_[i], n, y, kRowTolerance, stack.data(), visited, LONG_MAX) == -1)
-      return i;
+    if (tree_violated(sets_[i], n, y, kRowTolerance, visited, LONG_MAX) == -1) return i;
   }
   return -1;
 }
@@ -187,9 +178,6 @@ ViabilityFilter::ViabilityFilter(std::shared_ptr<const ViabilityTable> table)
   const ViabilityTable& T = *table_;
   n_ = T.orders();
   u_max_ = T.bounds().rate(n_ - 1);
-  int depth = 1;
-  for (int i = 0; i < T.sets(); ++i) depth = std::max(depth, T.set(i).depth);
-  stack_.assign(depth + 2, 0);
   warm_.assign(std::max(1, T.sets()), -1);
   double p[9];
   p[0] = 1;
@@ -210,7 +198,7 @@ bool ViabilityFilter::reset(const double* x) noexcept {
   scaled_state(T, x, y);
   for (int i = 0; i < T.sets(); ++i) {
     long visited = 0;
-    if (tree_violated(T.sets_[i], n_, y, kRowTolerance, stack_.data(), visited, LONG_MAX) == -1) {
+    if (tree_violated(T.sets_[i], n_, y, kRowTolerance, visited, LONG_MAX) == -1) {
       current_ = i;
       return true;
     }
@@ -233,14 +221,6 @@ void ViabilityFilter::scaled_parts(const double* x) noexcept {
     v += i == 0 ? x[0] - T.offset() : x[i];
     y0_[i] = v / T.scale()(i);
   }
-}
-
-int ViabilityFilter::first_violated(int set, const double* y) noexcept {
-  return tree_violated(table_->sets_[set], n_, y, kRowTolerance, stack_.data(), visited_, budget_);
-}
-
-int ViabilityFilter::first_violated_flat(int set, const double* y) noexcept {
-  return flat_violated(table_->sets_[set], n_, y, kRowTolerance, visited_);
 }
 
 // Moves uc onto row v (uc = clamp(un, [lo, hi] ∩ row's interval)). 0: moved, 1: the interval is
@@ -275,26 +255,40 @@ int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
 namespace {
 
 // The hot loops with N known at compile time (unrolled, fixed-size).
+// The same predicate as row_violated(), with the size of the terms formed only for a value
+// outside [lo, hi] (the tolerance is >= 0, so a value inside holds whatever it is).
 template <int N>
 inline bool row_violated_n(const Set& S, int i, const double* y) {
   const double* w = &S.w[static_cast<std::size_t>(i) * N];
-  double v = 0, size = 1;
-  for (int k = 0; k < N; ++k) {
-    const double t = w[k] * y[k];
-    v += t;
-    size += std::abs(t);
-  }
+  double v = 0;
+  for (int k = 0; k < N; ++k) v += w[k] * y[k];
+  const double lo = S.lo[i], hi = S.hi[i];
+  if (v <= hi && v >= lo) return false;
+  double size = 1;
+  for (int k = 0; k < N; ++k) size += std::abs(w[k] * y[k]);
   const double tol = kRowTolerance * size;
-  return !(v <= S.hi[i] + tol && v >= S.lo[i] - tol);
+  return !(v <= hi + tol && v >= lo - tol);
 }
 
+// The node bound in two interleaved partial sums (half the dependency chain). Its round-off,
+// ~1e-16 of O(1) terms, is far below the rows' tolerance (1e-12 of their terms), so a node that
+// holds in one summation order but not in another has no violated row below it either way: the
+// rows found, and so the answer, do not depend on the order; only a visit count could.
 template <int N>
 inline bool node_holds_n(const double* b, const double* y, const double* ay) {
-  double v = 0, spread = 0;
-  for (int k = 0; k < N; ++k) {
-    v += b[2 + k] * y[k];
-    spread += b[2 + N + k] * ay[k];
+  double v0 = 0, v1 = 0, s0 = 0, s1 = 0;
+  int k = 0;
+  for (; k + 1 < N; k += 2) {
+    v0 += b[2 + k] * y[k];
+    v1 += b[3 + k] * y[k + 1];
+    s0 += b[2 + N + k] * ay[k];
+    s1 += b[3 + N + k] * ay[k + 1];
   }
+  if (k < N) {
+    v0 += b[2 + k] * y[k];
+    s0 += b[2 + N + k] * ay[k];
+  }
+  const double v = v0 + v1, spread = s0 + s1;
   return v + spread <= b[1] && v - spread >= b[0];
 }
 
@@ -302,22 +296,22 @@ inline bool node_holds_n(const double* b, const double* y, const double* ay) {
 
 template <bool Flat>
 bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, bool trusted,
-                                   double& best) noexcept {
+                                   double& best, bool& touched) noexcept {
   switch (n_) {
     case 2:
-      return clamp_n<Flat, 2>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 2>(set, lo, hi, un, trusted, best, touched);
     case 3:
-      return clamp_n<Flat, 3>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 3>(set, lo, hi, un, trusted, best, touched);
     case 4:
-      return clamp_n<Flat, 4>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 4>(set, lo, hi, un, trusted, best, touched);
     case 5:
-      return clamp_n<Flat, 5>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 5>(set, lo, hi, un, trusted, best, touched);
     case 6:
-      return clamp_n<Flat, 6>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 6>(set, lo, hi, un, trusted, best, touched);
     case 7:
-      return clamp_n<Flat, 7>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 7>(set, lo, hi, un, trusted, best, touched);
     default:
-      return clamp_n<Flat, 8>(set, lo, hi, un, trusted, best);
+      return clamp_n<Flat, 8>(set, lo, hi, un, trusted, best, touched);
   }
 }
 
@@ -325,11 +319,14 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, boo
 // interval containing the set's interval I, and uc only moves from the nominal towards I, so a row
 // that held at an earlier uc still holds: one pass over the rows, moving uc on each violated row,
 // finds the answer, and a second pass without a move proves it (or finds I empty). The set x is
-// in (`trusted`) needs no second pass: its I holds the brake, so it is not empty.
+// in (`trusted`) needs no second pass: its I holds the brake, so it is not empty. `touched`:
+// some row was violated; false with a candidate equal to the nominal means the nominal is in
+// the set (the first pass is then exactly the point test).
 template <bool Flat, int N>
 bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool trusted,
-                              double& best) noexcept {
+                              double& best, bool& touched) noexcept {
   const Set& S = table_->sets_[set];
+  touched = false;
   if (lo > hi) return false;
   double uc = std::clamp(un, lo, hi);
   double ay[N];
@@ -343,18 +340,22 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
   if (!Flat && warm_[set] >= 0) {
     ++visited_;
     if (row_violated_n<N>(S, warm_[set], y_.data())) {
+      touched = true;
       if (tighten(set, warm_[set], un, lo, hi, uc) == 1) return false;
       place();
     }
   }
   const int rows = static_cast<int>(S.lo.size());
+  const int count = static_cast<int>(S.nodes.size());
   const double* box = S.box.data();
   const ViabilityTable::Node* nodes = S.nodes.data();
+  const std::int32_t* next = S.next.data();
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
     auto on_row = [&](int i) {  // false: the set's interval is empty
       ++visited_;
       if (!row_violated_n<N>(S, i, y_.data())) return true;
+      touched = true;
       const int r = tighten(set, i, un, lo, hi, uc);
       if (r == 1) return false;
       if (r == 0) {
@@ -368,21 +369,20 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
       for (int i = 0; i < rows; ++i)
         if (!on_row(i)) return false;
     } else {
-      int top = 0;
-      int* stack = stack_.data();
-      stack[top++] = 0;
-      while (top > 0) {
-        const int id = stack[--top];
+      // Preorder without a stack: the same visits in the same order as a depth-first search.
+      for (int id = 0; id < count;) {
         if (++visited_ > budget_) return over_budget_ = true, false;
-        if (node_holds_n<N>(box + static_cast<std::size_t>(id) * (2 * N + 2), y_.data(), ay))
+        if (node_holds_n<N>(box + static_cast<std::size_t>(id) * (2 * N + 2), y_.data(), ay)) {
+          id = next[id];
           continue;
+        }
         const ViabilityTable::Node& nd = nodes[id];
         if (nd.leaf) {
           for (int i = nd.a; i < nd.a + nd.b; ++i)
             if (!on_row(i)) return false;
+          id = next[id];
         } else {
-          if (nd.b >= 0) stack[top++] = nd.b;
-          stack[top++] = nd.a;
+          ++id;
         }
       }
     }
@@ -434,27 +434,30 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
     return outcome;
   };
   const double un = nominal / bn;
-  if (std::abs(un) <= 1) {
-    for (int k = 0; k < n_; ++k) y_[k] = y0_[k] + un * gamma_[k];
-    for (int i = 0; i < sets; ++i) {
-      const int s = order(i);
-      const int v = Flat ? first_violated_flat(s, y_.data()) : first_violated(s, y_.data());
-      if (v == -2) return brake(FilterOutcome::Brake);
-      if (v == -1) {
-        u = u_nominal;
-        current_ = s;
-        return FilterOutcome::Passed;
-      }
-    }
-  }
+  // One search per set serves both questions: is the nominal in the set (no row violated at the
+  // nominal, the point test), and else which admissible u of it is closest. The sets are taken
+  // in the order of a point test of every set followed by a clamp in every set, and the nominal
+  // passes in the first set that contains it, as it would there; the warm rows a clamp moved in
+  // the sets before it are put back, so the next step starts from the same rows.
+  const bool may_pass = std::abs(un) <= 1;
+  std::array<int, 16> warm_before;
+  const int saved = std::min(sets, 16);
+  if (!Flat) std::copy(warm_.begin(), warm_.begin() + saved, warm_before.begin());
   double best_d = INFINITY, best_u = 0;
   int best_set = -1;
   for (int i = 0; i < sets; ++i) {
     const int s = order(i);
     const double lo = std::max(-1.0, un - best_d), hi = std::min(1.0, un + best_d);
     double cand;
-    const bool ok = clamp_in_set<Flat>(s, lo, hi, un, !Flat && s == current_, cand);
+    bool touched = false;
+    const bool ok = clamp_in_set<Flat>(s, lo, hi, un, !Flat && s == current_, cand, touched);
     if (over_budget_) return brake(FilterOutcome::Brake);
+    if (ok && may_pass && !touched) {
+      if (!Flat) std::copy(warm_before.begin(), warm_before.begin() + saved, warm_.begin());
+      u = u_nominal;
+      current_ = s;
+      return FilterOutcome::Passed;
+    }
     if (ok && (best_set < 0 || std::abs(cand - un) < best_d)) {
       best_d = std::abs(cand - un), best_u = cand, best_set = s;
     }
@@ -470,15 +473,29 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
     double y[8];
     scaled_state(T, x, y);
     long visited = 0;
-    if (tree_violated(T.sets_[current_], n_, y, kRoundoffTolerance, stack_.data(), visited,
-                      budget_) == -1)
+    if (tree_violated(T.sets_[current_], n_, y, kRoundoffTolerance, visited, budget_) == -1)
       return brake(FilterOutcome::Brake);
   }
   return brake(FilterOutcome::Infeasible);
 }
 
 FilterOutcome ViabilityFilter::filter(const double* x, double u_nominal, double& u) noexcept {
-  return run<false>(x, u_nominal, u);
+  const FilterOutcome o = run<false>(x, u_nominal, u);
+  switch (o) {
+    case FilterOutcome::Passed:
+      ++counts_.passed;
+      break;
+    case FilterOutcome::Clamped:
+      ++counts_.clamped;
+      break;
+    case FilterOutcome::Brake:
+      ++counts_.brake;
+      break;
+    case FilterOutcome::Infeasible:
+      ++counts_.infeasible;
+      break;
+  }
+  return o;
 }
 
 FilterOutcome ViabilityFilter::filter_flat(const double* x, double u_nominal, double& u) noexcept {

@@ -340,10 +340,17 @@ Scan scan(const Model& md, double rho, double margin, long cap, RowSink* sink,
 
 // ---- bounds -----------------------------------------------------------------------------------
 
-ViabilityBounds ViabilityBounds::from_limits(const Limits& limits, int joint, double dt) {
-  const int n = limits.orders();
-  if (n < 1)
-    throw Error("viability: limits need orders 0..N with N >= 1, got N = " + std::to_string(n));
+ViabilityBounds ViabilityBounds::from_limits(const Limits& limits, int joint, double dt,
+                                             int orders) {
+  const int have = limits.orders();
+  if (have < 1)
+    throw Error("viability: limits need orders 0..N with N >= 1, got N = " + std::to_string(have));
+  if (orders > have)
+    throw Error("viability: orders " + std::to_string(orders) + " requested, the limits bound only " +
+                "orders 0.." + std::to_string(have));
+  if (orders == 0)
+    throw Error("viability: orders must be 1..8, got 0");
+  const int n = orders < 0 ? have : orders;
   if (joint < 0 || joint >= limits.n_joints())
     throw Error("viability: joint " + std::to_string(joint + 1) + " is not in the limits (" +
                 std::to_string(limits.n_joints()) + " joints)");
@@ -431,6 +438,36 @@ std::uint64_t ViabilityTable::key_for(const ViabilityBounds& b, const ViabilityO
 }
 
 namespace {
+
+// next[] of a preorder tree (see Set::next). False unless the nodes form one: every inner node's
+// first child follows it, its second child starts where the first subtree ends, every leaf's
+// rows are in range. A stackless search then always moves forwards and ends.
+bool link_tree(ViabilityTable::Set& S) {
+  const std::size_t count = S.nodes.size(), rows = S.lo.size();
+  if (count == 0 || count > INT32_MAX) return false;
+  S.next.assign(count, -1);
+  S.next[0] = static_cast<std::int32_t>(count);
+  for (std::size_t id = 0; id < count; ++id) {
+    const ViabilityTable::Node& nd = S.nodes[id];
+    const std::int32_t after = S.next[id];
+    if (after <= static_cast<std::int64_t>(id)) return false;  // unassigned or backwards
+    if (nd.leaf) {
+      if (nd.a < 0 || nd.b < 0 || std::size_t(nd.a) + std::size_t(nd.b) > rows) return false;
+      if (after != static_cast<std::int64_t>(id) + 1) return false;
+      continue;
+    }
+    if (std::size_t(nd.a) != id + 1 || nd.a >= after) return false;
+    if (S.next[nd.a] != -1) return false;
+    if (nd.b >= 0) {
+      if (nd.b <= nd.a || nd.b >= after || S.next[nd.b] != -1) return false;
+      S.next[nd.a] = nd.b;
+      S.next[nd.b] = after;
+    } else {
+      S.next[nd.a] = after;
+    }
+  }
+  return true;
+}
 
 // Leaves of block_rows consecutive rows of one family (consecutive n, so nearly parallel rows and
 // a small box bound), then pairs of neighbours up to one root.
@@ -534,6 +571,7 @@ void build_tree(ViabilityTable::Set& S, int n, int block) {
   };
   place(L - 1, 0);
   S.depth = L;
+  if (!link_tree(S)) throw Error("viability: internal error, the row tree is not in preorder");
 }
 
 }  // namespace
@@ -652,6 +690,24 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::build(
   table->build_seconds_ =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return table;
+}
+
+bool ViabilityTable::made_from(const ViabilityBounds& b, const ViabilityOptions& o) const {
+  auto same = [](double x, double y) { return std::memcmp(&x, &y, sizeof x) == 0; };
+  const ViabilityBounds& m = bounds_;
+  if (m.orders != b.orders || !same(m.dt, b.dt) || !same(m.angle_lower, b.angle_lower) ||
+      !same(m.angle_upper, b.angle_upper) || m.rate.size() != b.rate.size())
+    return false;
+  for (int i = 0; i < b.rate.size(); ++i)
+    if (!same(m.rate(i), b.rate(i))) return false;
+  const ViabilityOptions& p = options_;
+  if (!same(p.tightening, o.tightening) || !same(p.position_margin, o.position_margin) ||
+      p.rho_factors.size() != o.rho_factors.size() || p.block_rows != o.block_rows ||
+      p.max_horizon != o.max_horizon || p.between_samples != o.between_samples)
+    return false;
+  for (std::size_t i = 0; i < o.rho_factors.size(); ++i)
+    if (!same(p.rho_factors[i], o.rho_factors[i])) return false;
+  return true;
 }
 
 long ViabilityTable::rows() const {
@@ -841,16 +897,10 @@ std::shared_ptr<const ViabilityTable> ViabilityTable::load(const std::string& pa
     r.vec(s.nodes, big);
     r.vec(s.box, big);
     const std::size_t rows = s.lo.size(), nodes = s.nodes.size();
-    bool ok = s.w.size() == rows * n && s.hi.size() == rows && s.step.size() == rows &&
-              s.order.size() == rows && s.box.size() == nodes * (2 * n + 2) && nodes > 0 &&
-              s.depth > 0 && s.depth < 64;
-    for (std::size_t j = 0; ok && j < nodes; ++j) {
-      const Node& nd = s.nodes[j];
-      // Children come after their parent (preorder), so the search cannot loop.
-      ok = nd.leaf ? nd.a >= 0 && nd.b >= 0 && std::size_t(nd.a) + nd.b <= rows
-                   : std::size_t(nd.a) > j && std::size_t(nd.a) < nodes &&
-                         (nd.b == -1 || (std::size_t(nd.b) > j && std::size_t(nd.b) < nodes));
-    }
+    // The tree must be in preorder (children after their parent), so the search cannot loop.
+    const bool ok = s.w.size() == rows * n && s.hi.size() == rows && s.step.size() == rows &&
+                    s.order.size() == rows && s.box.size() == nodes * (2 * n + 2) && nodes > 0 &&
+                    s.depth > 0 && s.depth < 64 && link_tree(s);
     if (!ok) r.fail("is corrupt (set " + std::to_string(i) + " is inconsistent)");
     t->sets_.push_back(std::move(s));
   }

@@ -8,6 +8,7 @@
 // prints its bounds, start and input mode so it can be replayed.
 #include <gtest/gtest.h>
 #include <malloc.h>
+#include <unistd.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -715,5 +716,253 @@ TEST(Viability, FilterDoesNotAllocate) {
   }
 }
 #endif
+
+// ---- outcome counts ---------------------------------------------------------------------------
+
+TEST(Viability, CountsTallyEveryOutcomeOfFilter) {
+  const ViabilityBounds b = circle_bounds(5, 1e-2);
+  const auto t = ViabilityTable::build(b);
+  const Chain chain(5, b.dt);
+  ViabilityFilter f(t);
+  std::vector<double> x(5, 0.0);
+  ASSERT_TRUE(f.reset(x.data()));
+  long seen[4] = {0, 0, 0, 0};
+  const double bn = b.rate(4);
+  for (long s = 0; s < 3000; ++s) {
+    double u;
+    const double nominal = (s / 400) % 2 ? 2 * bn : (s / 200) % 2 ? -2 * bn : 1e-3 * bn;
+    ++seen[static_cast<int>(f.filter(x.data(), nominal, u))];
+    chain.step(x, u);
+  }
+  double u;
+  f.filter_flat(x.data(), 0.0, u);  // the reference scan is not counted
+  const rrnn::FilterCounts& c = f.counts();
+  EXPECT_EQ(c.passed, static_cast<std::uint64_t>(seen[0]));
+  EXPECT_EQ(c.clamped, static_cast<std::uint64_t>(seen[1]));
+  EXPECT_EQ(c.brake, static_cast<std::uint64_t>(seen[2]));
+  EXPECT_EQ(c.infeasible, 0u);
+  EXPECT_EQ(c.calls(), 3000u);
+  EXPECT_GT(c.clamped, 0u);
+  EXPECT_GT(c.passed, 0u);
+  // A state outside every set is counted as infeasible.
+  std::vector<double> out = {0.0, 0.2 * 0.999, 0.1 * 0.999, 0.0, 0.0};
+  ASSERT_FALSE(t->contains(out.data()));
+  EXPECT_EQ(f.filter(out.data(), 0.0, u), FilterOutcome::Infeasible);
+  EXPECT_EQ(f.counts().infeasible, 1u);
+  f.reset_counts();
+  EXPECT_EQ(f.counts().calls(), 0u);
+}
+
+// ---- the table cache ------------------------------------------------------------------------
+
+/// Sets or unsets an environment variable for one scope.
+class EnvVar {
+ public:
+  EnvVar(const char* name, const char* value) : name_(name) {
+    if (const char* old = std::getenv(name)) had_ = true, old_ = old;
+    if (value)
+      setenv(name, value, 1);
+    else
+      unsetenv(name);
+  }
+  ~EnvVar() {
+    if (had_)
+      setenv(name_, old_.c_str(), 1);
+    else
+      unsetenv(name_);
+  }
+
+ private:
+  const char* name_;
+  bool had_ = false;
+  std::string old_;
+};
+
+std::string fresh_dir(const std::string& name) {
+  const std::string d = testing::TempDir() + "/rrnn_cache_" + name + "_" +
+                        std::to_string(static_cast<long>(getpid()));
+  std::string cmd = "rm -rf '" + d + "'";
+  EXPECT_EQ(std::system(cmd.c_str()), 0);
+  return d;
+}
+
+void expect_same_table(const ViabilityTable& a, const ViabilityTable& b) {
+  EXPECT_EQ(a.key(), b.key());
+  ASSERT_EQ(a.sets(), b.sets());
+  for (int i = 0; i < a.sets(); ++i) {
+    EXPECT_EQ(a.set(i).w, b.set(i).w);
+    EXPECT_EQ(a.set(i).lo, b.set(i).lo);
+    EXPECT_EQ(a.set(i).hi, b.set(i).hi);
+    EXPECT_EQ(a.set(i).box, b.set(i).box);
+    EXPECT_EQ(a.set(i).next, b.set(i).next);
+    EXPECT_EQ(a.set(i).gain, b.set(i).gain);
+  }
+}
+
+bool file_exists(const std::string& path) { return std::ifstream(path).good(); }
+
+std::string read_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+void write_bytes(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary | std::ios::trunc)
+      .write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+TEST(ViabilityCache, DirectoryFromTheEnvironment) {
+  {
+    EnvVar a("RRNN_CACHE_DIR", "/somewhere/tables"), b("XDG_CACHE_HOME", "/xdg");
+    EXPECT_EQ(rrnn::viability_cache_dir(), "/somewhere/tables");
+    EXPECT_EQ(rrnn::viability_cache_file(0xabcull), "/somewhere/tables/viability-0000000000000abc.bin");
+  }
+  {
+    EnvVar a("RRNN_CACHE_DIR", nullptr), b("XDG_CACHE_HOME", "/xdg");
+    EXPECT_EQ(rrnn::viability_cache_dir(), "/xdg/rrnn");
+  }
+  {
+    EnvVar a("RRNN_CACHE_DIR", nullptr), b("XDG_CACHE_HOME", nullptr), c("HOME", "/home/u");
+    EXPECT_EQ(rrnn::viability_cache_dir(), "/home/u/.cache/rrnn");
+  }
+  {
+    EnvVar a("RRNN_CACHE_DIR", ""), b("XDG_CACHE_HOME", "/xdg");
+    EXPECT_EQ(rrnn::viability_cache_dir(), "");  // set but empty: disabled
+    EXPECT_EQ(rrnn::viability_cache_file(1), "");
+  }
+}
+
+TEST(ViabilityCache, SecondRequestInTheProcessIsTheSameTable) {
+  EnvVar off("RRNN_CACHE_DIR", "");
+  rrnn::viability_forget_tables();
+  rrnn::TableSource src;
+  const auto a = rrnn::viability_table(circle_bounds(5, 1e-2), {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  const auto b = rrnn::viability_table(circle_bounds(5, 1e-2), {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Memory);
+  EXPECT_EQ(a.get(), b.get());
+  // Other bounds, other options: another table.
+  rrnn::ViabilityOptions o;
+  o.position_margin = 2e-3;
+  const auto c = rrnn::viability_table(circle_bounds(5, 1e-2), o, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  EXPECT_NE(c.get(), a.get());
+  EXPECT_TRUE(c->made_from(circle_bounds(5, 1e-2), o));
+  EXPECT_FALSE(c->made_from(circle_bounds(5, 1e-2), {}));
+  // Forgotten: built again, although `a` is still alive here.
+  rrnn::viability_forget_tables();
+  const auto d = rrnn::viability_table(circle_bounds(5, 1e-2), {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  expect_same_table(*a, *d);
+}
+
+TEST(ViabilityCache, StoredOnDiskAndLoadedBack) {
+  const std::string dir = fresh_dir("disk");
+  EnvVar on("RRNN_CACHE_DIR", dir.c_str());
+  rrnn::viability_forget_tables();
+  const ViabilityBounds b = circle_bounds(5, 1e-2);
+  rrnn::TableSource src;
+  const auto built = rrnn::viability_table(b, {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  const std::string file = rrnn::viability_cache_file(built->key());
+  EXPECT_TRUE(file_exists(file)) << file;
+  rrnn::viability_forget_tables();
+  std::vector<double> seen;
+  const auto loaded = rrnn::viability_table(b, {}, [&](double f) { seen.push_back(f); }, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Disk);
+  EXPECT_TRUE(seen.empty()) << "progress is reported only while building";
+  EXPECT_NE(loaded.get(), built.get());
+  expect_same_table(*built, *loaded);
+  EXPECT_TRUE(loaded->made_from(b, {}));
+  // And a second process finds it on disk too.
+  const std::string probe = "test -s '" + file + "'";
+  EXPECT_EQ(std::system(probe.c_str()), 0);
+  // No temporary file is left next to it.
+  const std::string temps = "ls -a '" + dir + "' | grep -q tmp";
+  EXPECT_NE(std::system(temps.c_str()), 0);
+}
+
+TEST(ViabilityCache, DamagedOrForeignFileIsRebuiltAndReplaced) {
+  const std::string dir = fresh_dir("damaged");
+  EnvVar on("RRNN_CACHE_DIR", dir.c_str());
+  rrnn::viability_forget_tables();
+  const ViabilityBounds b = circle_bounds(5, 1e-2);
+  rrnn::TableSource src;
+  const auto reference = rrnn::viability_table(b, {}, {}, &src);
+  ASSERT_EQ(src, rrnn::TableSource::Built);
+  const std::string file = rrnn::viability_cache_file(reference->key());
+  const std::string good = read_bytes(file);
+  ASSERT_GT(good.size(), 1000u);
+  std::string flipped = good;
+  flipped[good.size() / 2] ^= 0x20;
+  // Another table's file under this key's name (what a hash collision or a copied file gives).
+  ViabilityBounds other = b;
+  other.dt = 2e-2;
+  const auto foreign = ViabilityTable::build(other);
+  const std::string foreign_path = dir + "/foreign.bin";
+  foreign->save(foreign_path);
+  const std::vector<std::pair<std::string, std::string>> damages = {
+      {"one bit flipped", flipped},
+      {"truncated", good.substr(0, good.size() / 3)},
+      {"empty", ""},
+      {"not a table", "hello"},
+      {"another table's file", read_bytes(foreign_path)},
+  };
+  for (const auto& [what, bytes] : damages) {
+    write_bytes(file, bytes);
+    rrnn::viability_forget_tables();
+    const auto t = rrnn::viability_table(b, {}, {}, &src);
+    EXPECT_EQ(src, rrnn::TableSource::Built) << what;
+    EXPECT_TRUE(t->made_from(b, {})) << what;
+    expect_same_table(*reference, *t);
+    // The rebuilt table replaced the bad file.
+    EXPECT_EQ(read_bytes(file), good) << what;
+    rrnn::viability_forget_tables();
+    rrnn::viability_table(b, {}, {}, &src);
+    EXPECT_EQ(src, rrnn::TableSource::Disk) << what;
+  }
+}
+
+TEST(ViabilityCache, UnwritableDirectoryStillGivesTheTable) {
+  // A directory below a regular file cannot be created, not even by root.
+  const std::string base = fresh_dir("unwritable");
+  ASSERT_EQ(std::system(("mkdir -p '" + base + "'").c_str()), 0);
+  write_bytes(base + "/file", "x");
+  const std::string dir = base + "/file/rrnn";
+  EnvVar on("RRNN_CACHE_DIR", dir.c_str());
+  rrnn::viability_forget_tables();
+  const ViabilityBounds b = circle_bounds(3, 1e-2);
+  rrnn::TableSource src;
+  std::shared_ptr<const ViabilityTable> t;
+  EXPECT_NO_THROW(t = rrnn::viability_table(b, {}, {}, &src));
+  ASSERT_TRUE(t);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  expect_same_table(*ViabilityTable::build(b), *t);
+  rrnn::viability_forget_tables();
+  rrnn::viability_table(b, {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);  // nothing could be stored
+}
+
+TEST(ViabilityCache, ProgressExceptionStopsTheBuildAndCachesNothing) {
+  const std::string dir = fresh_dir("cancel");
+  EnvVar on("RRNN_CACHE_DIR", dir.c_str());
+  rrnn::viability_forget_tables();
+  const ViabilityBounds b = circle_bounds(5, 1e-2);
+  struct Cancelled {};
+  int calls = 0;
+  EXPECT_THROW(rrnn::viability_table(b, {}, [&](double) {
+                 if (++calls == 3) throw Cancelled{};
+               }),
+               Cancelled);
+  EXPECT_EQ(calls, 3);
+  EXPECT_FALSE(file_exists(rrnn::viability_cache_file(ViabilityTable::key_for(b))));
+  rrnn::TableSource src;
+  rrnn::viability_table(b, {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  // Invalid bounds are refused as by build().
+  ViabilityBounds bad = b;
+  bad.rate(2) = -1;
+  EXPECT_THROW(rrnn::viability_table(bad), rrnn::Error);
+}
 
 }  // namespace

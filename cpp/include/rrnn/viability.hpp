@@ -30,8 +30,9 @@ struct ViabilityBounds {
   /// b_N must be finite.
   Eigen::VectorXd rate;
 
-  /// Joint `joint` (0-based) of `limits`, orders 1..limits.orders(): |x_k| <= min(−lower, upper).
-  static ViabilityBounds from_limits(const Limits& limits, int joint, double dt);
+  /// Joint `joint` (0-based) of `limits`, orders 1..N: |x_k| <= min(−lower, upper), with
+  /// N = `orders`, or limits.orders() when `orders` < 0 (N > limits.orders() is refused).
+  static ViabilityBounds from_limits(const Limits& limits, int joint, double dt, int orders = -1);
   /// Throws rrnn::Error naming the quantity, order, value and bound when the bounds are unusable.
   void validate() const;
   /// Paste-able reproduction, every double in its shortest exact form.
@@ -84,6 +85,11 @@ class ViabilityTable {
     std::vector<std::int32_t> step;   ///< n of the row (−1: the G_∞ row)
     std::vector<std::uint8_t> order;  ///< 0: angle, k: order k, N: input of the brake
     std::vector<Node> nodes;          ///< nodes[0] is the root
+    /// Per node, the node that follows its subtree in preorder (nodes.size() after the last), so
+    /// a search runs without a stack: a node that holds, or a leaf, continues at next[id], an
+    /// inner node that does not hold at id + 1 (its first child). Derived from nodes (build and
+    /// load), not stored in the file.
+    std::vector<std::int32_t> next;
     /// nodes × (2N + 2), one record per node: max lo, min hi of the rows below it, then the
     /// centre c and radius r of the box around their coefficients: |(w − c)·ŷ| <= Σ r_k |ŷ_k|.
     std::vector<double> box;
@@ -107,6 +113,9 @@ class ViabilityTable {
   /// Binary file: magic, format version, key, bounds, options, then every set. Throws
   /// rrnn::Error when the file cannot be written.
   void save(const std::string& path) const;
+  /// True when this table was made from exactly these bounds and options (bit patterns): the
+  /// check behind the cache, beyond the 64-bit key.
+  bool made_from(const ViabilityBounds& bounds, const ViabilityOptions& options) const;
 
   std::uint64_t key() const { return key_; }
   /// Memory held by the rows and the tree, bytes.
@@ -161,7 +170,13 @@ enum class FilterOutcome : std::uint8_t {
 };
 const char* to_string(FilterOutcome outcome);
 
-/// Per-joint workspace of the filter: warm-start rows, the set the state is in, a search stack.
+/// How often filter() gave each outcome since construction or reset_counts().
+struct FilterCounts {
+  std::uint64_t passed = 0, clamped = 0, brake = 0, infeasible = 0;
+  std::uint64_t calls() const { return passed + clamped + brake + infeasible; }
+};
+
+/// Per-joint workspace of the filter: warm-start rows, the set the state is in, outcome counts.
 /// Allocates only in its constructor; filter() is noexcept and allocation-free.
 class ViabilityFilter {
  public:
@@ -177,6 +192,10 @@ class ViabilityFilter {
 
   /// Tree nodes plus rows tested by the last filter() call.
   long visited() const { return visited_; }
+  /// Outcomes of filter() (not filter_flat()) so far: a certification asserts
+  /// counts().infeasible == 0. Not cleared by reset().
+  const FilterCounts& counts() const { return counts_; }
+  void reset_counts() { counts_ = {}; }
   int current_set() const { return current_; }
   /// Budget of visited() per call (default 2000, about 20 µs); beyond it filter() returns the
   /// current set's brake, which is admissible. At N = 5, 1 ms, circle bounds, driven at the
@@ -186,16 +205,14 @@ class ViabilityFilter {
   const ViabilityTable& table() const { return *table_; }
 
  private:
-  // Row test at ŷ; returns the index of a violated row or −1; −2 when the budget ran out.
-  int first_violated(int set, const double* y) noexcept;
-  int first_violated_flat(int set, const double* y) noexcept;
   template <bool Flat>
   FilterOutcome run(const double* x, double u_nominal, double& u) noexcept;
   template <bool Flat>
-  bool clamp_in_set(int set, double lo, double hi, double u_nom, bool trusted,
-                    double& best) noexcept;
+  bool clamp_in_set(int set, double lo, double hi, double u_nom, bool trusted, double& best,
+                    bool& touched) noexcept;
   template <bool Flat, int N>
-  bool clamp_n(int set, double lo, double hi, double u_nom, bool trusted, double& best) noexcept;
+  bool clamp_n(int set, double lo, double hi, double u_nom, bool trusted, double& best,
+               bool& touched) noexcept;
   int tighten(int set, int row, double un, double& lo, double& hi, double& uc) noexcept;
   void scaled_parts(const double* x) noexcept;
 
@@ -207,9 +224,38 @@ class ViabilityFilter {
   bool over_budget_ = false;
   double gap_ = 0;    // how empty (in units of b_N) the last set's interval came out
   double u_max_ = 0;  // b_N, rad/s^N
-  std::vector<int> stack_;
+  FilterCounts counts_;
   std::vector<int> warm_;  // per set, the last binding row (−1: none)
   std::array<double, 8> y0_{}, gamma_{}, y_{};
 };
+
+/// Where viability_table() found its table.
+enum class TableSource : std::uint8_t {
+  Memory,  ///< alive in this process already (or pinned as recently used)
+  Disk,    ///< loaded from the cache directory
+  Built,   ///< built now (and stored in the cache directory when it is writable)
+};
+const char* to_string(TableSource source);
+
+/// The table for these bounds and options, shared: (a) one alive in this process with the same
+/// key (a map of weak pointers, thread-safe; the most recently used tables, up to 64 MiB, are
+/// also kept alive), else (b) one loaded from the cache directory whose key, checksum, bounds and
+/// options all match (a damaged or foreign file is a miss, never an error), else (c) built now,
+/// then written to the cache directory through a temporary file and a rename. A failed write
+/// (read-only or full disk) is ignored: the table is still returned. progress(fraction) is called
+/// only while building; an exception thrown by it ends the build and propagates, and nothing is
+/// cached. Throws rrnn::Error for invalid bounds or options, as build() does.
+std::shared_ptr<const ViabilityTable> viability_table(
+    const ViabilityBounds& bounds, const ViabilityOptions& options = {},
+    const std::function<void(double)>& progress = {}, TableSource* source = nullptr);
+
+/// The cache directory: $RRNN_CACHE_DIR if set (set but empty: no disk cache, returns ""), else
+/// $XDG_CACHE_HOME/rrnn, else $HOME/.cache/rrnn ("" when neither is set). Read at every call.
+std::string viability_cache_dir();
+/// The file viability_table() uses for this key inside viability_cache_dir().
+std::string viability_cache_file(std::uint64_t key);
+/// Forgets every table of this process (the weak map and the recently used ones); tables still
+/// referenced elsewhere stay alive there. For tests and for freeing memory.
+void viability_forget_tables();
 
 }  // namespace rrnn

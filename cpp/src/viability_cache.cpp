@@ -1,0 +1,189 @@
+// The viability table cache: one table per key in a process (weak pointers, plus the most
+// recently used ones kept alive), then a directory of table files, then a build. A cache file is
+// only an optimisation, so every problem with it (missing, damaged, foreign, unwritable) falls
+// back to building; a wrong table is never used because load() checks the key, the format and a
+// checksum, and made_from() checks the bounds and options bit for bit.
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <deque>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include "rrnn/error.hpp"
+#include "rrnn/viability.hpp"
+
+namespace rrnn {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+// Recently used tables stay alive up to this many bytes, so that building a controller, dropping
+// it and building the next one with the same bounds (a Python session, a parameter sweep) does
+// not rebuild or reload; 64 MiB holds two N = 8 tables at 1 ms.
+constexpr std::size_t kRecentBytes = std::size_t(64) << 20;
+
+struct Memory {
+  std::mutex mutex;
+  std::map<std::uint64_t, std::weak_ptr<const ViabilityTable>> alive;
+  std::deque<std::shared_ptr<const ViabilityTable>> recent;  // most recent last
+};
+
+// Never destroyed: a controller destroyed during static destruction may still look tables up.
+Memory& memory() {
+  static Memory* m = new Memory;
+  return *m;
+}
+
+// Under the lock: marks t as the most recently used one, evicting the oldest beyond the budget.
+void touch(Memory& m, const std::shared_ptr<const ViabilityTable>& t) {
+  for (auto it = m.recent.begin(); it != m.recent.end(); ++it)
+    if (*it == t) {
+      m.recent.erase(it);
+      break;
+    }
+  m.recent.push_back(t);
+  std::size_t total = 0;
+  for (const auto& r : m.recent) total += r->bytes();
+  while (m.recent.size() > 1 && total > kRecentBytes) {
+    total -= m.recent.front()->bytes();
+    m.recent.pop_front();
+  }
+}
+
+std::shared_ptr<const ViabilityTable> find_alive(std::uint64_t key, const ViabilityBounds& b,
+                                                 const ViabilityOptions& o) {
+  Memory& m = memory();
+  std::lock_guard<std::mutex> lock(m.mutex);
+  const auto it = m.alive.find(key);
+  if (it == m.alive.end()) return nullptr;
+  auto t = it->second.lock();
+  if (!t || !t->made_from(b, o)) return nullptr;
+  touch(m, t);
+  return t;
+}
+
+// Registers t; when another thread registered an equal table meanwhile, returns that one, so
+// that every joint of the process shares one copy.
+std::shared_ptr<const ViabilityTable> remember(std::shared_ptr<const ViabilityTable> t) {
+  Memory& m = memory();
+  std::lock_guard<std::mutex> lock(m.mutex);
+  for (auto it = m.alive.begin(); it != m.alive.end();)
+    it = it->second.expired() ? m.alive.erase(it) : std::next(it);
+  auto& slot = m.alive[t->key()];
+  if (auto other = slot.lock(); other && other->made_from(t->bounds(), t->options())) {
+    t = other;
+  } else {
+    slot = t;
+  }
+  touch(m, t);
+  return t;
+}
+
+std::shared_ptr<const ViabilityTable> load_from_disk(const std::string& path, std::uint64_t key,
+                                                     const ViabilityBounds& b,
+                                                     const ViabilityOptions& o) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) return nullptr;
+  try {
+    auto t = ViabilityTable::load(path, key);
+    return t->made_from(b, o) ? t : nullptr;
+  } catch (const std::exception&) {
+    return nullptr;  // damaged, truncated, foreign or unreadable: rebuilt and overwritten
+  }
+}
+
+// Temporary file in the same directory, then a rename, so that a reader never sees half a file
+// and concurrent writers (threads or processes) each publish a complete one.
+void store_on_disk(const ViabilityTable& t, const std::string& dir, const std::string& path) {
+  static std::atomic<unsigned> serial{0};
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec && !fs::is_directory(dir)) return;
+  char suffix[64];
+  std::snprintf(suffix, sizeof suffix, ".tmp-%ld-%u", static_cast<long>(getpid()),
+                serial.fetch_add(1));
+  const std::string temp = path + suffix;
+  try {
+    t.save(temp);
+    fs::rename(temp, path, ec);
+    if (!ec) return;
+  } catch (const std::exception&) {
+    // Read-only directory, full disk, ...: the table is still used, only not cached.
+  }
+  fs::remove(temp, ec);
+}
+
+}  // namespace
+
+const char* to_string(TableSource source) {
+  switch (source) {
+    case TableSource::Memory:
+      return "memory";
+    case TableSource::Disk:
+      return "disk";
+    case TableSource::Built:
+      return "built";
+  }
+  return "?";
+}
+
+std::string viability_cache_dir() {
+  if (const char* d = std::getenv("RRNN_CACHE_DIR")) return d;  // set but empty: disabled
+  // XDG: a relative XDG_CACHE_HOME is invalid and ignored.
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && x[0] == '/')
+    return std::string(x) + "/rrnn";
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/rrnn";
+  return "";
+}
+
+std::string viability_cache_file(std::uint64_t key) {
+  const std::string dir = viability_cache_dir();
+  if (dir.empty()) return "";
+  char name[64];
+  std::snprintf(name, sizeof name, "viability-%016llx.bin", static_cast<unsigned long long>(key));
+  return (fs::path(dir) / name).string();
+}
+
+void viability_forget_tables() {
+  Memory& m = memory();
+  std::deque<std::shared_ptr<const ViabilityTable>> drop;
+  {
+    std::lock_guard<std::mutex> lock(m.mutex);
+    m.alive.clear();
+    drop.swap(m.recent);
+  }
+  // The tables are freed here, outside the lock.
+}
+
+std::shared_ptr<const ViabilityTable> viability_table(const ViabilityBounds& bounds,
+                                                      const ViabilityOptions& options,
+                                                      const std::function<void(double)>& progress,
+                                                      TableSource* source) {
+  bounds.validate();
+  const std::uint64_t key = ViabilityTable::key_for(bounds, options);
+  if (auto t = find_alive(key, bounds, options)) {
+    if (source) *source = TableSource::Memory;
+    return t;
+  }
+  const std::string dir = viability_cache_dir();
+  const std::string path = dir.empty() ? "" : viability_cache_file(key);
+  if (!path.empty()) {
+    if (auto t = load_from_disk(path, key, bounds, options)) {
+      if (source) *source = TableSource::Disk;
+      return remember(std::move(t));
+    }
+  }
+  auto t = ViabilityTable::build(bounds, options, progress);
+  // A table without sets is a clamp, built in microseconds: not worth a file.
+  if (!path.empty() && t->has_sets()) store_on_disk(*t, dir, path);
+  if (source) *source = TableSource::Built;
+  return remember(std::move(t));
+}
+
+}  // namespace rrnn
