@@ -9,11 +9,17 @@
 // (saturations included). The reference samples are precomputed, so a step's time is the
 // controller's alone; the path is repeated (the circle ends where it starts, at rest).
 #include <benchmark/benchmark.h>
+#include <time.h>
 
 #include <algorithm>
 #include <cmath>
+#include <kdl/chainfksolverpos_recursive.hpp>
+#include <kdl/chainjnttojacsolver.hpp>
+#include <kdl/jacobian.hpp>
+#include <kdl/jntarray.hpp>
 #include <map>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -217,6 +223,104 @@ BENCHMARK(BM_Step_Rrnn_High)
     ->Name("BM_Step_Rrnn")
     ->ArgNames({"N", "ff", "high"})
     ->Args({8, 0, 10});
+
+/// KDL FK + Jacobian (ChainFkSolverPos_recursive + ChainJntToJacSolver), the baseline, in
+/// this binary: the same 1024 seeded random configurations inside the joint limits as
+/// bench_kinematics' BM_Kdl_FkJacobian.
+class KdlFkJacobian {
+ public:
+  KdlFkJacobian() : fk_(model().chain()), jac_(model().chain()), q_(7), J_(7) {
+    std::mt19937_64 rng(1234);
+    for (int i = 0; i < 1024; ++i) {
+      Eigen::VectorXd q(7);
+      for (int j = 0; j < 7; ++j) {
+        q[j] = std::uniform_real_distribution<double>(model().position_lower()[j],
+                                                      model().position_upper()[j])(rng);
+      }
+      qs_.push_back(q);
+    }
+  }
+  void run() {
+    q_.data = qs_[i_++ & 1023];
+    fk_.JntToCart(q_, f_);
+    jac_.JntToJac(q_, J_);
+    benchmark::DoNotOptimize(f_.p.data);
+    benchmark::DoNotOptimize(J_.data.data());
+  }
+
+ private:
+  KDL::ChainFkSolverPos_recursive fk_;
+  KDL::ChainJntToJacSolver jac_;
+  KDL::JntArray q_;
+  KDL::Jacobian J_;
+  KDL::Frame f_;
+  std::vector<Eigen::VectorXd> qs_;
+  unsigned i_ = 0;
+};
+
+void BM_Kdl_FkJacobian(benchmark::State& state) {
+  KdlFkJacobian kdl;
+  for (auto _ : state) kdl.run();
+  state.SetItemsProcessed(state.iterations());
+}
+BENCHMARK(BM_Kdl_FkJacobian);
+
+double thread_cpu_s() {
+  timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+}
+
+/// A step against KDL FK + J paired, so that the ratio survives a shared, loaded machine: each
+/// iteration times a block of 256 closed-loop steps and a block of 256 KDL FK + J (the order
+/// within the pair random), each on the thread's CPU clock, and the counters are medians over
+/// the pairs: x_kdl (step / KDL FK + J), step_ns and kdl_ns (per call). arg: 0 paper N = 5
+/// without feed-forward, 1 paper N = 5 with feed-forward (the "full step"), 2 robust N = 5.
+void BM_Paired(benchmark::State& state) {
+  const int which = static_cast<int>(state.range(0));
+  std::unique_ptr<rrnn::Controller> c = which == 2 ? make_robust(5) : make_rrnn(5, which == 1);
+  KdlFkJacobian kdl;
+  const std::vector<rrnn::TaskReference>& refs = references();
+  rrnn::JointState s = c->initial_state(home());
+  rrnn::StepOutput out = c->make_output();
+  std::size_t k = 0;
+  long errors = 0;
+  constexpr int kBlock = 256;
+  std::mt19937 coin(7);
+  std::vector<double> ratio, step_ns, kdl_ns;
+  for (auto _ : state) {
+    double t_step = 0, t_kdl = 0;
+    const bool kdl_first = coin() & 1;
+    for (int half = 0; half < 2; ++half) {
+      const double t0 = thread_cpu_s();
+      if ((half == 0) == kdl_first) {
+        for (int b = 0; b < kBlock; ++b) kdl.run();
+        t_kdl = thread_cpu_s() - t0;
+      } else {
+        for (int b = 0; b < kBlock; ++b) {
+          const rrnn::Result r = c->step(refs[k], s, out);
+          benchmark::DoNotOptimize(s.derivatives.data());
+          errors += rrnn::is_error(r);
+          if (++k == refs.size()) k = 0;  // the circle ends where it starts, at rest
+        }
+        t_step = thread_cpu_s() - t0;
+      }
+    }
+    ratio.push_back(t_step / t_kdl);
+    step_ns.push_back(1e9 * t_step / kBlock);
+    kdl_ns.push_back(1e9 * t_kdl / kBlock);
+  }
+  if (errors > 0) state.SkipWithError("controller step returned an error");
+  auto median = [](std::vector<double> v) {
+    if (v.empty()) return 0.0;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  state.counters["x_kdl"] = median(ratio);
+  state.counters["step_ns"] = median(step_ns);
+  state.counters["kdl_ns"] = median(kdl_ns);
+}
+BENCHMARK(BM_Paired)->ArgName("step")->Arg(0)->Arg(1)->Arg(2);
 
 /// Joint angles along the circle (the pseudoinverse's closed-loop path, one per step), for the
 /// kinematics-only benchmarks below.

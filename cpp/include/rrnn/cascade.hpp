@@ -189,14 +189,15 @@ class Cascade final : public Controller {
         task_(model),
         n_(model.n_joints()),
         stepper_(config.dt, n_),
-        lower_(N + 1, n_),
-        upper_(N + 1, n_),
-        q_(n_) {
+        lower_(n_, N + 1),
+        upper_(n_, N + 1),
+        q_(n_),
+        w_(n_) {
     static_assert(N >= 1 && N <= 8, "the cascade supports 1..8 orders");
     for (int i = 0; i < N; ++i) gains_(i) = config.gains(i);
     for (int k = 0; k <= N; ++k) {
-      lower_.row(k) = config.limits.lower[k].transpose();
-      upper_.row(k) = config.limits.upper[k].transpose();
+      lower_.col(k) = config.limits.lower[k];
+      upper_.col(k) = config.limits.upper[k];
     }
   }
 
@@ -228,20 +229,27 @@ class Cascade final : public Controller {
     const Matrix3Xd& J = task_.jacobian();
     const double kappa = config_.kappa;
     bool active = false;
+    // Order by order across the joints rather than joint by joint: each joint's targets form a
+    // chain of dependent clamps, and running the joints' chains side by side lets them overlap.
+    double* w = w_.data();
     for (int j = 0; j < n_; ++j) {
-      const double* x = state + j * (N + 1);
       const double drive = J.col(j).dot(g);
       double lo, hi;
-      velocity_box(q_(j), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), kappa, lo, hi);
-      double w = std::clamp(drive, lo, hi);
-      active |= w != drive;
-      for (int i = 1; i < N; ++i) {
-        const double target = -gains_(i) * (x[i] - w);
-        w = std::clamp(target, lower_(i + 1, j), upper_(i + 1, j));
-        active |= w != target;
-      }
-      stepper_.integrate(j, x, w, s.compensation(j));
+      velocity_box(q_(j), lower_(j, 0), upper_(j, 0), lower_(j, 1), upper_(j, 1), kappa, lo, hi);
+      w[j] = std::clamp(drive, lo, hi);
+      active |= w[j] != drive;
     }
+    for (int i = 1; i < N; ++i) {
+      const double k = gains_(i);
+      const double* lo = lower_.col(i + 1).data();
+      const double* hi = upper_.col(i + 1).data();
+      for (int j = 0; j < n_; ++j) {
+        const double target = -k * (state[j * (N + 1) + i] - w[j]);
+        w[j] = std::clamp(target, lo[j], hi[j]);
+        active |= w[j] != target;
+      }
+    }
+    for (int j = 0; j < n_; ++j) stepper_.integrate(j, state + j * (N + 1), w[j], s.compensation(j));
     if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
     out.tip_position = task_.position();
     out.task_error = e;
@@ -258,8 +266,8 @@ class Cascade final : public Controller {
   int n_;
   ChainStepper<N> stepper_;
   Vec gains_;
-  Eigen::MatrixXd lower_, upper_;  // (N+1) × n, row k = order k
-  Eigen::VectorXd q_;
+  Eigen::MatrixXd lower_, upper_;  // n × (N+1), column k = order k (contiguous over joints)
+  Eigen::VectorXd q_, w_;           // w_: the current target of every joint
 };
 
 }  // namespace rrnn

@@ -115,8 +115,9 @@ class TaskSpace {
     double c11 = a00 * a22 - a02 * a02, c12 = a01 * a02 - a00 * a12, c22 = a00 * a11 - a01 * a01;
     double det = a00 * c00 + a01 * c01 + a02 * c02;
     bool is_damped = false;
-    // Written so that a NaN (det or e₂) takes the exact branch and propagates.
-    if (!(det >= sigma0 * sigma0 * (c00 + c11 + c22))) {
+    // Written so that a NaN (det or e₂) takes the exact branch and propagates; det > 0 also
+    // sends a rank-1 J Jᵀ (det = e₂ = 0, e.g. the iiwa stretched straight up) there.
+    if (!(det > 0.0 && det >= sigma0 * sigma0 * (c00 + c11 + c22))) {
       Eigen::Matrix3d A;
       A << a00, a01, a02, a01, a11, a12, a02, a12, a22;
       const double sigma_min = std::sqrt(std::max(symmetric3_min_eigenvalue(A), 0.0));
