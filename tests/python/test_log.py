@@ -201,8 +201,9 @@ def test_round_trip_baseline_with_array_fields(tmp_path):
 
 def test_round_trip_without_scenario(tmp_path):
     # simulate(robot, controller, path, ...) runs no recipe: the log holds the run alone.
-    robot, controller, path, q0, options = rrnn.Scenario.preset("line", duration=0.2).build()
-    trace = rrnn.simulate(robot, controller, path, q0, options=options)
+    setup = rrnn.Scenario.preset("line", duration=0.2).build()
+    robot = setup.robot
+    trace = rrnn.simulate(robot, setup.controller, setup.path, setup.q0, options=setup.options)
     assert trace.scenario is None
     back = log.read(log.write(trace, tmp_path / "bare.mcap"))
     _assert_same_trace(back, trace, "mixed")
