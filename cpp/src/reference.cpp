@@ -24,10 +24,29 @@ void require_non_negative(double v, const std::string& what, const std::string& 
                 ", must be finite and >= 0");
 }
 
-Eigen::Matrix3d skew(const Eigen::Vector3d& a) {
-  Eigen::Matrix3d k;
-  k << 0, -a.z(), a.y(), a.z(), 0, -a.x(), -a.y(), a.x(), 0;
-  return k;
+// A rotation whose third column is the unit vector a; exactly I for a = e_z (the common URDF
+// case adds no round-off). The same choice as the kinematics kernel's (kinematics.cpp).
+Eigen::Matrix3d z_to(const Eigen::Vector3d& a) {
+  if (a == Eigen::Vector3d::UnitZ()) return Eigen::Matrix3d::Identity();
+  if (a == -Eigen::Vector3d::UnitZ()) return Eigen::Vector3d(1, -1, -1).asDiagonal();
+  if (a == Eigen::Vector3d::UnitX()) {
+    Eigen::Matrix3d Q;
+    Q << 0, 0, 1, 1, 0, 0, 0, 1, 0;
+    return Q;
+  }
+  if (a == Eigen::Vector3d::UnitY()) {
+    Eigen::Matrix3d Q;
+    Q << 0, 1, 0, 0, 0, 1, 1, 0, 0;
+    return Q;
+  }
+  int k;
+  a.cwiseAbs().minCoeff(&k);
+  const Eigen::Vector3d x = Eigen::Vector3d::Unit(k).cross(a).normalized();
+  Eigen::Matrix3d Q;
+  Q.col(0) = x;
+  Q.col(1) = a.cross(x);
+  Q.col(2) = a;
+  return Q;
 }
 
 /// Compensated (Kahan) sum + value; `compensation` carries the rounding of earlier additions.
@@ -93,15 +112,21 @@ IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& confi
   inverse_factorial_(0) = 1;
   for (int m = 1; m < s; ++m) inverse_factorial_(m) = inverse_factorial_(m - 1) / m;
 
+  // The chain re-expressed so that every joint moves about (or along) its local z axis, as in the
+  // kinematics kernel: with Q_j e_z = a_j, G_j = F_j Q_j = G_(j-1) A_j Rz(q_j),
+  // A_j = Q_(j-1)^T R_j Q_j, b_j = Q_(j-1)^T p_j (Q_(-1) = I), world axis z_j = G_j e_z. The
+  // series of G_j then needs one 3x3 product per degree (G_(j-1) A_j) and the Rz factor touches
+  // two columns, instead of a 3x3 product per pair of degrees. Storage: rot_[j] = A_j,
+  // offset_[j] = b_j, offset_[n] = Q_(n-1)^T p_tip (the tip in G_(n-1)).
+  Eigen::Matrix3d q_prev = Eigen::Matrix3d::Identity();
   for (const ChainGeometry::Joint& joint : geometry_.joints) {
-    const Eigen::Matrix3d k = skew(joint.axis);
-    rot_.push_back(joint.rotation);
-    rot_k_.push_back(joint.rotation * k);
-    rot_k2_.push_back(joint.rotation * k * k);
-    rot_axis_.push_back(joint.rotation * joint.axis);
-    offset_.push_back(joint.translation);
+    const Eigen::Matrix3d q_j = z_to(joint.axis);
+    rot_.push_back(q_prev.transpose() * joint.rotation * q_j);
+    offset_.push_back(q_prev.transpose() * joint.translation);
     prismatic_.push_back(joint.prismatic ? 1 : 0);
+    q_prev = q_j;
   }
+  offset_.push_back(q_prev.transpose() * geometry_.tip_translation);
   const std::size_t cells = static_cast<std::size_t>(n_) * static_cast<std::size_t>(s);
   q_.assign(cells, 0.0);
   sin_.assign(cells, 0.0);
@@ -170,48 +195,47 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
       const int base = j * s;
       const int idx = base + m;
       q_[idx] = a(m, j);
-      Eigen::Matrix3d& e = motion_[idx];  // E_j = R_j M_j(q_j): rotation part of the joint
-      if (prismatic_[j]) {
+      // B_j = G_(j-1) A_j (motion_ holds its series), G_j = B_j Rz(q_j) (frame_rot_).
+      Eigen::Matrix3d& b = motion_[idx];
+      if (j == 0) {  // G_(-1) = I
         if (m == 0)
-          e = rot_[j];
+          b = rot_[0];
         else
-          e.setZero();
+          b.setZero();
+      } else {
+        b.noalias() = frame_rot_[base - s + m] * rot_[j];
+      }
+      Eigen::Matrix3d& g = frame_rot_[idx];
+      if (prismatic_[j]) {
+        g = b;
       } else {
         taylor::sincos(&q_[base], &sin_[base], &cos_[base], m);
-        // R_j Rot(a, q) = R_j + sin q R_j [a]x + (1 - cos q) R_j [a]x^2 (Rodrigues).
-        e = sin_[idx] * rot_k_[j] - cos_[idx] * rot_k2_[j];
-        if (m == 0) e += rot_[j] + rot_k2_[j];
-      }
-      if (j == 0) {  // F_(-1) = I
-        frame_rot_[idx] = e;
-        origin_[idx] = m == 0 ? offset_[0] : Eigen::Vector3d::Zero();
-        axis_[idx] = m == 0 ? rot_axis_[0] : Eigen::Vector3d::Zero();
-      } else {
-        const int prev = base - s;
-        if (j + 1 < n_) {  // the last frame's rotation only carries the tip: see below
-          Eigen::Matrix3d& rot = frame_rot_[idx];
-          rot.noalias() = frame_rot_[prev] * motion_[idx];
-          for (int i = 1; i <= m; ++i) rot.noalias() += frame_rot_[prev + i] * motion_[idx - i];
+        // (B Rz)(:,0) = c B(:,0) + s B(:,1), (B Rz)(:,1) = c B(:,1) - s B(:,0), (:,2) = B(:,2),
+        // each a series product over the degrees.
+        Eigen::Vector3d c0 = Eigen::Vector3d::Zero(), c1 = Eigen::Vector3d::Zero();
+        for (int i = 0; i <= m; ++i) {
+          const Eigen::Matrix3d& bi = motion_[base + i];
+          const double c = cos_[base + m - i], sn = sin_[base + m - i];
+          c0.noalias() += c * bi.col(0) + sn * bi.col(1);
+          c1.noalias() += c * bi.col(1) - sn * bi.col(0);
         }
-        origin_[idx] = origin_[prev + m] + frame_rot_[prev + m] * offset_[j];
-        axis_[idx] = frame_rot_[prev + m] * rot_axis_[j];
+        g.col(0) = c0;
+        g.col(1) = c1;
+        g.col(2) = b.col(2);
+      }
+      axis_[idx] = g.col(2);
+      if (j == 0) {
+        origin_[idx] = m == 0 ? offset_[0] : Eigen::Vector3d::Zero();
+      } else {
+        origin_[idx].noalias() = origin_[base - s + m] + frame_rot_[base - s + m] * offset_[j];
       }
       if (prismatic_[j]) {
         // The joint slides its frame along the world axis: origin += z_j q_j (series product).
         for (int i = 0; i <= m; ++i) origin_[idx] += axis_[base + i] * q_[base + m - i];
       }
     }
-    // Tip p = o_last + R_(last-1) E_last p_tip: matrix-vector products instead of forming the
-    // last frame's rotation series.
     const int last = (n_ - 1) * s;
-    motion_tip_[m] = motion_[last + m] * geometry_.tip_translation;
-    Eigen::Vector3d tip = origin_[last + m];
-    if (n_ == 1) {
-      tip += motion_tip_[m];
-    } else {
-      for (int i = 0; i <= m; ++i) tip.noalias() += frame_rot_[last - s + i] * motion_tip_[m - i];
-    }
-    tip_series_[m] = tip;
+    tip_series_[m].noalias() = origin_[last + m] + frame_rot_[last + m] * offset_[n_];
 
     // Jacobian column j: z_j x (p - o_j) (revolute) or z_j (prismatic).
     Eigen::Matrix3Xd& jac = jac_[m];

@@ -6,6 +6,8 @@
 // arguments (and 0..m-1 of its own result), which is what an ODE solved by Taylor series needs:
 // coefficient m + 1 of the state is only known once coefficient m of the right-hand side is.
 // Plain loops on raw arrays: no allocation, usable inside a real-time step.
+#include <math.h>
+
 #include <cmath>
 
 namespace rrnn::taylor {
@@ -22,8 +24,12 @@ inline double product(const double* a, const double* b, int m) noexcept {
 /// Exact in real arithmetic; m = 0 evaluates sin and cos of x[0].
 inline void sincos(const double* x, double* s, double* c, int m) noexcept {
   if (m == 0) {
+#if defined(__GLIBC__)
+    ::sincos(x[0], &s[0], &c[0]);  // one argument reduction for both (GCC fuses only sometimes)
+#else
     s[0] = std::sin(x[0]);
     c[0] = std::cos(x[0]);
+#endif
     return;
   }
   double ds = 0.0;
