@@ -10,6 +10,7 @@ void bind_control(py::module_& m);
 void bind_cascade(py::module_& m);
 void bind_baselines(py::module_& m);
 void bind_governor(py::module_& m);
+void bind_viability(py::module_& m);
 }  // namespace rrnn::py_bind
 
 PYBIND11_MODULE(_core, m) {
@@ -22,4 +23,5 @@ PYBIND11_MODULE(_core, m) {
   rrnn::py_bind::bind_cascade(m);
   rrnn::py_bind::bind_baselines(m);
   rrnn::py_bind::bind_governor(m);
+  rrnn::py_bind::bind_viability(m);
 }

@@ -11,7 +11,7 @@ every field and `repr` pastes back as Python. tests/python/test_stubs.py checks 
 against the module.
 """
 
-from typing import Any, ClassVar, Dict, List, Optional, Sequence, Tuple, Type, Union, overload
+from typing import Any, Callable, ClassVar, Dict, List, Optional, Sequence, Tuple, Type, Union, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -397,6 +397,11 @@ def task_lambda_max(robot: Robot, q: ArrayLike) -> float: ...
 # λmax(J Jᵀ) of the position Jacobian at q (n,) rad; m²
 def timing_derivative(timing: str, tau: float, k: int) -> float: ...
 # d^k s / dτ^k of the timing law s(τ), τ ∈ [0, 1]
+def prepare_viability_tables(limits: Limits, orders: int, dt: float,
+                             progress: Optional[Callable[[float], Any]] = None) -> Dict[str, Any]: ...
+# the strict filter's table per distinct joint bound set (orders 1..orders, step dt s), from the
+# process, the disk cache or built; progress(fraction) while building. Keys: tables, joint_table,
+# keys, seconds, build_seconds, bytes, rows, hits {memory, disk, built}, cache_dir (None: off)
 
 class paper:
     """The submodule rrnn._core.paper: the numbers of the paper's section 5.1. (Declared as a
