@@ -48,7 +48,7 @@ class RobustCascade final : public Controller {
       for (int j = 0; j < n_; ++j) {
         const ViabilityBounds b = ViabilityBounds::from_limits(config.limits, j, config.dt);
         auto& table = tables[ViabilityTable::key_for(b)];
-        if (!table) table = ViabilityTable::build(b);
+        if (!table) table = viability_table(b);  // process, disk cache, or built
         filters_.emplace_back(table);
       }
     }
