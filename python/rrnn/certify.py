@@ -18,6 +18,7 @@ invariants.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import itertools
 import json
 import math
@@ -71,10 +72,23 @@ CASES_PER_BOUND_SET = 2500
 MAX_POOL = 32
 #: Lever arm (m) converting path size to joint amplitude in the duration estimate.
 LEVER_M = 0.5
+#: A case whose path leaves REACH_SHARE of the arm's reach (measured on REACH_SAMPLES samples;
+#: Scenario refuses a path beyond the reach) is redrawn, its path scaled by REDRAW_SHRINK per
+#: redraw, at most REDRAWS times.
+REACH_SHARE = 0.95
+REACH_SAMPLES = 64
+REDRAW_SHRINK = 0.8
+REDRAWS = 30
 #: Cases per batch (one task of the process pool or of Dask); a batch shares one bound set.
 BATCH_CASES = 25
 #: Strict controllers a worker thread keeps (each holds its tables, up to tens of MB).
 CONTROLLER_CACHE = 6
+
+#: Why cases run without the reference governor by default: building a governor re-times the
+#: path by searching it, which measured 0.01–64 s per case (N = 7, 8 at 1–5 ms the slowest), so
+#: 10 000 cases with it do not fit a CI budget; `governor=True` (--governor) certifies with it.
+GOVERNOR_NOTE = "the governor costs 0.01-64 s per case to build"
+_HAS_GOVERNOR = "governor" in {f.name for f in dataclasses.fields(Scenario)}
 
 _COMBOS = tuple(itertools.product(ORDERS, STEPS_S, TIMINGS, PATHS))
 
@@ -124,57 +138,119 @@ def _waypoints(rng, size: float) -> np.ndarray:
     return np.array(points)
 
 
-def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0) -> list:
+def _draw(rng, i: int, seed: int, robot: Robot, orders: int, dt: float, timing: str, kind: str,
+          bounds: list, shrink: float) -> tuple:
+    """One draw of a case's start, perturbations, path and duration: (Scenario, estimated
+    feasible duration in s). `shrink` scales the path (< 1 on a redraw after a path out of
+    reach)."""
+    home = robot.home
+    limit = (1 - START_MARGIN) * bounds[0]
+    q0 = np.clip(home + rng.uniform(-START_SPREAD_RAD, START_SPREAD_RAD, home.size),
+                 -limit, limit)
+    offset = {}
+    if rng.random() < 0.5:
+        for joint in rng.choice(home.size, size=int(rng.integers(1, 4)), replace=False):
+            rad = rng.uniform(-MAX_START_OFFSET_RAD, MAX_START_OFFSET_RAD)
+            rad = float(np.clip(q0[joint] + rad, -limit, limit) - q0[joint])
+            if rad != 0.0:
+                offset[str(int(joint) + 1)] = rad
+    noise = float(NOISE_LEVELS_RAD[int(rng.integers(len(NOISE_LEVELS_RAD)))])
+    size = max(SIZE_RANGE_M[0], shrink * float(10 ** rng.uniform(*np.log10(SIZE_RANGE_M))))
+    waypoints = _waypoints(rng, size) if kind == "waypoints" else None
+    factor = 10 ** rng.uniform(-DURATION_SPREAD_DECADES, DURATION_SPREAD_DECADES)
+    shortest = max(MIN_DURATION_S, 10 * dt)
+    # A path too long for a short motion at this factor is shrunk (down to the smallest size)
+    # rather than stretched, so the case stays cheap.
+    while size > SIZE_RANGE_M[0] and \
+            factor * feasible_duration(kind, size, bounds, waypoints) > MAX_DURATION_S:
+        step = max(0.5, SIZE_RANGE_M[0] / size)
+        size *= step
+        waypoints = None if waypoints is None else waypoints * step
+    estimate = feasible_duration(kind, size, bounds, waypoints)
+    duration = float(np.clip(factor * estimate, shortest, MAX_DURATION_S))
+    scenario = Scenario(
+        name=f"certify-{seed}-{i}", path=kind, size=size, waypoints=waypoints,
+        timing=timing, duration=duration, bounds=tuple(bounds), orders=orders, dt=dt,
+        q0=q0, controller={"strict": True, "reference_shares": [0.0] * orders},
+        start_offset=offset, noise=noise, seed=i, robot=robot)
+    return scenario, estimate
+
+
+def _within_reach(scenario: Scenario, base: np.ndarray, reach: float) -> bool:
+    path = scenario.make_path()
+    times = np.linspace(0.0, scenario.duration, REACH_SAMPLES)
+    far = max(float(np.linalg.norm(path.sample(t)[0] - base)) for t in times)
+    return far <= REACH_SHARE * reach
+
+
+def _order(seed: int) -> np.ndarray:
+    return np.random.default_rng([seed, 0]).permutation(len(_COMBOS))
+
+
+def _case_rng(seed: int, i: int):
+    return np.random.default_rng([seed, 2, i])
+
+
+def case_key(seed: int, i: int, pool: int, order: Optional[np.ndarray] = None) -> tuple:
+    """(N, h, bound set index) of case i, without drawing the rest of it."""
+    orders, dt, _, _ = _COMBOS[(_order(seed) if order is None else order)[i % len(_COMBOS)]]
+    return orders, dt, int(_case_rng(seed, i).integers(pool))
+
+
+def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0,
+             governor: bool = False) -> list:
     """Cases start .. start + cases − 1 of the run (`cases` in all unless `start` is given):
     a list of dicts {"index", "bound_set", "feasible_estimate", "scenario"} with "scenario" a
     `Scenario.to_dict()`. Deterministic in (seed, index, pool); `pool` defaults to
     pool_size(cases). The (N, h, timing, path) combinations (480) are drawn from a seeded
     permutation, so every value of each appears within a few cases and every combination within
-    480."""
+    480. `governor`: False turns the reference governor off in every case (the filter alone is
+    certified); True leaves the Scenario's default (on for strict mode), see GOVERNOR_NOTE."""
+    cases = _count(cases)
+    pool = pool_size(cases) if pool is None else _pool(pool)
+    return generate_indices(range(start, start + cases), seed, pool, governor)
+
+
+def _count(cases) -> int:
     if isinstance(cases, bool) or not isinstance(cases, (int, np.integer)) or cases < 1:
         raise RrnnError(f"cases must be an integer >= 1, got {cases!r}")
-    pool = pool_size(cases) if pool is None else int(pool)
-    if pool < 1:
-        raise RrnnError(f"pool (bound sets per N and h) must be >= 1, got {pool}")
-    order = np.random.default_rng([seed, 0]).permutation(len(_COMBOS))
-    home = Robot.iiwa14().home
+    return int(cases)
+
+
+def _pool(pool) -> int:
+    if isinstance(pool, bool) or not isinstance(pool, (int, np.integer)) or pool < 1:
+        raise RrnnError(f"pool (bound sets per N and h) must be an integer >= 1, got {pool!r}")
+    return int(pool)
+
+
+def generate_indices(indices: Iterable[int], seed: int, pool: int,
+                     governor: bool = False) -> list:
+    """The cases of the given indices (see generate), drawn where they run: a worker needs only
+    (seed, pool, indices), so nothing but indices travels to it."""
+    order = _order(seed)
+    robot = _robot({})
+    poses = np.array([p[:3, 3] for p in robot.link_poses(robot.home).values()])
+    base = poses[0]
+    # The arm's reach as Scenario's plausibility check measures it (the sum of its link lengths).
+    reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
     out = []
-    for i in range(start, start + cases):
+    for i in indices:
         orders, dt, timing, kind = _COMBOS[order[i % len(_COMBOS)]]
-        rng = np.random.default_rng([seed, 2, i])
+        rng = _case_rng(seed, i)
         j = int(rng.integers(pool))
         bounds = bound_set(seed, orders, dt, j)
-        limit = (1 - START_MARGIN) * bounds[0]
-        q0 = np.clip(home + rng.uniform(-START_SPREAD_RAD, START_SPREAD_RAD, home.size),
-                     -limit, limit)
-        offset = {}
-        if rng.random() < 0.5:
-            for joint in rng.choice(home.size, size=int(rng.integers(1, 4)), replace=False):
-                rad = rng.uniform(-MAX_START_OFFSET_RAD, MAX_START_OFFSET_RAD)
-                rad = float(np.clip(q0[joint] + rad, -limit, limit) - q0[joint])
-                if rad != 0.0:
-                    offset[str(int(joint) + 1)] = rad
-        noise = float(NOISE_LEVELS_RAD[int(rng.integers(len(NOISE_LEVELS_RAD)))])
-        size = float(10 ** rng.uniform(*np.log10(SIZE_RANGE_M)))
-        waypoints = _waypoints(rng, size) if kind == "waypoints" else None
-        factor = 10 ** rng.uniform(-DURATION_SPREAD_DECADES, DURATION_SPREAD_DECADES)
-        shortest = max(MIN_DURATION_S, 10 * dt)
-        # A path too long for a short motion at this factor is shrunk (down to the smallest size)
-        # rather than stretched, so the case stays cheap.
-        while size > SIZE_RANGE_M[0] and \
-                factor * feasible_duration(kind, size, bounds, waypoints) > MAX_DURATION_S:
-            shrink = max(0.5, SIZE_RANGE_M[0] / size)
-            size *= shrink
-            waypoints = None if waypoints is None else waypoints * shrink
-        estimate = feasible_duration(kind, size, bounds, waypoints)
-        duration = float(np.clip(factor * estimate, shortest, MAX_DURATION_S))
-        scenario = Scenario(
-            name=f"certify-{seed}-{i}", path=kind, size=size, waypoints=waypoints,
-            timing=timing, duration=duration, bounds=tuple(bounds), orders=orders, dt=dt,
-            q0=q0, controller={"strict": True, "reference_shares": [0.0] * orders},
-            start_offset=offset, noise=noise, seed=i)
-        out.append({"index": i, "bound_set": [orders, dt, j],
-                    "feasible_estimate": bool(duration >= estimate),
+        for attempt in range(REDRAWS):
+            scenario, estimate = _draw(rng, i, seed, robot, orders, dt, timing, kind, bounds,
+                                       shrink=REDRAW_SHRINK ** attempt)
+            if _within_reach(scenario, base, reach):
+                break
+        if not governor and _HAS_GOVERNOR:
+            scenario = scenario.replace(governor=False)
+        else:
+            raise RrnnError(f"certify: case {i} found no start from which its path stays within "
+                            f"{REACH_SHARE:g} of the arm's reach ({REDRAWS} draws)")
+        out.append({"index": int(i), "bound_set": [orders, dt, j],
+                    "feasible_estimate": bool(scenario.duration >= estimate),
                     "scenario": scenario.to_dict()})
     return out
 
@@ -222,13 +298,17 @@ def run_case(case: dict, reuse: bool = True) -> dict:
     and "scenario" (the JSON dict that reproduces it)."""
     d = case["scenario"]
     result = {"index": case.get("index"), "ok": False, "problems": [], "orders": d["orders"],
+              "dt": d["dt"],
               "max_ratio": [None] * (d["orders"] + 1), "filter_active_steps": 0, "steps": 0,
               "max_error_m": None, "build_s": 0.0, "run_s": 0.0,
               "feasible_estimate": case.get("feasible_estimate"), "scenario": d}
     t0 = time.perf_counter()
     try:
         scenario = Scenario.from_dict(d, robot=_robot(d))
-        robot, config, path, q0, options = scenario.build()
+        setup = scenario.build()
+        robot, config, path, options = setup.robot, setup.controller, setup.path, setup.options
+        # A reference governor re-timing the path, where the scenario asks for one.
+        governor = getattr(setup, "governor", None)
         if reuse:
             built, fresh = _controller(robot, config)
         else:
@@ -236,7 +316,8 @@ def run_case(case: dict, reuse: bool = True) -> dict:
         t1 = time.perf_counter()
         if fresh:
             result["build_s"] = t1 - t0
-        raw = _core.simulate(built, path, options)
+        raw = _core.simulate(built, path, options) if governor is None else \
+            _core.simulate(built, path, options, None, None, governor)
     except (RrnnError, ValueError) as e:
         result["problems"].append(f"error: {e}")
         result["run_s"] = time.perf_counter() - t0
@@ -292,107 +373,157 @@ def _check(raw, limits, result: dict) -> list:
     return problems
 
 
-def run_batch(cases: list) -> list:
-    """run_case for each: one task of the process pool or of Dask."""
-    return [_slim(run_case(c)) for c in cases]
-
-
-def _slim(r: dict) -> dict:
-    """Only failing cases carry their scenario back (the rest would only cost transfer)."""
-    if r["ok"]:
-        r = dict(r, scenario=None)
-    return r
-
-
-def batches(cases: list, size: int = BATCH_CASES) -> list:
-    """Cases grouped by bound set (so a batch builds at most one table set), `size` at most per
-    batch, the batches of different bound sets interleaved so that workers share the load."""
+def plan(cases: int, seed: int, pool: Optional[int] = None, size: int = BATCH_CASES,
+         governor: bool = False) -> list:
+    """The run's tasks: {"seed", "pool", "indices"} with up to `size` cases of one bound set
+    each (so a task builds at most one table set), the largest groups first."""
+    cases = _count(cases)
+    pool = pool_size(cases) if pool is None else _pool(pool)
+    order = _order(seed)
     groups = collections.defaultdict(list)
-    for c in cases:
-        groups[tuple(c["bound_set"])].append(c)
-    chunks = [[g[i:i + size] for i in range(0, len(g), size)] for g in groups.values()]
-    # Largest groups first, round robin: a group's chunks go to different workers only when
-    # nothing else is left, keeping rebuilds of one table on two workers rare.
-    chunks.sort(key=len, reverse=True)
-    return [chunk for chunk in itertools.chain.from_iterable(chunks)]
+    for i in range(cases):
+        groups[case_key(seed, i, pool, order)].append(i)
+    chunks = sorted(([g[k:k + size] for k in range(0, len(g), size)] for g in groups.values()),
+                    key=len, reverse=True)
+    return [{"seed": seed, "pool": pool, "indices": c, "governor": bool(governor)}
+            for c in itertools.chain.from_iterable(chunks)]
 
 
-def summarize(results: Iterable[dict], cases: int, seed: int, elapsed_s: float,
-              workers: Optional[int] = None, scheduler: Optional[str] = None) -> dict:
-    """The run's summary (JSON-ready): counts, violations, worst ratio per order, filter
-    activity, table build share and a reproduction for every failing case."""
-    results = sorted(results, key=lambda r: r["index"])
-    worst = [None] * (MAX_ORDERS + 1)
-    worst_case = [None] * (MAX_ORDERS + 1)
-    # Orders below a case's top order N are the filter's state, held within 1 − 1e-6 of their
-    # bound (docs/viability.md §2); order N is u, clamped onto its bound exactly when active.
-    below = [None] * (MAX_ORDERS + 1)
-    failures = []
-    filter_cases = filter_steps = steps = feasible = 0
-    build_s = run_s = 0.0
-    max_error = 0.0
-    by_orders = collections.Counter()
+def run_task(task: dict) -> dict:
+    """One task of the process pool or of Dask: draw its cases, run them, and return their
+    partial summary (see accumulate)."""
+    cases = generate_indices(task["indices"], task["seed"], task["pool"],
+                             task.get("governor", False))
+    return accumulate(run_case(c) for c in cases)
+
+
+def _empty() -> dict:
+    return {"cases": 0, "worst": [None] * (MAX_ORDERS + 1), "below": [None] * (MAX_ORDERS + 1),
+            "filter_active_cases": 0, "filter_active_steps": 0, "steps": 0,
+            "feasible_estimate_cases": 0, "table_build_s": 0.0, "run_s": 0.0,
+            "max_tracking_error_m": 0.0, "cases_per_orders": {}, "failures": [],
+            "table_builds": {}}
+
+
+def _worse(a, b):
+    """The larger [ratio, case index] (the lower index on a tie, so any order gives one)."""
+    if a is None or b is None:
+        return a if b is None else b
+    return a if (a[0], -a[1]) >= (b[0], -b[1]) else b
+
+
+def accumulate(results: Iterable[dict]) -> dict:
+    """A partial summary of some cases' results: small, mergeable (merge), independent of the
+    order of the cases. Only failing cases keep their scenario."""
+    p = _empty()
     for r in results:
-        by_orders[r["orders"]] += 1
-        feasible += bool(r.get("feasible_estimate"))
+        p["cases"] += 1
+        key = str(r["orders"])
+        p["cases_per_orders"][key] = p["cases_per_orders"].get(key, 0) + 1
+        p["feasible_estimate_cases"] += bool(r.get("feasible_estimate"))
         for k, ratio in enumerate(r["max_ratio"]):
-            if ratio is not None and (worst[k] is None or ratio > worst[k]):
-                worst[k], worst_case[k] = ratio, r["index"]
-            if ratio is not None and k < r["orders"] and (below[k] is None or ratio > below[k]):
-                below[k] = ratio
-        filter_cases += r["filter_active_steps"] > 0
-        filter_steps += r["filter_active_steps"]
-        steps += r["steps"]
-        build_s += r["build_s"]
-        run_s += r["run_s"]
+            if ratio is None:
+                continue
+            p["worst"][k] = _worse(p["worst"][k], [ratio, r["index"]])
+            # Orders below a case's top order N are the filter's state, held within 1 − 1e-6 of
+            # their bound (docs/viability.md §2); order N is u, clamped onto its bound.
+            if k < r["orders"]:
+                p["below"][k] = ratio if p["below"][k] is None else max(p["below"][k], ratio)
+        p["filter_active_cases"] += r["filter_active_steps"] > 0
+        p["filter_active_steps"] += r["filter_active_steps"]
+        p["steps"] += r["steps"]
+        p["table_build_s"] += r["build_s"]
+        if r["build_s"] > 0:
+            key = f"N={r['orders']} h={r['dt'] * 1e3:g}ms"
+            n, total, worst = p["table_builds"].get(key, (0, 0.0, 0.0))
+            p["table_builds"][key] = (n + 1, total + r["build_s"], max(worst, r["build_s"]))
+        p["run_s"] += r["run_s"]
         if r["max_error_m"] is not None and math.isfinite(r["max_error_m"]):
-            max_error = max(max_error, r["max_error_m"])
+            p["max_tracking_error_m"] = max(p["max_tracking_error_m"], r["max_error_m"])
         if not r["ok"]:
-            failures.append({"index": r["index"], "problems": r["problems"],
-                             "scenario": r["scenario"],
-                             "reproduce": "rrnn.simulate(rrnn.Scenario.from_dict(json.loads("
-                                          "SCENARIO)))"})
+            p["failures"].append({"index": r["index"], "problems": r["problems"],
+                                  "scenario": r["scenario"]})
+    return p
+
+
+def merge(a: dict, b: dict) -> dict:
+    """Two partial summaries as one."""
+    out = _empty()
+    for key in ("cases", "filter_active_cases", "filter_active_steps", "steps",
+                "feasible_estimate_cases", "table_build_s", "run_s"):
+        out[key] = a[key] + b[key]
+    out["max_tracking_error_m"] = max(a["max_tracking_error_m"], b["max_tracking_error_m"])
+    out["worst"] = [_worse(x, y) for x, y in zip(a["worst"], b["worst"])]
+    out["below"] = [y if x is None else x if y is None else max(x, y)
+                    for x, y in zip(a["below"], b["below"])]
+    out["cases_per_orders"] = dict(a["cases_per_orders"])
+    for k, n in b["cases_per_orders"].items():
+        out["cases_per_orders"][k] = out["cases_per_orders"].get(k, 0) + n
+    out["failures"] = a["failures"] + b["failures"]
+    out["table_builds"] = dict(a["table_builds"])
+    for k, (n, total, worst) in b["table_builds"].items():
+        n0, total0, worst0 = out["table_builds"].get(k, (0, 0.0, 0.0))
+        out["table_builds"][k] = (n0 + n, total0 + total, max(worst0, worst))
+    return out
+
+
+def summarize(partials: Iterable[dict], cases: int, seed: int, elapsed_s: float,
+              workers: Optional[int] = None, scheduler: Optional[str] = None) -> dict:
+    """The run's summary (JSON-ready) from its partial summaries: counts, violations, worst
+    ratio per order, filter activity, table build share and a reproduction for every failing
+    case (sorted by case index)."""
+    p = _empty()
+    for part in partials:
+        p = merge(p, part)
+    failures = sorted(p["failures"], key=lambda f: f["index"])
     return {
-        "cases": len(results),
+        "cases": p["cases"],
         "requested": cases,
         "seed": seed,
         "violations": len(failures),
+        # Of those, cases that did not run to the end (a RrnnError building or stepping them).
+        "errors": sum(any(x.startswith(("error:", "the run stopped")) for x in f["problems"])
+                      for f in failures),
         "tolerance": TOLERANCE,
         "worst_ratio_per_order": [
-            {"order": k, "name": _core.order_name(k), "max_ratio": worst[k], "case": worst_case[k],
-             "max_ratio_below_top": below[k]}
-            for k in range(MAX_ORDERS + 1) if worst[k] is not None],
-        "filter_active_cases": filter_cases,
-        "filter_active_steps": filter_steps,
-        "steps": steps,
-        "feasible_estimate_cases": feasible,
-        "cases_per_orders": {str(k): by_orders[k] for k in sorted(by_orders)},
-        "max_tracking_error_m": max_error,
-        "table_build_s": build_s,
-        "run_s": run_s,
+            {"order": k, "name": _core.order_name(k), "max_ratio": w[0], "case": w[1],
+             "max_ratio_below_top": p["below"][k]}
+            for k, w in enumerate(p["worst"]) if w is not None],
+        "filter_active_cases": p["filter_active_cases"],
+        "filter_active_steps": p["filter_active_steps"],
+        "steps": p["steps"],
+        "feasible_estimate_cases": p["feasible_estimate_cases"],
+        "cases_per_orders": {k: p["cases_per_orders"][k]
+                             for k in sorted(p["cases_per_orders"], key=int)},
+        "max_tracking_error_m": p["max_tracking_error_m"],
+        "table_build_s": p["table_build_s"],
+        # Per (N, h): controllers built (each builds its tables), mean and max build time (s).
+        "table_builds": {k: {"builds": n, "mean_s": total / n, "max_s": worst}
+                         for k, (n, total, worst) in sorted(p["table_builds"].items())},
+        "run_s": p["run_s"],
         "elapsed_s": elapsed_s,
-        "cases_per_s": len(results) / elapsed_s if elapsed_s > 0 else None,
+        "cases_per_s": p["cases"] / elapsed_s if elapsed_s > 0 else None,
         "workers": workers,
         "scheduler": scheduler,
-        "failures": failures,
+        "failures": [dict(f, reproduce="rrnn.simulate(rrnn.Scenario.from_dict(json.loads("
+                                       "SCENARIO)))") for f in failures],
     }
 
 
 #: Keys of the summary that depend on the machine, not on the cases (left out when two runs'
 #: summaries are compared).
-TIMING_KEYS = ("table_build_s", "run_s", "elapsed_s", "cases_per_s", "workers", "scheduler")
+TIMING_KEYS = ("table_build_s", "table_builds", "run_s", "elapsed_s", "cases_per_s", "workers", "scheduler")
 
 
-def run_local(cases: list, workers: int, on_batch: Optional[Callable[[int], None]] = None) -> list:
-    """Every case's result, on `workers` processes (1: in this process). `on_batch(n)` is called
-    with the number of cases each finished batch held (for a progress bar)."""
-    work = batches(cases)
+def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None]] = None) -> list:
+    """Every task's partial summary, on `workers` processes (1: in this process). `on_batch(n)`
+    is called with the number of cases each finished task held (for a progress bar)."""
     if workers <= 1:
         out = []
-        for b in work:
-            out.extend(run_batch(b))
+        for t in tasks:
+            out.append(run_task(t))
             if on_batch:
-                on_batch(len(b))
+                on_batch(len(t["indices"]))
         return out
     import concurrent.futures
     import multiprocessing
@@ -400,9 +531,9 @@ def run_local(cases: list, workers: int, on_batch: Optional[Callable[[int], None
     context = multiprocessing.get_context("spawn")
     out = []
     with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as ex:
-        futures = {ex.submit(run_batch, b): len(b) for b in work}
+        futures = {ex.submit(run_task, t): len(t["indices"]) for t in tasks}
         for f in concurrent.futures.as_completed(futures):
-            out.extend(f.result())
+            out.append(f.result())
             if on_batch:
                 on_batch(futures[f])
     return out
@@ -420,20 +551,19 @@ def _distributed():
     return distributed
 
 
-def run_dask(cases: list, scheduler, on_batch: Optional[Callable[[int], None]] = None) -> list:
-    """Every case's result on a Dask distributed cluster: `scheduler` is an address
-    ("tcp://host:8786") or a `distributed.Client`. One task per batch; the workers need rrnn
-    installed (same version)."""
+def run_dask(tasks: list, scheduler, on_batch: Optional[Callable[[int], None]] = None) -> list:
+    """Every task's partial summary on a Dask distributed cluster: `scheduler` is an address
+    ("tcp://host:8786") or a `distributed.Client`. The workers need rrnn installed (same
+    version)."""
     distributed = _distributed()
     own = not isinstance(scheduler, distributed.Client)
     client = distributed.Client(scheduler) if own else scheduler
     try:
-        work = batches(cases)
-        futures = client.map(run_batch, work, pure=False)
-        sizes = {f.key: len(b) for f, b in zip(futures, work)}
+        futures = client.map(run_task, tasks, pure=False)
+        sizes = {f.key: len(t["indices"]) for f, t in zip(futures, tasks)}
         out = []
         for f in distributed.as_completed(futures):
-            out.extend(f.result())
+            out.append(f.result())
             if on_batch:
                 on_batch(sizes[f.key])
         return out
@@ -443,21 +573,22 @@ def run_dask(cases: list, scheduler, on_batch: Optional[Callable[[int], None]] =
 
 
 def certify(cases: int, seed: int, workers: Optional[int] = None, scheduler=None,
-            pool: Optional[int] = None, on_batch: Optional[Callable[[int], None]] = None) -> dict:
+            pool: Optional[int] = None, on_batch: Optional[Callable[[int], None]] = None,
+            governor: bool = False) -> dict:
     """Generate `cases` cases from `seed`, run them (locally on `workers` processes, default the
     CPU count, or on the Dask cluster at `scheduler`) and return the summary."""
     if scheduler is not None:
         _distributed()  # the missing extra is reported before any work
-    generated = generate(cases, seed, pool)
+    tasks = plan(cases, seed, pool, governor=governor)
     t0 = time.perf_counter()
     if scheduler is not None:
-        results = run_dask(generated, scheduler, on_batch)
+        results = run_dask(tasks, scheduler, on_batch)
         workers = None
     else:
         workers = (os.cpu_count() or 1) if workers is None else int(workers)
         if workers < 1:
             raise RrnnError(f"workers must be >= 1, got {workers}")
-        results = run_local(generated, workers, on_batch)
+        results = run_local(tasks, workers, on_batch)
     label = None if scheduler is None else _address(scheduler)
     return summarize(results, cases, seed, time.perf_counter() - t0, workers, label)
 

@@ -33,12 +33,16 @@ EXIT_VIOLATION = 1
 @click.option("--pool", type=click.IntRange(min=1), default=None,
               help="Bound sets per (N, h) [default: one per 2500 cases, 1..32]; each costs one "
                    "viability table build per worker that meets it.")
+@click.option("--governor", is_flag=True,
+              help="Keep the reference governor on in every case (strict mode's default); "
+                   "without it the filter alone is certified, since the governor's build costs "
+                   "up to a minute per case.")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON (keys cases, violations, …).")
 @click.option("--quiet", "-q", is_flag=True,
               help="No progress indicator and no text summary (the exit code tells); --json "
                    "still prints.")
-def certify(cases, seed, workers, scheduler, pool, as_json, quiet):
+def certify(cases, seed, workers, scheduler, pool, governor, as_json, quiet):
     """Certify strict mode on CASES random scenarios: every order 0..N of every joint inside its
     bound at every sample (1e-9 relative), no NaN/Inf, finite tracking error. Scenarios: start
     within the limits, offsets up to 0.1 rad, noise on θ, circle / square / line / waypoints of
@@ -56,7 +60,7 @@ def certify(cases, seed, workers, scheduler, pool, as_json, quiet):
     where = f"on {scheduler}" if scheduler else f"on {workers or 'all'} worker(s)"
     summary = progress.run_with_progress(
         lambda: _library("", cert.certify, cases, seed, workers=workers, scheduler=scheduler,
-                         pool=pool, on_batch=on_batch),
+                         pool=pool, on_batch=on_batch, governor=governor),
         f"certifying {cases} cases {where}", progress.enabled(quiet),
         fraction=lambda: done[0] / cases)
     if as_json:

@@ -129,7 +129,7 @@ def test_a_broken_invariant_is_reported_with_a_reproduction_that_violates_again(
     case, broken, result = _violating_non_strict_case()
     assert cert.run_case(case)["ok"]  # the same case in strict mode holds
     assert any("exceeds its bound" in p for p in result["problems"])
-    summary = cert.summarize([cert._slim(result)], 1, 5, 1.0)
+    summary = cert.summarize([cert.accumulate([result])], 1, 5, 1.0)
     assert summary["violations"] == 1
     failure = summary["failures"][0]
     text = cert.scenario_json(failure["scenario"])
@@ -184,7 +184,7 @@ def test_cli_json_has_cases_and_violations_and_exits_0():
 
 def test_cli_text_summary_exits_1_and_prints_a_reproduction_on_a_violation(monkeypatch):
     _, broken, _ = _violating_non_strict_case()
-    monkeypatch.setattr(cert, "generate", lambda cases, seed, pool=None: [broken])
+    monkeypatch.setattr(cert, "generate_indices", lambda indices, seed, pool, governor=False: [broken])
     r = CliRunner().invoke(certify, ["--cases", "1", "--workers", "1"])
     assert r.exit_code == EXIT_VIOLATION, r.output
     assert "violations: 1" in r.output
