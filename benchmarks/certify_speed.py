@@ -18,7 +18,6 @@ minute or two.
 from __future__ import annotations
 
 import argparse
-import collections
 import json
 import os
 import platform
@@ -28,7 +27,7 @@ import time
 from rrnn import certify as cert
 
 
-def _run(mode: str, cases: list):
+def _run(mode: str, tasks: list):
     t0 = time.perf_counter()
     if mode == "dask":
         import distributed
@@ -37,9 +36,9 @@ def _run(mode: str, cases: list):
                 distributed.Client(cluster) as client:
             client.run(lambda: None)  # workers up before the clock starts
             t0 = time.perf_counter()
-            results = cert.run_dask(cases, client)
+            results = cert.run_dask(tasks, client)
     else:
-        results = cert.run_local(cases, int(mode))
+        results = cert.run_local(tasks, int(mode))
     return results, time.perf_counter() - t0
 
 
@@ -51,16 +50,16 @@ def main() -> int:
     ap.add_argument("--json", action="store_true", help="also print the rows as JSON")
     args = ap.parse_args()
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
-    cases = cert.generate(args.cases, args.seed)
-    dt_of = {c["index"]: c["scenario"]["dt"] for c in cases}
-    rows, summaries, builds = [], {}, collections.defaultdict(list)
+    tasks = cert.plan(args.cases, args.seed)
+    rows, summaries, builds = [], {}, {}
     for mode in modes:
-        results, elapsed = _run(mode, cases)
-        s = cert.summarize(results, args.cases, args.seed, elapsed)
+        partials, elapsed = _run(mode, tasks)
+        s = cert.summarize(partials, args.cases, args.seed, elapsed)
         summaries[mode] = {k: v for k, v in s.items() if k not in cert.TIMING_KEYS}
-        for r in results:
-            if r["build_s"] > 0:
-                builds[(r["orders"], dt_of[r["index"]])].append(r["build_s"])
+        for key, b in s["table_builds"].items():
+            n, mean, worst = builds.get(key, (0, 0.0, 0.0))
+            builds[key] = (n + b["builds"], (mean * n + b["mean_s"] * b["builds"])
+                           / (n + b["builds"]), max(worst, b["max_s"]))
         rows.append({"mode": mode, "cases": s["cases"], "elapsed_s": elapsed,
                      "cases_per_s": s["cases"] / elapsed, "violations": s["violations"],
                      "table_build_share": s["table_build_s"] / max(s["run_s"], 1e-12)})
@@ -70,7 +69,7 @@ def main() -> int:
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     print(f"rrnn certify throughput: {args.cases} cases, seed {args.seed}, pool "
           f"{cert.pool_size(args.cases)} bound sets per (N, h); {platform.processor() or '?'}, "
-          f"{os.cpu_count()} CPUs, load {load[0]:.1f}" if load else "")
+          f"{os.cpu_count()} CPUs" + (f", load {load[0]:.1f}" if load else ""))
     print(f"every mode gave the same summary: {same}")
     print("| mode | cases/s | ratio to " + baseline + " | elapsed (s) | table builds / case work "
           "| violations |")
@@ -81,15 +80,15 @@ def main() -> int:
         print(f"| {name} | {r['cases_per_s']:.1f} | {r['cases_per_s'] / base:.2f} | "
               f"{r['elapsed_s']:.1f} | {r['table_build_share'] * 100:.1f} % | "
               f"{r['violations']} |")
-    print("\nviability table build per controller (7 joints, one table), s: median / max "
-          "(builds)")
+    print("\nviability table build per controller (7 joints, one table), s: mean / max "
+          "(builds, all modes)")
     print("| N | " + " | ".join(f"h = {h * 1e3:g} ms" for h in cert.STEPS_S) + " |")
     print("|---|" + "---:|" * len(cert.STEPS_S))
     for n in cert.ORDERS:
         cells = []
         for h in cert.STEPS_S:
-            t = sorted(builds.get((n, h), []))
-            cells.append(f"{t[len(t) // 2]:.3f} / {t[-1]:.3f} ({len(t)})" if t else "–")
+            b = builds.get(f"N={n} h={h * 1e3:g}ms")
+            cells.append(f"{b[1]:.3f} / {b[2]:.3f} ({b[0]})" if b else "–")
         print(f"| {n} | " + " | ".join(cells) + " |")
     if args.json:
         print(json.dumps({"rows": rows, "same_summary": same}, indent=2))
