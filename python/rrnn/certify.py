@@ -512,7 +512,8 @@ def summarize(partials: Iterable[dict], cases: int, seed: int, elapsed_s: float,
 
 #: Keys of the summary that depend on the machine, not on the cases (left out when two runs'
 #: summaries are compared).
-TIMING_KEYS = ("table_build_s", "table_builds", "run_s", "elapsed_s", "cases_per_s", "workers", "scheduler")
+TIMING_KEYS = ("table_build_s", "table_builds", "run_s", "elapsed_s", "cases_per_s", "workers",
+               "scheduler")
 
 
 def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None]] = None) -> list:

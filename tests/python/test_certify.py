@@ -184,7 +184,8 @@ def test_cli_json_has_cases_and_violations_and_exits_0():
 
 def test_cli_text_summary_exits_1_and_prints_a_reproduction_on_a_violation(monkeypatch):
     _, broken, _ = _violating_non_strict_case()
-    monkeypatch.setattr(cert, "generate_indices", lambda indices, seed, pool, governor=False: [broken])
+    monkeypatch.setattr(cert, "generate_indices",
+                        lambda indices, seed, pool, governor=False: [broken])
     r = CliRunner().invoke(certify, ["--cases", "1", "--workers", "1"])
     assert r.exit_code == EXIT_VIOLATION, r.output
     assert "violations: 1" in r.output
