@@ -7,8 +7,9 @@
 //   BM_FilterInactive7     7 filter() calls, nominal deep inside (the pass-through path)
 //   BM_FilterActive7       7 filter() calls + chain steps, nominal bang-bang ±2 b_N, so the joints
 //                          ride the boundary of the viable set (counter: clamped fraction)
-//   BM_FilterWorstStep7    the same drive, timing every 7-joint step: counters worst_us, and the
-//                          most rows + nodes one joint visited
+//   BM_FilterWorstStep7    the same drive, timing every 7-joint step: counters worst_us (clock),
+//                          the most rows + nodes one joint / one step visited, and the time of
+//                          that step (most_visited_step_us: the worst step by work)
 //   BM_TableBuild/N        build() of the table for N = 3, 5, 8 at 1 ms (counters: bytes, rows)
 //   BM_TableLoad           load() of the N = 5 table from a file, as the disk cache does
 #include <benchmark/benchmark.h>
@@ -133,6 +134,7 @@ double thread_cpu_us() {
 void BM_FilterWorstStep7(benchmark::State& state) {
   Arm arm(0.25);
   long i = 0, most_visited = 0, most_visited_step = 0, brakes = 0;
+  double most_work_us = 0;  // thread CPU time of the step with the most visits
   std::vector<double> times;
   times.reserve(static_cast<std::size_t>(state.max_iterations));
   for (auto _ : state) {
@@ -148,6 +150,7 @@ void BM_FilterWorstStep7(benchmark::State& state) {
       arm.integrate(j, u);
     }
     times.push_back(thread_cpu_us() - t0);
+    if (visited > most_visited_step) most_work_us = times.back();
     most_visited_step = std::max(most_visited_step, visited);
     ++i;
   }
@@ -162,6 +165,7 @@ void BM_FilterWorstStep7(benchmark::State& state) {
   state.counters["p99.9_us"] = quantile(0.999);
   state.counters["most_visited_joint"] = double(most_visited);
   state.counters["most_visited_step"] = double(most_visited_step);
+  state.counters["most_visited_step_us"] = most_work_us;
   state.counters["brakes"] = double(brakes);
 }
 BENCHMARK(BM_FilterWorstStep7)->Iterations(120000);
