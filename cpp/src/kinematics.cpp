@@ -3,6 +3,8 @@
 #include <math.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <string>
 
 #include "rrnn/error.hpp"
@@ -61,16 +63,67 @@ Eigen::Matrix3d z_to(const Eigen::Vector3d& a) {
   return Q;
 }
 
-// One libm call for both: GCC fuses sin and cos of one argument by itself, but not once the loop
-// that stores them is unrolled.
-inline void sin_cos(double x, double& s, double& c) {
+}  // namespace
+
+// Below |x| = 1e5 rad: Cody–Waite reduction by π/2 in two parts (fdlibm's __rem_pio2 medium
+// case: fn·pio2_1 is exact for |fn| < 2^20, so r has an absolute error of ~1e-16 whatever x) and
+// fdlibm's degree-13/14 kernels on |r| ≤ π/4 (their Remez error is below 2^-58). The loop
+// has no call and no branch, so the angles' evaluations overlap and vectorise, where one libm
+// call per joint cost a third of a control step. Anything else (huge, inf, NaN) goes to libm.
+void sin_cos(const double* x, int n, double* s, double* c) noexcept {
+  constexpr double kToInt = 6755399441055744.0;   // 1.5 · 2^52: adding it rounds to an integer
+  constexpr double kInvPio2 = 6.36619772367581382433e-01;  // 2/π
+  constexpr double kPio2Hi = 1.57079632673412561417e+00;   // first 33 bits of π/2
+  constexpr double kPio2Lo = 6.07710050650619224932e-11;   // π/2 − kPio2Hi
+  constexpr double S1 = -1.66666666666666324348e-01, S2 = 8.33333333332248946124e-03,
+                   S3 = -1.98412698298579493134e-04, S4 = 2.75573137070700676789e-06,
+                   S5 = -2.50507602534068634195e-08, S6 = 1.58969099521155010221e-10;
+  constexpr double C1 = 4.16666666666666019037e-02, C2 = -1.38888888888741095749e-03,
+                   C3 = 2.48015872894767294178e-05, C4 = -2.75573143513906633035e-07,
+                   C5 = 2.08757232129817482790e-09, C6 = -1.13596475577881948265e-11;
+  bool wide = false;
+  for (int j = 0; j < n; ++j) wide |= !(std::abs(x[j]) < 1e5);
+  if (wide) {
+    for (int j = 0; j < n; ++j) {
 #if defined(__GLIBC__)
-  ::sincos(x, &s, &c);
+      ::sincos(x[j], &s[j], &c[j]);
 #else
-  s = std::sin(x);
-  c = std::cos(x);
+      s[j] = std::sin(x[j]);
+      c[j] = std::cos(x[j]);
 #endif
+    }
+    return;
+  }
+  for (int j = 0; j < n; ++j) {
+    const double t = x[j] * kInvPio2 + kToInt;
+    const double fn = t - kToInt;
+    // t's low mantissa bits are the integer fn in two's complement: its quadrant bits.
+    std::uint64_t k;
+    std::memcpy(&k, &t, sizeof k);
+    const double r = (x[j] - fn * kPio2Hi) - fn * kPio2Lo;
+    const double z = r * r, w = z * z;
+    const double ps = S2 + z * (S3 + z * S4) + z * w * (S5 + z * S6);
+    const double sr = r + z * r * (S1 + z * ps);
+    const double pc = z * (C1 + z * (C2 + z * C3)) + w * w * (C4 + z * (C5 + z * C6));
+    const double hz = 0.5 * z, one_minus = 1.0 - hz;
+    const double cr = one_minus + (((1.0 - one_minus) - hz) + z * pc);
+    // Quadrant k mod 4: (sin, cos) = (s, c), (c, −s), (−s, −c), (−c, s), by bit masks and sign
+    // flips: the quadrants of successive joints are unpredictable, and a branch on each
+    // mispredicted often enough to cost more than the polynomials.
+    std::uint64_t bs, bc;
+    std::memcpy(&bs, &sr, sizeof bs);
+    std::memcpy(&bc, &cr, sizeof bc);
+    const std::uint64_t swap = 0 - (k & 1);
+    std::uint64_t out_s = (bc & swap) | (bs & ~swap);
+    std::uint64_t out_c = (bs & swap) | (bc & ~swap);
+    out_s ^= (k & 2) << 62;
+    out_c ^= ((k + 1) & 2) << 62;
+    std::memcpy(&s[j], &out_s, sizeof out_s);
+    std::memcpy(&c[j], &out_c, sizeof out_c);
+  }
 }
+
+namespace {
 
 template <int N>
 class FixedChainKernel final : public ChainKernel {
@@ -121,30 +174,46 @@ class FixedChainKernel final : public ChainKernel {
   template <bool kStore>
   void run(const double* q, Eigen::Matrix3d* R_out, Eigen::Vector3d& p) {
     const int n = N == Eigen::Dynamic ? n_ : N;
-    // All sines and cosines first: the libm calls clobber every vector register, so making them
-    // inside the chain product would spill R and o around each one.
-    for (int j = 0; j < n; ++j) sin_cos(q[j], sin_[j], cos_[j]);
-    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
-    Eigen::Vector3d o = Eigen::Vector3d::Zero();
+    // All sines and cosines first, in one batch (sin_cos): independent of the chain product, so
+    // they overlap, and a libm fallback would not spill R and o.
+    sin_cos(q, n, sin_.data(), cos_.data());
+    // R (column-major) and o in plain scalars: Eigen's fixed 3×3 product mixes 8- and 16-byte
+    // stores and loads of its temporary, and the failed store-to-load forwarding stalled every
+    // joint for longer than its arithmetic takes.
+    double R[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+    double o[3] = {0, 0, 0};
     for (int j = 0; j < n; ++j) {
       const ZJoint& jt = joints_[j];
-      o.noalias() += R * jt.b;
-      const Eigen::Matrix3d Rj = R * jt.A;
-      R = Rj;
+      const double* A = jt.A.data();
+      for (int r = 0; r < 3; ++r) o[r] += R[r] * jt.b(0) + R[3 + r] * jt.b(1) + R[6 + r] * jt.b(2);
+      double T[9];  // R A
+      for (int col = 0; col < 3; ++col) {
+        for (int r = 0; r < 3; ++r) {
+          T[3 * col + r] = R[r] * A[3 * col] + R[3 + r] * A[3 * col + 1] + R[6 + r] * A[3 * col + 2];
+        }
+      }
       if (jt.prismatic) {
-        o.noalias() += q[j] * R.col(2);
+        for (int i = 0; i < 9; ++i) R[i] = T[i];
+        for (int r = 0; r < 3; ++r) o[r] += q[j] * R[6 + r];
       } else {
         const double c = cos_[j], s = sin_[j];
-        R.col(0) = c * Rj.col(0) + s * Rj.col(1);
-        R.col(1) = c * Rj.col(1) - s * Rj.col(0);
+        for (int r = 0; r < 3; ++r) {
+          R[r] = c * T[r] + s * T[3 + r];
+          R[3 + r] = c * T[3 + r] - s * T[r];
+          R[6 + r] = T[6 + r];
+        }
       }
       if (kStore) {
-        z_.col(j) = R.col(2);
-        o_.col(j) = o;
+        for (int r = 0; r < 3; ++r) {
+          z_(r, j) = R[6 + r];
+          o_(r, j) = o[r];
+        }
       }
     }
-    p = o + R * tip_b_;
-    if (R_out) R_out->noalias() = R * tip_A_;
+    const Eigen::Map<const Eigen::Matrix3d> Rm(R);
+    const Eigen::Map<const Eigen::Vector3d> om(o);
+    p = om + Rm * tip_b_;
+    if (R_out) R_out->noalias() = Rm * tip_A_;
   }
 
   int n_;

@@ -14,6 +14,10 @@ using Matrix6Xd = Eigen::Matrix<double, 6, Eigen::Dynamic>;
 
 namespace detail {
 class ChainKernel;
+/// sin x[j] and cos x[j] (j < n) into s[j], c[j], without a libm call per angle for |x| < 1e5
+/// rad: absolute error within a few 1e-16 of the exact values (libm beyond that, and for inf or
+/// NaN). What the kinematics kernels evaluate the joint angles with; exposed for its test.
+void sin_cos(const double* x, int n, double* s, double* c) noexcept;
 }
 
 /// Which forward-kinematics kernel a `Kinematics` workspace runs. kAuto picks a kernel compiled
