@@ -32,7 +32,7 @@ def _run(mode: str, tasks: list):
     if mode == "dask":
         import distributed
         with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=None) as cluster, \
+                                      dashboard_address=":0") as cluster, \
                 distributed.Client(cluster) as client:
             client.run(lambda: None)  # workers up before the clock starts
             t0 = time.perf_counter()

@@ -164,7 +164,7 @@ def test_a_dask_local_cluster_gives_the_summary_of_the_local_pool():
     distributed = pytest.importorskip("distributed")
     local = cert.certify(120, 8, workers=2)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=None) as cluster, \
+                                  dashboard_address=":0") as cluster, \
             distributed.Client(cluster) as client:
         remote = cert.certify(120, 8, scheduler=client)
     assert remote["scheduler"].startswith(("inproc://", "tcp://"))
