@@ -241,13 +241,29 @@ bool IkReference::expand(const Eigen::VectorXd& theta, const Eigen::Ref<const Ei
     Eigen::Matrix3Xd& jac = jac_[m];
     for (int j = 0; j < n_; ++j) {
       const int base = j * s;
-      lever_[base + m] = tip_series_[m] - origin_[base + m];
+      // Scalar cross products on a lever kept in registers: Eigen's vectorised cross reads the
+      // lever just stored with a 16-byte load straddling two stores, which cannot be forwarded
+      // and stalled every column.
+      const double* t = tip_series_[m].data();
+      const double* o = origin_[base + m].data();
+      const double l0 = t[0] - o[0], l1 = t[1] - o[1], l2 = t[2] - o[2];
+      lever_[base + m] = Eigen::Vector3d(l0, l1, l2);
       if (prismatic_[j]) {
         jac.col(j) = axis_[base + m];
       } else {
-        Eigen::Vector3d col = axis_[base].cross(lever_[base + m]);
-        for (int i = 1; i <= m; ++i) col += axis_[base + i].cross(lever_[base + m - i]);
-        jac.col(j) = col;
+        const double* z = axis_[base].data();
+        double c0 = z[1] * l2 - z[2] * l1, c1 = z[2] * l0 - z[0] * l2, c2 = z[0] * l1 - z[1] * l0;
+        for (int i = 1; i <= m; ++i) {
+          const double* zi = axis_[base + i].data();
+          const double* li = lever_[base + m - i].data();
+          c0 += zi[1] * li[2] - zi[2] * li[1];
+          c1 += zi[2] * li[0] - zi[0] * li[2];
+          c2 += zi[0] * li[1] - zi[1] * li[0];
+        }
+        double* col = jac.col(j).data();
+        col[0] = c0;
+        col[1] = c1;
+        col[2] = c2;
       }
     }
 
