@@ -10,6 +10,7 @@
 #include "rrnn/error.hpp"
 #include "rrnn/reference.hpp"
 #include "rrnn/simulator.hpp"
+#include "rrnn/viability.hpp"
 
 namespace rrnn {
 namespace {
@@ -51,52 +52,77 @@ void subset_sums(const std::vector<double>& widths, std::vector<double>& shift,
 }
 
 /// The joint reference of the path at its own timing, sampled every dt: row-major
-/// [sample][order 1..N][joint], and what one needs to check a re-timing against the bounds.
+/// [sample][order 0..N][joint], and what one needs to check a re-timing against the bounds.
 struct Profile {
   int orders = 0, n = 0;
   double dt = 0;
   long samples = 0;
   std::vector<double> values;
   Eigen::MatrixXd bound;  // N × n: share · min(−lower, upper) of orders 1..N (inf: none)
+  // Per joint, the strict filter's viable sets (empty: not checked).
+  std::vector<std::shared_ptr<const ViabilityTable>> tables;
 
-  const double* at(double s, long first, long last) const {
-    long i = std::lround(s / dt);
-    i = std::clamp(i, first, last);
-    return values.data() + static_cast<std::size_t>(i) * orders * n;
+  std::size_t stride() const { return static_cast<std::size_t>(orders + 1) * n; }
+  /// Row of order k (0..N) of sample i.
+  const double* row(long i, int k) const { return values.data() + i * stride() + k * n; }
+  long index(double s, long first, long last) const {
+    return std::clamp(std::lround(s / dt), first, last);
   }
 };
 
+/// Margin of the viability check: the reference's derivatives, scaled up by this, must still
+/// lie in a viable set, so that the tracking state (within ~1e-9 of it) leaves the filter idle.
+constexpr double kViableMargin = 1.02;
+
+/// Partial Bell polynomials B_{k,l}(s', s'', …), k, l = 0..N, from x[k] = s^(k), by
+/// B_{k,l} = Σ_m C(k−1, m−1) x_m B_{k−m,l−1}.
+void bell_table(const double* x, int N, double bell[kMaxK + 2][kMaxK + 2]) {
+  for (int k = 0; k <= N; ++k)
+    for (int l = 0; l <= N; ++l) bell[k][l] = 0;
+  bell[0][0] = 1;
+  for (int k = 1; k <= N; ++k) {
+    for (int l = 1; l <= k; ++l) {
+      double sum = 0, binom = 1;  // C(k−1, m−1)
+      for (int m = 1; m <= k - l + 1; ++m) {
+        sum += binom * x[m] * bell[k - m][l - 1];
+        binom = binom * (k - m) / m;
+      }
+      bell[k][l] = sum;
+    }
+  }
+}
+
+/// θ_d^(k) of joint j at a sample: Σ_l θ_p^(l)(s) B_{k,l} (Faà di Bruno), k ≥ 1.
+double composed(const Profile& prof, long i, int j, int k, double bell[kMaxK + 2][kMaxK + 2]) {
+  double v = 0;
+  for (int l = 1; l <= k; ++l) v += prof.row(i, l)[j] * bell[k][l];
+  return v;
+}
+
 /// Largest |θ_d^(k)| / (share b_k) over the given s-samples of a ramp, k = 1..N, into ratio.
-/// sd[i*(N+1) + k] = s^(k) at sample i.
+/// sd[i*(N+1) + k] = s^(k) at sample i. With `viable`, a sample whose reference state (scaled
+/// by kViableMargin) is outside every viable set of some joint counts as infinitely bad.
 double check_samples(const Profile& prof, const std::vector<double>& sd, int count, long first,
-                     long last, double* ratio) {
+                     long last, double* ratio, bool viable) {
   const int N = prof.orders;
   double bell[kMaxK + 2][kMaxK + 2];
   double worst = 0;
+  double x[kMaxK + 1];
   for (int i = 0; i < count; ++i) {
-    const double* x = &sd[static_cast<std::size_t>(i) * (N + 1)];  // x[k] = s^(k)
-    // Partial Bell polynomials B_{k,l}(s', s'', …) by B_{k,l} = Σ_m C(k−1, m−1) x_m B_{k−m,l−1}.
-    for (int k = 0; k <= N; ++k)
-      for (int l = 0; l <= N; ++l) bell[k][l] = 0;
-    bell[0][0] = 1;
-    for (int k = 1; k <= N; ++k) {
-      for (int l = 1; l <= k; ++l) {
-        double sum = 0, binom = 1;  // C(k−1, m−1)
-        for (int m = 1; m <= k - l + 1; ++m) {
-          sum += binom * x[m] * bell[k - m][l - 1];
-          binom = binom * (k - m) / m;
-        }
-        bell[k][l] = sum;
-      }
-    }
-    const double* q = prof.at(x[0], first, last);
-    for (int k = 1; k <= N; ++k) {
-      for (int j = 0; j < prof.n; ++j) {
-        double v = 0;
-        for (int l = 1; l <= k; ++l) v += q[(l - 1) * prof.n + j] * bell[k][l];
+    const double* sk = &sd[static_cast<std::size_t>(i) * (N + 1)];  // sk[k] = s^(k)
+    bell_table(sk, N, bell);
+    const long at = prof.index(sk[0], first, last);
+    for (int j = 0; j < prof.n; ++j) {
+      for (int k = 1; k <= N; ++k) {
+        const double v = composed(prof, at, j, k, bell);
+        if (k < N) x[k] = kViableMargin * v;
         const double r = std::abs(v) / prof.bound(k - 1, j);
-        if (r > ratio[k - 1]) ratio[k - 1] = r;
+        if (ratio && r > ratio[k - 1]) ratio[k - 1] = r;
         if (r > worst) worst = r;
+      }
+      if (viable && !prof.tables.empty()) {
+        x[0] = prof.row(at, 0)[j];
+        if (!prof.tables[j]->contains(x)) return std::numeric_limits<double>::infinity();
       }
     }
   }
@@ -108,7 +134,8 @@ double check_samples(const Profile& prof, const std::vector<double>& sd, int cou
 std::string GovernorConfig::to_string() const {
   std::ostringstream out;
   out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
-      << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain) << " 1/s)";
+      << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain)
+      << " 1/s, viable=" << (viable ? "true" : "false") << ")";
   return out.str();
 }
 
@@ -134,7 +161,7 @@ class RampDesigner {
 
   /// Checks a ramp 0 → v (up = true: starting at s_anchor; else landing at s_anchor).
   double check(const std::vector<double>& widths, double v, double s_anchor, bool up,
-               double* ratio) {
+               double* ratio, bool viable = false) {
     const int N = prof_.orders;
     subset_sums(widths, shift_, sign_);
     double product = 1, duration = 0;
@@ -158,11 +185,7 @@ class RampDesigner {
         for (int k = 1; k <= N; ++k) x[k] = ((k % 2) ? 1.0 : -1.0) * scale * g[N + 1 - k];
       }
     }
-    double local[kMaxK] = {0};
-    const double worst = check_samples(prof_, sd_, count, first_, last_, local);
-    if (ratio)
-      for (int k = 0; k < N; ++k) ratio[k] = std::max(ratio[k], local[k]);
-    return worst;
+    return check_samples(prof_, sd_, count, first_, last_, ratio, viable);
   }
 
   /// Shortest widths found for a ramp to speed v.
@@ -225,6 +248,15 @@ class RampDesigner {
       }
     }
     if (best.empty()) return best;
+    auto slower = [&](std::vector<double> w) {
+      // The viable sets are checked last (they cost most): a ramp that leaves them is
+      // stretched until it stays inside.
+      for (int tries = 0; tries < 60; ++tries) {
+        if (check(w, v, s_anchor, up, nullptr, true) <= 1.0) return w;
+        for (int i = 0; i < free; ++i) w[i] *= 1.1;
+      }
+      return std::vector<double>{};
+    };
     // Refinement: shrink one box at a time while the ramp still fits.
     for (double f : {0.8, 0.9, 0.95}) {
       for (int i = 0; i < free; ++i) {
@@ -236,7 +268,7 @@ class RampDesigner {
         }
       }
     }
-    return best;
+    return slower(best);
   }
 
  private:
@@ -296,7 +328,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   reference.reset(q0);
   const double T = path_.duration();
   prof.samples = static_cast<long>(std::floor(T / dt_ + 1e-9)) + 1;
-  prof.values.resize(static_cast<std::size_t>(prof.samples) * N * n);
+  prof.values.resize(static_cast<std::size_t>(prof.samples) * prof.stride());
   Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(N, n);
   for (long i = 0; i < prof.samples; ++i) {
     const double t = i * dt_;
@@ -306,11 +338,11 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
                   fmt(t) + " s: " + rrnn::to_string(r) + " (a singular configuration on the path?)");
     }
     const Eigen::MatrixXd& d = reference.derivatives();
-    double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
-    for (int k = 1; k <= N; ++k) {
+    double* row = prof.values.data() + static_cast<std::size_t>(i) * prof.stride();
+    for (int k = 0; k <= N; ++k) {
       for (int j = 0; j < n; ++j) {
-        row[(k - 1) * n + j] = d(k, j);
-        peak(k - 1, j) = std::max(peak(k - 1, j), std::abs(d(k, j)));
+        row[k * n + j] = d(k, j);
+        if (k > 0) peak(k - 1, j) = std::max(peak(k - 1, j), std::abs(d(k, j)));
       }
     }
   }
@@ -332,6 +364,12 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     return;
   }
   planned_shares_.setZero();
+  if (config_.viable) {
+    for (int j = 0; j < n; ++j) {
+      prof.tables.push_back(
+          viability_table(ViabilityBounds::from_limits(limits, j, dt_, N)));
+    }
+  }
 
   const std::vector<double> rests = path_.rest_times();
   double t_wall = 0;
@@ -348,16 +386,34 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     // Cruise: v^k |θ_p^(k)| ≤ share b_k over the piece.
     double v_max = 1.0;
     for (long i = first; i <= last; ++i) {
-      const double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
       for (int k = 1; k <= N; ++k) {
         for (int j = 0; j < n; ++j) {
-          const double q = std::abs(row[(k - 1) * n + j]);
+          const double q = std::abs(prof.row(i, k)[j]);
           if (q > 0) v_max = std::min(v_max, std::pow(prof.bound(k - 1, j) / q, 1.0 / k));
         }
       }
     }
     // A little below the cruise limit, so that a ramp ending at v has room for s̈, s⃛, ….
     double v = v_max < 1.0 ? 0.97 * v_max : 1.0;
+    // The cruise's reference states must lie in the viable sets too (every 10th sample: the
+    // states change little in 10 steps, and the margin covers that).
+    auto cruise_viable = [&](double speed) {
+      if (prof.tables.empty()) return true;
+      double x[kMaxK + 1];
+      for (long i = first; i <= last; i += 10) {
+        for (int j = 0; j < n; ++j) {
+          x[0] = prof.row(i, 0)[j];
+          double vk = 1;
+          for (int k = 1; k < N; ++k) {
+            vk *= speed;
+            x[k] = kViableMargin * prof.row(i, k)[j] * vk;
+          }
+          if (!prof.tables[j]->contains(x)) return false;
+        }
+      }
+      return true;
+    };
+    for (int tries = 0; tries < 60 && !cruise_viable(v); ++tries) v *= 0.95;
     RampDesigner designer(prof, config_, first, last);
     auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down) {
       up = designer.design(speed, piece.s_begin, true);
@@ -402,11 +458,10 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     designer.check(up, v, piece.s_begin, true, ratio);
     designer.check(down, v, piece.s_end, false, ratio);
     for (long i = first; i <= last; ++i) {
-      const double* row = prof.values.data() + static_cast<std::size_t>(i) * N * n;
       for (int k = 1; k <= N; ++k) {
         for (int j = 0; j < n; ++j) {
-          ratio[k - 1] = std::max(ratio[k - 1], std::abs(row[(k - 1) * n + j]) *
-                                                    std::pow(v, k) / prof.bound(k - 1, j));
+          ratio[k - 1] = std::max(ratio[k - 1], std::abs(prof.row(i, k)[j]) * std::pow(v, k) /
+                                                    prof.bound(k - 1, j));
         }
       }
     }

@@ -21,11 +21,15 @@ struct GovernorConfig {
   double share = 0.8;
   /// s: the smallest box of a speed ramp. The last box sets only θ_d^(N+1), which no bound
   /// limits, so it is short; ≥ one control step.
-  double min_box = 2e-3;
+  double min_box = 0.05;
   /// Samples per ramp at which the composed joint reference is checked against share · b_k.
   int check_samples = 400;
   /// K_r (1/s) of the IK that profiles the path (that of the controller's joint reference).
   double ik_gain = 1.0;
+  /// Keep every joint's reference state (derivatives scaled by 1.02) inside the strict filter's
+  /// viable sets (viability_table of the same bounds, N and dt), so that the filter stays idle
+  /// while the cascade tracks: the sets are an inner approximation, smaller than the bound box.
+  bool viable = true;
   std::string to_string() const;  ///< paste-able, round-trip precision
 };
 
