@@ -467,13 +467,60 @@ def robot_of(trace):
 
 
 def sample_stride(trace, rate_hz: Optional[float]) -> int:
-    """Every stride-th sample of the trace is logged; rate_hz None = every sample."""
+    """Every stride-th sample of the trace is logged; rate_hz None = every sample. See
+    check_log_rate for the rates accepted."""
     if rate_hz is None:
         return 1
+    t = trace.t
+    span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    return check_log_rate(rate_hz, sample_period(trace), span)
+
+
+#: Relative round-off allowed when a rate divides the sample rate: the sample spacing is a
+#: median of differences of times up to ~1e5 s, exact to ~1e-11 relative.
+_RATE_RTOL = 1e-9
+
+
+def check_log_rate(rate_hz, sample_period_s: float, span_s: float) -> int:
+    """The stride (samples per logged sample) of logging rate `rate_hz` (Hz) for a trace sampled
+    every `sample_period_s` s over `span_s` s (first to last sample), or RrnnError.
+
+    A rate is accepted when it is the sample rate 1/sample_period_s divided by a whole number k
+    (within round-off) and at least one logged interval fits in the run (k · sample_period_s ≤
+    span_s), so the log holds two samples or more and its timestamps keep the trace's spacing.
+    Anything else would have to be rounded to a different rate, which the log would then not
+    say: it is refused, with the nearest rates that are exact. A run of one sample (span 0) logs
+    that sample at any rate. Usable before a run: sample_period_s = record_every · dt,
+    span_s = the duration."""
     if isinstance(rate_hz, bool) or not (isinstance(rate_hz, (int, float))
                                          and math.isfinite(rate_hz) and rate_hz > 0):
         raise _core.RrnnError(f"rate_hz (Hz) must be a finite number > 0, got {rate_hz!r}")
-    return max(1, round(1.0 / (rate_hz * sample_period(trace))))
+    if not (span_s > 0):
+        return 1
+    if not (math.isfinite(sample_period_s) and sample_period_s > 0):
+        raise _core.RrnnError(f"cannot log at rate_hz (--log-rate) {rate_hz:.6g} Hz: the "
+                              f"trace's sample spacing is {sample_period_s!r} s, not > 0")
+    sample_rate = 1.0 / sample_period_s
+    most = max(1, math.floor(span_s / sample_period_s * (1.0 + _RATE_RTOL)))  # largest k
+    name = f"rate_hz (--log-rate) {rate_hz:.6g} Hz"
+    valid = (f"the valid rates are {sample_rate:.6g} Hz / k for a whole k from 1 to {most} "
+             f"({sample_rate:.6g} down to {sample_rate / most:.6g} Hz), or none to log every "
+             "sample")
+    ratio = sample_rate / rate_hz  # inf for a rate below ~1e-308 Hz: refused as too low
+    if ratio < 1.0 - _RATE_RTOL:
+        raise _core.RrnnError(f"{name} is above the run's sample rate of {sample_rate:.6g} Hz: "
+                              f"{valid}")
+    if ratio > most * (1.0 + _RATE_RTOL):
+        raise _core.RrnnError(f"{name} is below one logged interval in the {span_s:.6g} s "
+                              f"run: {valid}")
+    stride = max(1, round(ratio))
+    if abs(ratio - stride) > _RATE_RTOL * ratio:
+        nearest = [f"{sample_rate / k:.6g} Hz (k = {k})"
+                   for k in (math.floor(ratio), math.ceil(ratio)) if 1 <= k <= most]
+        raise _core.RrnnError(f"{name} is not {sample_rate:.6g} Hz divided by a whole number k "
+                              f"({sample_rate:.6g} / {rate_hz:.6g} = {ratio:.6g}): the nearest "
+                              f"valid rates are {' and '.join(nearest)}")
+    return stride
 
 
 def sample_period(trace) -> float:

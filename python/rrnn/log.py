@@ -51,9 +51,12 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
     """Write `trace` as an MCAP log at `path` and return the path.
 
     rate_hz: logging rate (Hz) of /joint_state and /tool. None = every sample of the trace.
-    Otherwise every round(1 / (rate_hz · Δt))-th sample is kept, Δt being the trace's sample
-    spacing (s); a rate above the sample rate keeps every sample. /tf is decimated further, to
-    at most rrnn.foxglove.TF_MAX_RATE_HZ. `read` reproduces the trace at the logged rate.
+    Otherwise every k-th sample is kept, k = 1 / (rate_hz · Δt), Δt being the trace's sample
+    spacing (s): the rate must be the sample rate 1/Δt divided by a whole number k, and k · Δt
+    at most the run's span, so two samples or more are logged (rrnn.foxglove.check_log_rate;
+    any other rate is refused with the nearest exact ones rather than silently rounded). /tf is
+    decimated further, to at most rrnn.foxglove.TF_MAX_RATE_HZ. `read` reproduces the trace at
+    the logged rate.
 
     progress: called with the fraction (0..1) of the messages written, about every 1000
     messages, and with 1.0 once the file is in place.

@@ -221,9 +221,15 @@ CASES = [
     # --- no command, a warning from a dependency next to an error
     ([], "pipe", "rrnn: error: missing command"),
     (["simulate", "--size", "1e308"], "pipe", "beyond the arm's reach"),
-    (["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"], "pipe", "--log-rate",
-     xfail("rrnn.foxglove.sample_stride: a rate far below one sample per run raises "
-           "IndexError (a non-integer stride) instead of an RrnnError")),
+    # --- logging rates no whole number of samples gives (the QUICK run samples at 1 kHz)
+    (["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"], "pipe",
+     "(--log-rate) 1e-300 Hz is below one logged interval"),
+    (["simulate", *QUICK, "--log-rate", "1e300", "--out", "x.mcap"], "pipe",
+     "(--log-rate) 1e+300 Hz is above the run's sample rate of 1000 Hz"),
+    (["simulate", *QUICK, "--log-rate", "1001", "--out", "x.mcap"], "pipe",
+     "(--log-rate) 1001 Hz is above the run's sample rate of 1000 Hz"),
+    (["simulate", *QUICK, "--log-rate", "300", "--out", "x.mcap"], "pipe",
+     "(--log-rate) 300 Hz is not 1000 Hz divided by a whole number k"),
 ]
 
 

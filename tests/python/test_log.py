@@ -33,7 +33,10 @@ README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 @pytest.fixture(scope="module")
 def circle():
-    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=2.0, method="rrnn", orders=5))
+    # governor=False: the path's own timing, so the run is 2 s (2000 samples at 1 kHz); the
+    # governor would stretch a circle this fast to ~24 s, which only makes these tests slower.
+    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=2.0, method="rrnn", orders=5,
+                                              governor=False))
 
 
 @pytest.fixture(scope="module")
@@ -284,6 +287,36 @@ def test_bad_rate_raises(circle, tmp_path, rate):
         log.write(circle, tmp_path / "x.mcap", rate_hz=rate)
     assert isinstance(info.value, log.LogError)
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("rate, expected", [
+    # circle: 2000 samples 1 ms apart, spanning 1.999 s, so k (the stride) may be 1..1999.
+    (1e-300, "1e-300 Hz is below one logged interval in the 1.999 s run: the valid rates are "
+             "1000 Hz / k for a whole k from 1 to 1999 (1000 down to 0.50025 Hz)"),
+    (0.5, "0.5 Hz is below one logged interval"),
+    (1e300, "1e+300 Hz is above the run's sample rate of 1000 Hz"),
+    (1000.5, "1000.5 Hz is above the run's sample rate of 1000 Hz"),
+    (300, "300 Hz is not 1000 Hz divided by a whole number k (1000 / 300 = 3.33333): the "
+          "nearest valid rates are 333.333 Hz (k = 3) and 250 Hz (k = 4)"),
+    (1000 / 1999.5, "0.500125 Hz is below one logged interval"),  # between k = 1999 and 2000
+])
+def test_rate_without_a_whole_stride_raises(circle, tmp_path, rate, expected):
+    with pytest.raises(log.LogError, match=r"rate_hz \(--log-rate\) ") as info:
+        log.write(circle, tmp_path / "x.mcap", rate_hz=rate)
+    assert expected in str(info.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_every_whole_stride_is_a_valid_rate(circle, tmp_path):
+    # The extremes of the range: every sample, and two samples (the first and the last).
+    assert fg.sample_stride(circle, 1000.0) == 1
+    assert fg.sample_stride(circle, 1000 / 3) == 3  # 333.33… Hz: exact within round-off
+    back = log.read(log.write(circle, tmp_path / "two.mcap", rate_hz=1000 / 1999))
+    np.testing.assert_array_equal(back.t, circle.t[[0, 1999]])
+    # Before a run: the same rule from the planned sample spacing and duration.
+    assert fg.check_log_rate(10.0, 1e-3, 40.0) == 100
+    with pytest.raises(rrnn.RrnnError, match="above the run's sample rate of 100 Hz"):
+        fg.check_log_rate(1000.0, 1e-2, 40.0)
 
 
 def test_progress_reaches_one(circle, tmp_path):
