@@ -63,8 +63,10 @@ def load() -> str:
 
 # ------------------------------------------------------------------------------ C++ benchmarks
 
-def run_bench(binary: Path, pattern: str, min_time: str, reps: int, work: Path) -> dict:
-    """Median CPU time (s) per benchmark name (aggregates dropped)."""
+def run_bench(binary: Path, pattern: str, min_time: str, reps: int, work: Path,
+              counters: dict | None = None) -> dict:
+    """Median CPU time (s) per benchmark name (aggregates dropped). With `counters`, also the
+    median of every user counter per name into counters[name][counter]."""
     out = work / (binary.name + ".json")
     cmd = [str(binary), f"--benchmark_filter={pattern}", f"--benchmark_min_time={min_time}",
            f"--benchmark_repetitions={reps}", "--benchmark_format=json",
@@ -73,12 +75,23 @@ def run_bench(binary: Path, pattern: str, min_time: str, reps: int, work: Path) 
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     data = json.loads(out.read_text())
     times: dict[str, list[float]] = {}
+    extra: dict[str, dict[str, list[float]]] = {}
     scale = {"ns": 1e-9, "us": 1e-6, "ms": 1e-3, "s": 1.0}
+    standard = {"name", "family_index", "per_family_instance_index", "run_name", "run_type",
+                "repetitions", "repetition_index", "threads", "iterations", "real_time",
+                "cpu_time", "time_unit", "items_per_second", "bytes_per_second", "label",
+                "error_occurred", "error_message", "aggregate_name", "aggregate_unit"}
     for b in data["benchmarks"]:
         if b.get("run_type", "iteration") != "iteration":
             continue
         name = b.get("run_name", b["name"])
         times.setdefault(name, []).append(b["cpu_time"] * scale[b.get("time_unit", "ns")])
+        for key, value in b.items():
+            if key not in standard and isinstance(value, (int, float)):
+                extra.setdefault(name, {}).setdefault(key, []).append(float(value))
+    if counters is not None:
+        for name, cs in extra.items():
+            counters[name] = {k: statistics.median(v) for k, v in cs.items()}
     return {k: statistics.median(v) for k, v in times.items()}
 
 
@@ -216,6 +229,7 @@ def python_steps(calls: int, repeats: int) -> dict:
     robot = rrnn.Robot.iiwa14()
     limits = rrnn.Limits.symmetric(7, rrnn.paper.circle_bounds)
     config = rrnn.Rrnn(structure="paper", limits=limits)
+    config.strict = False  # the paper structure has no viability filter
     ctrl = rrnn.make_controller(robot, config)
     gains = ctrl.info["gains"]
     r0 = robot.forward_kinematics(robot.home)[:3, 3]
@@ -313,6 +327,8 @@ def main() -> int:
     ap.add_argument("--repetitions", type=int, default=3)
     ap.add_argument("--runs", type=int, default=5, help="end-to-end runs (median)")
     ap.add_argument("--calls", type=int, default=2000, help="numpy steps per Python repeat")
+    ap.add_argument("--skip-end-to-end", action="store_true",
+                    help="only the C++ and Python step rows (no CLI runs, no log)")
     args = ap.parse_args()
     bench = Path(args.bench_dir)
 
@@ -322,86 +338,105 @@ def main() -> int:
         kin = run_bench(bench / "bench_kinematics",
                         "BM_Kdl_FkJacobian/0$|BM_Rrnn_PositionJacobian<.*kAuto>/0$",
                         args.min_time, args.repetitions, work)
+        paired: dict = {}
         ctl = run_bench(bench / "bench_controllers",
                         "BM_Step_Pinv$|BM_Step_ProjectionRnn$|BM_Step_Rrnn/N:5/ff:[01]$|"
-                        "BM_Step_Robust/N:5$",
-                        args.min_time, args.repetitions, work)
+                        "BM_Step_Robust/N:5$|BM_Kdl_FkJacobian$|BM_Paired/step:[012]$",
+                        args.min_time, args.repetitions, work, paired)
         kin_ctl = run_bench(bench / "bench_kinematics", "BM_Kdl_FkJacobian/0$",
                             args.min_time, args.repetitions, work)
         py = python_steps(args.calls, args.repetitions)
-        e2e = end_to_end(args.runs, work)
+        e2e = None if args.skip_end_to_end else end_to_end(args.runs, work)
     load_after = load()
 
     kdl = kin["BM_Kdl_FkJacobian/0"]
     rj = next(v for k, v in kin.items() if k.startswith("BM_Rrnn_PositionJacobian"))
     kdl2 = kin_ctl["BM_Kdl_FkJacobian/0"]  # KDL FK + J timed again right after the controllers
-    kdl_c = statistics.median([kdl, kdl2])
+    kdl3 = ctl["BM_Kdl_FkJacobian"]  # and inside bench_controllers, the steps' own binary
+    kdl_c = statistics.median([kdl, kdl2, kdl3])
     pinv = ctl["BM_Step_Pinv"]
     step_ff0 = ctl["BM_Step_Rrnn/N:5/ff:0"]
     step_ff1 = ctl["BM_Step_Rrnn/N:5/ff:1"]
     robust = ctl["BM_Step_Robust/N:5"]
+    # The step targets against KDL FK + J: BM_Paired, blocks of steps and of KDL FK + J
+    # interleaved in one binary (median per-pair ratio), robust to the load changing between
+    # two benchmarks; the absolute time is that benchmark's step_ns.
+    pair = {k: paired[f"BM_Paired/step:{k}"] for k in (0, 1, 2)}
+
+    def paired_text(k: int) -> str:
+        return (f"{fmt(pair[k]['x_kdl'])} × KDL FK + J (paired; "
+                f"{fmt(ctl_time(k) / kdl_c)} unpaired)")
+
+    def ctl_time(k: int) -> float:
+        return (step_ff0, step_ff1, robust)[k]
 
     rows = []  # (what, median, ratio text, target, verdict)
     r1 = rj / kdl
     rows.append(("rrnn FK + position Jacobian (iiwa)", rj, f"{fmt(r1)} × KDL FK + J",
                  "≤ 0.2× KDL", verdict(r1 <= 0.2)))
     rows.append(("KDL FK + Jacobian (iiwa) — baseline", kdl_c,
-                 f"1 (runs: {fmt_time(kdl)}, {fmt_time(kdl2)})", "", ""))
+                 f"1 (runs: {fmt_time(kdl)}, {fmt_time(kdl2)}, {fmt_time(kdl3)} in the steps' "
+                 f"binary)", "", ""))
     rows.append(("pseudoinverse step — baseline", pinv,
                  f"1 × pinv; {fmt(pinv / kdl_c)} × KDL FK + J", "", ""))
     rows.append(("projection RNN step", ctl["BM_Step_ProjectionRnn"],
                  f"{fmt(ctl['BM_Step_ProjectionRnn'] / pinv)} × pinv; "
                  f"{fmt(ctl['BM_Step_ProjectionRnn'] / kdl_c)} × KDL FK + J", "", ""))
     rows.append(("RRNN paper step, N = 5, no feed-forward", step_ff0,
-                 f"{fmt(step_ff0 / pinv)} × pinv; {fmt(step_ff0 / kdl_c)} × KDL FK + J", "", ""))
-    r2 = step_ff1 / kdl_c
+                 f"{fmt(step_ff0 / pinv)} × pinv; {paired_text(0)}", "", ""))
+    r2 = pair[1]["x_kdl"]
+    t2 = pair[1]["step_ns"] * 1e-9
     rows.append(("RRNN paper step, N = 5, feed-forward (full step)", step_ff1,
-                 f"{fmt(step_ff1 / pinv)} × pinv; {fmt(r2)} × KDL FK + J",
-                 "≤ 0.5 µs", verdict(step_ff1 <= 0.5e-6)))
-    rows.append(("RRNN paper step, N = 5, feed-forward (same row)", step_ff1,
-                 f"{fmt(r2)} × KDL FK + J",
-                 "≤ 0.2× KDL", verdict(r2 <= 0.2)))
-    rows.append(("RRNN robust step, N = 5", robust,
-                 f"{fmt(robust / pinv)} × pinv; {fmt(robust / kdl_c)} × KDL FK + J",
+                 f"{fmt(step_ff1 / pinv)} × pinv; {paired_text(1)}",
+                 "≤ 0.5 µs; ≤ 0.2× KDL",
+                 f"{verdict(step_ff1 <= 0.5e-6 and t2 <= 0.5e-6)}; {verdict(r2 <= 0.2)}"))
+    rows.append(("RRNN robust step (reference + cascade), N = 5", robust,
+                 f"{fmt(robust / pinv)} × pinv; {paired_text(2)}",
                  "≤ 10 µs", verdict(robust <= 10e-6)))
     r3 = py["numpy"] / step_ff0
     rows.append(("numpy paper step, N = 5 (FK, J from rrnn)", py["numpy"],
-                 f"{fmt(r3)} × C++ step; {fmt(py['numpy'] / py['binding'])} × "
-                 f"ctrl.step from Python", "≥ 500× C++ step", verdict(r3 >= 500)))
+                 f"{fmt(r3)} × the C++ step; {fmt(py['numpy'] / py['binding'])} × "
+                 f"ctrl.step from Python", "≥ 500×", verdict(r3 >= 500)))
     r3b = py["numpy_fk"] / step_ff0
     rows.append(("numpy paper step, N = 5 (FK, J in numpy too)", py["numpy_fk"],
-                 f"{fmt(r3b)} × C++ step; {fmt(py['numpy_fk'] / py['binding'])} × "
-                 f"ctrl.step from Python", "≥ 500× C++ step", verdict(r3b >= 500)))
+                 f"{fmt(r3b)} × the C++ step; {fmt(py['numpy_fk'] / py['binding'])} × "
+                 f"ctrl.step from Python", "≥ 500×", verdict(r3b >= 500)))
     rows.append(("`ctrl.step(ref, state)` from Python, paper N = 5", py["binding"],
-                 f"{fmt(py['binding'] / step_ff0)} × C++ step", "", ""))
+                 f"{fmt(py['binding'] / step_ff0)} × the C++ step", "", ""))
     rows.append(("C++ step alone (BM_Step_Rrnn/N:5/ff:0) — baseline", step_ff0, "1", "", ""))
-    rows.append(("`rrnn simulate --path square --orders 5 --quiet --out X.mcap` (wall)",
-                 e2e["sim"], f"{fmt(e2e['sim'] / e2e['start'])} × bare `python -c pass`; "
-                 f"{fmt(e2e['sim'] / e2e['import'])} × `import rrnn`",
-                 "< 1 s", verdict(e2e["sim"] < 1.0)))
-    rows.append(("`python -c \"import rrnn; rrnn.simulate(Scenario.preset('square'))\"` (wall)",
-                 e2e["nolog"], f"{fmt(e2e['nolog'] / e2e['start'])} × bare `python -c pass`; "
-                 f"{fmt(e2e['nolog'] / e2e['import'])} × `import rrnn`",
-                 "< 1 s", verdict(e2e["nolog"] < 1.0)))
-    rows.append(("`rrnn plot X.mcap --out DIR --quiet` (wall)", e2e["plot"],
-                 f"{fmt(e2e['plot'] / e2e['sim'])} × the simulate run", "", ""))
-    rows.append(("`python -c pass` / `python -c \"import rrnn\"` — baselines", e2e["start"],
-                 f"import rrnn: {fmt_time(e2e['import'])}", "", ""))
-    size, sim_s = e2e["size"], e2e["sim_s"]
+    if e2e is not None:
+        rows.append(("`rrnn simulate --path square --orders 5 --quiet --out X.mcap` (wall)",
+                     e2e["sim"], f"{fmt(e2e['sim'] / e2e['start'])} × bare `python -c pass`; "
+                     f"{fmt(e2e['sim'] / e2e['import'])} × `import rrnn`",
+                     "< 1 s", verdict(e2e["sim"] < 1.0)))
+        rows.append(("`python -c \"import rrnn; rrnn.simulate(Scenario.preset('square'))\"` "
+                     "(wall)", e2e["nolog"],
+                     f"{fmt(e2e['nolog'] / e2e['start'])} × bare `python -c pass`; "
+                     f"{fmt(e2e['nolog'] / e2e['import'])} × `import rrnn`",
+                     "< 1 s", verdict(e2e["nolog"] < 1.0)))
+        rows.append(("`rrnn plot X.mcap --out DIR --quiet` (wall)", e2e["plot"],
+                     f"{fmt(e2e['plot'] / e2e['sim'])} × the simulate run", "", ""))
+        rows.append(("`python -c pass` / `python -c \"import rrnn\"` — baselines", e2e["start"],
+                     f"import rrnn: {fmt_time(e2e['import'])}", "", ""))
     out = []
     out.append(f"**Machine:** {machine()}; load average (1/5/15 min) {load_before} before, "
                f"{load_after} after. C++: Google Benchmark, median of {args.repetitions} "
-               f"repetitions, min time {args.min_time} s, CPU time. Python steps: CPU time, median "
-               f"of {args.repetitions} loops. End to end: wall time, median of {args.runs} runs. "
-               f"One run of `benchmarks/readme_table.py`; absolute times are for reference only.")
+               f"repetitions, min time {args.min_time} s, CPU time; \"paired\": BM_Paired, "
+               f"blocks of 256 steps and 256 KDL FK + J interleaved in one binary, median "
+               f"per-pair ratio. Python steps: CPU time, median of {args.repetitions} loops. "
+               + (f"End to end: wall time, median of {args.runs} runs. " if e2e else "")
+               + "One run of `benchmarks/readme_table.py`; absolute times are for reference "
+               "only.")
     out.append("")
     out.append("| measured | median | ratio (same run) | target | |")
     out.append("|---|---:|---|---|---|")
     for what, t, ratio, target, ok in rows:
         out.append(f"| {what} | {fmt_time(t)} | {ratio} | {target} | {ok} |")
-    out.append(f"| MCAP log of the {sim_s:g} s square | {size / 1e6:.3g} MB | "
-               f"{size / sim_s / 1e6:.3g} MB per simulated second | ≤ 10 MB | "
-               f"{verdict(size <= 10e6)} |")
+    if e2e is not None:
+        size, sim_s = e2e["size"], e2e["sim_s"]
+        out.append(f"| MCAP log of the {sim_s:g} s square | {size / 1e6:.3g} MB | "
+                   f"{size / sim_s / 1e6:.3g} MB per simulated second | ≤ 10 MB | "
+                   f"{verdict(size <= 10e6)} |")
     out.append("")
     out.append(f"numpy step: FK and Jacobian from `robot.forward_kinematics` / `robot.jacobian` "
                f"(rrnn's C++ kinematics behind them, one binding call each); the targets, "
