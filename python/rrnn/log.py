@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import math
 import pathlib
 import struct
 import zlib
@@ -26,7 +27,7 @@ from rrnn import foxglove as fg
 from rrnn.errors import InputFileError
 from rrnn.jsonutil import json_safe as _json_safe
 from rrnn.robot import Robot
-from rrnn.scenarios import Scenario
+from rrnn.scenarios import Scenario, methods
 from rrnn.simulate import Trace
 
 SCENARIO_METADATA = "rrnn.scenario"
@@ -163,9 +164,16 @@ def read(path) -> Trace:
 
     Every byte is verified before anything is decoded: the MCAP structure, every chunk's CRC, the
     data-section and summary CRCs, the attachment CRC, and the URDF against the SHA-256 recorded
-    at write time. Raises LogError (an rrnn.RrnnError) naming the file and, for a damaged or
-    truncated log, what is damaged at which byte; a valid MCAP file that rrnn did not write is
-    called "not an rrnn log".
+    at write time. Then the metadata, which a rewrite with valid CRCs could still have edited,
+    is checked against itself and the data: every "rrnn.run" field's type and range (method
+    among rrnn.methods(), dt > 0 and finite, whole orders, ...), the joint count and names
+    against the URDF and /bounds, dt and the sample period against the logged timestamps,
+    method / orders / dt against /metrics, and the scenario's method, orders, dt, bounds,
+    duration and path against the run (the path through the logged desired tool points: at
+    their times, or, where a governor re-timed the path, geometrically). Raises LogError (an
+    rrnn.RrnnError) naming the file and, for a damaged or truncated log, what is damaged at
+    which byte, for edited metadata the record, field, value and what was expected; a valid
+    MCAP file that rrnn did not write is called "not an rrnn log".
     """
     path = pathlib.Path(path)
     where = repr(str(path))
@@ -197,38 +205,270 @@ def read(path) -> Trace:
                        f"recorded when the log was written ({run.get('urdf_sha256')}; the "
                        f"attachment's is {digest}): the robot model was altered")
 
+    _check_run_record(run, where)
     top, bound_order, n = run["top_derivative_order"], run["bound_order"], run["n_joints"]
-    precision = run.get("precision")
-    if precision not in fg.PRECISIONS:
-        raise LogError(f"{where}: unknown value precision {precision!r} in its metadata")
+    precision = run["precision"]
     joint = _decode(mcap, where, "/joint_state", fg.joint_state_layout(top, n, precision))
     tool = _decode(mcap, where, "/tool", fg.tool_layout(precision))
     try:
-        _, lower, upper = fg.decode_bounds(_first(mcap, where, "/bounds"), bound_order, n)
+        bound_names, lower, upper = fg.decode_bounds(_first(mcap, where, "/bounds"),
+                                                     bound_order, n)
         metrics, gains = fg.decode_metrics(_first(mcap, where, "/metrics", last=True))
     except ValueError as exc:
         raise LogError(f"{where}: {exc}") from None
     if len(joint) != len(tool):
         raise LogError(f"{where}: {len(joint)} /joint_state messages but {len(tool)} /tool")
+    if list(bound_names) != run["joint_names"]:
+        raise _bad_field(where, RUN_METADATA, "joint_names", run["joint_names"],
+                         f"the joint names of the /bounds messages, {list(bound_names)}")
+    _check_times(joint["t"], run, where)
+    _check_metrics(metrics, run, where)
 
-    if run.get("has_scenario") and not params:
+    if run["has_scenario"] and not params:
         raise LogError(f"{where}: metadata {SCENARIO_METADATA!r} is missing")
+    if not run["has_scenario"] and params:
+        raise _bad_field(where, RUN_METADATA, "has_scenario", False,
+                         f"true: the log holds {SCENARIO_METADATA!r} metadata")
     try:
         robot = Robot.from_urdf_string(urdf.decode(), run["base_link"], run["tip_link"])
-        scenario = _scenario(params, robot) if run.get("has_scenario") else None
+    except (TypeError, ValueError) as exc:
+        raise LogError(f"{where}: cannot rebuild the robot from attachment {URDF_ATTACHMENT!r} "
+                       f"between links {run['base_link']!r} and {run['tip_link']!r}: "
+                       f"{exc}") from None
+    for key, value in (("n_joints", robot.n_joints), ("joint_names", list(robot.joint_names)),
+                       ("link_names", list(robot.link_names))):
+        if run[key] != value:
+            raise _bad_field(where, RUN_METADATA, key, run[key],
+                             f"{value!r}, those of the attached URDF")
+    try:
+        scenario = _scenario(params, robot) if run["has_scenario"] else None
     except (KeyError, TypeError, ValueError) as exc:
         raise LogError(f"{where}: cannot rebuild the scenario from its metadata: "
                        f"{type(exc).__name__}: {exc}") from None
+    ee_desired = _vectors(tool, "desired")
+    if scenario is not None:
+        _check_scenario(scenario, run, lower, upper, joint["t"], ee_desired, metrics, where)
     derivatives = np.stack([joint[fg.ORDER_FIELDS[k]] for k in range(top + 1)]).astype(float)
     fields = dict(
         scenario=scenario, method=run["method"], orders=run["orders"], dt=run["dt"],
         t=joint["t"].copy(), q=derivatives[0].copy(), derivatives=derivatives,
-        ee=_vectors(tool, "actual"), ee_desired=_vectors(tool, "desired"),
+        ee=_vectors(tool, "actual"), ee_desired=ee_desired,
         error=tool["error_norm"].astype(float), lower=lower, upper=upper,
         gains=None if gains is None or gains.size == 0 else gains, metrics=metrics)
     if "robot" in {f.name for f in dataclasses.fields(Trace)}:
         fields["robot"] = robot
     return Trace(**fields)
+
+
+# ------------------------------------------------------------------ the metadata against the data
+# A log rewritten with valid CRCs but edited metadata (by hand or by another tool) passes every
+# byte-level check; these say where its description of the run contradicts itself or the data.
+#: Relative round-off allowed between the recorded sample period and the logged timestamps (and
+#: dt): times are sums and products of a few float64s.
+_TIME_RTOL = 1e-9
+#: Most samples whose desired tool point is compared with the scenario's path.
+_PATH_CHECKS = 200
+
+
+def _bad_field(where: str, record: str, field: str, value, expected: str) -> LogError:
+    shown = json.dumps(_json_safe(value)) if _jsonable(value) else repr(value)
+    if len(shown) > 120:
+        shown = shown[:100] + " … " + shown[-12:]
+    return LogError(f"{where}: metadata {record!r} field {field!r} is {shown}; expected "
+                    f"{expected}")
+
+
+def _jsonable(value) -> bool:
+    try:
+        json.dumps(_json_safe(value))
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _check_run_record(run: dict, where: str) -> None:
+    """Every field of the "rrnn.run" record has the type and range `write` gives it, and the
+    fields agree with one another."""
+    top_order = len(fg.ORDER_FIELDS) - 1
+
+    def need(key, ok, expected):
+        if key not in run:
+            raise LogError(f"{where}: metadata {RUN_METADATA!r} has no field {key!r} (expected "
+                           f"{expected})")
+        if not ok(run[key]):
+            raise _bad_field(where, RUN_METADATA, key, run[key], expected)
+
+    def strings(v):
+        return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+    need("rrnn_version", lambda v: isinstance(v, str), "a version string")
+    need("method", lambda v: v in methods(), "one of " + ", ".join(methods()))
+    need("orders", lambda v: _is_int(v) and 1 <= v <= top_order,
+         f"a whole number of orders from 1 to {top_order}")
+    need("dt", lambda v: _is_real(v) and v > 0, "the control step in s, a finite number > 0")
+    need("top_derivative_order", lambda v: _is_int(v) and 1 <= v <= run["orders"],
+         f"the controller's top derivative order, a whole number from 1 to orders = "
+         f"{run['orders']}")
+    need("bound_order", lambda v: _is_int(v) and v == run["orders"],
+         f"the orders of the run, {run['orders']}")
+    need("n_joints", lambda v: _is_int(v) and v >= 1, "the number of joints, a whole number ≥ 1")
+    need("joint_names", lambda v: strings(v) and len(v) == run["n_joints"],
+         f"a list of n_joints = {run['n_joints']} joint names (strings)")
+    need("link_names", strings, "a list of link names (strings)")
+    need("base_link", lambda v: isinstance(v, str), "a link name (a string)")
+    need("tip_link", lambda v: isinstance(v, str), "a link name (a string)")
+    need("has_scenario", lambda v: isinstance(v, bool), "true or false")
+    need("precision", lambda v: isinstance(v, str) and v in fg.PRECISIONS,
+         "one of " + ", ".join(fg.PRECISIONS))
+    need("rate_hz", lambda v: v is None or (_is_real(v) and v > 0),
+         "null (every sample) or the logging rate in Hz, a finite number > 0")
+    need("sample_stride", lambda v: _is_int(v) and v >= 1 and (run["rate_hz"] is not None
+                                                                or v == 1),
+         "a whole number ≥ 1, and 1 when rate_hz is null")
+    need("sample_period_s", lambda v: _is_real(v) and v > 0,
+         "the spacing of the logged samples in s, a finite number > 0")
+    period, stride, dt = run["sample_period_s"], run["sample_stride"], run["dt"]
+    # period = stride · record_every · dt, record_every a whole number of control steps.
+    steps = period / (stride * dt)
+    if not (steps >= 1 - _TIME_RTOL and abs(steps - round(steps)) <= _TIME_RTOL * steps):
+        raise _bad_field(where, RUN_METADATA, "sample_period_s", period,
+                         f"sample_stride · a whole number of control steps of dt = {dt!r} s "
+                         f"(sample_stride {stride}; the ratio is {steps:.9g})")
+    rate = run["rate_hz"]
+    if rate is not None and abs(rate * period - 1) > _TIME_RTOL:
+        raise _bad_field(where, RUN_METADATA, "rate_hz", rate,
+                         f"1 / sample_period_s = {1 / period:.9g} Hz")
+
+
+def _check_times(t: np.ndarray, run: dict, where: str) -> None:
+    """The logged timestamps are finite and spaced by the recorded sample period."""
+    if not np.all(np.isfinite(t)):
+        raise LogError(f"{where}: /joint_state message {int(np.argmin(np.isfinite(t)))} has a "
+                       "time t that is not finite")
+    if len(t) < 2:
+        return
+    gaps = np.diff(t)
+    period = run["sample_period_s"]
+    tol = _TIME_RTOL * period + 4 * float(np.spacing(np.max(np.abs(t))))
+    worst = int(np.argmax(np.abs(gaps - period)))
+    if abs(gaps[worst] - period) > tol:
+        raise _bad_field(where, RUN_METADATA, "sample_period_s", period,
+                         f"the spacing of the logged times: /joint_state messages {worst} and "
+                         f"{worst + 1} are {float(gaps[worst])!r} s apart (t = "
+                         f"{float(t[worst])!r} and {float(t[worst + 1])!r} s)")
+
+
+def _check_metrics(metrics, run: dict, where: str) -> None:
+    """The /metrics message describes the same run as the metadata (where it says)."""
+    if not isinstance(metrics, dict):
+        raise LogError(f"{where}: the /metrics message holds {type(metrics).__name__} JSON, not "
+                       "an object of metrics")
+    pairs = (("method", "method"), ("orders", "orders"), ("dt", "dt_s"),
+             ("top_derivative_order", "controller_orders"))
+    for key, name in pairs:
+        if name in metrics and not _same_value(metrics[name], run[key]):
+            raise _bad_field(where, RUN_METADATA, key, run[key],
+                             f"{json.dumps(_json_safe(metrics[name]))}, the {name!r} of the "
+                             "/metrics message")
+    per_order = metrics.get("per_order")
+    if per_order is not None and (not isinstance(per_order, list)
+                                  or len(per_order) != run["orders"] + 1):
+        raise _bad_field(where, RUN_METADATA, "orders", run["orders"],
+                         f"one less than the {len(per_order) if isinstance(per_order, list) else 0}"
+                         " orders of the /metrics message's per_order table")
+
+
+def _same_value(a, b) -> bool:
+    """a == b, but True is not 1 and "1" is not 1."""
+    if isinstance(a, bool) or isinstance(b, bool):
+        return type(a) is type(b) and a == b
+    if _is_real(a) and _is_real(b):
+        return a == b
+    return type(a) is type(b) and a == b
+
+
+def _check_scenario(scenario: Scenario, run: dict, lower, upper, t, ee_desired, metrics: dict,
+                    where: str) -> None:
+    """The scenario rebuilt from its metadata describes this run: method, orders and dt as
+    recorded, its bounds those logged on /bounds, its path through the logged desired tool
+    points (at their times, unless a governor may have re-timed it; only up to a reference
+    step)."""
+    for field, key in (("method", "method"), ("orders", "orders"), ("dt", "dt")):
+        if not _same_value(getattr(scenario, field), run[key]):
+            raise _bad_field(where, SCENARIO_METADATA, field, getattr(scenario, field),
+                             f"{json.dumps(run[key])}, the {key!r} of {RUN_METADATA!r}")
+    try:
+        limits = scenario.limits()
+        path = scenario.make_path()
+        retimed = _may_be_retimed(scenario)
+    except (TypeError, ValueError) as exc:  # RrnnError is a ValueError
+        raise LogError(f"{where}: cannot rebuild the scenario from its metadata: "
+                       f"{type(exc).__name__}: {exc}") from None
+    for side, logged, rebuilt in (("lower", lower, limits.lower), ("upper", upper, limits.upper)):
+        rebuilt = np.asarray(rebuilt, dtype=float)
+        if rebuilt.shape != logged.shape or not np.array_equal(rebuilt, logged):
+            differ = np.argwhere(rebuilt != logged) if rebuilt.shape == logged.shape else None
+            at = "" if differ is None or not len(differ) else \
+                f" (order {differ[0][0]}, joint {differ[0][1] + 1}: " \
+                f"{float(rebuilt[tuple(differ[0])])!r} against {float(logged[tuple(differ[0])])!r}" \
+                " logged)"
+            raise _bad_field(where, SCENARIO_METADATA, "bounds", scenario.to_dict()["bounds"],
+                             f"the {side} bounds logged on /bounds{at}")
+    # A run lasts the path's duration, plus the governor's end lag, rounded up to a step.
+    ran, lag = metrics.get("duration_s"), metrics.get("end_lag_s", 0.0)
+    if _is_real(ran) and _is_real(lag) and _is_real(scenario.duration):
+        planned = scenario.duration + lag
+        if not abs(ran - planned) <= scenario.dt * (1 + _TIME_RTOL):
+            raise _bad_field(where, SCENARIO_METADATA, "duration", scenario.duration,
+                             f"the run's length {ran!r} s less the end lag {lag!r} s of its "
+                             f"metrics, within one step dt = {scenario.dt!r} s")
+    step_time = None if scenario.reference_step is None else float(scenario.reference_step[0])
+    usable = np.flatnonzero(t < step_time) if step_time is not None else np.arange(len(t))
+    if not len(usable):
+        return
+    picks = usable[np.unique(np.linspace(0, len(usable) - 1, min(_PATH_CHECKS, len(usable)))
+                             .round().astype(int))]
+    # float64 points are the path's own values; float32 ones within a float32 step of them.
+    exact = run["precision"] != "float32"
+    scale = float(np.max(np.abs(ee_desired))) if len(ee_desired) else 1.0
+    tol = 1e-9 if exact else 1e-9 + 4 * float(np.finfo(np.float32).eps) * max(1.0, scale)
+    if retimed:
+        # The governor changes the pace, not the geometry.
+        checks = [(i, path.distance_to(ee_desired[i]), "from the path") for i in picks]
+    else:
+        checks = [(i, float(np.linalg.norm(np.asarray(path.sample(float(t[i]))[0])
+                                           - ee_desired[i])),
+                   "from where the path puts it at that time") for i in picks]
+    i, off, what = max(checks, key=lambda c: c[1] if c[1] == c[1] else math.inf)  # NaN worst
+    if not off <= tol:
+        fields = {k: v for k, v in scenario.to_dict().items()
+                  if k in ("path", "size", "duration", "timing", "waypoints", "q0")
+                  and v is not None}
+        raise LogError(f"{where}: metadata {SCENARIO_METADATA!r} describes a path "
+                       f"({json.dumps(fields)[1:-1]}) that is not the run's: the logged desired "
+                       f"tool point at t = {float(t[i])!r} s is {off:.3g} m {what} (expected "
+                       f"within {tol:.3g} m)")
+
+
+def _may_be_retimed(scenario: Scenario) -> bool:
+    """Whether Scenario.build gives this scenario a governor (the desired point then follows
+    the path's geometry at its own pace)."""
+    wanted = scenario.governor
+    if wanted is False:
+        return False
+    if wanted is not None:
+        return True
+    config = scenario.controller_config()
+    return bool(getattr(config, "structure", None) == "robust" and getattr(config, "strict",
+                                                                             False))
 
 
 def _scenario(params: dict, robot: Robot) -> Scenario:

@@ -79,6 +79,33 @@ EDITS = {
     "joints6.mcap": ("rrnn.run", "n_joints", "6"),
     "bogus_field.mcap": ("rrnn.scenario", "bogus", "1"),
     "not_json.mcap": ("rrnn.run", "dt", "{"),
+    # values of the right kind that contradict the data (rrnn.log.read checks them against it)
+    "dt_text.mcap": ("rrnn.run", "dt", '"x"'),
+    "dt_zero.mcap": ("rrnn.run", "dt", "0"),
+    "dt_double.mcap": ("rrnn.run", "dt", "0.002"),
+    "method_foo.mcap": ("rrnn.run", "method", '"foo"'),
+    "joint_names_1.mcap": ("rrnn.run", "joint_names", "[1]"),
+    "scenario_orders.mcap": ("rrnn.scenario", "orders", "3"),
+    "scenario_path.mcap": ("rrnn.scenario", "path", '"circle"'),
+    "scenario_bounds.mcap": ("rrnn.scenario", "bounds", "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]"),
+}
+#: What the one stderr line says of an edit, beyond naming the file.
+EDIT_SAYS = {
+    "dt_text.mcap": "'dt_text.mcap': metadata 'rrnn.run' field 'dt' is \"x\"; expected the "
+                    "control step in s, a finite number > 0",
+    "dt_zero.mcap": "'dt_zero.mcap': metadata 'rrnn.run' field 'dt' is 0; expected the control "
+                    "step in s",
+    "dt_double.mcap": "expected sample_stride · a whole number of control steps of dt = 0.002 s",
+    "method_foo.mcap": "'method_foo.mcap': metadata 'rrnn.run' field 'method' is \"foo\"; "
+                       "expected one of rrnn, pinv, rnn",
+    "joint_names_1.mcap": "'joint_names_1.mcap': metadata 'rrnn.run' field 'joint_names' is [1]; "
+                          "expected a list of n_joints = 7",
+    "scenario_orders.mcap": "'scenario_orders.mcap': metadata 'rrnn.scenario' field 'orders' is "
+                            "3; expected 5",
+    "scenario_path.mcap": "'scenario_path.mcap': metadata 'rrnn.scenario' describes a path "
+                          "(\"path\": \"circle\"",
+    "scenario_bounds.mcap": "'scenario_bounds.mcap': metadata 'rrnn.scenario' field 'bounds' is "
+                            "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
 }
 
 
@@ -212,7 +239,7 @@ CASES = [
     (["plot", "truncated.mcap", "--out", "figs"], "pipe", "truncated"),
     (["plot", "urdf_edited.mcap", "--out", "figs"], "pipe", "SHA-256"),
     (["plot", "good.mcap", "flipped.mcap", "--out", "figs"], "pipe", "flipped.mcap"),
-    *[(["plot", name, "--out", "figs"], "pipe", name) for name in EDITS],
+    *[(["plot", name, "--out", "figs"], "pipe", EDIT_SAYS.get(name, name)) for name in EDITS],
     # --- a finite-difference spacing the run is too short for (it would print as a measured 0)
     (["simulate", *QUICK, "--fd-spacing", "5"], "pipe", "--fd-spacing 5: the finite difference"),
     (["simulate", "--path", "line", "--size", "0.02", "--duration", "0.04"], "pipe",

@@ -839,3 +839,148 @@ def test_read_rejects_other_files(tmp_path):
     with pytest.raises(log.LogError, match="cannot read") as info:
         log.read(tmp_path / "absent.mcap")
     assert "absent.mcap" in str(info.value)
+
+
+# --------------------------------------------------- hand-edited metadata (every CRC valid)
+def _edit_metadata(source, target, record, key, value):
+    """A copy of `source` with metadata `record`'s `key` set to the JSON text `value`, written
+    by the `mcap` writer: every CRC is valid, so only rrnn's own checks of the content can tell."""
+    with open(source, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
+        attachments = list(reader.iter_attachments())
+        messages = list(reader.iter_messages())
+    with open(target, "wb") as f:
+        writer = Writer(f)
+        writer.start()
+        schema_ids = {s.id: writer.register_schema(s.name, s.encoding, s.data)
+                      for s in summary.schemas.values()}
+        channel_ids = {c.id: writer.register_channel(c.topic, c.message_encoding,
+                                                     schema_ids[c.schema_id])
+                       for c in summary.channels.values()}
+        for name, values in metadata:
+            if name == record:
+                values[key] = value
+            writer.add_metadata(name, values)
+        for a in attachments:
+            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+        for _, channel, message in messages:
+            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
+                               message.publish_time)
+        writer.finish()
+    return target
+
+
+@pytest.fixture(scope="module")
+def line_logs(tmp_path_factory):
+    """Logs of a 0.3 s line (1 ms samples): at the path's own timing (governor off), and re-timed
+    by the governor (the default for the strict RRNN: the desired point follows the path's
+    geometry at another pace)."""
+    d = tmp_path_factory.mktemp("edits")
+    own = rrnn.simulate(rrnn.Scenario.preset("line", size=0.02, duration=0.3, governor=False))
+    retimed = rrnn.simulate(rrnn.Scenario.preset("line", size=0.02, duration=0.3))
+    assert retimed.metrics["end_lag_s"] > 0  # the governor did re-time it
+    return log.write(own, d / "own.mcap"), log.write(retimed, d / "retimed.mcap")
+
+
+R, S = "rrnn.run", "rrnn.scenario"
+NAMES7 = json.dumps([f"j{i}" for i in range(1, 8)])
+#: (record, key, new JSON text, what the error says)
+METADATA_EDITS = [
+    (R, "dt", '"x"', "field 'dt' is \"x\"; expected the control step in s, a finite number > 0"),
+    (R, "dt", "0", "field 'dt' is 0; expected the control step in s, a finite number > 0"),
+    (R, "dt", "-0.001", "field 'dt' is -0.001; expected"),
+    (R, "dt", "0.002", "field 'sample_period_s' is 0.00100000000000000"),  # + round-off
+    (R, "dt", "0.002", "; expected sample_stride · a whole number of control steps of dt = "
+                       "0.002 s (sample_stride 1; the ratio is 0.5)"),
+    (R, "dt", "0.0005", "field 'dt' is 0.0005; expected 0.001, the 'dt_s' of the /metrics"),
+    (R, "method", '"foo"', "field 'method' is \"foo\"; expected one of rrnn, pinv, rnn"),
+    (R, "method", '"pinv"', "field 'method' is \"pinv\"; expected \"rrnn\", the 'method' of the "
+                            "/metrics message"),
+    (R, "orders", "true", "field 'orders' is true; expected a whole number of orders from 1 to 8"),
+    (R, "orders", "9", "field 'orders' is 9; expected a whole number of orders from 1 to 8"),
+    (R, "orders", "4", "field 'top_derivative_order' is 5; expected the controller's top "
+                       "derivative order, a whole number from 1 to orders = 4"),
+    (R, "bound_order", "4", "field 'bound_order' is 4; expected the orders of the run, 5"),
+    (R, "top_derivative_order", "1.0", "field 'top_derivative_order' is 1.0"),
+    (R, "n_joints", "6", "field 'joint_names' is [\"iiwa_joint_1\""),
+    (R, "n_joints", "true", "field 'n_joints' is true; expected the number of joints"),
+    (R, "joint_names", "[1]", "field 'joint_names' is [1]; expected a list of n_joints = 7 joint "
+                              "names (strings)"),
+    (R, "joint_names", NAMES7, "field 'joint_names' is [\"j1\""),
+    (R, "link_names", '["a"]', "field 'link_names' is [\"a\"]; expected ['iiwa_link_0'"),
+    (R, "has_scenario", "false", "field 'has_scenario' is false; expected true: the log holds "
+                                 "'rrnn.scenario' metadata"),
+    (R, "has_scenario", "1", "field 'has_scenario' is 1; expected true or false"),
+    (R, "precision", '"float16"', "field 'precision' is \"float16\"; expected one of float64"),
+    (R, "rate_hz", "500", "field 'rate_hz' is 500; expected 1 / sample_period_s = 1000 Hz"),
+    (R, "rate_hz", "0", "field 'rate_hz' is 0; expected null (every sample) or the logging rate"),
+    (R, "sample_stride", "2", "field 'sample_stride' is 2; expected a whole number ≥ 1, and 1 "
+                              "when rate_hz is null"),
+    (R, "sample_period_s", "0.002", "field 'sample_period_s' is 0.002; expected the spacing of "
+                                    "the logged times: /joint_state messages"),
+    (R, "sample_period_s", '"1 ms"', "field 'sample_period_s' is \"1 ms\"; expected the spacing"),
+    (R, "tip_link", "5", "field 'tip_link' is 5; expected a link name (a string)"),
+    (S, "orders", "3", "'rrnn.scenario' field 'orders' is 3; expected 5, the 'orders' of "
+                       "'rrnn.run'"),
+    (S, "method", '"pinv"', "'rrnn.scenario' field 'method' is \"pinv\"; expected \"rrnn\""),
+    (S, "dt", "0.002", "'rrnn.scenario' field 'dt' is 0.002; expected 0.001, the 'dt' of"),
+    (S, "bounds", "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
+     "'rrnn.scenario' field 'bounds' is [2.0, 0.3, 0.1, 0.1, 0.2, 0.2]; expected the lower bounds "
+     "logged on /bounds (order 1, joint 1: -0.3 against -0.1 logged)"),
+    (S, "duration", "0.4", "'rrnn.scenario' field 'duration' is 0.4; expected the run's length "
+                           "0.3 s less the end lag 0.0 s of its metrics"),
+    (S, "path", '"circle"', "metadata 'rrnn.scenario' describes a path (\"path\": \"circle\""),
+    (S, "size", "0.03", "is 0.01 m from where the path puts it at that time (expected within"),
+    (S, "timing", '"sin2"', "\"timing\": \"sin2\""),
+    (S, "q0", "[0.1, 0.5, 0.0, -1.2, 0.0, 1.0, 0.0]", "\"q0\": [0.1, 0.5, 0.0, -1.2"),
+]
+
+
+@pytest.mark.parametrize("record, key, value, expected", METADATA_EDITS,
+                         ids=[f"{r}.{k}={v}"[:60] for r, k, v, _ in METADATA_EDITS])
+def test_edited_metadata_is_refused(line_logs, tmp_path, record, key, value, expected):
+    own, _ = line_logs
+    edited = _edit_metadata(own, tmp_path / "edited.mcap", record, key, value)
+    message = _expect_clean_failure(edited, f"{record}.{key}")
+    assert expected in message, message
+
+
+def test_metadata_edit_helper_is_faithful(line_logs, tmp_path):
+    # The same value written back: the copy reads as the original, so each refusal above is
+    # the edit's doing, not the rewrite's.
+    for source in line_logs:
+        with open(source, "rb") as f:
+            dt = {m.name: m.metadata for m in make_reader(f).iter_metadata()}[R]["dt"]
+        copy = _edit_metadata(source, tmp_path / "copy.mcap", R, "dt", dt)
+        assert _same(log.read(copy), log.read(source))
+
+
+def test_edited_path_of_a_retimed_run_is_refused(line_logs, tmp_path):
+    # The governor re-timed the line: its desired points are on the line, at another pace, so
+    # the check is geometric; a circle through the same start is not the line.
+    _, retimed = line_logs
+    edited = _edit_metadata(retimed, tmp_path / "circle.mcap", S, "path", '"circle"')
+    message = _expect_clean_failure(edited, "retimed path")
+    assert "m from the path (expected within 1e-09 m)" in message, message
+    edited = _edit_metadata(retimed, tmp_path / "long.mcap", S, "duration", "0.5")
+    assert "field 'duration' is 0.5" in _expect_clean_failure(edited, "retimed duration")
+
+
+def test_checked_logs_of_every_kind_still_read(tmp_path):
+    # What the checks must accept: a reference step (desired points off the path after it), a
+    # subsampled float32 log, a baseline (top derivative order 1) and record_every > 1.
+    cases = {
+        "step": (rrnn.Scenario.preset("line", size=0.02, duration=0.3, governor=False,
+                                      reference_step=(0.1, (0.0, 0.001, 0.0))), {}),
+        "rate32": (rrnn.Scenario.preset("line", size=0.02, duration=0.3),
+                   {"rate_hz": 100, "precision": "float32"}),
+        "rnn": (rrnn.Scenario.preset("line", size=0.02, duration=0.3, method="rnn",
+                                     options={"record_every": 3}), {}),
+    }
+    for name, (scenario, kwargs) in cases.items():
+        trace = rrnn.simulate(scenario)
+        back = log.read(log.write(trace, tmp_path / f"{name}.mcap", **kwargs))
+        assert back.scenario.to_dict() == scenario.to_dict(), name
+        assert len(back.t) == len(trace.t[::10 if "rate_hz" in kwargs else 1]), name

@@ -157,8 +157,10 @@ def test_joint_orders_figure_baseline_uses_finite_differences(traces):
 def test_joint_orders_figure_per_joint_and_missing_bounds():
     lower = (np.array([-0.1, -0.2, -0.1, -0.1, -0.1, -0.1, -0.3]),
              np.array([0.1, 0.2, 0.1, 0.1, 0.1, 0.1, 0.3]))
+    # strict False: the strict filter needs a finite top bound, and this one has none.
     s = Scenario.preset("line", size=0.01, duration=1.0,
-                        bounds=(2.0, np.stack(lower), float("inf")), method="rrnn", orders=2)
+                        bounds=(2.0, np.stack(lower), float("inf")), method="rrnn", orders=2,
+                        controller={"strict": False})
     tr = rrnn.simulate(s)
     axes = plots.joint_orders_figure(tr).get_axes()
     assert _dashed_levels(axes[1]) == [-0.3, -0.2, -0.1, 0.1, 0.2, 0.3]
