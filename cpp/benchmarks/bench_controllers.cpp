@@ -97,9 +97,12 @@ std::unique_ptr<rrnn::Controller> make_rrnn(int orders, bool feedforward, double
   return rrnn::make_rrnn(model(), c);
 }
 
-/// The robust structure (the default): IkReference + joint-space cascade, all poles at -1 1/s.
-std::unique_ptr<rrnn::Controller> make_robust(int orders) {
+/// The robust structure (the default): IkReference + joint-space cascade, all poles at -1 1/s;
+/// `strict`: with the viability filter on the top derivative (set explicitly, whatever
+/// RrnnConfig's default, so that each benchmark measures one thing).
+std::unique_ptr<rrnn::Controller> make_robust(int orders, bool strict = false) {
   rrnn::RrnnConfig c;
+  c.strict = strict;
   c.orders = orders;
   c.limits = limits(orders);
   c.dt = kDt;
@@ -275,10 +278,12 @@ double thread_cpu_s() {
 /// iteration times a block of 256 closed-loop steps and a block of 256 KDL FK + J (the order
 /// within the pair random), each on the thread's CPU clock, and the counters are medians over
 /// the pairs: x_kdl (step / KDL FK + J), step_ns and kdl_ns (per call). arg: 0 paper N = 5
-/// without feed-forward, 1 paper N = 5 with feed-forward (the "full step"), 2 robust N = 5.
+/// without feed-forward, 1 paper N = 5 with feed-forward (the "full step"), 2 robust N = 5,
+/// 3 robust N = 5 in strict mode (viability filter).
 void BM_Paired(benchmark::State& state) {
   const int which = static_cast<int>(state.range(0));
-  std::unique_ptr<rrnn::Controller> c = which == 2 ? make_robust(5) : make_rrnn(5, which == 1);
+  std::unique_ptr<rrnn::Controller> c =
+      which >= 2 ? make_robust(5, which == 3) : make_rrnn(5, which == 1);
   KdlFkJacobian kdl;
   const std::vector<rrnn::TaskReference>& refs = references();
   rrnn::JointState s = c->initial_state(home());
@@ -320,7 +325,7 @@ void BM_Paired(benchmark::State& state) {
   state.counters["step_ns"] = median(step_ns);
   state.counters["kdl_ns"] = median(kdl_ns);
 }
-BENCHMARK(BM_Paired)->ArgName("step")->Arg(0)->Arg(1)->Arg(2);
+BENCHMARK(BM_Paired)->ArgName("step")->Arg(0)->Arg(1)->Arg(2)->Arg(3);
 
 /// Joint angles along the circle (the pseudoinverse's closed-loop path, one per step), for the
 /// kinematics-only benchmarks below.
