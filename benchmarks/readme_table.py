@@ -341,7 +341,7 @@ def main() -> int:
         paired: dict = {}
         ctl = run_bench(bench / "bench_controllers",
                         "BM_Step_Pinv$|BM_Step_ProjectionRnn$|BM_Step_Rrnn/N:5/ff:[01]$|"
-                        "BM_Step_Robust/N:5$|BM_Kdl_FkJacobian$|BM_Paired/step:[012]$",
+                        "BM_Step_Robust/N:5$|BM_Kdl_FkJacobian$|BM_Paired/step:[0123]$",
                         args.min_time, args.repetitions, work, paired)
         kin_ctl = run_bench(bench / "bench_kinematics", "BM_Kdl_FkJacobian/0$",
                             args.min_time, args.repetitions, work)
@@ -361,7 +361,7 @@ def main() -> int:
     # The step targets against KDL FK + J: BM_Paired, blocks of steps and of KDL FK + J
     # interleaved in one binary (median per-pair ratio), robust to the load changing between
     # two benchmarks; the absolute time is that benchmark's step_ns.
-    pair = {k: paired[f"BM_Paired/step:{k}"] for k in (0, 1, 2)}
+    pair = {k: paired[f"BM_Paired/step:{k}"] for k in (0, 1, 2, 3)}
 
     def paired_text(k: int) -> str:
         return (f"{fmt(pair[k]['x_kdl'])} × KDL FK + J (paired; "
@@ -393,6 +393,10 @@ def main() -> int:
     rows.append(("RRNN robust step (reference + cascade), N = 5", robust,
                  f"{fmt(robust / pinv)} × pinv; {paired_text(2)}",
                  "≤ 10 µs", verdict(robust <= 10e-6)))
+    strict_t = pair[3]["step_ns"] * 1e-9
+    rows.append(("RRNN robust step, strict mode (viability filter), N = 5", strict_t,
+                 f"{fmt(pair[3]['x_kdl'])} × KDL FK + J (paired; time from the paired blocks)",
+                 "", ""))
     r3 = py["numpy"] / step_ff0
     rows.append(("numpy paper step, N = 5 (FK, J from rrnn)", py["numpy"],
                  f"{fmt(r3)} × the C++ step; {fmt(py['numpy'] / py['binding'])} × "
