@@ -114,7 +114,17 @@ def fd_spacing(trace) -> float:
 
 
 def _fmt(x, spec=".4g") -> str:
-    return NOT_AVAILABLE if x is None else format(x, spec)
+    return NOT_AVAILABLE if not _is_number(x) else format(x, spec)
+
+
+def _largest(values):
+    """(index, value) of the largest number in values (None entries are values that are not
+    numbers); (None, None) if there is none."""
+    best = None
+    for i, v in enumerate(values or ()):
+        if _is_number(v) and (best is None or v > best[1]):
+            best = (i, v)
+    return best or (None, None)
 
 
 def _order_rows(trace) -> Iterable[dict]:
@@ -125,8 +135,9 @@ def _order_rows(trace) -> Iterable[dict]:
         for kind in ("states", "finite_differences"):
             s = o[kind]
             if s.get("available"):
-                row[kind] = (max(s["max_abs"]), s["max_ratio"], s["violations_total"],
-                             max(s.get("violation_time_s") or [0.0]))
+                row[kind] = (_largest(s.get("max_abs"))[1], s.get("max_ratio"),
+                             s.get("violations_total") or 0,
+                             _largest(s.get("violation_time_s"))[1] or 0.0)
             else:
                 row[kind] = None
         yield row
@@ -173,7 +184,8 @@ def metrics_table_markdown(traces) -> str:
                     cells += [NOT_AVAILABLE] * 3
                     continue
                 mx, ratio, nviol, _ = v
-                rtxt = format_ratio(ratio, nviol, unbounded=row["bound"] == "none")
+                rtxt = NOT_AVAILABLE if mx is None else \
+                    format_ratio(ratio, nviol, unbounded=row["bound"] == "none")
                 if nviol:
                     rtxt = f"**{rtxt}**"
                 cells += [_fmt(mx), rtxt, f"**{nviol}**" if nviol else "0"]
@@ -181,8 +193,37 @@ def metrics_table_markdown(traces) -> str:
     return "\n".join(out) + "\n"
 
 
-def _mm(metres) -> str:
-    return NOT_AVAILABLE if metres is None else format(metres * 1e3, ".4g")
+def _mm(metres, spec=".4g") -> str:
+    return NOT_AVAILABLE if not _is_number(metres) else format(metres * 1e3, spec)
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def settle_mm(trace) -> float:
+    """The error (mm) below which the run counts as settled: the scenario's settle_error option
+    where it sets one, else the simulator's default."""
+    options = trace.scenario.options if trace.scenario is not None else {}
+    value = (options or {}).get("settle_error")
+    return float(value) * 1e3 if _is_number(value) else SETTLED_MM
+
+
+def settle_text(trace) -> str:
+    """Whether and when the tool-point error settled below settle_mm(trace), as the metrics say:
+    settle_time_s is when the error went below it for good, so a run whose final error is not
+    below it (or is not a number) never settled, whatever settle_time_s holds."""
+    m = trace.metrics or {}
+    limit = settle_mm(trace)
+    final, when, length = m.get("final_error_m"), m.get("settle_time_s"), m.get("duration_s")
+    if not (_is_number(final) and final * 1e3 < limit and _is_number(when)
+            and (not _is_number(length) or when < length)):
+        why = "at or above it at the end" if _is_number(final) else \
+            "the final error is not a number"
+        return f"never settled below {limit:g} mm ({why})"
+    if when == 0:
+        return f"below {limit:g} mm throughout"
+    return f"below {limit:g} mm from t = {when:.4g} s to the end"
 
 
 def _yes(v) -> str:
@@ -218,10 +259,12 @@ def summary_text(trace) -> str:
                      f"p_max {_g(pole['p_max'])}, 0.1/dt {_g(pole['p_dt'])} 1/s)")
     elif m.get("structure"):
         lines.append(f"structure {m['structure']}")
-    lines.append(f"tool-point error: max {m['max_error_m'] * 1e3:.4g} mm, "
-                 f"RMS {m['rms_error_m'] * 1e3:.4g} mm, final {m['final_error_m'] * 1e3:.3g} mm, "
-                 f"below {SETTLED_MM:g} mm from t = {m['settle_time_s']:.4g} s; "
-                 f"relay {m['relay_fraction'] * 100:.3g} % of the last 30 % of steps")
+    relay = m.get("relay_fraction")
+    lines.append(f"tool-point error: max {_mm(m.get('max_error_m'))} mm, "
+                 f"RMS {_mm(m.get('rms_error_m'))} mm, "
+                 f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}; "
+                 f"relay {_fmt(None if relay is None else relay * 100, '.3g')} % of the last "
+                 "30 % of steps")
     fd_head = f"max |FD| (H={H * 1e3:g} ms)"
     rows = [("k", "variable", "unit", "bound", "max |state|", "/bound", fd_head, "/bound", "")]
     names = list(trace.robot.joint_names) if trace.robot is not None else []
@@ -235,13 +278,16 @@ def summary_text(trace) -> str:
             if not st.get("available"):
                 cells += [NOT_AVAILABLE, ""]
                 continue
-            j = int(np.argmax(st["max_abs"]))
-            joint = f" j{j + 1}" if len(names) > 1 else ""
-            cells.append(f"{st['max_abs'][j]:.4g}{joint}")
-            cells.append(format_ratio(st["max_ratio"], st["violations_total"], bound == "none"))
-            if st["violations_total"]:
-                flags.append(f"{tag}: {st['violations_total']} samples, "
-                             f"{max(st['violation_time_s']):.3g} s")
+            j, largest = _largest(st.get("max_abs"))
+            joint = f" j{j + 1}" if j is not None and len(names) > 1 else ""
+            cells.append(f"{_fmt(largest)}{joint}")
+            violations = st.get("violations_total") or 0
+            # No number to compare with the bound (no samples, or none finite): no ratio either.
+            cells.append(NOT_AVAILABLE if largest is None else
+                         format_ratio(st.get("max_ratio"), violations, bound == "none"))
+            if violations:
+                flags.append(f"{tag}: {violations} samples, "
+                             f"{_fmt(_largest(st.get('violation_time_s'))[1], '.3g')} s")
         if flags:
             violated.append(o["order"])
         cells.append(("<-- VIOLATED (" + "; ".join(flags) + ")") if flags else "")

@@ -7,7 +7,7 @@ import pytest
 from matplotlib.figure import Figure
 
 import rrnn
-from rrnn import plots
+from rrnn import plots, report
 from rrnn.scenarios import Scenario
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -255,3 +255,60 @@ def test_labels_and_bounds_text(traces):
     assert plots.format_bound([-0.1] * 3, [0.3] * 3) == "[-0.1, 0.3]"
     assert plots.format_bound([-0.1, -0.2], [0.1, 0.2]) == "per joint"
     assert plots.format_bound([None, None], [None, None]) == "none"
+
+
+# ------------------------------------------------------------------ summary wording
+def _tool_line(trace) -> str:
+    return next(line for line in report.summary_text(trace).splitlines()
+                if line.startswith("tool-point error:"))
+
+
+def test_settle_time_is_when_the_error_stays_below_to_the_end():
+    # The pseudoinverse pulls a 0.01 rad start offset in within ~40 ms: the summary names the
+    # time after the last sample at or above 0.1 mm, and the error stays below it from there.
+    s = Scenario.preset("line", size=0.02, duration=1.0, method="pinv", start_offset={1: 0.01})
+    tr = rrnn.simulate(s)
+    last_above = np.flatnonzero(tr.error >= 1e-4)[-1]
+    assert 0 < last_above < len(tr.t) - 1
+    settled = tr.t[last_above] + tr.dt
+    assert f"below 0.1 mm from t = {settled:.4g} s to the end;" in _tool_line(tr)
+    assert np.all(tr.error[tr.t >= settled] < 1e-4)
+
+
+def test_a_run_that_ends_off_the_path_never_settled():
+    # A 0.5 rad start offset the RRNN cannot pull in within 0.3 s: the simulator's settle time
+    # is the end of the run, which must not read as "settled from t = 0.3 s".
+    s = Scenario.preset("line", size=0.02, duration=0.3, governor=False,
+                        start_offset={1: 0.5})
+    tr = rrnn.simulate(s)
+    assert tr.metrics["final_error_m"] > 1e-3
+    line = _tool_line(tr)
+    assert "never settled below 0.1 mm (at or above it at the end)" in line, line
+    assert "from t =" not in line
+
+
+def test_values_that_are_not_numbers_print_as_not_available():
+    import dataclasses
+    import json
+
+    s = Scenario.preset("line", size=0.02, duration=0.2, method="pinv")
+    tr = rrnn.simulate(s)
+    assert "below 0.1 mm throughout;" in _tool_line(tr)  # never above it: settle time 0
+    # A diverged run's metrics hold null (JSON's stand-in for NaN) where a value is not a
+    # number, e.g. an error norm or every finite difference of an order.
+    m = json.loads(json.dumps(tr.metrics))
+    m.update(max_error_m=None, rms_error_m=None, final_error_m=None, relay_fraction=None)
+    fd = m["per_order"][0]["finite_differences"]
+    fd.update(max_abs=[None] * 7, max_ratio=None, violations_total=0, violation_time_s=[None] * 7)
+    broken = dataclasses.replace(tr, metrics=m)
+    line = _tool_line(broken)
+    assert line == ("tool-point error: max n/a mm, RMS n/a mm, final n/a mm, never settled "
+                    "below 0.1 mm (the final error is not a number); relay n/a % of the last "
+                    "30 % of steps")
+    row0 = next(r for r in report.summary_text(broken).splitlines() if r.startswith("0 "))
+    assert row0.split()[-2:] == ["n/a", "n/a"]  # FD max |θ| and so its ratio unknown
+    md = report.metrics_table_markdown(broken)
+    angle = next(r for r in md.splitlines() if r.startswith("| pseudoinverse | 0 angle"))
+    assert angle.split(" | ")[6:8] == ["n/a", "n/a"]
+    summary = next(r for r in md.splitlines() if r.startswith("| pseudoinverse | n/a"))
+    assert "| n/a | n/a |" in summary
