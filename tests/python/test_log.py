@@ -647,18 +647,34 @@ def test_temp_name_is_short_and_hidden(circle, tmp_path, monkeypatch):
     assert re.fullmatch(r"\.rrnn-[0-9a-f]{8}\.tmp", names[0])
 
 
-def test_stale_temps_are_removed(circle, tmp_path):
+def test_only_unlocked_old_temps_of_ours_are_removed(circle, tmp_path):
+    # The writer's rule (rrnn.files.remove_stale_temps): a temporary of our naming is a killed
+    # writer's leftover only when no writer holds its flock AND it is older than
+    # STALE_TEMP_AGE_S (the age covers the instant between a writer creating its temporary and
+    # locking it). Every other combination stays.
+    import fcntl
+
     old = time.time() - 2 * files.STALE_TEMP_AGE_S
-    stale = tmp_path / ".rrnn-0123abcd.tmp"
-    fresh = tmp_path / ".rrnn-89abcdef.tmp"  # another writer may be filling it right now
-    other = tmp_path / ".rrnn-notours.tmp"
-    for p in (stale, fresh, other):
+    stale = tmp_path / ".rrnn-0123abcd.tmp"    # ours, old, unlocked: removed
+    fresh = tmp_path / ".rrnn-89abcdef.tmp"    # ours, unlocked but new: just created, kept
+    held = tmp_path / ".rrnn-4567cdef.tmp"     # ours, old but locked by a live writer: kept
+    other = tmp_path / ".rrnn-notours.tmp"     # old and unlocked, not our naming: kept
+    for p in (stale, fresh, held, other):
         p.write_bytes(b"partial")
-    os.utime(stale, (old, old))
-    os.utime(other, (old, old))
-    log.write(circle, tmp_path / "run.mcap")
+    for p in (stale, held, other):
+        os.utime(p, (old, old))
+    writer = os.open(held, os.O_RDONLY)
+    try:
+        fcntl.flock(writer, fcntl.LOCK_EX)  # what a writer still filling it holds
+        log.write(circle, tmp_path / "run.mcap")
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+            [fresh.name, held.name, other.name, "run.mcap"])
+    finally:
+        os.close(writer)
+    # Its writer gone (the lock dies with it), the old temporary is removed by the next write.
+    log.write(circle, tmp_path / "run2.mcap")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [fresh.name, other.name, "run.mcap"])
+        [fresh.name, other.name, "run.mcap", "run2.mcap"])
 
 
 def test_refuses_pipe(circle, tmp_path):
