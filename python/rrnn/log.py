@@ -434,8 +434,9 @@ def _check_scenario(scenario: Scenario, run: dict, lower, upper, t, ee_desired, 
     usable = np.flatnonzero(t < step_time) if step_time is not None else np.arange(len(t))
     if not len(usable):
         return
-    picks = usable[np.unique(np.linspace(0, len(usable) - 1, min(_PATH_CHECKS, len(usable)))
-                             .round().astype(int))]
+    spread = np.linspace(0, len(usable) - 1, min(_PATH_CHECKS, len(usable))).round().astype(int)
+    # (np.unique would import numpy.ma, 80 ms of a read)
+    picks = usable[spread[np.r_[True, np.diff(spread) > 0]]]
     # float64 points are the path's own values; float32 ones within a float32 step of them.
     exact = run["precision"] != "float32"
     scale = float(np.max(np.abs(ee_desired))) if len(ee_desired) else 1.0
