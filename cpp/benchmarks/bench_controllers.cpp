@@ -89,6 +89,7 @@ rrnn::Limits limits(int orders, double high = 1.0) {
 std::unique_ptr<rrnn::Controller> make_rrnn(int orders, bool feedforward, double high = 1.0) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, kDt, kRatio, kLambdaMax);
   c.limits = limits(orders, high);

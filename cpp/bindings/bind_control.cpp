@@ -191,6 +191,8 @@ void bind_control(py::module_& m) {
       .field("task_error", &StepOutput::task_error, "(3,) r - r_d, m")
       .field("bound_active", &StepOutput::bound_active, "some clamp acted")
       .field("filter_active", &StepOutput::filter_active, "the strict filter changed some u")
+      .field("filter_infeasible", &StepOutput::filter_infeasible,
+             "some joint had no admissible u (outside every viable set): brake, no guarantee")
       .finish();
 
   m.attr("CONTROLLERS") = py::dict();
@@ -373,6 +375,7 @@ void bind_control(py::module_& m) {
       .def_readonly("error", &Trace::error)
       .def_readonly("bound_active_steps", &Trace::bound_active_steps)
       .def_readonly("filter_active_steps", &Trace::filter_active_steps)
+      .def_readonly("filter_infeasible_steps", &Trace::filter_infeasible_steps)
       .def_property_readonly("metrics", [](const Trace& tr) {
         py::dict metrics;
         metrics["max_error"] = tr.metrics.max_error;

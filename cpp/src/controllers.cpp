@@ -212,7 +212,8 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
                 " s (they run only if unstable gains are allowed): " + why);
   }
   if (config.strict && config.structure != "robust") {
-    throw Error("cascade: strict mode (the viability filter) needs the robust structure");
+    throw Error("cascade: strict mode (the viability filter) needs the robust structure; set "
+                "strict = false for the paper structure");
   }
   if (config.structure == "robust") {
     if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {

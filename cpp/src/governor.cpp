@@ -120,6 +120,7 @@ double check_samples(const Profile& prof, const std::vector<double>& sd, int cou
         if (ratio && r > ratio[k - 1]) ratio[k - 1] = r;
         if (r > worst) worst = r;
       }
+      if (!ratio && worst > 1.0) return worst;  // a search only needs to know it fails
       if (viable && !prof.tables.empty()) {
         x[0] = prof.row(at, 0)[j];
         if (!prof.tables[j]->contains(x)) return std::numeric_limits<double>::infinity();
@@ -160,8 +161,9 @@ class RampDesigner {
       : prof_(prof), config_(config), first_(first), last_(last) {}
 
   /// Checks a ramp 0 → v (up = true: starting at s_anchor; else landing at s_anchor).
+  /// `samples`: points checked (0: config.check_samples).
   double check(const std::vector<double>& widths, double v, double s_anchor, bool up,
-               double* ratio, bool viable = false) {
+               double* ratio, bool viable = false, int samples = 0) {
     const int N = prof_.orders;
     subset_sums(widths, shift_, sign_);
     double product = 1, duration = 0;
@@ -170,7 +172,7 @@ class RampDesigner {
       duration += w;
     }
     const double scale = v / product;
-    const int count = std::max(16, config_.check_samples);
+    const int count = std::max(16, samples > 0 ? samples : config_.check_samples);
     sd_.resize(static_cast<std::size_t>(count) * (N + 1));
     double g[kMaxK + 2];
     for (int i = 0; i < count; ++i) {
@@ -188,10 +190,14 @@ class RampDesigner {
     return check_samples(prof_, sd_, count, first_, last_, ratio, viable);
   }
 
-  /// Shortest widths found for a ramp to speed v.
-  std::vector<double> design(double v, double s_anchor, bool up) {
+  /// Short widths for a ramp to speed v: a search over box shapes, each scaled by bisection to
+  /// the shortest that passes a coarse check, then refined box by box; the winner is verified
+  /// at full resolution and against the viable sets, and stretched until it passes both.
+  /// `quick` (used while searching the speed of a short piece) tries only geometric shapes.
+  std::vector<double> design(double v, double s_anchor, bool up, bool quick = false) {
     const int N = prof_.orders;
     const int free = N - 1;  // the last box only shapes θ_d^(N+1), which no bound limits
+    const int coarse = std::max(64, config_.check_samples / 2);
     std::vector<double> best;
     double best_sum = std::numeric_limits<double>::infinity();
     auto widths_for = [&](const std::vector<double>& shape, double a) {
@@ -201,9 +207,20 @@ class RampDesigner {
       return w;
     };
     auto fits = [&](const std::vector<double>& w) {
-      return check(w, v, s_anchor, up, nullptr) <= 1.0;
+      return check(w, v, s_anchor, up, nullptr, false, coarse) <= 1.0;
     };
-    if (free == 0) return widths_for({}, 0);
+    auto stretched = [&](std::vector<double> w) {
+      // Full resolution, then the viable sets (they cost most): stretched until both pass.
+      for (int tries = 0; tries < 400; ++tries) {
+        if (check(w, v, s_anchor, up, nullptr, false) <= 1.0 &&
+            check(w, v, s_anchor, up, nullptr, true) <= 1.0) {
+          return w;
+        }
+        for (int i = 0; i < free; ++i) w[i] *= 1.01;
+      }
+      return std::vector<double>{};
+    };
+    if (free == 0) return stretched(widths_for({}, 0));
     // Shapes: geometric ratios and a seeded random set (deterministic plans).
     std::vector<std::vector<double>> shapes;
     for (double r : {0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8}) {
@@ -213,7 +230,7 @@ class RampDesigner {
     }
     std::mt19937_64 rng(12345);
     std::normal_distribution<double> normal(0.0, 0.7);
-    const int random_shapes = N <= 5 ? 24 : 8;
+    const int random_shapes = quick ? 0 : (N <= 5 ? 48 : 8);
     for (int t = 0; t < random_shapes; ++t) {
       std::vector<double> shape(free);
       for (double& x : shape) x = std::exp(normal(rng));
@@ -235,7 +252,7 @@ class RampDesigner {
         hi = lo;
         lo = hi / 2;
       }
-      for (int it = 0; it < 14; ++it) {
+      for (int it = 0; it < 12; ++it) {
         const double mid = std::sqrt(lo * hi);
         (fits(widths_for(shape, mid)) ? hi : lo) = mid;
       }
@@ -248,27 +265,20 @@ class RampDesigner {
       }
     }
     if (best.empty()) return best;
-    auto slower = [&](std::vector<double> w) {
-      // The viable sets are checked last (they cost most): a ramp that leaves them is
-      // stretched until it stays inside.
-      for (int tries = 0; tries < 60; ++tries) {
-        if (check(w, v, s_anchor, up, nullptr, true) <= 1.0) return w;
-        for (int i = 0; i < free; ++i) w[i] *= 1.1;
-      }
-      return std::vector<double>{};
-    };
-    // Refinement: shrink one box at a time while the ramp still fits.
-    for (double f : {0.8, 0.9, 0.95}) {
-      for (int i = 0; i < free; ++i) {
-        for (int tries = 0; tries < 8; ++tries) {
-          std::vector<double> w = best;
-          w[i] = std::max(config_.min_box, w[i] * f);
-          if (w[i] == best[i] || !fits(w)) break;
-          best = w;
+    if (!quick) {
+      // Refinement: shrink one box at a time while the ramp still fits.
+      for (double f : {0.8, 0.9, 0.95}) {
+        for (int i = 0; i < free; ++i) {
+          for (int tries = 0; tries < 8; ++tries) {
+            std::vector<double> w = best;
+            w[i] = std::max(config_.min_box, w[i] * f);
+            if (w[i] == best[i] || !fits(w)) break;
+            best = w;
+          }
         }
       }
     }
-    return slower(best);
+    return stretched(best);
   }
 
  private:
@@ -284,7 +294,7 @@ Governor::Governor(const RobotModel& model, const Path& path, const Eigen::Vecto
                    const Limits& limits, int orders, double dt, const GovernorConfig& config)
     : path_(path), config_(config), orders_(orders), dt_(dt) {
   if (orders < 1 || orders > kGovernorMaxOrders) {
-    throw Error("governor: orders must be in 1.." + std::to_string(kGovernorMaxOrders) + ", got " +
+    throw Error("governor: orders N must be 1.." + std::to_string(kGovernorMaxOrders) + ", got " +
                 std::to_string(orders));
   }
   if (!(std::isfinite(dt) && dt > 0)) throw Error("governor: dt must be > 0 s, got " + fmt(dt));
@@ -415,9 +425,10 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     };
     for (int tries = 0; tries < 60 && !cruise_viable(v); ++tries) v *= 0.95;
     RampDesigner designer(prof, config_, first, last);
-    auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down) {
-      up = designer.design(speed, piece.s_begin, true);
-      down = designer.design(speed, piece.s_end, false);
+    auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down,
+                   bool quick) {
+      up = designer.design(speed, piece.s_begin, true, quick);
+      down = designer.design(speed, piece.s_end, false, quick);
       if (up.empty() || down.empty()) return false;
       double d = 0;
       for (double w : up) d += w;
@@ -425,14 +436,16 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       return speed * d / 2 <= L;
     };
     std::vector<double> up, down;
-    if (!fit(v, up, down)) {
-      // A piece too short for both ramps at v: the largest speed at which they fit.
-      double lo = 0, hi = v;
+    if (!fit(v, up, down, false)) {
+      // A piece too short for both ramps at v: the largest speed at which they fit (geometric
+      // bisection with quick designs, then a full design at that speed).
+      double lo = 1e-4 * v, hi = v;
       std::vector<double> up_lo, down_lo;
-      for (int it = 0; it < 12; ++it) {
-        const double mid = 0.5 * (lo + hi);
+      if (!fit(lo, up_lo, down_lo, true)) up_lo.clear();
+      for (int it = 0; it < 14 && !up_lo.empty(); ++it) {
+        const double mid = std::sqrt(lo * hi);
         std::vector<double> u, d;
-        if (fit(mid, u, d)) {
+        if (fit(mid, u, d, true)) {
           lo = mid;
           up_lo = u;
           down_lo = d;
@@ -449,6 +462,11 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       v = lo;
       up = up_lo;
       down = down_lo;
+      std::vector<double> up_full, down_full;
+      if (fit(v, up_full, down_full, false)) {
+        up = up_full;
+        down = down_full;
+      }
     }
     piece.speed = v;
     piece.up = up;

@@ -249,6 +249,7 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
     contour = std::max(contour, path.distance_to(out.tip_position));
     tr.bound_active_steps += out.bound_active ? 1 : 0;
     tr.filter_active_steps += out.filter_active ? 1 : 0;
+    tr.filter_infeasible_steps += out.filter_infeasible ? 1 : 0;
     if (err >= o.settle_error) settle_time = t + dt;
     final_error = err;
     if (i >= relay_from) {

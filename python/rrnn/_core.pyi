@@ -96,9 +96,10 @@ class StepOutput:
     task_error: np.ndarray  # (3,) r − r_d, m
     bound_active: bool  # some clamp acted
     filter_active: bool  # the strict viability filter changed some joint's top derivative
+    filter_infeasible: bool  # some joint had no admissible u (outside every viable set)
     def __init__(self, *, increment: ArrayLike = ..., tip_position: ArrayLike = ...,
                  task_error: ArrayLike = ..., bound_active: bool = ...,
-                 filter_active: bool = ...) -> None: ...
+                 filter_active: bool = ..., filter_infeasible: bool = ...) -> None: ...
     def replace(self, **changes: Any) -> "StepOutput": ...
 
 # ---------------------------------------------------------------------------- controllers
@@ -361,6 +362,8 @@ class RawTrace:
     def bound_active_steps(self) -> int: ...  # steps in which some clamp acted
     @property
     def filter_active_steps(self) -> int: ...  # steps in which the strict filter acted
+    @property
+    def filter_infeasible_steps(self) -> int: ...  # steps without an admissible u (expected 0)
     @property
     def metrics(self) -> Dict[str, Any]: ...
     # "max_error", "rms_error", "contour_error" (m), "fd_spacing", "end_lag" (s); "states", "finite_differences": per order

@@ -311,7 +311,7 @@ def info(urdf, tip) -> None:
 @main.command()
 @simulate_options
 def simulate(path_name, orders, method, structure, gains, start_offset, noise, reference_step,
-             timing, feedforward, dt, duration, size,
+             timing, strict, governor, feedforward, dt, duration, size,
              fd_spacing, limits_file, waypoints_file, urdf, tip, q0, out, figures_dir, as_json,
              quiet, allow_unstable, seed, live, speed, port, log_rate) -> None:
     """Simulate one method on one path and write an MCAP log.
@@ -331,7 +331,7 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
                                waypoints_file=waypoints_file, allow_unstable=allow_unstable,
                                urdf=urdf, tip=tip, q0=q0, seed=seed, structure=structure,
                                start_offset=start_offset, noise=noise,
-                               reference_step=reference_step)
+                               reference_step=reference_step, strict=strict, governor=governor)
     _check_fd_span(scenario, fd_spacing is not None)
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
     if not isinstance(scenario.gains, str):
@@ -341,6 +341,10 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
         suffix += f"-gains-{digest[:6]}"
     if method == "rrnn" and structure == "paper" and scenario.gains != "paper":
         suffix += "-paper-structure"
+    if method == "rrnn" and strict is False:
+        suffix += "-no-strict"
+    if governor is not None:
+        suffix += "-governor" if governor else "-no-governor"
     default_name = f"{path_name}-{method}-N{orders}{suffix}.mcap"
     if as_json:
         _need_stdout("print the JSON metrics")
@@ -396,8 +400,8 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
               help="Existing directory for the figures (PNG) and metrics.md.")
 @_quiet_option
 def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
-    """Run every method (RRNN with tuned gains, pseudoinverse, RNN) and RRNN with the paper's own
-    gains (run with allow_unstable, flagged UNSTABLE) on one scenario; write the paper's figures
+    """Run every method (RRNN with tuned gains — strict, then not strict —, pseudoinverse, RNN)
+    and RRNN with the paper's own gains (run with allow_unstable, flagged UNSTABLE) on one scenario; write the paper's figures
     as PNG — Fig. 2 (tool path and error) and Figs. 3–8 (joint variables of orders 0..N with
     their bounds) — and a Markdown table of the metrics (metrics.md)."""
     _library("--out", files.check_directory, out_dir)
@@ -407,7 +411,10 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
     _check_fd_span(_build_scenario(path_name, method="pinv", **common), False, has_option=False)
     traces = [_simulate(_build_scenario(path_name, method=m, **common), quiet)
               for m in methods()]
-    traces.insert(1, _simulate(_build_scenario(path_name, method="rrnn", structure="paper",
+    # Strict mode (filter and governor) beside the same cascade without it, then the paper's.
+    traces.insert(1, _simulate(_build_scenario(path_name, method="rrnn", strict=False, **common),
+                               quiet))
+    traces.insert(2, _simulate(_build_scenario(path_name, method="rrnn", structure="paper",
                                                **common), quiet))
     notes = []
     if orders == len(rrnn.paper.circle_gains):
@@ -498,6 +505,11 @@ def _drawn(logs, fn, *args):
         names = ", ".join(files.shown(f) for f in logs)
         _fail(f"{names}: the log's records do not fit together (edited by hand?): "
               f"{type(exc).__name__}: {_one_line(exc)}")
+
+
+from rrnn.cli_certify import certify  # noqa: E402  (a command of its own module)
+
+main.add_command(certify)
 
 
 def run(argv: Optional[list] = None) -> int:

@@ -85,7 +85,7 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
                     gains=None, feedforward=None, fd_spacing=None, limits_file=None,
                     waypoints_file=None, allow_unstable=False, urdf=None, tip=None, q0=None,
                     seed=None, structure=None, start_offset=(), noise=None,
-                    reference_step=None) -> Scenario:
+                    reference_step=None, strict=None, governor=None) -> Scenario:
     """The preset named like the path, with the options given on the command line; everything
     simulate() checks before its loop is checked here, before any output is written."""
     from rrnn import limits_file as lf
@@ -103,6 +103,10 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
         controller["structure"] = structure
     if feedforward is not None:
         controller["feedforward"] = feedforward
+    if strict is not None:
+        controller["strict"] = strict
+    if governor is not None:
+        fields["governor"] = governor
     if allow_unstable:
         controller["allow_unstable"] = True
     fields["controller"] = {k: v for k, v in controller.items()
@@ -216,6 +220,14 @@ def simulate_options(command):
         click.option("--reference-step", default=None, metavar="T,DX,DY,DZ",
                   help="At T s the desired position jumps by (DX, DY, DZ) m."),
         _timing_option,
+        click.option("--strict/--no-strict", default=None,
+                  help="RRNN, robust structure: the viability filter on the top derivative keeps "
+                       "every order of every joint inside its bound at every sample (default: on; "
+                       "the paper structure has none)."),
+        click.option("--governor/--no-governor", default=None,
+                  help="Re-time the path so the joint reference uses at most 80 % of every bound "
+                       "and stops exactly at each corner (default: on for the strict RRNN, off "
+                       "otherwise)."),
         click.option("--feedforward/--no-feedforward", default=None,
                   help="Add J⁺ṙ_d inside the first target (RRNN and RNN; default off)."),
         _dt_option,

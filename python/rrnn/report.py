@@ -47,6 +47,12 @@ def _paper_structure_only(trace) -> bool:
             and gains_kind(trace) != "paper")
 
 
+def _robust_not_strict(trace) -> bool:
+    """The robust RRNN run with strict mode (the viability filter) turned off."""
+    m = trace.metrics or {}
+    return trace.method == "rrnn" and m.get("structure") == "robust" and m.get("strict") is False
+
+
 def gains_kind(trace) -> Optional[str]:
     """"tuned", "paper" or "custom" for the RRNN; None for the baselines."""
     if trace.method != "rrnn":
@@ -68,6 +74,8 @@ def trace_label(trace) -> str:
         label = f"{name} N={trace.orders}, {gains_kind(trace)} gains"
         if _paper_structure_only(trace):
             label += ", paper structure"
+        if _robust_not_strict(trace):
+            label += ", not strict"
     else:
         label = name
     if is_unstable(trace):
@@ -81,6 +89,8 @@ def trace_stem(trace) -> str:
     stem = f"{task}-{trace.method}-N{trace.orders}"
     if _paper_structure_only(trace):
         stem += "-paper-structure"
+    if _robust_not_strict(trace):
+        stem += "-no-strict"
     kind = gains_kind(trace)
     if kind not in (None, "tuned"):
         stem += f"-{kind}"
@@ -230,6 +240,26 @@ def _yes(v) -> str:
     return NOT_AVAILABLE if v is None else ("yes" if v else "**no**")
 
 
+def strict_line(m: dict) -> str:
+    """Contour error, the governor's re-timing and the strict filter's activity of a run."""
+    text = f"contour error (distance from the path): max {_mm(m.get('contour_error_m'))} mm"
+    governor = m.get("governor")
+    if governor is None:
+        text += "; path at its own timing (no governor)"
+    elif governor["identity"]:
+        text += "; governor: the path's own timing needs no re-timing"
+    else:
+        text += (f"; governor: re-timed, end lag {m['end_lag_s']:.4g} s over "
+                 f"{governor['pieces']} rest-to-rest piece(s)")
+    if m.get("strict"):
+        infeasible = m.get("filter_infeasible_steps", 0)
+        text += (f"; strict filter acted on {m['filter_active_steps']} step(s)" +
+                 (f", {infeasible} WITHOUT an admissible u" if infeasible else ""))
+    elif m.get("method") == "rrnn" and m.get("structure") == "robust":
+        text += "; strict mode off"
+    return text
+
+
 def summary_text(trace) -> str:
     """A short table: max / RMS tool-point error (mm) and, per order k, max |θ^(k)| against its
     bound, for the states and for finite differences at H; violations marked."""
@@ -265,6 +295,7 @@ def summary_text(trace) -> str:
                  f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}; "
                  f"relay {_fmt(None if relay is None else relay * 100, '.3g')} % of the last "
                  "30 % of steps")
+    lines.append(strict_line(m))
     fd_head = f"max |FD| (H={H * 1e3:g} ms)"
     rows = [("k", "variable", "unit", "bound", "max |state|", "/bound", fd_head, "/bound", "")]
     names = list(trace.robot.joint_names) if trace.robot is not None else []

@@ -243,7 +243,20 @@ class Scenario:
                 values.setdefault("structure", "paper")  # the paper's gains mean its structure
             if values.get("structure") == "paper":
                 values.setdefault("strict", False)  # the paper's structure has no filter
+            elif "strict" not in values and not self._bounded_to(self.orders):
+                # The filter needs a finite bound on every order 1..N; a run that leaves one
+                # unbounded runs without it unless strict=True is asked for (then it is an error).
+                values["strict"] = False
         return cls(**values)
+
+    def _bounded_to(self, orders: int) -> bool:
+        """Whether every order 1..orders has a finite bound for every joint."""
+        try:
+            limits = self.limits(orders)
+        except RrnnError:
+            return True  # the bad bounds are reported where they are used
+        return all(np.isfinite(limits.lower[k]).all() and np.isfinite(limits.upper[k]).all()
+                   for k in range(1, orders + 1))
 
     def _gains(self) -> list:
         if isinstance(self.gains, str):

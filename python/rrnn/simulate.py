@@ -61,7 +61,20 @@ def make_controller(robot: Robot, config) -> _core.Controller:
     """The controller `config` (rrnn.Rrnn, rrnn.Pseudoinverse, …) describes, for `robot`: the
     stepping API for users who own their loop (`initial_state`, `step`)."""
     _require_types(robot, config)
+    prepare_tables(config)
     return config.make(robot._core)
+
+
+def prepare_tables(config, progress=None) -> Optional[dict]:
+    """Fetches or builds the strict filter's viability tables of `config` (a strict robust
+    rrnn.Rrnn) without holding the GIL, so that Ctrl-C stays responsive while they are built; the
+    controller's constructor then finds them in memory. `progress(fraction)` is called while
+    building. Returns what _core.prepare_viability_tables reports, or None for other configs."""
+    if not (isinstance(config, _core.Rrnn) and config.structure == "robust" and config.strict
+            and config.limits.orders >= config.orders >= 1):
+        return None
+    return _core.prepare_viability_tables(config.limits, config.orders, config.dt,
+                                          progress=progress)
 
 
 def _require_types(robot, config, path=None) -> None:
@@ -134,6 +147,8 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
                   ee=raw.ee, ee_desired=raw.ee_desired, error=raw.error,
                   lower=limits.lower, upper=limits.upper, gains=gains, robot=robot)
     trace.metrics = _metrics(trace, raw, info, built, options)
+    trace.metrics["strict"] = isinstance(controller, _core.Rrnn) and \
+        controller.structure == "robust" and controller.strict
     trace.metrics["governor"] = None if governor is None else {
         "identity": governor.identity, "end_lag_s": governor.end_lag,
         "planned_shares": [float(x) for x in governor.planned_shares],
@@ -178,6 +193,7 @@ def _metrics(trace: Trace, raw, info: dict, built, options) -> dict:
         "pole": json_safe(info.get("pole")),
         "bound_active_steps": int(raw.bound_active_steps),
         "filter_active_steps": int(raw.filter_active_steps),
+        "filter_infeasible_steps": int(raw.filter_infeasible_steps),
         "gains": None if trace.gains is None else [float(g) for g in trace.gains],
         "gain_check": json_safe(info.get("gain_check")),
         "within_bounds_states": within("states"),

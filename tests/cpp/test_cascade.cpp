@@ -39,6 +39,7 @@ constexpr double kEps = std::numeric_limits<double>::epsilon();
 rrnn::RrnnConfig tuned_config(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max_at(theta0()));
   c.limits = box_limits(orders);
@@ -213,6 +214,7 @@ TYPED_TEST(CascadeZohChain, IncrementIsTheStepOfThetaWithoutTheta) {
 void check_compensated_theta(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max_at(theta0()));
   std::vector<double> b(orders + 1, kInf);

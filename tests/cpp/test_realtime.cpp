@@ -174,6 +174,7 @@ void expect_allocation_free(rrnn::Controller& ctl) {
 void check_cascade(int orders, bool feedforward) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(orders);
@@ -227,6 +228,7 @@ TEST(RealtimeStep, ProjectionRnn) {
 TEST(RealtimeStep, InvalidInputDoesNotAllocate) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = 5;
   c.gains = rrnn::design_gains(5, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(5);

@@ -48,6 +48,7 @@ const rrnn::Path& circle() {
 rrnn::RrnnConfig tuned(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
+  c.strict = false;         // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, kDt, 2.0, lambda_max());
   c.limits = box_limits(orders);

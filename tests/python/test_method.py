@@ -88,6 +88,8 @@ def _run_cached(key):
 def rrnn_controller(N, gains, lower, upper, dt, **fields):
     """The cascade for the iiwa from flat arrays (make_controller of an rrnn.Rrnn config)."""
     fields.setdefault("structure", PAPER)
+    if fields["structure"] == PAPER:
+        fields.setdefault("strict", False)  # the paper's structure has no viability filter
     config = rrnn.Rrnn(orders=N, gains=np.asarray(gains, float), limits=rrnn.Limits(lower, upper),
                        dt=dt, **fields)
     return rrnn.make_controller(_robot(), config)

@@ -151,9 +151,21 @@ def test_finding_n8_needs_a_reference_smoother_than_the_smooth_law_at_corners():
     """The degree-11 smoothstep is C⁵ at rest points (s⁽⁶⁾(0) = 332640): at the square's corners
     θ_d^(7) jumps, so the step mean of θ_d^(8) spikes to far beyond b_8 = 1 and the N = 8 cascade
     relays. A C^N reference (corner blends, issue 9's governor) is what removes it."""
-    tr = run("square", orders=8, timing="smooth", bounds=high_order_bounds("square", 8))
+    tr = run("square", orders=8, timing="smooth", bounds=high_order_bounds("square", 8),
+             controller={"strict": False})
     assert tr.metrics["relay_fraction"] > 0.05
     assert not tr.metrics["within_bounds_states"]
+
+
+def test_the_governor_removes_the_n8_corner_relay():
+    """The same square with strict mode (the default): the governor stops at each corner with
+    s⁽¹…⁸⁾ = 0, so r_d is C⁸ there, and every order holds without the filter acting."""
+    tr = run("square", orders=8, timing="smooth", bounds=high_order_bounds("square", 8))
+    assert not tr.metrics["governor"]["identity"]
+    assert tr.metrics["relay_fraction"] == 0
+    assert tr.metrics["within_bounds_states"]
+    assert tr.metrics["filter_active_steps"] == 0
+    assert tr.metrics["contour_error_m"] < 1e-6, tr.metrics["contour_error_m"]
 
 
 @pytest.mark.parametrize("preset", ["circle", "square"])
@@ -201,16 +213,38 @@ def test_the_null_space_term_keeps_an_avoidable_angle_bound_away():
     the null-space term the cascade's Ω1 clamp holds it at millimetres of error; centring joint 4
     on −1.0 rad in the reference's null space avoids the bound, and no clamp ever acts."""
     bounds = (1.25,) + tuple(rrnn.paper.circle_bounds[1:])
-    clamped = run(bounds=bounds)
+    clamped = run(bounds=bounds, controller={"strict": False})
     assert clamped.metrics["bound_active_steps"] > 0
     assert clamped.metrics["max_error_m"] > 1e-3
     target = rrnn.Robot.iiwa14().home.copy()
     target[3] = -1.0
-    avoided = run(bounds=bounds, controller={"null_gain": 0.02, "null_target": list(target)})
+    avoided = run(bounds=bounds, controller={"null_gain": 0.02, "null_target": list(target),
+                                             "strict": False})
     assert avoided.metrics["bound_active_steps"] == 0
     assert avoided.metrics["max_error_m"] <= 2 * UM, avoided.metrics["max_error_m"]
     assert_bounds_and_no_relay(avoided)
     assert_bounds_and_no_relay(clamped)
+
+
+ANGLE_125 = (1.25,) + tuple(rrnn.paper.circle_bounds[1:])
+
+
+def test_strict_mode_holds_the_approached_angle_bound():
+    """|θ| ≤ 1.25 rad on the circle with strict mode (the default): the filter holds every order
+    of every joint inside its bound (the elbow's reference comes within 4 mrad of it)."""
+    tr = run(bounds=ANGLE_125)
+    assert tr.metrics["filter_active_steps"] > 0
+    assert tr.metrics["filter_infeasible_steps"] == 0
+    for o in tr.metrics["per_order"]:
+        assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
+
+
+@pytest.mark.xfail(strict=True, reason="issue 9's target, not met: the filter's viable sets (a "
+                   "union of linear brakes' output-admissible sets) are conservative near the "
+                   "angle bound: it acts on 2641 steps, the error peaks at 8.5 mm and is 1.4e-5 m "
+                   "at the end of the 30 s run (measured 2026-12-16)")
+def test_strict_mode_ends_on_the_path_near_the_approached_angle_bound():
+    assert run(bounds=ANGLE_125).metrics["final_error_m"] <= 1e-9
 
 
 @pytest.mark.parametrize("preset", ["circle", "square", "line", "waypoints"])
@@ -222,11 +256,13 @@ def test_the_joint_reference_stays_on_every_preset_path(preset):
     assert profile["max_task_error_m"] <= 1e-9, profile["max_task_error_m"]
 
 
-# ---------------------------------------------------------------------- strict (opt-in)
+# ---------------------------------------------------------------------- strict (the default)
 
 
-def test_strict_mode_is_bit_identical_where_nothing_is_active():
-    plain, strict = run(), run(controller={"strict": True})
+def test_strict_mode_is_the_default_and_bit_identical_where_nothing_is_active():
+    strict, plain = run(), run(controller={"strict": False})
+    assert strict.metrics["strict"] and not plain.metrics["strict"]
+    assert strict.metrics["governor"]["identity"]
     assert strict.metrics["filter_active_steps"] == 0
     np.testing.assert_array_equal(strict.q, plain.q)
     np.testing.assert_array_equal(strict.derivatives, plain.derivatives)
@@ -235,9 +271,10 @@ def test_strict_mode_is_bit_identical_where_nothing_is_active():
 def test_strict_mode_holds_every_order_of_an_infeasible_reference():
     """The circle at twice the speed needs more than the bounds: without the filter the clipped
     targets let the lower orders overshoot 8×; with it every order of every joint stays inside
-    its bound at every sample (the reference is clipped, not re-timed: the error is large)."""
-    fast = dict(duration=15.0)
-    plain = run(**fast)
+    its bound at every sample (the reference is clipped, not re-timed — no governor here —: the
+    error is large)."""
+    fast = dict(duration=15.0, governor=False)
+    plain = run(controller={"strict": False}, **fast)
     assert not plain.metrics["within_bounds_states"]
     strict = run(controller={"strict": True}, **fast)
     assert strict.metrics["filter_active_steps"] > 0

@@ -66,8 +66,9 @@ struct RrnnConfig {
   Eigen::VectorXd null_target;  ///< rad: the centring target; empty: middle of the joint limits
   /// Robust structure: pass the top derivative through the viability filter (viability.hpp), so
   /// every order 0..N of every joint stays inside its bound at every sample (recursively
-  /// feasible from a viable start). Off by default for now.
-  bool strict = false;
+  /// feasible from a viable start). On by default; the paper structure has no filter and needs
+  /// strict = false.
+  bool strict = true;
   /// Paste-able C++ (`RrnnConfig{orders=5, …}` style) with round-trip numbers.
   std::string to_string() const;
 };

@@ -59,6 +59,10 @@ struct StepOutput {
   bool bound_active = false;
   /// The strict viability filter replaced some joint's top derivative.
   bool filter_active = false;
+  /// Some joint's state was outside every viable set by more than round-off, so the filter had
+  /// no admissible top derivative and applied its brake without a guarantee (never expected from
+  /// a viable start).
+  bool filter_infeasible = false;
 };
 
 namespace detail {

@@ -91,7 +91,7 @@ class RobustCascade final : public Controller {
     q_ = s.derivatives.row(0).transpose();
     task_.update_position_only(q_);
     if (s.measured.size() == n_) q_ = s.measured;
-    bool active = false, filtered = false;
+    bool active = false, filtered = false, infeasible = false;
     for (int j = 0; j < n_; ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
       double lo, hi;
@@ -108,13 +108,16 @@ class RobustCascade final : public Controller {
       }
       if (!filters_.empty()) {
         double u = w;
-        if (filters_[j].filter(x.data(), w, u) != FilterOutcome::Passed) filtered = true;
+        const FilterOutcome outcome = filters_[j].filter(x.data(), w, u);
+        filtered |= u != w;
+        infeasible |= outcome == FilterOutcome::Infeasible;
         w = u;
       }
       stepper_.integrate(j, x, w, s.compensation(j));
     }
     if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
     out.filter_active = filtered;
+    out.filter_infeasible = infeasible;
     out.tip_position = task_.position();
     out.task_error = task_.position() - ref.now.col(0);
     out.bound_active = active;

@@ -87,6 +87,7 @@ struct Trace {
   Eigen::VectorXd error;            ///< m, |ee − ee_desired|, (T)
   long bound_active_steps = 0;      ///< steps in which some clamp of the controller acted
   long filter_active_steps = 0;     ///< steps in which the strict filter changed some u
+  long filter_infeasible_steps = 0; ///< steps in which it had no admissible u (expected: 0)
   Metrics metrics;
 };
 
