@@ -416,10 +416,11 @@ def _check_scenario(scenario: Scenario, run: dict, lower, upper, t, ee_desired, 
         rebuilt = np.asarray(rebuilt, dtype=float)
         if rebuilt.shape != logged.shape or not np.array_equal(rebuilt, logged):
             differ = np.argwhere(rebuilt != logged) if rebuilt.shape == logged.shape else None
-            at = "" if differ is None or not len(differ) else \
-                f" (order {differ[0][0]}, joint {differ[0][1] + 1}: " \
-                f"{float(rebuilt[tuple(differ[0])])!r} against {float(logged[tuple(differ[0])])!r}" \
-                " logged)"
+            at = ""
+            if differ is not None and len(differ):
+                k, j = differ[0]
+                at = (f" (order {k}, joint {j + 1}: {float(rebuilt[k, j])!r} against "
+                      f"{float(logged[k, j])!r} logged)")
             raise _bad_field(where, SCENARIO_METADATA, "bounds", scenario.to_dict()["bounds"],
                              f"the {side} bounds logged on /bounds{at}")
     # A run lasts the path's duration, plus the governor's end lag, rounded up to a step.

@@ -291,13 +291,13 @@ def test_bad_rate_raises(circle, tmp_path, rate):
 
 @pytest.mark.parametrize("rate, expected", [
     # circle: 2000 samples 1 ms apart, spanning 1.999 s, so k (the stride) may be 1..1999.
-    (1e-300, "1e-300 Hz is below one logged interval in the 1.999 s run: the valid rates are "
-             "1000 Hz / k for a whole k from 1 to 1999 (1000 down to 0.50025 Hz)"),
+    (1e-300, ("1e-300 Hz is below one logged interval in the 1.999 s run: the valid rates are "
+             "1000 Hz / k for a whole k from 1 to 1999 (1000 down to 0.50025 Hz)")),
     (0.5, "0.5 Hz is below one logged interval"),
     (1e300, "1e+300 Hz is above the run's sample rate of 1000 Hz"),
     (1000.5, "1000.5 Hz is above the run's sample rate of 1000 Hz"),
-    (300, "300 Hz is not 1000 Hz divided by a whole number k (1000 / 300 = 3.33333): the "
-          "nearest valid rates are 333.333 Hz (k = 3) and 250 Hz (k = 4)"),
+    (300, ("300 Hz is not 1000 Hz divided by a whole number k (1000 / 300 = 3.33333): the "
+          "nearest valid rates are 333.333 Hz (k = 3) and 250 Hz (k = 4)")),
     (1000 / 1999.5, "0.500125 Hz is below one logged interval"),  # between k = 1999 and 2000
 ])
 def test_rate_without_a_whole_stride_raises(circle, tmp_path, rate, expected):
@@ -908,45 +908,45 @@ METADATA_EDITS = [
     (R, "dt", "0", "field 'dt' is 0; expected the control step in s, a finite number > 0"),
     (R, "dt", "-0.001", "field 'dt' is -0.001; expected"),
     (R, "dt", "0.002", "field 'sample_period_s' is 0.00100000000000000"),  # + round-off
-    (R, "dt", "0.002", "; expected sample_stride · a whole number of control steps of dt = "
-                       "0.002 s (sample_stride 1; the ratio is 0.5)"),
+    (R, "dt", "0.002", ("; expected sample_stride · a whole number of control steps of dt = "
+                       "0.002 s (sample_stride 1; the ratio is 0.5)")),
     (R, "dt", "0.0005", "field 'dt' is 0.0005; expected 0.001, the 'dt_s' of the /metrics"),
     (R, "method", '"foo"', "field 'method' is \"foo\"; expected one of rrnn, pinv, rnn"),
-    (R, "method", '"pinv"', "field 'method' is \"pinv\"; expected \"rrnn\", the 'method' of the "
-                            "/metrics message"),
+    (R, "method", '"pinv"', ("field 'method' is \"pinv\"; expected \"rrnn\", the 'method' of the "
+                            "/metrics message")),
     (R, "orders", "true", "field 'orders' is true; expected a whole number of orders from 1 to 8"),
     (R, "orders", "9", "field 'orders' is 9; expected a whole number of orders from 1 to 8"),
-    (R, "orders", "4", "field 'top_derivative_order' is 5; expected the controller's top "
-                       "derivative order, a whole number from 1 to orders = 4"),
+    (R, "orders", "4", ("field 'top_derivative_order' is 5; expected the controller's top "
+                       "derivative order, a whole number from 1 to orders = 4")),
     (R, "bound_order", "4", "field 'bound_order' is 4; expected the orders of the run, 5"),
     (R, "top_derivative_order", "1.0", "field 'top_derivative_order' is 1.0"),
     (R, "n_joints", "6", "field 'joint_names' is [\"iiwa_joint_1\""),
     (R, "n_joints", "true", "field 'n_joints' is true; expected the number of joints"),
-    (R, "joint_names", "[1]", "field 'joint_names' is [1]; expected a list of n_joints = 7 joint "
-                              "names (strings)"),
+    (R, "joint_names", "[1]", ("field 'joint_names' is [1]; expected a list of n_joints = 7 joint "
+                              "names (strings)")),
     (R, "joint_names", NAMES7, "field 'joint_names' is [\"j1\""),
     (R, "link_names", '["a"]', "field 'link_names' is [\"a\"]; expected ['iiwa_link_0'"),
-    (R, "has_scenario", "false", "field 'has_scenario' is false; expected true: the log holds "
-                                 "'rrnn.scenario' metadata"),
+    (R, "has_scenario", "false", ("field 'has_scenario' is false; expected true: the log holds "
+                                 "'rrnn.scenario' metadata")),
     (R, "has_scenario", "1", "field 'has_scenario' is 1; expected true or false"),
     (R, "precision", '"float16"', "field 'precision' is \"float16\"; expected one of float64"),
     (R, "rate_hz", "500", "field 'rate_hz' is 500; expected 1 / sample_period_s = 1000 Hz"),
     (R, "rate_hz", "0", "field 'rate_hz' is 0; expected null (every sample) or the logging rate"),
-    (R, "sample_stride", "2", "field 'sample_stride' is 2; expected a whole number ≥ 1, and 1 "
-                              "when rate_hz is null"),
-    (R, "sample_period_s", "0.002", "field 'sample_period_s' is 0.002; expected the spacing of "
-                                    "the logged times: /joint_state messages"),
+    (R, "sample_stride", "2", ("field 'sample_stride' is 2; expected a whole number ≥ 1, and 1 "
+                              "when rate_hz is null")),
+    (R, "sample_period_s", "0.002", ("field 'sample_period_s' is 0.002; expected the spacing of "
+                                    "the logged times: /joint_state messages")),
     (R, "sample_period_s", '"1 ms"', "field 'sample_period_s' is \"1 ms\"; expected the spacing"),
     (R, "tip_link", "5", "field 'tip_link' is 5; expected a link name (a string)"),
-    (S, "orders", "3", "'rrnn.scenario' field 'orders' is 3; expected 5, the 'orders' of "
-                       "'rrnn.run'"),
+    (S, "orders", "3", ("'rrnn.scenario' field 'orders' is 3; expected 5, the 'orders' of "
+                       "'rrnn.run'")),
     (S, "method", '"pinv"', "'rrnn.scenario' field 'method' is \"pinv\"; expected \"rrnn\""),
     (S, "dt", "0.002", "'rrnn.scenario' field 'dt' is 0.002; expected 0.001, the 'dt' of"),
     (S, "bounds", "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
-     "'rrnn.scenario' field 'bounds' is [2.0, 0.3, 0.1, 0.1, 0.2, 0.2]; expected the lower bounds "
-     "logged on /bounds (order 1, joint 1: -0.3 against -0.1 logged)"),
-    (S, "duration", "0.4", "'rrnn.scenario' field 'duration' is 0.4; expected the run's length "
-                           "0.3 s less the end lag 0.0 s of its metrics"),
+     ("'rrnn.scenario' field 'bounds' is [2.0, 0.3, 0.1, 0.1, 0.2, 0.2]; expected the lower bounds "
+     "logged on /bounds (order 1, joint 1: -0.3 against -0.1 logged)")),
+    (S, "duration", "0.4", ("'rrnn.scenario' field 'duration' is 0.4; expected the run's length "
+                           "0.3 s less the end lag 0.0 s of its metrics")),
     (S, "path", '"circle"', "metadata 'rrnn.scenario' describes a path (\"path\": \"circle\""),
     (S, "size", "0.03", "is 0.01 m from where the path puts it at that time (expected within"),
     (S, "timing", '"sin2"', "\"timing\": \"sin2\""),
