@@ -208,8 +208,12 @@ def read(path) -> Trace:
     _check_run_record(run, where)
     top, bound_order, n = run["top_derivative_order"], run["bound_order"], run["n_joints"]
     precision = run["precision"]
-    joint = _decode(mcap, where, "/joint_state", fg.joint_state_layout(top, n, precision))
-    tool = _decode(mcap, where, "/tool", fg.tool_layout(precision))
+    # The messages' size follows from these fields: an edited one shows as a layout mismatch.
+    joint = _decode(mcap, where, "/joint_state", fg.joint_state_layout(top, n, precision),
+                    f" (the layout metadata {RUN_METADATA!r} gives: top_derivative_order {top}, "
+                    f"n_joints {n}, precision {precision!r})")
+    tool = _decode(mcap, where, "/tool", fg.tool_layout(precision),
+                   f" (the layout metadata {RUN_METADATA!r} gives: precision {precision!r})")
     try:
         bound_names, lower, upper = fg.decode_bounds(_first(mcap, where, "/bounds"),
                                                      bound_order, n)
@@ -481,14 +485,15 @@ def _scenario(params: dict, robot: Robot) -> Scenario:
     return Scenario(robot=robot, **params)
 
 
-def _decode(mcap: _Mcap, where: str, topic: str, layout: fg.Layout) -> np.ndarray:
+def _decode(mcap: _Mcap, where: str, topic: str, layout: fg.Layout,
+            described_by: str = "") -> np.ndarray:
     payloads = mcap.messages_of(topic)
     if not payloads:
         raise LogError(f"{where}: no {topic} messages")
     try:
         return layout.decode(payloads)
     except ValueError as exc:
-        raise LogError(f"{where}: {topic}: {exc}") from None
+        raise LogError(f"{where}: {topic}: {exc}{described_by}") from None
 
 
 def _first(mcap: _Mcap, where: str, topic: str, last: bool = False) -> bytes:

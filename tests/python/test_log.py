@@ -920,6 +920,10 @@ METADATA_EDITS = [
                        "derivative order, a whole number from 1 to orders = 4")),
     (R, "bound_order", "4", "field 'bound_order' is 4; expected the orders of the run, 5"),
     (R, "top_derivative_order", "1.0", "field 'top_derivative_order' is 1.0"),
+    (R, "top_derivative_order", "4", ("/joint_state: message 0 has 217 bytes, not the 187 of "
+                                      "this layout (the layout metadata 'rrnn.run' gives: "
+                                      "top_derivative_order 4, n_joints 7")),
+    (R, "precision", '"float64"', "of this layout (the layout metadata 'rrnn.run' gives: "),
     (R, "n_joints", "6", "field 'joint_names' is [\"iiwa_joint_1\""),
     (R, "n_joints", "true", "field 'n_joints' is true; expected the number of joints"),
     (R, "joint_names", "[1]", ("field 'joint_names' is [1]; expected a list of n_joints = 7 joint "
