@@ -12,6 +12,7 @@ import click
 
 import rrnn
 from rrnn.scenarios import MAX_ORDERS, PATHS, SECONDS_PER_METRE, TIMINGS, Scenario, methods
+from rrnn.simulate import prepare_tables
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
@@ -155,6 +156,9 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
     spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
     _library(f"--fd-spacing {spacing:g}", rrnn._core.fd_steps, spacing, scenario.dt)
     setup = _library("", scenario.build, profile=False)  # the run itself profiles the path
+    # Strict tables are built without the GIL, so Ctrl-C ends even a long build at once.
+    _library(shown_gains if method == "rrnn" else "--method " + method,
+             prepare_tables, setup.controller)
     built = _library(shown_gains if method == "rrnn" else "--method " + method,
                      setup.controller.make, setup.robot._core)
     check = built.info.get("gain_check")

@@ -305,7 +305,8 @@ class Scenario:
         path = self.make_path()
         config = self.controller_config()
         self._check_plausible(q0, path, options.limits)
-        governor = self.make_governor(config, path, q0, options.limits)
+        # The governor profiles and plans the whole path: only for the run itself.
+        governor = self.make_governor(config, path, q0, options.limits, plan=profile)
         if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
                 and 1 <= config.orders <= MAX_ORDERS \
                 and len(config.gains) == 0 and config.pole == 0 \
@@ -320,8 +321,9 @@ class Scenario:
                 config.reference_shares = profile["shares"]
         return Setup(self.robot, config, path, q0, options, governor)
 
-    def make_governor(self, config, path, q0, limits):
-        """The rrnn.Governor this scenario's `governor` field asks for (None: no re-timing)."""
+    def make_governor(self, config, path, q0, limits, plan: bool = True):
+        """The rrnn.Governor this scenario's `governor` field asks for (None: no re-timing).
+        `plan` False only checks the field and returns None."""
         wanted = self.governor
         if isinstance(wanted, bool) or wanted is None:
             settings = {}
@@ -336,7 +338,7 @@ class Scenario:
                             f"{wanted!r}")
         strict_rrnn = isinstance(config, _core.Rrnn) and config.structure == "robust" \
             and config.strict
-        if wanted is False or (wanted is None and not strict_rrnn):
+        if wanted is False or (wanted is None and not strict_rrnn) or not plan:
             return None
         rrnn_config = isinstance(config, _core.Rrnn)
         orders = config.orders if rrnn_config else self.orders

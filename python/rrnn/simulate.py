@@ -61,7 +61,10 @@ def make_controller(robot: Robot, config) -> _core.Controller:
     """The controller `config` (rrnn.Rrnn, rrnn.Pseudoinverse, …) describes, for `robot`: the
     stepping API for users who own their loop (`initial_state`, `step`)."""
     _require_types(robot, config)
-    prepare_tables(config)
+    try:
+        prepare_tables(config)
+    except RrnnError:
+        pass  # an invalid config: make() below names what is wrong in the config's own terms
     return config.make(robot._core)
 
 

@@ -160,11 +160,14 @@ def test_options_reach_the_scenario(tmp_path):
                      "--orders", "3", "--gains", "tuned", "--out", str(out), "--json", "-q"])
     assert result.exit_code == 0, result.stderr
     m = json.loads(result.stdout)
-    assert m["dt_s"] == 0.002 and m["duration_s"] == 1.5 and m["fd_spacing_s"] == 0.02
+    # --duration is the path's; the governor's re-timing (sin2 starts with an acceleration jump)
+    # makes the run longer by exactly its end lag.
+    assert m["dt_s"] == 0.002 and m["fd_spacing_s"] == 0.02 and m["end_lag_s"] > 0
+    assert m["duration_s"] == pytest.approx(1.5 + m["end_lag_s"], abs=0.002)
     assert "feedforward=true" in m["controller"] and m["orders"] == 3
     s = log.read(out).scenario
-    assert (s.path, s.size, s.timing, s.controller["feedforward"]) == ("circle", 0.01, "sin2",
-                                                                         True)
+    assert (s.path, s.size, s.timing, s.controller["feedforward"], s.duration) == ("circle", 0.01, "sin2",
+                                                                         True, 1.5)
 
 
 def test_explicit_gains(tmp_path):
@@ -218,9 +221,10 @@ def test_waypoints_file(tmp_path):
                      "--json", "-q"])
     assert result.exit_code == 0, result.stderr
     m = json.loads(result.stdout)
-    assert m["duration_s"] == pytest.approx(0.02 * SECONDS_PER_METRE)
+    # The path takes SECONDS_PER_METRE per metre; the run adds the governor's end lag.
+    assert m["duration_s"] == pytest.approx(0.02 * SECONDS_PER_METRE + m["end_lag_s"], abs=2e-3)
     s = log.read(out).scenario
-    assert s.path == "waypoints"
+    assert s.path == "waypoints" and s.duration == pytest.approx(0.02 * SECONDS_PER_METRE)
     np.testing.assert_array_equal(s.waypoints, [[0, 0.01, 0], [0, 0.01, 0.01]])
 
 
@@ -271,6 +275,7 @@ def test_compare_writes_the_figures_and_the_table(tmp_path):
     assert result.exit_code == 0, result.output
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["joints-circle-pinv-N5.png", "joints-circle-rnn-N5.png",
+                     "joints-circle-rrnn-N5-no-strict.png",
                      "joints-circle-rrnn-N5-paper-structure.png",
                      "joints-circle-rrnn-N5-paper.png", "joints-circle-rrnn-N5.png",
                      "metrics.md", "tracking-circle.png"]
@@ -278,11 +283,11 @@ def test_compare_writes_the_figures_and_the_table(tmp_path):
         assert_png(tmp_path / name)
     md = (tmp_path / "metrics.md").read_text()
     assert "| RRNN N=5, paper gains (UNSTABLE) |" in md and "**UNSTABLE**" in md
-    for label in ("RRNN N=5, tuned gains", "RRNN N=5, tuned gains, paper structure",
-                  "pseudoinverse", "RNN"):
+    for label in ("RRNN N=5, tuned gains", "RRNN N=5, tuned gains, not strict",
+                  "RRNN N=5, tuned gains, paper structure", "pseudoinverse", "RNN"):
         assert f"| {label} |" in md
     assert "UNSTABLE" in result.stdout
-    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 5
+    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 6
 
 
 def test_compare_skips_the_paper_gains_for_other_orders(tmp_path):

@@ -32,7 +32,8 @@ TIMEOUT_S = 20.0
 
 @pytest.fixture(scope="module")
 def trace():
-    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=1.5, orders=5))
+    # No re-timing: a 1.5 s circle would become a 14 s run, longer than the client listens.
+    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=1.5, orders=5, governor=False))
 
 
 def _start(trace, **options):
