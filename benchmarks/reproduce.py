@@ -37,7 +37,7 @@ from rrnn import _core, report
 
 ORDERS = 5
 TASKS = ("circle", "square")
-TIMINGS = ("smooth", "sin2")
+TIMINGS = ("smooth", "sin2", "const")
 DT = 1e-3            # s, default control step
 DT_COARSE = 1e-2     # s, the coarse-step rows (gains designed for that step)
 LOW_GAINS = (1.0, 2.0, 4.0, 8.0, 16.0)
@@ -75,11 +75,16 @@ def rows() -> list:
     unstable = dict(allow_unstable=True)
     ff = dict(feedforward=True)
     robust = dict(structure="robust")
+    plain = dict(structure="robust", strict=False)
     return [
-        dict(key="robust", label="RRNN, robust (the default, docs/method.md §11)", method="rrnn",
-             cases=both(controller=robust)),
-        dict(key="robust_10ms", label="RRNN, robust, dt = 10 ms", method="rrnn",
+        dict(key="robust", label="RRNN, robust, strict (the default: filter + governor, §11–12)",
+             method="rrnn", cases=both(controller=robust)),
+        dict(key="robust_10ms", label="RRNN, robust, strict, dt = 10 ms", method="rrnn",
              cases=both(dt=DT_COARSE, controller=robust)),
+        dict(key="robust_plain", label="RRNN, robust, not strict (no filter, no governor)",
+             method="rrnn", cases=both(controller=plain)),
+        dict(key="robust_plain_10ms", label="RRNN, robust, not strict, dt = 10 ms", method="rrnn",
+             cases=both(dt=DT_COARSE, controller=plain)),
         dict(key="paper", label="RRNN, paper gains (§5.1)", method="rrnn",
              cases={t: ("paper-" + t, dict(controller=unstable)) for t in TASKS}),
         dict(key="paper_alt", label="RRNN, paper square gains read k1,k3..k6", method="rrnn",
@@ -162,6 +167,9 @@ def run_case(preset: str, overrides: dict, method: str, timing: str, traces: lis
         gains=m["gains"],
         feedforward=bool(scenario.controller.get("feedforward", False)),
         max_error_mm=1e3 * m["max_error_m"],
+        contour_error_mm=1e3 * m["contour_error_m"],
+        end_lag_s=m["end_lag_s"],
+        filter_active_steps=m["filter_active_steps"],
         rms_error_mm=1e3 * m["rms_error_m"],
         bound_active_steps=m["bound_active_steps"],
         states=_order_summary(m["per_order"], "states"),
@@ -337,6 +345,26 @@ def markdown(res: dict) -> str:
         w(f"| {labels[r['key']]} | " + " | ".join(cells) + " |")
     w("")
     w("✗: some order beyond its bound (states or finite differences), see the blocks below.")
+
+    # strict mode: the distance from the geometric path, the re-timing's lag, the filter
+    w("")
+    w("### Strict mode: contour error (mm) / end lag (s) / steps the filter acted")
+    w("")
+    w("| row | " + " | ".join(k.replace("/", ", ") for k in keys) + " |")
+    w("|---|" + "---:|" * len(keys))
+    for r in res["rows"]:
+        if not r["key"].startswith("robust"):
+            continue
+        cells = []
+        for k in keys:
+            e = res["blocks"][k].get(r["key"])
+            if e is None or not e["ok"]:
+                cells.append(na if e is None else "diverged")
+                continue
+            ok = e["within_bounds_states"] and e["within_bounds_finite_differences"]
+            cells.append(f"{_n(e['contour_error_mm'])} / {_n(e['end_lag_s'])} / "
+                         f"{e['filter_active_steps']}" + ("" if ok else " ✗"))
+        w(f"| {labels[r['key']]} | " + " | ".join(cells) + " |")
 
     for k in keys:
         task, timing = k.split("/")
