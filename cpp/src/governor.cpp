@@ -209,21 +209,37 @@ class RampDesigner {
     auto fits = [&](const std::vector<double>& w) {
       return check(w, v, s_anchor, up, nullptr, false, coarse) <= 1.0;
     };
-    auto stretched = [&](std::vector<double> w) {
-      // Full resolution, then the viable sets (they cost most): stretched until both pass.
-      for (int tries = 0; tries < 400; ++tries) {
-        if (check(w, v, s_anchor, up, nullptr, false) <= 1.0 &&
-            check(w, v, s_anchor, up, nullptr, true) <= 1.0) {
-          return w;
-        }
-        for (int i = 0; i < free; ++i) w[i] *= 1.01;
+    auto stretched = [&](const std::vector<double>& w) {
+      // Full resolution, then the viable sets (they cost most): the free boxes are stretched by
+      // the smallest factor (found by doubling, then bisection to 1 %) at which both pass.
+      auto scaled = [&](double f) {
+        std::vector<double> x = w;
+        for (int i = 0; i < free; ++i) x[i] *= f;
+        return x;
+      };
+      auto passes = [&](const std::vector<double>& x) {
+        return check(x, v, s_anchor, up, nullptr, false) <= 1.0 &&
+               check(x, v, s_anchor, up, nullptr, true) <= 1.0;
+      };
+      if (passes(w)) return w;
+      double lo = 1.0, hi = 1.05;
+      while (!passes(scaled(hi))) {
+        lo = hi;
+        hi *= 2;
+        if (hi > 1e4) return std::vector<double>{};
       }
-      return std::vector<double>{};
+      while (hi / lo > 1.01) {
+        const double mid = std::sqrt(lo * hi);
+        (passes(scaled(mid)) ? hi : lo) = mid;
+      }
+      return scaled(hi);
     };
     if (free == 0) return stretched(widths_for({}, 0));
     // Shapes: geometric ratios and a seeded random set (deterministic plans).
     std::vector<std::vector<double>> shapes;
-    for (double r : {0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8}) {
+    const std::vector<double> ratios = quick ? std::vector<double>{0.5, 1.0, 2.0}
+                                             : std::vector<double>{0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8};
+    for (double r : ratios) {
       std::vector<double> shape(free);
       for (int i = 0; i < free; ++i) shape[i] = std::pow(r, i);
       shapes.push_back(shape);
@@ -252,7 +268,7 @@ class RampDesigner {
         hi = lo;
         lo = hi / 2;
       }
-      for (int it = 0; it < 12; ++it) {
+      for (int it = 0; it < (quick ? 7 : 12); ++it) {
         const double mid = std::sqrt(lo * hi);
         (fits(widths_for(shape, mid)) ? hi : lo) = mid;
       }
@@ -442,7 +458,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       double lo = 1e-4 * v, hi = v;
       std::vector<double> up_lo, down_lo;
       if (!fit(lo, up_lo, down_lo, true)) up_lo.clear();
-      for (int it = 0; it < 14 && !up_lo.empty(); ++it) {
+      for (int it = 0; it < 10 && !up_lo.empty(); ++it) {
         const double mid = std::sqrt(lo * hi);
         std::vector<double> u, d;
         if (fit(mid, u, d, true)) {

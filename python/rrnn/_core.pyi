@@ -275,8 +275,9 @@ class Governor:
 
     def __init__(self, robot: Any, path: Path, q0: ArrayLike, limits: Limits, orders: int,
                  dt: float, share: float = ..., min_box: float = ...,
-                 check_samples: int = ..., ik_gain: float = ...) -> None: ...
-    # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s
+                 check_samples: int = ..., ik_gain: float = ..., viable: bool = ...) -> None: ...
+    # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s;
+    # viable: keep the reference inside the strict filter's viable sets
     @property
     def identity(self) -> bool: ...  # True: the path's own timing is kept, bit for bit
     @property

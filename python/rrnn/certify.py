@@ -244,11 +244,11 @@ def generate_indices(indices: Iterable[int], seed: int, pool: int,
                                        shrink=REDRAW_SHRINK ** attempt)
             if _within_reach(scenario, base, reach):
                 break
-        if not governor and _HAS_GOVERNOR:
-            scenario = scenario.replace(governor=False)
         else:
             raise RrnnError(f"certify: case {i} found no start from which its path stays within "
                             f"{REACH_SHARE:g} of the arm's reach ({REDRAWS} draws)")
+        if not governor and _HAS_GOVERNOR:
+            scenario = scenario.replace(governor=False)
         out.append({"index": int(i), "bound_set": [orders, dt, j],
                     "feasible_estimate": bool(scenario.duration >= estimate),
                     "scenario": scenario.to_dict()})

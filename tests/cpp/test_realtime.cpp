@@ -24,9 +24,11 @@
 #include "rrnn/controller.hpp"
 #include "rrnn/simulator.hpp"
 #include "rrnn/gains.hpp"
+#include "rrnn/governor.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
 #include "rrnn/path.hpp"
+#include "rrnn/paper.hpp"
 #include "rrnn/robot_model.hpp"
 #include "support.hpp"
 
@@ -208,6 +210,30 @@ TEST(RealtimeStep, CascadeN8) { check_cascade(8, false); }
 TEST(RealtimeStep, CascadeN1FeedForward) { check_cascade(1, true); }
 TEST(RealtimeStep, CascadeN5FeedForward) { check_cascade(5, true); }
 TEST(RealtimeStep, CascadeN8FeedForward) { check_cascade(8, true); }
+
+// The governor's sample() and progress() run inside the control loop too (re-timed ramps and the
+// identity alike).
+TEST(RealtimeStep, GovernorSampleDoesNotAllocate) {
+  for (int N : {3, 5}) {
+    for (rrnn::Timing timing : {rrnn::Timing::Const, rrnn::Timing::Smooth}) {
+      const std::vector<double>& b = rrnn::paper::square_bounds();
+      const rrnn::Governor g(iiwa(), rrnn::Path::square(start_tip(), 0.2, 40.0, timing),
+                             theta0(),
+                             rrnn::Limits::symmetric(7, {b.begin(), b.begin() + N + 1}), N,
+                             1e-3);
+      rrnn::TaskReference ref;
+      double s[rrnn::kMaxPathOrder + 1];
+      g.sample(0.0, 1e-3, N + 1, ref);
+      AllocationCounter counter;
+      for (int i = 0; i < 60000; ++i) {
+        g.sample(i * 1e-3, 1e-3, N + 1, ref);
+        g.progress(i * 1e-3, N + 1, s);
+      }
+      counter.stop();
+      EXPECT_EQ(counter.total(), 0) << "N = " << N << ", timing " << rrnn::to_string(timing);
+    }
+  }
+}
 
 TEST(RealtimeStep, Pseudoinverse) {
   auto ctl = rrnn::make_pseudoinverse(iiwa(), rrnn::PseudoinverseConfig{});
