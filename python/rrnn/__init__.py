@@ -5,8 +5,8 @@ the parameter objects below are its C++ structs, so every default is stated once
 """
 
 from rrnn._core import (Cancel, Governor, JointState, Limits, Path, Progress, ProjectionRnn,
-                        Pseudoinverse, Rrnn, SimulationOptions, StepOutput, TaskReference, __version__,
-                        check_gains, design_gains, paper)
+                        Pseudoinverse, Rrnn, SimulationOptions, StepOutput, TaskReference,
+                        __version__, check_gains, design_gains, paper)
 from rrnn.errors import InputFileError, RrnnError
 from rrnn.robot import Robot
 from rrnn.scenarios import Scenario, Setup, methods
@@ -17,6 +17,6 @@ from rrnn import log  # noqa: E402  (after simulate: log builds on Trace)
 IIWA14_HOME = Robot.iiwa14().home
 
 __all__ = ["Cancel", "Governor", "IIWA14_HOME", "InputFileError", "JointState", "Limits", "Path",
-           "Progress", "ProjectionRnn", "Pseudoinverse", "Robot", "Rrnn", "RrnnError", "Scenario", "Setup",
-           "SimulationOptions", "StepOutput", "TaskReference", "Trace", "__version__",
+           "Progress", "ProjectionRnn", "Pseudoinverse", "Robot", "Rrnn", "RrnnError", "Scenario",
+           "Setup", "SimulationOptions", "StepOutput", "TaskReference", "Trace", "__version__",
            "check_gains", "design_gains", "log", "make_controller", "methods", "paper", "simulate"]

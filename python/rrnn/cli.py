@@ -331,8 +331,16 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
                                waypoints_file=waypoints_file, allow_unstable=allow_unstable,
                                urdf=urdf, tip=tip, q0=q0, seed=seed, structure=structure,
                                start_offset=start_offset, noise=noise,
-                               reference_step=reference_step, strict=strict, governor=governor)
+                               reference_step=reference_step, strict=strict, governor=governor,
+                               quiet=quiet)
     _check_fd_span(scenario, fd_spacing is not None)
+    if log_rate is not None:
+        # Refused before the run, not after it (the governor can only lengthen the run).
+        from rrnn import foxglove
+        rate = rrnn.scenarios.TRACE_RATE_HZ
+        every = scenario.options.get("record_every", max(1, round(1.0 / (rate * scenario.dt))))
+        _library("--log-rate", foxglove.check_log_rate, log_rate, every * scenario.dt,
+                 scenario.duration)
     suffix = f"-{scenario.gains}" if method == "rrnn" and scenario.gains == "paper" else ""
     if not isinstance(scenario.gains, str):
         # Gains given by value: a short digest of them, so runs with different gains keep
@@ -400,10 +408,11 @@ def simulate(path_name, orders, method, structure, gains, start_offset, noise, r
               help="Existing directory for the figures (PNG) and metrics.md.")
 @_quiet_option
 def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
-    """Run every method (RRNN with tuned gains — strict, then not strict —, pseudoinverse, RNN)
-    and RRNN with the paper's own gains (run with allow_unstable, flagged UNSTABLE) on one scenario; write the paper's figures
-    as PNG — Fig. 2 (tool path and error) and Figs. 3–8 (joint variables of orders 0..N with
-    their bounds) — and a Markdown table of the metrics (metrics.md)."""
+    """Run every method (RRNN with tuned gains — strict, then not strict —, pseudoinverse, RNN) and
+    RRNN with the paper's own gains (run with allow_unstable, flagged UNSTABLE) on one scenario;
+    write the paper's figures as PNG — Fig. 2 (tool path and error) and Figs. 3–8 (joint
+    variables of orders 0..N with their bounds) — and a Markdown table of the metrics
+    (metrics.md)."""
     _library("--out", files.check_directory, out_dir)
     if not quiet:
         _need_stdout("print the summary")

@@ -12,6 +12,7 @@ import click
 
 import rrnn
 from rrnn.scenarios import MAX_ORDERS, PATHS, SECONDS_PER_METRE, TIMINGS, Scenario, methods
+from rrnn import progress
 from rrnn.simulate import prepare_tables
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -86,7 +87,8 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
                     gains=None, feedforward=None, fd_spacing=None, limits_file=None,
                     waypoints_file=None, allow_unstable=False, urdf=None, tip=None, q0=None,
                     seed=None, structure=None, start_offset=(), noise=None,
-                    reference_step=None, strict=None, governor=None) -> Scenario:
+                    reference_step=None, strict=None, governor=None,
+                    quiet: bool = False) -> Scenario:
     """The preset named like the path, with the options given on the command line; everything
     simulate() checks before its loop is checked here, before any output is written."""
     from rrnn import limits_file as lf
@@ -156,9 +158,15 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
     spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
     _library(f"--fd-spacing {spacing:g}", rrnn._core.fd_steps, spacing, scenario.dt)
     setup = _library("", scenario.build, profile=False)  # the run itself profiles the path
-    # Strict tables are built without the GIL, so Ctrl-C ends even a long build at once.
+    # Strict tables are built without the GIL, so Ctrl-C ends even a long build at once; a
+    # build of more than a second shows a bar (a cached table loads in milliseconds).
+    built_share = {"fraction": 0.0}
     _library(shown_gains if method == "rrnn" else "--method " + method,
-             prepare_tables, setup.controller)
+             progress.run_with_progress,
+             lambda: prepare_tables(setup.controller,
+                                    progress=lambda f: built_share.update(fraction=f)),
+             "building the strict filter's viability tables", progress.enabled(quiet),
+             fraction=lambda: built_share["fraction"])
     built = _library(shown_gains if method == "rrnn" else "--method " + method,
                      setup.controller.make, setup.robot._core)
     check = built.info.get("gain_check")

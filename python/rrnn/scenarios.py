@@ -420,6 +420,9 @@ class Scenario:
         for key in ("q0", "waypoints"):
             if values.get(key) is not None:
                 values[key] = _floats(values[key], key)
+        step = values.get("reference_step")
+        if isinstance(step, (list, tuple)) and len(step) == 2 and isinstance(step[1], (list, tuple)):
+            values["reference_step"] = (step[0], tuple(step[1]))  # JSON has no tuples
         return cls(robot=robot, **values)
 
 

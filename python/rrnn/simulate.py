@@ -95,21 +95,26 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
              progress: Optional[_core.Progress] = None,
              cancel: Optional[_core.Cancel] = None,
              governor: Optional[_core.Governor] = None) -> Trace:
-    """Run `controller` (a config: rrnn.Rrnn, rrnn.Pseudoinverse, rrnn.ProjectionRnn) on `robot`
-    along `path` from rest at `q0` (rad; default: the robot's home). The loop runs in C++.
+    """Run `controller` (a config: rrnn.Rrnn, rrnn.Pseudoinverse, rrnn.ProjectionRnn) on `robot` along
+    `path` from rest at `q0` (rad; default: the robot's home). The loop runs in C++.
 
     `simulate(scenario)` runs a Scenario's recipe (`scenario.build()`).
 
-    What is enforced: the RRNN clamps each order's *target* and the top order N itself, so order N
-    always holds its bound and order N−1 holds it within b_N·dt; orders ≤ N−2 can overshoot once a
-    bound is active (docs/method.md §9). The RNN clamps its velocity target to the velocity box ∩
-    the converted angle box; the pseudoinverse enforces nothing. Every order 0..N is measured.
+    What is enforced: the strict robust RRNN (the default) keeps every order 0..N of every joint
+    inside its bound at every sample (the viability filter, docs/viability.md), and a Scenario
+    re-times its path with the governor where the path's own timing needs more than the bounds.
+    Without strict mode the RRNN clamps each order's *target* and the top order N itself, so
+    order N always holds its bound and order N−1 holds it within b_N·dt, while orders ≤ N−2 can
+    overshoot once a bound is active (docs/method.md §9). The RNN clamps its velocity target to
+    the velocity box ∩ the converted angle box; the pseudoinverse enforces nothing. Every order
+    0..N is measured.
 
     `options.limits` are the bounds the metrics use (default: the controller's own). `progress`
     counts control steps while the loop runs; `cancel.set()` (e.g. from a signal handler) stops
     it, and simulate raises KeyboardInterrupt. `governor` (an rrnn.Governor built for `path`)
-    feeds the controller the re-timed path instead; a Scenario brings its own. Raises rrnn.RrnnError for bad input, including
-    cascade gains check_gains proves unstable (unless allow_unstable) and a non-finite state.
+    feeds the controller the re-timed path instead; a Scenario brings its own. Raises
+    rrnn.RrnnError for bad input, including cascade gains check_gains proves unstable (unless
+    allow_unstable) and a non-finite state.
     """
     scenario = None
     if isinstance(robot, Scenario):
