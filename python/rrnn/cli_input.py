@@ -116,6 +116,15 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
                             if k in rrnn.scenarios.controller_type(method).fields}
     if fd_spacing is not None:
         fields["options"] = {"fd_spacing": fd_spacing}
+    elif dt is not None:
+        # The default H (10 ms) must be a whole number of steps: with a --dt it is not a divisor
+        # of, H follows as the nearest whole number of steps (at least one), so that no error
+        # names an --fd-spacing the user never gave.
+        default_h = rrnn.SimulationOptions().fd_spacing
+        try:
+            rrnn._core.fd_steps(default_h, dt)  # the simulator's own rule
+        except rrnn.RrnnError:
+            fields["options"] = {"fd_spacing": max(1, round(default_h / dt)) * dt}
     if urdf is not None:
         fields.update(urdf=str(urdf), tip=tip)
     elif tip is not None:
@@ -161,10 +170,16 @@ def _build_scenario(path, *, method, orders, timing=None, dt=None, duration=None
     # Strict tables are built without the GIL, so Ctrl-C ends even a long build at once; a
     # build of more than a second shows a bar (a cached table loads in milliseconds).
     built_share = {"fraction": 0.0}
-    _library(shown_gains if method == "rrnn" else "--method " + method,
-             progress.run_with_progress,
-             lambda: prepare_tables(setup.controller,
-                                    progress=lambda f: built_share.update(fraction=f)),
+
+    def tables():
+        try:
+            return prepare_tables(setup.controller,
+                                  progress=lambda f: built_share.update(fraction=f))
+        except rrnn.RrnnError as exc:  # name the CLI's options, not the C++ ones
+            raise rrnn.RrnnError(str(exc).removeprefix("rrnn: ").replace(
+                "between_samples = false", "--no-strict")) from None
+
+    _library(f"strict mode at --dt {scenario.dt:g}", progress.run_with_progress, tables,
              "building the strict filter's viability tables", progress.enabled(quiet),
              fraction=lambda: built_share["fraction"])
     built = _library(shown_gains if method == "rrnn" else "--method " + method,
@@ -191,7 +206,10 @@ _dt_option = click.option("--dt", type=POSITIVE, default=None,
                           help=f"Control step in s (default {rrnn.Rrnn().dt:g}).")
 _duration_option = click.option(
     "--duration", type=POSITIVE, default=None, metavar="S",
-    help="Duration of the motion in s (default: the preset's, circle 30 s, square 40 s).")
+    help="Duration of the motion in s at the path's own timing (default: the preset's: circle "
+         "30 s, square 40 s, line 10 s, waypoints 40 s, or 50 s per metre of a --waypoints file's "
+         "polyline); the governor "
+         "can make the run longer.")
 _orders_option = click.option(
     "--orders", "-N", type=click.IntRange(1, MAX_ORDERS), default=rrnn.Rrnn().orders,
     show_default=True,

@@ -22,6 +22,8 @@ from rrnn.robot import Robot
 PATHS = ("circle", "square", "line", "waypoints")
 TIMINGS = ("smooth", "sin2", "const")
 MAX_ORDERS = 8
+#: rad: measurement noise at or above this is refused (it is not a measurement of an angle).
+MAX_NOISE_RAD = 1.0
 # What a Scenario's `governor` dict may set (rrnn.Governor's keyword arguments).
 GOVERNOR_SETTINGS = ("share", "min_box", "check_samples")
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
@@ -304,7 +306,8 @@ class Scenario:
                                 f"{self.reference_step!r}") from None
         path = self.make_path()
         config = self.controller_config()
-        self._check_plausible(q0, path, options.limits)
+        self._check_plausible(q0, path, options.limits, options.start_offset,
+                              options.noise_sigma)
         # The governor profiles and plans the whole path: only for the run itself.
         governor = self.make_governor(config, path, q0, options.limits, plan=profile)
         if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
@@ -349,16 +352,28 @@ class Scenario:
         except TypeError as exc:
             raise RrnnError(f"governor settings {settings!r}: {exc}") from None
 
-    def _check_plausible(self, q0: np.ndarray, path, limits) -> None:
-        """What would make a run meaningless, refused before it starts: a start outside the
-        model's joint limits, a singular start, a velocity bound of 0 (no motion possible) and a
-        path beyond the arm's reach (the sum of its link lengths, measured at q0)."""
+    def _check_plausible(self, q0: np.ndarray, path, limits, start_offset=(),
+                         noise_sigma: float = 0.0) -> None:
+        """What would make a run meaningless, refused before it starts: a start (q0, and q0
+        plus its start offset) outside the model's joint limits, measurement noise of a radian or
+        more, a singular start, a velocity bound of 0 (no motion possible) and a path beyond the
+        arm's reach (the sum of its link lengths, measured at q0)."""
         robot = self.robot
         lo, hi = robot.position_limits
         for j, (q, a, b) in enumerate(zip(q0, lo, hi)):
             if not a <= q <= b:
                 raise RrnnError(f"q0 of joint {j + 1} ({robot.joint_names[j]}) is {q:.6g} rad, "
                                 f"outside the model's joint limits [{a:.6g}, {b:.6g}] rad")
+        offset = np.asarray(start_offset, dtype=float)
+        if offset.size:
+            for j, (q, a, b) in enumerate(zip(q0 + offset, lo, hi)):
+                if not a <= q <= b:
+                    raise RrnnError(f"start_offset of joint {j + 1} ({robot.joint_names[j]}): "
+                                    f"the arm would start at {q:.6g} rad, outside the model's "
+                                    f"joint limits [{a:.6g}, {b:.6g}] rad")
+        if noise_sigma >= MAX_NOISE_RAD:
+            raise RrnnError(f"noise (rad) is {noise_sigma:.6g}: a measurement noise of "
+                            f"{MAX_NOISE_RAD:g} rad or more is not a measurement")
         if limits.orders >= 1:
             zero = np.flatnonzero((limits.lower[1] == 0) & (limits.upper[1] == 0))
             if len(zero) == robot.n_joints:

@@ -392,7 +392,8 @@ BAD = [
     (["simulate", "--limits", "{in}/missing.yaml"], "limits file not found"),
     (["simulate", "--dt", "0"], "Invalid value for '--dt': '0' is not a finite number > 0"),
     (["simulate", "--dt", "-0.001"], "Invalid value for '--dt': '-0.001' is not a finite number > 0"),
-    (["simulate", "--dt", "0.003"], "must be a positive multiple of dt = 0.003 s"),
+    (["simulate", "--dt", "0.003", "--fd-spacing", "0.01"],
+     "must be a positive multiple of dt = 0.003 s"),
     (["simulate", "--duration", "0"], "Invalid value for '--duration': '0' is not a finite number > 0"),
     (["simulate", "--duration", "-5"], "Invalid value for '--duration': '-5' is not a finite number > 0"),
     (["simulate", "--gains", "1,2,3"], "--gains 1,2,3: 5 orders need 5 gains k1..k5, got 3"),
@@ -419,6 +420,15 @@ BAD = [
     (["compare", "--out", "{out}/nowhere"], "nowhere' does not exist"),
     (["simulate", "--bogus"], "No such option '--bogus'"),
 ]
+
+
+def test_the_default_fd_spacing_follows_dt(tmp_path):
+    """Without --fd-spacing, H is the whole number of steps nearest 10 ms (at least one step):
+    --dt 0.003 measures at 9 ms instead of refusing an H the user never gave."""
+    result = invoke(["simulate", "--path", "line", "--duration", "2", "--dt", "0.003", "--json",
+                     "-q", "--out", str(tmp_path / "l.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert json.loads(result.stdout)["fd_spacing_s"] == pytest.approx(0.009)
 
 
 @pytest.mark.parametrize("args, message", BAD, ids=[" ".join(a) for a, _ in BAD])

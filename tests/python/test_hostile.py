@@ -248,6 +248,13 @@ CASES = [
     # --- no command, a warning from a dependency next to an error
     ([], "pipe", "rrnn: error: missing command"),
     (["simulate", "--size", "1e308"], "pipe", "beyond the arm's reach"),
+    # --- starts and measurements no arm has
+    (["simulate", *QUICK, "--start-offset", "1=1e300"], "pipe",
+     "the arm would start at 1e+300 rad, outside the model's joint limits"),
+    (["simulate", *QUICK, "--start-offset", "4=-1"], "pipe",
+     "start_offset of joint 4 (iiwa_joint_4): the arm would start at -2.2 rad"),
+    (["simulate", *QUICK, "--noise", "1e300"], "pipe", "is not a measurement"),
+    (["simulate", "--dt", "10"], "pipe", "strict mode at --dt 10: viability"),
     # --- logging rates no whole number of samples gives (the QUICK run samples at 1 kHz)
     (["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"], "pipe",
      "(--log-rate) 1e-300 Hz is below one logged interval"),
