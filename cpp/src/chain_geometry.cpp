@@ -110,4 +110,28 @@ ChainGeometry ChainGeometry::from_chain(const KDL::Chain& chain) {
   return g;
 }
 
+Eigen::Matrix3d axis_to_z_frame(const Eigen::Vector3d& a) {
+  if (a == Eigen::Vector3d::UnitZ()) return Eigen::Matrix3d::Identity();
+  if (a == -Eigen::Vector3d::UnitZ()) return Eigen::Vector3d(1, -1, -1).asDiagonal();
+  if (a == Eigen::Vector3d::UnitX()) {
+    Eigen::Matrix3d Q;
+    Q << 0, 0, 1, 1, 0, 0, 0, 1, 0;
+    return Q;
+  }
+  if (a == Eigen::Vector3d::UnitY()) {
+    Eigen::Matrix3d Q;
+    Q << 0, 1, 0, 0, 0, 1, 1, 0, 0;
+    return Q;
+  }
+  // Any x ⟂ a; start from the basis vector least aligned with a for a well-conditioned cross.
+  int k;
+  a.cwiseAbs().minCoeff(&k);
+  const Eigen::Vector3d x = Eigen::Vector3d::Unit(k).cross(a).normalized();
+  Eigen::Matrix3d Q;
+  Q.col(0) = x;
+  Q.col(1) = a.cross(x);
+  Q.col(2) = a;
+  return Q;
+}
+
 }  // namespace rrnn

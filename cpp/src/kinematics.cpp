@@ -37,32 +37,6 @@ struct ZJoint {
   bool prismatic;
 };
 
-// A rotation whose third column is the unit vector a; exactly I for a = e_z, so the common URDF
-// case adds no round-off.
-Eigen::Matrix3d z_to(const Eigen::Vector3d& a) {
-  if (a == Eigen::Vector3d::UnitZ()) return Eigen::Matrix3d::Identity();
-  if (a == -Eigen::Vector3d::UnitZ()) return Eigen::Vector3d(1, -1, -1).asDiagonal();
-  if (a == Eigen::Vector3d::UnitX()) {
-    Eigen::Matrix3d Q;
-    Q << 0, 0, 1, 1, 0, 0, 0, 1, 0;
-    return Q;
-  }
-  if (a == Eigen::Vector3d::UnitY()) {
-    Eigen::Matrix3d Q;
-    Q << 0, 1, 0, 0, 0, 1, 1, 0, 0;
-    return Q;
-  }
-  // Any x ⟂ a; start from the basis vector least aligned with a for a well-conditioned cross.
-  int k;
-  a.cwiseAbs().minCoeff(&k);
-  const Eigen::Vector3d x = Eigen::Vector3d::Unit(k).cross(a).normalized();
-  Eigen::Matrix3d Q;
-  Q.col(0) = x;
-  Q.col(1) = a.cross(x);
-  Q.col(2) = a;
-  return Q;
-}
-
 }  // namespace
 
 // Below |x| = 1e5 rad: Cody–Waite reduction by π/2 in two parts (fdlibm's __rem_pio2 medium
@@ -136,7 +110,7 @@ class FixedChainKernel final : public ChainKernel {
     Eigen::Matrix3d Q_prev = Eigen::Matrix3d::Identity();
     for (int j = 0; j < n_; ++j) {
       const auto& gj = g.joints[j];
-      const Eigen::Matrix3d Q = z_to(gj.axis);
+      const Eigen::Matrix3d Q = axis_to_z_frame(gj.axis);
       joints_[j] = {Q_prev.transpose() * gj.rotation * Q, Q_prev.transpose() * gj.translation,
                     gj.prismatic};
       Q_prev = Q;

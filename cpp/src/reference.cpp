@@ -24,31 +24,6 @@ void require_non_negative(double v, const std::string& what, const std::string& 
                 ", must be finite and >= 0");
 }
 
-// A rotation whose third column is the unit vector a; exactly I for a = e_z (the common URDF
-// case adds no round-off). The same choice as the kinematics kernel's (kinematics.cpp).
-Eigen::Matrix3d z_to(const Eigen::Vector3d& a) {
-  if (a == Eigen::Vector3d::UnitZ()) return Eigen::Matrix3d::Identity();
-  if (a == -Eigen::Vector3d::UnitZ()) return Eigen::Vector3d(1, -1, -1).asDiagonal();
-  if (a == Eigen::Vector3d::UnitX()) {
-    Eigen::Matrix3d Q;
-    Q << 0, 0, 1, 1, 0, 0, 0, 1, 0;
-    return Q;
-  }
-  if (a == Eigen::Vector3d::UnitY()) {
-    Eigen::Matrix3d Q;
-    Q << 0, 1, 0, 0, 0, 1, 1, 0, 0;
-    return Q;
-  }
-  int k;
-  a.cwiseAbs().minCoeff(&k);
-  const Eigen::Vector3d x = Eigen::Vector3d::Unit(k).cross(a).normalized();
-  Eigen::Matrix3d Q;
-  Q.col(0) = x;
-  Q.col(1) = a.cross(x);
-  Q.col(2) = a;
-  return Q;
-}
-
 /// Compensated (Kahan) sum + value; `compensation` carries the rounding of earlier additions.
 double kahan_add(double sum, double value, double& compensation) {
   const double y = value - compensation;
@@ -120,7 +95,7 @@ IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& confi
   // offset_[j] = b_j, offset_[n] = Q_(n-1)^T p_tip (the tip in G_(n-1)).
   Eigen::Matrix3d q_prev = Eigen::Matrix3d::Identity();
   for (const ChainGeometry::Joint& joint : geometry_.joints) {
-    const Eigen::Matrix3d q_j = z_to(joint.axis);
+    const Eigen::Matrix3d q_j = axis_to_z_frame(joint.axis);
     rot_.push_back(q_prev.transpose() * joint.rotation * q_j);
     offset_.push_back(q_prev.transpose() * joint.translation);
     prismatic_.push_back(joint.prismatic ? 1 : 0);

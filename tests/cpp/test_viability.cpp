@@ -822,8 +822,8 @@ TEST(ViabilityCache, DirectoryFromTheEnvironment) {
     EXPECT_EQ(rrnn::viability_cache_dir(), "/xdg/rrnn");
   }
   {
-    EnvVar a("RRNN_CACHE_DIR", nullptr), b("XDG_CACHE_HOME", nullptr), c("HOME", "/home/u");
-    EXPECT_EQ(rrnn::viability_cache_dir(), "/home/u/.cache/rrnn");
+    EnvVar a("RRNN_CACHE_DIR", nullptr), b("XDG_CACHE_HOME", nullptr), c("HOME", "/tmp/fake-home");
+    EXPECT_EQ(rrnn::viability_cache_dir(), "/tmp/fake-home/.cache/rrnn");
   }
   {
     EnvVar a("RRNN_CACHE_DIR", ""), b("XDG_CACHE_HOME", "/xdg");

@@ -78,4 +78,10 @@ struct ChainGeometry {
   static ChainGeometry from_chain(const KDL::Chain& chain);
 };
 
+/// A rotation whose third column is the unit vector a (a joint axis): the frame in which that
+/// joint turns about z. Exactly I for a = e_z (the common URDF case adds no round-off), exact
+/// permutations for ±e_x, e_y, −e_z. The kinematics kernel and the joint reference's series both
+/// work in these frames.
+Eigen::Matrix3d axis_to_z_frame(const Eigen::Vector3d& a);
+
 }  // namespace rrnn
