@@ -398,14 +398,26 @@ def test_a_signal_during_compares_writing_leaves_nothing_new(tmp_path, signum, c
     before = _snapshot(tmp_path)
     proc = subprocess.Popen([EXE, *FAST_COMPARE, "--out", str(tmp_path), "-q"],
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if any(files.TEMP_NAME.fullmatch(p.name) and p.stat().st_size > 0
-               for p in tmp_path.iterdir()):
-            break  # at least one figure is staged
-        time.sleep(0.01)
-    proc.send_signal(signum)
-    _, err = proc.communicate(timeout=60)
+
+    def staged(p) -> bool:
+        # A temporary can be renamed into place between the listing and the stat.
+        try:
+            return bool(files.TEMP_NAME.fullmatch(p.name)) and p.stat().st_size > 0
+        except FileNotFoundError:
+            return False
+
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            if any(staged(p) for p in tmp_path.iterdir()):
+                break  # at least one figure is staged
+            time.sleep(0.01)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert proc.returncode == code, err
     assert "Traceback" not in err
     assert _snapshot(tmp_path) == before
