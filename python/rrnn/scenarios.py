@@ -308,6 +308,7 @@ class Scenario:
         config = self.controller_config()
         self._check_plausible(q0, path, options.limits, options.start_offset,
                               options.noise_sigma)
+        self._check_rnn_gain(config, q0)
         # The governor profiles and plans the whole path: only for the run itself.
         governor = self.make_governor(config, path, q0, options.limits, plan=profile)
         if profile and isinstance(config, _core.Rrnn) and config.structure == "robust" \
@@ -390,6 +391,20 @@ class Scenario:
         if far > reach:
             raise RrnnError(f"the path reaches {far:.4g} m from the base, beyond the arm's reach "
                             f"of {reach:.4g} m (the sum of its link lengths)")
+
+    def _check_rnn_gain(self, config, q0) -> None:
+        """The projection RNN's sampled task loop, e⁺ ≈ (I − dt·k·J Jᵀ) e, is stable only for
+        k·λmax(J Jᵀ)·dt < 2 (the pseudoinverse's K·dt < 2 is checked in C++); beyond it the
+        velocity clamp turns the loop into a relay."""
+        if not isinstance(config, _core.ProjectionRnn):
+            return
+        lam = float(_core.task_lambda_max(self.robot._core, q0))
+        product = config.gain * lam * config.dt
+        if product >= 2.0:
+            raise RrnnError(f"rnn: gain k = {config.gain:g} 1/s at dt = {config.dt:g} s with "
+                            f"λmax(J Jᵀ) = {lam:.4g} m² at q0 gives k·λmax·dt = {product:.4g}; "
+                            f"the sampled task loop is unstable unless it is < 2 (k < "
+                            f"{2.0 / (lam * config.dt):.4g} 1/s)")
 
     def _start_offset(self) -> list:
         n = self.robot.n_joints
