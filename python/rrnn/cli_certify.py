@@ -35,8 +35,8 @@ EXIT_VIOLATION = 1
                    "viability table build per worker that meets it.")
 @click.option("--governor", is_flag=True,
               help="Keep the reference governor on in every case (strict mode's default); "
-                   "without it the filter alone is certified, since the governor's build costs "
-                   "up to a minute per case.")
+                   "without it the filter alone is certified, since planning the governor costs "
+                   "0.1-4.5 s per case (N = 8 at 0.5 ms the slowest).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON (keys cases, violations, …).")
 @click.option("--quiet", "-q", is_flag=True,
