@@ -4,6 +4,7 @@
 #include <functional>
 #include <string>
 #include <limits>
+#include <random>
 #include <vector>
 
 #include "rrnn/controller.hpp"
@@ -22,6 +23,16 @@ inline const rrnn::RobotModel& iiwa() {
 }
 
 /// The default start θ0 (rad): flange at ≈ (0.69, 0, 0.51) m.
+/// A configuration drawn uniformly inside the model's joint limits (rad or m).
+inline Eigen::VectorXd random_q(const rrnn::RobotModel& m, std::mt19937_64& rng) {
+  Eigen::VectorXd q(m.n_joints());
+  for (int j = 0; j < m.n_joints(); ++j) {
+    std::uniform_real_distribution<double> u(m.position_lower()[j], m.position_upper()[j]);
+    q[j] = u(rng);
+  }
+  return q;
+}
+
 inline Eigen::VectorXd theta0() {
   Eigen::VectorXd q(7);
   q << 0, 0.6, 0, -1.2, 0, 0.8, 0;

@@ -9,19 +9,11 @@
 
 #include "rrnn/robot_model.hpp"
 #include "rrnn/task_space.hpp"
+#include "support.hpp"
 
 namespace {
 
 rrnn::RobotModel iiwa() { return rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf"); }
-
-Eigen::VectorXd random_q(const rrnn::RobotModel& m, std::mt19937_64& rng) {
-  Eigen::VectorXd q(m.n_joints());
-  for (int j = 0; j < m.n_joints(); ++j) {
-    std::uniform_real_distribution<double> u(m.position_lower()[j], m.position_upper()[j]);
-    q[j] = u(rng);
-  }
-  return q;
-}
 
 double sigma_min(const rrnn::Matrix3Xd& J) {
   const Eigen::Matrix3d A = J * J.transpose();
@@ -39,7 +31,7 @@ TEST(GramSolve, MatchesTheExplicitDampedPseudoinverse) {
   int damped = 0, undamped = 0;
   double worst = 0;
   for (int trial = 0; trial < 4000; ++trial) {
-    Eigen::VectorXd q = random_q(model, rng);
+    Eigen::VectorXd q = rrnn_test::random_q(model, rng);
     if (trial % 2) q(3) = std::pow(10.0, -6.0 * (unit(rng) + 1.0) / 2.0) * (unit(rng) > 0 ? 1 : -1);
     task.update(q);
     const Eigen::Vector3d v(unit(rng), unit(rng), unit(rng));

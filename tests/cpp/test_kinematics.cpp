@@ -44,15 +44,6 @@ Eigen::Matrix4d mdh_forward(const Eigen::VectorXd& q) {
   return T;
 }
 
-Eigen::VectorXd random_q(const rrnn::RobotModel& m, std::mt19937_64& rng) {
-  Eigen::VectorXd q(m.n_joints());
-  for (int j = 0; j < m.n_joints(); ++j) {
-    std::uniform_real_distribution<double> u(m.position_lower()[j], m.position_upper()[j]);
-    q[j] = u(rng);
-  }
-  return q;
-}
-
 TEST(Kinematics, TipAtZeroIsStraightUp) {
   auto model = iiwa();
   rrnn::Kinematics kin(model);
@@ -71,7 +62,7 @@ TEST(Kinematics, MatchesIndependentModifiedDh) {
   Eigen::Isometry3d pose;
   double worst_p = 0, worst_r = 0;
   for (int i = 0; i < 1000; ++i) {
-    const Eigen::VectorXd q = random_q(model, rng);
+    const Eigen::VectorXd q = rrnn_test::random_q(model, rng);
     kin.forward(q, pose);
     const Eigen::Matrix4d ref = mdh_forward(q);
     worst_p = std::max(worst_p, (pose.translation() - ref.block<3, 1>(0, 3)).cwiseAbs().maxCoeff());
@@ -91,7 +82,7 @@ TEST(Kinematics, JacobianMatchesCentralDifferences) {
   Eigen::Isometry3d plus, minus, at;
   const double h = 1e-6;
   for (int trial = 0; trial < 50; ++trial) {
-    const Eigen::VectorXd q = random_q(model, rng);
+    const Eigen::VectorXd q = rrnn_test::random_q(model, rng);
     kin.jacobian(q, J);
     kin.forward(q, at);
     ASSERT_EQ(J.cols(), 7);
