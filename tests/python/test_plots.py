@@ -209,6 +209,31 @@ def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
                 assert not a.overlaps(b), (a, b)
 
 
+def test_titles_clear_the_y_offset_text(traces):
+    # The panel titles are placed at a fixed height (y=1.0), without matplotlib's pass that
+    # lifts a title over a y offset text it would overlap: they must not overlap one. Joint
+    # variables around 1e6 and errors scaled by 1e8 give the panels one ("1e6", "1e7").
+    import dataclasses
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    tr = traces["rrnn"]
+    shifted = dataclasses.replace(tr, derivatives=tr.derivatives + 1e6,
+                                  ee=tr.ee_desired + (tr.ee - tr.ee_desired) * 1e8,
+                                  error=tr.error * 1e8)
+    for fig in (plots.joint_orders_figure(shifted), plots.tracking_figure(shifted)):
+        canvas = FigureCanvasAgg(fig)
+        canvas.draw()
+        renderer = canvas.get_renderer()
+        panels = [ax for ax in fig.get_axes() if ax.name == "rectilinear"]
+        with_offset = [ax for ax in panels if ax.yaxis.offsetText.get_text()]
+        assert with_offset == panels, "a panel without a y offset text: the test lost its point"
+        for ax in with_offset:
+            title = ax.title.get_window_extent(renderer)
+            offset = ax.yaxis.offsetText.get_window_extent(renderer)
+            assert not title.overlaps(offset), (ax.get_title(), title, offset)
+
+
 def test_figures_are_not_pyplot_figures(traces):
     import matplotlib.pyplot as plt
 
