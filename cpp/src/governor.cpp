@@ -383,19 +383,32 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       within &= r <= 1.0;
     }
   }
-  identity_ = within && path_.timing() == Timing::Smooth && N <= 5;
-  if (identity_) {
-    end_time_ = T;
-    for (int k = 0; k < N; ++k) planned_shares_(k) *= config_.share;
-    return;
-  }
-  planned_shares_.setZero();
   if (config_.viable) {
     for (int j = 0; j < n; ++j) {
       prof.tables.push_back(
           viability_table(ViabilityBounds::from_limits(limits, j, dt_, N)));
     }
   }
+  // A reference outside the filter's viable sets (an approached angle bound: the sets are an
+  // inner approximation) makes the filter act while the cascade tracks, so it is re-timed too.
+  bool viable = true;
+  if (within && !prof.tables.empty()) {
+    double x[kMaxK + 1];
+    // Every 10th sample, as for the cruise below: the states change little in 10 steps.
+    for (long i = 0; i < prof.samples && viable; i += 10) {
+      for (int j = 0; j < n && viable; ++j) {
+        for (int k = 0; k < N; ++k) x[k] = (k ? kViableMargin : 1.0) * prof.row(i, k)[j];
+        viable = prof.tables[j]->contains(x);
+      }
+    }
+  }
+  identity_ = within && viable && path_.timing() == Timing::Smooth && N <= 5;
+  if (identity_) {
+    end_time_ = T;
+    for (int k = 0; k < N; ++k) planned_shares_(k) *= config_.share;
+    return;
+  }
+  planned_shares_.setZero();
 
   const std::vector<double> rests = path_.rest_times();
   double t_wall = 0;

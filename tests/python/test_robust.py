@@ -229,22 +229,31 @@ def test_the_null_space_term_keeps_an_avoidable_angle_bound_away():
 ANGLE_125 = (1.25,) + tuple(rrnn.paper.circle_bounds[1:])
 
 
-def test_strict_mode_holds_the_approached_angle_bound():
-    """|θ| ≤ 1.25 rad on the circle with strict mode (the default): the filter holds every order
-    of every joint inside its bound (the elbow's reference comes within 4 mrad of it)."""
-    tr = run(bounds=ANGLE_125)
+def test_strict_filter_alone_holds_the_approached_angle_bound():
+    """|θ| ≤ 1.25 rad on the circle, the filter without the governor: it holds every order of
+    every joint inside its bound (the elbow's reference comes within 4 mrad of it, and leaves the
+    filter's viable sets on the way there, so the filter acts)."""
+    tr = run(bounds=ANGLE_125, governor=False)
     assert tr.metrics["filter_active_steps"] > 0
     assert tr.metrics["filter_infeasible_steps"] == 0
     for o in tr.metrics["per_order"]:
         assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9's target, not met: the filter's viable sets (a "
-                   "union of linear brakes' output-admissible sets) are conservative near the "
-                   "angle bound: it acts on 2641 steps, the error peaks at 8.5 mm and is 1.4e-5 m "
-                   "at the end of the 30 s run (measured 2026-12-16)")
 def test_strict_mode_ends_on_the_path_near_the_approached_angle_bound():
-    assert run(bounds=ANGLE_125).metrics["final_error_m"] <= 1e-9
+    """The same circle in strict mode as it is by default (with the governor): the reference's
+    states leave the filter's viable sets near the bound, so the governor does not pass the
+    path through but slows it until they stay inside; the filter then never acts, every order
+    holds, the tool stays on the path and ends on it (issue 9: final error ≤ 1e-9 m)."""
+    tr = run(bounds=ANGLE_125)
+    m = tr.metrics
+    assert not m["governor"]["identity"]
+    assert m["filter_active_steps"] == 0
+    assert m["filter_infeasible_steps"] == 0
+    assert m["final_error_m"] <= 1e-9, m["final_error_m"]
+    assert m["contour_error_m"] <= 1e-8, m["contour_error_m"]
+    for o in m["per_order"]:
+        assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
 
 
 @pytest.mark.parametrize("preset", ["circle", "square", "line", "waypoints"])
