@@ -191,8 +191,8 @@ constexpr int kKeep = 32;           // cases kept per criterion (most work, slow
 constexpr int kDriveSteps = 120000; // per drive
 constexpr int kWarmReplays = 2000;  // per case
 constexpr int kColdReplays = 200;   // per case; each needs an eviction (~1-3 ms)
-constexpr int kLlcReplays = 21;     // per case, for the few cases replayed after an LLC-sized sweep
-constexpr int kLlcCases = 4;
+constexpr int kLlcReplays = 31;     // per case, for the few cases replayed after an LLC-sized sweep
+constexpr int kLlcCases = 8;
 
 // One 7-joint step as the drive met it. The filters are copied whole, not only x and the
 // nominal: the warm rows and the current set decide where the search starts, so x and u alone
@@ -246,11 +246,30 @@ struct TopK {
   }
 };
 
+// The visits filter() needs from pre's state with the budget lifted.
+long unbudgeted_visits(const rrnn::ViabilityFilter& pre, const Vec& x, double u) {
+  rrnn::ViabilityFilter f = pre;
+  f.set_budget(LONG_MAX);
+  double out;
+  f.filter(x.data(), u, out);
+  return f.visited();
+}
+
+// The joint call of a drive that needed the most visits without a budget, among those that ran
+// out of it: visited() stops at the budget, so the work ranking cannot see how far beyond it a
+// call would have gone.
+struct HeaviestCall {
+  std::vector<rrnn::ViabilityFilter> pre;  // one filter (no default constructor to hold it bare)
+  Vec x = Vec::Zero();
+  double u = 0;
+  long visits = 0;
+};
+
 // Runs one drive, timing every step as BM_FilterWorstStep7 does, and keeps the steps with the
 // most work and the slowest ones.
 template <class Nominal>
 void record_drive(const char* name, Arm& arm, Nominal nominal, TopK& by_work, TopK& by_clock,
-                  long& budget_hits, long& max_joint) {
+                  long& budget_hits, long& max_joint, HeaviestCall& heaviest) {
   StepCase pre;
   pre.filters = arm.filters;
   pre.drive = name;
@@ -270,7 +289,13 @@ void record_drive(const char* name, Arm& arm, Nominal nominal, TopK& by_work, To
     pre.clock_us = thread_cpu_us() - t0;
     for (int j = 0; j < kJoints; ++j) {
       max_joint = std::max(max_joint, arm.filters[j].visited());
-      budget_hits += arm.filters[j].visited() > arm.filters[j].budget();
+      if (arm.filters[j].visited() <= arm.filters[j].budget()) continue;
+      ++budget_hits;
+      const long v = unbudgeted_visits(pre.filters[j], pre.x[j], pre.u_nominal[j]);
+      if (v > heaviest.visits) {
+        heaviest.pre.assign(1, pre.filters[j]);
+        heaviest.x = pre.x[j], heaviest.u = pre.u_nominal[j], heaviest.visits = v;
+      }
     }
     pre.work = work;
     pre.step = i;
@@ -284,6 +309,7 @@ struct Recorded {
   long drive_brakes = 0;        // Brake or Infeasible outcomes over both drives
   long drive_budget_hits = 0;   // of them, calls that ran out of the node budget
   long drive_max_joint = 0;     // the most visits of one filter() call in the drives
+  HeaviestCall heaviest;        // of the calls out of budget, the one needing the most visits
 };
 
 const Recorded& recorded() {
@@ -292,9 +318,14 @@ const Recorded& recorded() {
     TopK by_work, by_clock;
     {
       Arm arm(0.25);
+      long hits = 0, most = 0, brakes = 0;
       record_drive("bang-bang", arm, [](long i, int j, double) { return drive(i, j); }, by_work,
-                   by_clock, out.drive_budget_hits, out.drive_max_joint);
-      for (const auto& f : arm.filters) out.drive_brakes += f.counts().brake + f.counts().infeasible;
+                   by_clock, hits, most, out.heaviest);
+      for (const auto& f : arm.filters) brakes += f.counts().brake + f.counts().infeasible;
+      std::fprintf(stderr, "drive bang-bang: %ld brakes, %ld of them out of budget, most visits %ld\n",
+                   brakes, hits, most);
+      out.drive_brakes += brakes, out.drive_budget_hits += hits;
+      out.drive_max_joint = std::max(out.drive_max_joint, most);
     }
     {
       // Every joint at rest 5-20 mrad inside an angle bound (alternating sides).
@@ -305,10 +336,15 @@ const Recorded& recorded() {
         if (!arm.filters[j].reset(arm.x[j].data())) std::abort();  // a start outside S is a bug here
       }
       RandomDrive random;
+      long hits = 0, most = 0, brakes = 0;
       record_drive("random near the angle bound", arm,
                    [&](long i, int j, double theta) { return random(i, j, theta); }, by_work,
-                   by_clock, out.drive_budget_hits, out.drive_max_joint);
-      for (const auto& f : arm.filters) out.drive_brakes += f.counts().brake + f.counts().infeasible;
+                   by_clock, hits, most, out.heaviest);
+      for (const auto& f : arm.filters) brakes += f.counts().brake + f.counts().infeasible;
+      std::fprintf(stderr, "drive random near the angle bound: %ld brakes, %ld of them out of "
+                   "budget, most visits %ld\n", brakes, hits, most);
+      out.drive_brakes += brakes, out.drive_budget_hits += hits;
+      out.drive_max_joint = std::max(out.drive_max_joint, most);
     }
     std::vector<std::size_t> order(kKeep);
     for (auto* top : {&by_work, &by_clock}) {
@@ -515,10 +551,13 @@ struct Pin {
 };
 
 // Each stored case replayed warm (the previous replay of the same case left the caches full) and
-// cold (before every replay: the table flushed from every cache level with clflush and an
-// L2-sized x4 buffer read, which also empties the L1/L2 of the filters, the stack and the TLB).
-// An LLC-sized sweep per replay would cost ~0.1 s here (the LLC sysfs reports is hundreds of MB),
-// so it is done for the kLlcCases slowest cold cases only, to check that the flush is as cold.
+// cold. Cold, for every case: before each replay the table is flushed from every cache level
+// (clflush/clflushopt) and an 8 MiB buffer (4x L2) is read, which also empties the L1/L2 of the
+// filters, the stack, the code, and the TLB. That does not reach what stays in the LLC beside the
+// table (page-table entries, code); a sweep larger than the LLC does, but the LLC sysfs reports
+// here is hundreds of MB (~0.05-0.1 s per sweep), so the kLlcCases slowest cases by the first
+// cold measure are replayed again after a sweep of 1.25x the LLC plus the flush: the coldest
+// state there is short of a cross-core or a page-table eviction.
 void BM_FilterWorstCase7(benchmark::State& state) {
   const Recorded& rec = recorded();
   const auto regions = table_regions(*table());
@@ -527,16 +566,19 @@ void BM_FilterWorstCase7(benchmark::State& state) {
   std::vector<double> t;
   t.reserve(kWarmReplays);
   int locked = 0;
-  std::vector<Replayed> warm(rec.cases.size()), cold(rec.cases.size());
-  double zoh_us = 0, llc_cold_us = 0;
+  const std::size_t n = rec.cases.size();
+  std::vector<Replayed> warm(n), cold(n), llc_cold(n);
+  std::vector<bool> llc_done(n, false);
+  double zoh_us = 0;
   long faults = 0, mismatches = 0;
   for (auto _ : state) {
-    Sweep l2_sweep(std::max<std::size_t>(8u << 20, 4 * (2u << 20)));
+    Sweep l2_sweep(8u << 20);
+    Sweep big(llc > 0 ? llc + llc / 4 : 0);
     locked = prefault_and_lock(regions);
     Pin pin;
     zoh_us = zoh_step7_us();
     const long faults0 = thread_faults();
-    for (std::size_t i = 0; i < rec.cases.size(); ++i) {
+    for (std::size_t i = 0; i < n; ++i) {
       replay(rec.cases[i], 20, f, t, [] {});  // fill the caches for this case
       warm[i] = replay(rec.cases[i], kWarmReplays, f, t, [] {});
       cold[i] = replay(rec.cases[i], kColdReplays, f, t, [&] {
@@ -545,20 +587,23 @@ void BM_FilterWorstCase7(benchmark::State& state) {
       });
       mismatches += !warm[i].same + !cold[i].same;
     }
-    faults = thread_faults() - faults0;
-    munlockall();
-    // The literal check: a sweep of 1.25 x the LLC between replays, for the slowest cold cases.
-    if (llc > 0) {
-      Sweep big(llc + llc / 4);
-      std::vector<std::size_t> idx(rec.cases.size());
-      for (std::size_t i = 0; i < idx.size(); ++i) idx[i] = i;
+    if (big.n > 0) {
+      std::vector<std::size_t> idx(n);
+      for (std::size_t i = 0; i < n; ++i) idx[i] = i;
       std::sort(idx.begin(), idx.end(),
                 [&](std::size_t a, std::size_t b) { return cold[a].median_us > cold[b].median_us; });
-      for (int k = 0; k < kLlcCases && k < int(idx.size()); ++k) {
-        const Replayed r = replay(rec.cases[idx[k]], kLlcReplays, f, t, [&] { big.run(); });
-        llc_cold_us = std::max(llc_cold_us, r.median_us);
+      for (int k = 0; k < kLlcCases && k < int(n); ++k) {
+        const std::size_t i = idx[k];
+        llc_cold[i] = replay(rec.cases[i], kLlcReplays, f, t, [&] {
+          big.run();
+          flush(regions);
+        });
+        llc_done[i] = true;
+        mismatches += !llc_cold[i].same;
       }
     }
+    faults = thread_faults() - faults0;
+    munlockall();
     state.SetIterationTime(1e-6 * std::max_element(warm.begin(), warm.end(), [](auto& a, auto& b) {
                              return a.median_us < b.median_us;
                            })->median_us);
@@ -569,12 +614,17 @@ void BM_FilterWorstCase7(benchmark::State& state) {
     return w;
   };
   const double worst_warm = worst(warm, &Replayed::median_us);
-  const double worst_cold = worst(cold, &Replayed::median_us);
+  const double flush_cold = worst(cold, &Replayed::median_us);
+  const double sweep_cold = worst(llc_cold, &Replayed::median_us);
+  const double worst_cold = std::max(flush_cold, sweep_cold);
+  // worst_step_*: the largest median over the stored cases, the cost of the worst input.
   state.counters["worst_step_warm_us"] = worst_warm;
   state.counters["worst_step_cold_us"] = worst_cold;
   state.counters["worst_p99_warm_us"] = worst(warm, &Replayed::p99_us);
-  state.counters["worst_p99_cold_us"] = worst(cold, &Replayed::p99_us);
-  state.counters["llc_sweep_cold_us"] = llc_cold_us;
+  state.counters["worst_p99_cold_us"] =
+      std::max(worst(cold, &Replayed::p99_us), worst(llc_cold, &Replayed::p99_us));
+  state.counters["flush_cold_us"] = flush_cold;
+  state.counters["llc_sweep_cold_us"] = sweep_cold;
   state.counters["llc_MiB"] = double(llc) / (1 << 20);
   state.counters["zoh_step7_us"] = zoh_us;
   state.counters["warm_ratio_to_zoh"] = worst_warm / zoh_us;
@@ -597,13 +647,17 @@ void BM_FilterWorstCase7(benchmark::State& state) {
   std::fprintf(stderr,
                "BM_FilterWorstCase7: %zu cases (LLC %.0f MiB from sysfs), thread CPU time, µs\n"
                "  kept  drive                        step   work  drive_us | warm med   p99 |"
-               " cold med   p99\n",
+               " cold med   p99 | LLC-swept med  p99\n",
                rec.cases.size(), double(llc) / (1 << 20));
   for (std::size_t i = 0; i < rec.cases.size(); ++i) {
     const StepCase& c = rec.cases[i];
-    std::fprintf(stderr, "  %-5s %-28s %6ld %6ld %9.2f | %8.2f %5.2f | %8.2f %5.2f\n", c.kept_for,
+    std::fprintf(stderr, "  %-5s %-28s %6ld %6ld %9.2f | %8.2f %5.2f | %8.2f %6.2f", c.kept_for,
                  c.drive, c.step, c.work, c.clock_us, warm[i].median_us, warm[i].p99_us,
                  cold[i].median_us, cold[i].p99_us);
+    if (llc_done[i])
+      std::fprintf(stderr, " | %8.2f %6.2f\n", llc_cold[i].median_us, llc_cold[i].p99_us);
+    else
+      std::fprintf(stderr, " |\n");
   }
 }
 BENCHMARK(BM_FilterWorstCase7)->Iterations(1)->UseManualTime()->Unit(benchmark::kMicrosecond);
@@ -615,8 +669,9 @@ BENCHMARK(BM_FilterWorstCase7)->Iterations(1)->UseManualTime()->Unit(benchmark::
 // a joint state that does, with the budget lifted: (a) every joint of the stored cases, (b) random
 // states on the boundary of the viable set (a random direction, bisected against contains(); the
 // union of convex sets around the origin is star-shaped about it) with a nominal pushing outwards
-// at 2 b_N, (c) a hill climb from the heaviest found. The 7-joint step with every joint in that
-// state, at the default budget, is then timed like the cases above.
+// at 2 b_N, and states just inside an angle bound, (c) a hill climb from the heaviest found. The 7-joint step with every joint in that
+// state, at the default budget, is then timed like the cases above. (a) includes the drives'
+// calls that ran out of the budget, replayed without it.
 struct BudgetSearch {
   rrnn::ViabilityFilter pre{table()};  // the filter before the heaviest call found
   Vec x = Vec::Zero();
@@ -624,14 +679,6 @@ struct BudgetSearch {
   long visits = 0;  // unbudgeted
   long tried = 0;
 };
-
-long unbudgeted_visits(const rrnn::ViabilityFilter& pre, const Vec& x, double u) {
-  rrnn::ViabilityFilter f = pre;
-  f.set_budget(LONG_MAX);
-  double out;
-  f.filter(x.data(), u, out);
-  return f.visited();
-}
 
 const BudgetSearch& budget_search() {
   static const BudgetSearch best = [] {
@@ -642,8 +689,12 @@ const BudgetSearch& budget_search() {
       if (v > b.visits) b.visits = v, b.pre = pre, b.x = x, b.u = u;
       return v;
     };
+    // Only the work-ranked cases: the clock-ranked ones change from run to run.
     for (const StepCase& c : recorded().cases)
-      for (int j = 0; j < kJoints; ++j) consider(c.filters[j], c.x[j], c.u_nominal[j]);
+      if (std::string(c.kept_for) == "work")
+        for (int j = 0; j < kJoints; ++j) consider(c.filters[j], c.x[j], c.u_nominal[j]);
+    const HeaviestCall& h = recorded().heaviest;
+    if (!h.pre.empty()) consider(h.pre[0], h.x, h.u);
     const double bound[kN] = {2, 0.2, 0.1, 0.1, 0.2};  // rad, rad/s^k: circle_bounds()
     std::mt19937_64 rng(7);
     std::uniform_real_distribution<double> U(-1, 1);
@@ -662,8 +713,17 @@ const BudgetSearch& budget_search() {
       // Both bang-bang signs (one of them presses outwards) and a random one.
       for (double u : {0.4, -0.4, 0.2 * U(rng)}) consider(fresh, x, u);
     }
+    // At rest or slow just inside an angle bound, where the slow brake's long horizon lies: the
+    // drives' calls out of budget are there.
+    for (int trial = 0; trial < 3000; ++trial) {
+      Vec x;
+      x(0) = (trial % 2 ? 1 : -1) * (1.99 + 0.009 * (0.5 + 0.5 * U(rng)));
+      for (int k = 1; k < kN; ++k) x(k) = 0.05 * bound[k] * U(rng);
+      if (!fresh.reset(x.data())) continue;
+      for (double u : {0.4, -0.4, 0.2 * U(rng)}) consider(fresh, x, u);
+    }
     std::normal_distribution<double> G(0, 1);
-    for (int it = 0; it < 3000; ++it) {
+    for (int it = 0; it < 6000; ++it) {
       const double scale = it % 2 ? 1e-3 : 1e-5;
       Vec x = b.x;
       for (int k = 0; k < kN; ++k) x(k) += scale * bound[k] * G(rng);
@@ -694,12 +754,14 @@ void BM_FilterBudgetStep7(benchmark::State& state) {
   std::vector<rrnn::ViabilityFilter> f = c.filters;
   std::vector<double> t;
   t.reserve(kWarmReplays);
-  Replayed warm, cold;
+  Replayed warm, cold, llc_cold;
   double zoh_us = 0;
   long faults = 0;
   int locked = 0;
+  const std::size_t llc = llc_bytes();
   for (auto _ : state) {
     Sweep l2_sweep(8u << 20);
+    Sweep big(llc > 0 ? llc + llc / 4 : 0);
     locked = prefault_and_lock(regions);
     Pin pin;
     zoh_us = zoh_step7_us();
@@ -710,6 +772,11 @@ void BM_FilterBudgetStep7(benchmark::State& state) {
       l2_sweep.run();
       flush(regions);
     });
+    if (big.n > 0)
+      llc_cold = replay(c, kLlcReplays, f, t, [&] {
+        big.run();
+        flush(regions);
+      });
     faults = thread_faults() - faults0;
     munlockall();
     state.SetIterationTime(1e-6 * warm.median_us);
@@ -720,14 +787,16 @@ void BM_FilterBudgetStep7(benchmark::State& state) {
   state.counters["step_work"] = double(c.work);  // 7 joints, at the default budget
   state.counters["brakes"] = double(brakes);     // joints that ran out of budget (of 7)
   state.counters["step_warm_us"] = warm.median_us;
-  state.counters["step_cold_us"] = cold.median_us;
+  state.counters["step_cold_us"] = std::max(cold.median_us, llc_cold.median_us);
+  state.counters["flush_cold_us"] = cold.median_us;
+  state.counters["llc_sweep_cold_us"] = llc_cold.median_us;
   state.counters["p99_warm_us"] = warm.p99_us;
-  state.counters["p99_cold_us"] = cold.p99_us;
+  state.counters["p99_cold_us"] = std::max(cold.p99_us, llc_cold.p99_us);
   state.counters["warm_ns_per_visit"] = 1e3 * warm.median_us / std::max(1l, c.work);
   state.counters["warm_ratio_to_zoh"] = warm.median_us / zoh_us;
   state.counters["page_faults"] = double(faults);
   state.counters["locked"] = locked;
-  state.counters["replay_mismatches"] = double(!warm.same + !cold.same);
+  state.counters["replay_mismatches"] = double(!warm.same + !cold.same + !llc_cold.same);
   std::fprintf(stderr, "BM_FilterBudgetStep7: heaviest call x = [");
   for (int k = 0; k < kN; ++k) std::fprintf(stderr, "%s%.17g", k ? ", " : "", b.x(k));
   std::fprintf(stderr, "], u_nominal = %.17g, set %d, %ld visits unbudgeted\n", b.u,
