@@ -348,12 +348,22 @@ class Layout:
     def decode(self, payloads: list[bytes]) -> np.ndarray:
         """The structured array of `payloads`; raises ValueError naming the first message that
         does not have this layout."""
-        sizes = np.fromiter((len(p) for p in payloads), dtype=np.int64, count=len(payloads))
-        wrong = np.flatnonzero(sizes != self.size)
+        self.check_sizes(np.fromiter((len(p) for p in payloads), dtype=np.int64,
+                                     count=len(payloads)))
+        return self.decode_rows(np.frombuffer(b"".join(payloads), np.uint8).reshape(-1,
+                                                                                    self.size))
+
+    def check_sizes(self, sizes: np.ndarray) -> None:
+        """Raise ValueError naming the first message whose size (bytes) is not this layout's."""
+        wrong = np.flatnonzero(np.asarray(sizes) != self.size)
         if wrong.size:
             raise ValueError(f"message {wrong[0]} has {sizes[wrong[0]]} bytes, not the "
                              f"{self.size} of this layout")
-        table = np.frombuffer(b"".join(payloads), dtype=self.dtype)
+
+    def decode_rows(self, rows: np.ndarray) -> np.ndarray:
+        """The structured array of messages given as a (messages, size) uint8 array; raises
+        ValueError naming the first message that does not have this layout."""
+        table = np.ascontiguousarray(rows).view(self.dtype).reshape(len(rows))
         for column, data in self.constants.items():
             bad = np.flatnonzero((table[column] != data).any(axis=1))
             if bad.size:

@@ -21,6 +21,7 @@ import zlib
 from typing import Callable, Optional
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from rrnn import _core, files
 from rrnn import foxglove as fg
@@ -487,11 +488,12 @@ def _scenario(params: dict, robot: Robot) -> Scenario:
 
 def _decode(mcap: _Mcap, where: str, topic: str, layout: fg.Layout,
             described_by: str = "") -> np.ndarray:
-    payloads = mcap.messages_of(topic)
-    if not payloads:
+    sizes = mcap.sizes_of(topic)
+    if not sizes.size:
         raise LogError(f"{where}: no {topic} messages")
     try:
-        return layout.decode(payloads)
+        layout.check_sizes(sizes)
+        return layout.decode_rows(mcap.rows_of(topic, layout.size))
     except ValueError as exc:
         raise LogError(f"{where}: {topic}: {exc}{described_by}") from None
 
@@ -514,7 +516,10 @@ def _vectors(table: np.ndarray, name: str) -> np.ndarray:
 # structure check, so damage anywhere is an error, never a different number.
 _MAGIC = b"\x89MCAP0\r\n"
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
-_ATTACHMENT, _METADATA, _DATA_END = 0x09, 0x0C, 0x0F
+_MESSAGE_INDEX, _ATTACHMENT, _METADATA, _DATA_END = 0x07, 0x09, 0x0C, 0x0F
+#: Record header (opcode u8, length u64) and message header (channel u16, sequence u32,
+#: log_time u64, publish_time u64) before a message's payload.
+_RECORD_HEAD, _MESSAGE_HEAD = 9, 22
 _U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
 
 
@@ -530,7 +535,8 @@ class _Mcap:
         self.metadata: dict = {}
         self.attachments: dict = {}
         self.channels: dict = {}   # id -> topic
-        self._messages: dict = {}  # channel id -> [payload]
+        # channel id -> its messages in file order: payloads (bytes) and _Run's
+        self._messages: dict = {}
         size = len(data)
         if size == 0:
             raise LogError(f"{where} is empty (0 bytes): no log was written to it, or it was "
@@ -584,6 +590,40 @@ class _Mcap:
             pos = end
 
     def messages_of(self, topic: str) -> list:
+        """The payloads (bytes) of `topic`'s messages, in file order."""
+        out = []
+        for item in self._items_of(topic):
+            out += item.payloads() if isinstance(item, _Run) else [item]
+        return out
+
+    def sizes_of(self, topic: str) -> np.ndarray:
+        """The payload size (bytes) of each of `topic`'s messages, in file order."""
+        parts = [item.lengths if isinstance(item, _Run)
+                 else np.fromiter(map(len, item), np.int64, len(item))
+                 for item in self._pieces_of(topic)]
+        return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
+
+    def rows_of(self, topic: str, size: int) -> np.ndarray:
+        """`topic`'s payloads as one (messages, size) uint8 array; every one must have `size`
+        bytes (sizes_of tells which do not)."""
+        parts = [item.rows(size) if isinstance(item, _Run)
+                 else np.frombuffer(b"".join(item), np.uint8).reshape(-1, size)
+                 for item in self._pieces_of(topic)]
+        return np.concatenate(parts) if parts else np.zeros((0, size), np.uint8)
+
+    def _pieces_of(self, topic: str) -> list:
+        """`topic`'s messages as _Run's and lists of consecutive payloads (bytes)."""
+        pieces = []
+        for item in self._items_of(topic):
+            if isinstance(item, _Run):
+                pieces.append(item)
+            elif pieces and isinstance(pieces[-1], list):
+                pieces[-1].append(item)
+            else:
+                pieces.append([item])
+        return pieces
+
+    def _items_of(self, topic: str) -> list:
         out = []
         for cid, name in self.channels.items():
             if name == topic:
@@ -663,7 +703,81 @@ class _Mcap:
         elif compression:
             # Our writer always stores chunk CRCs; without one a damaged chunk could decode.
             raise _Damaged(f"the chunk at byte {pos} has no CRC")
-        self._chunk_records(records, pos)
+        if not self._indexed_chunk_records(records, _message_indexes(data, end)):
+            self._chunk_records(records, pos)
+
+    def _indexed_chunk_records(self, records: bytes, indexes: list) -> bool:
+        """The chunk's messages located through the message-index records that follow the
+        chunk, in a few array operations instead of one Python step per message (0.1 s of the
+        40 s square's 84 000). Only if the chunk parses to exactly what `_chunk_records` would
+        find: every indexed offset a message record on the indexed channel, those records and
+        the others between them (parsed one by one; a message among them is not allowed)
+        tiling the chunk from its first byte to its last, every message after its channel's
+        definition. Returns False, with nothing recorded, for anything else: a chunk without an
+        index, a stale, partial or edited index, or a damaged chunk, which `_chunk_records`
+        then reads (or names the damage of) as before."""
+        if not indexes:
+            return False
+        n = len(records)
+        cids = np.concatenate([np.full(len(e), cid, np.int64) for cid, e in indexes])
+        offsets = np.concatenate([e["offset"] for _, e in indexes])
+        if not offsets.size or int(offsets.max()) > n - _RECORD_HEAD - _MESSAGE_HEAD:
+            return False
+        order = np.argsort(offsets, kind="stable")
+        offsets, cids = offsets[order].astype(np.int64), cids[order]
+        if np.any(np.diff(offsets) <= 0):
+            return False
+        buffer = np.frombuffer(records, np.uint8)
+        heads = sliding_window_view(buffer, _RECORD_HEAD + 2)[offsets]
+        lengths = heads[:, 1:9].copy().view("<u8")[:, 0]
+        channel = heads[:, 9:11].copy().view("<u2")[:, 0]
+        if (np.any(heads[:, 0] != _MESSAGE) or np.any(channel != cids)
+                or np.any(lengths < _MESSAGE_HEAD) or np.any(lengths > n)):
+            return False
+        ends = offsets + _RECORD_HEAD + lengths.astype(np.int64)
+        starts_after = np.append(offsets[1:], n)
+        if np.any(ends > starts_after):
+            return False
+        # The other records: before the first message and wherever a message does not end
+        # where the next one starts.
+        gaps = [(0, int(offsets[0]))] + [(int(a), int(b)) for a, b in
+                                         zip(ends[ends < starts_after],
+                                             starts_after[ends < starts_after])]
+        defined = {cid: -1 for cid in self.channels}  # channel id -> offset of its definition
+        channel_records = []
+        for a, b in gaps:
+            p = a
+            while p < b:
+                if p + _RECORD_HEAD > b:
+                    return False
+                end = p + _RECORD_HEAD + _U64.unpack_from(records, p + 1)[0]
+                if end > b or records[p] == _MESSAGE:
+                    return False
+                if records[p] == _CHANNEL:
+                    channel_records.append((p, end))
+                    defined.setdefault(_U16.unpack_from(records, p + _RECORD_HEAD)[0], p)
+                p = end
+        first = {}  # channel id -> offset of its first message
+        for cid, entries in indexes:
+            first[cid] = min(first.get(cid, n), int(entries["offset"].min(initial=n)))
+        if any(cid not in defined or defined[cid] > offset for cid, offset in first.items()):
+            return False
+        try:
+            topics = [(_U16.unpack_from(records, p + _RECORD_HEAD)[0],
+                       _string(records, p + _RECORD_HEAD + 4, end)[0])
+                      for p, end in channel_records]
+        except (_Damaged, struct.error, UnicodeDecodeError):
+            return False
+        self.channels.update(topics)
+        payload_starts = offsets + _RECORD_HEAD + _MESSAGE_HEAD
+        payload_lengths = ends - payload_starts
+        for cid in first:
+            mine = cids == cid
+            if not mine.any():
+                continue
+            self._messages.setdefault(cid, []).append(
+                _Run(records, payload_starts[mine], payload_lengths[mine]))
+        return True
 
     def _chunk_records(self, records: bytes, chunk_pos: int):
         p, n = 0, len(records)
@@ -717,6 +831,45 @@ class _Mcap:
                 raise _Damaged(f"attachment {name!r} at byte {pos} fails its CRC (stored "
                                f"{crc:#010x}, computed {computed:#010x})")
         self.attachments[name] = data[content:content + size]
+
+
+class _Run:
+    """Consecutive messages of one channel inside a chunk: payload offsets and lengths (bytes)
+    into the chunk's records."""
+
+    def __init__(self, records: bytes, starts: np.ndarray, lengths: np.ndarray):
+        self.records, self.starts, self.lengths = records, starts, lengths
+
+    def payloads(self) -> list:
+        records = self.records
+        return [records[a:a + n] for a, n in zip(self.starts.tolist(), self.lengths.tolist())]
+
+    def rows(self, size: int) -> np.ndarray:
+        """(messages, size) uint8, the payloads side by side; each one has `size` bytes."""
+        if not len(self.starts):
+            return np.zeros((0, size), np.uint8)
+        window = sliding_window_view(np.frombuffer(self.records, np.uint8), size)
+        return window[self.starts]
+
+
+_INDEX_ENTRY = np.dtype([("log_time", "<u8"), ("offset", "<u8")])
+
+
+def _message_indexes(data: bytes, p: int) -> list:
+    """The message-index records (channel id, entries) at `p` and right after it, where a
+    writer puts those of the chunk before them; [] if there are none or one is malformed (the
+    data-section CRC and the chunk's own parse catch damage, this is only a short cut)."""
+    out, size = [], len(data)
+    while p + _RECORD_HEAD + 6 <= size and data[p] == _MESSAGE_INDEX:
+        end = p + _RECORD_HEAD + _U64.unpack_from(data, p + 1)[0]
+        length = _U32.unpack_from(data, p + _RECORD_HEAD + 2)[0]
+        if end > size or p + _RECORD_HEAD + 6 + length != end or length % _INDEX_ENTRY.itemsize:
+            return []
+        out.append((_U16.unpack_from(data, p + _RECORD_HEAD)[0],
+                    np.frombuffer(data, _INDEX_ENTRY, length // _INDEX_ENTRY.itemsize,
+                                  p + _RECORD_HEAD + 6)))
+        p = end
+    return out
 
 
 def _string(data, p: int, end: int):

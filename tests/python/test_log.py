@@ -13,6 +13,7 @@ import pathlib
 import re
 import struct
 import time
+import zlib
 
 import numpy as np
 import pytest
@@ -855,6 +856,129 @@ def test_read_rejects_other_files(tmp_path):
     with pytest.raises(log.LogError, match="cannot read") as info:
         log.read(tmp_path / "absent.mcap")
     assert "absent.mcap" in str(info.value)
+
+
+# ------------------------------------------------- messages located through the message index
+def _chunk_walks(monkeypatch) -> list:
+    """Counts the chunks read record by record (not through their message index)."""
+    walks = []
+    walk = log._Mcap._chunk_records
+
+    def counted(self, records, chunk_pos):
+        walks.append(chunk_pos)
+        return walk(self, records, chunk_pos)
+
+    monkeypatch.setattr(log._Mcap, "_chunk_records", counted)
+    return walks
+
+
+def test_read_locates_messages_through_the_index(circle, circle_log, monkeypatch):
+    walks = _chunk_walks(monkeypatch)
+    fast = log.read(circle_log)
+    assert walks == []  # every chunk of a log `write` wrote is read through its index
+    _assert_same_trace(fast, circle)
+    monkeypatch.setattr(log._Mcap, "_indexed_chunk_records", lambda self, records, idx: False)
+    walked = log.read(circle_log)
+    assert len(walks) >= 1
+    for name in ARRAYS:
+        a, b = getattr(fast, name), getattr(walked, name)
+        assert a.dtype == b.dtype and np.array_equal(a, b), name
+
+
+def _message_index_entries(data: bytes) -> list:
+    """(offset of the entries, number of entries) of each top-level message-index record."""
+    out = []
+    for start in _record_starts(data):
+        if data[start] == 0x07:
+            length = struct.unpack_from("<I", data, start + 9 + 2)[0]
+            out.append((start + 9 + 6, length // 16))
+    return out
+
+
+def _with_data_crc(data: bytearray) -> bytes:
+    """`data` with the data-end record's CRC recomputed: an edit inside the data section that
+    every CRC accepts."""
+    end = next(p for p in _record_starts(bytes(data)) if data[p] == 0x0F)
+    struct.pack_into("<I", data, end + 9, zlib.crc32(bytes(data[:end])))
+    return bytes(data)
+
+
+def _edit_index(data: bytes, how: str) -> bytes:
+    out = bytearray(data)
+    (first, count), (second, _) = _message_index_entries(data)[:2]
+
+    def offset(i):  # where entry i's offset field is
+        return first + 16 * i + 8
+
+    if how == "reversed":  # entries out of log-time order: still a valid index
+        entries = [bytes(out[first + 16 * i:first + 16 * i + 16]) for i in range(count)]
+        out[first:first + 16 * count] = b"".join(reversed(entries))
+    elif how == "duplicate":  # one message indexed twice, another not at all
+        out[offset(1):offset(1) + 8] = out[offset(0):offset(0) + 8]
+    elif how == "inside a record":
+        struct.pack_into("<Q", out, offset(0), struct.unpack_from("<Q", out, offset(0))[0] + 1)
+    elif how == "other channel":  # the two first index records' channel ids swapped
+        a, b = first - 6, second - 6
+        out[a:a + 2], out[b:b + 2] = bytes(out[b:b + 2]), bytes(out[a:a + 2])
+    elif how == "past the chunk":
+        struct.pack_into("<Q", out, offset(0), 1 << 40)
+    return _with_data_crc(out)
+
+
+@pytest.mark.parametrize("how, walked", [("reversed", False), ("duplicate", True),
+                                         ("inside a record", True), ("other channel", True),
+                                         ("past the chunk", True)])
+def test_an_edited_index_is_not_trusted(short_log, tmp_path, monkeypatch, how, walked):
+    # A message index edited with every CRC valid (the data section's recomputed) cannot change
+    # what is read: one that does not tile the chunk exactly is ignored and the chunk walked.
+    path, original = short_log
+    edited = tmp_path / "edited.mcap"
+    edited.write_bytes(_edit_index(path.read_bytes(), how))
+    walks = _chunk_walks(monkeypatch)
+    assert _same(log.read(edited), original)
+    assert bool(walks) == walked
+
+
+def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
+    # Unit level: records of a chunk (a channel, messages) against indexes that miss one of
+    # them, put one before its channel's definition, or cover everything.
+    def record(opcode, body):
+        return bytes([opcode]) + struct.pack("<Q", len(body)) + body
+
+    def message(cid, payload):
+        return record(0x05, struct.pack("<HIQQ", cid, 0, 0, 0) + payload)
+
+    channel = record(0x04, struct.pack("<HH", 3, 1) + struct.pack("<I", 2) + b"/a"
+                     + struct.pack("<I", 0) + struct.pack("<I", 0) + struct.pack("<I", 0))
+    parts = [channel, message(3, b"x" * 5), message(3, b"y" * 5), message(3, b"z" * 5)]
+    records = b"".join(parts)
+    starts = np.cumsum([0] + [len(p) for p in parts])[:-1]
+
+    def index(offsets, cid=3):
+        entries = np.zeros(len(offsets), log._INDEX_ENTRY)
+        entries["offset"] = offsets
+        return [(cid, entries)]
+
+    def fresh():
+        mcap = object.__new__(log._Mcap)
+        mcap.channels, mcap._messages = {}, {}
+        return mcap
+
+    mcap = fresh()
+    assert mcap._indexed_chunk_records(records, index(starts[1:]))
+    assert mcap.channels == {3: "/a"}
+    assert mcap.messages_of("/a") == [b"x" * 5, b"y" * 5, b"z" * 5]
+    np.testing.assert_array_equal(mcap.rows_of("/a", 5), np.frombuffer(b"xxxxxyyyyyzzzzz",
+                                                                       np.uint8).reshape(3, 5))
+    for offsets in (starts[1:3], starts[[1, 3]], starts[2:]):  # a message left out
+        mcap = fresh()
+        assert not mcap._indexed_chunk_records(records, index(offsets))
+        assert mcap.channels == {} and mcap._messages == {}  # nothing recorded
+    before = b"".join([parts[1], channel, parts[2]])  # a message before its channel record
+    mcap = fresh()
+    assert not mcap._indexed_chunk_records(before, index([0, len(parts[1]) + len(channel)]))
+    assert not mcap._indexed_chunk_records(records, index(starts[1:], cid=4))
+    assert not mcap._indexed_chunk_records(records, [])
 
 
 # --------------------------------------------------- hand-edited metadata (every CRC valid)
