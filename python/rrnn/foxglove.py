@@ -534,9 +534,20 @@ def check_log_rate(rate_hz, sample_period_s: float, span_s: float) -> int:
 
 
 def sample_period(trace) -> float:
-    """Spacing (s) of the trace's samples."""
+    """Spacing (s) of the trace's samples: the median of the differences of the times."""
     t = trace.t
-    return float(np.median(np.diff(t))) if len(t) > 1 else float(trace.dt)
+    return _median(np.diff(np.asarray(t, dtype=float))) if len(t) > 1 else float(trace.dt)
+
+
+def _median(x: np.ndarray) -> float:
+    """np.median of a 1-D float array (NaN if one is NaN), without np.median's import of
+    numpy.ma (20 ms of `rrnn simulate`)."""
+    if np.isnan(x).any():
+        return math.nan
+    m = len(x)
+    lo, hi = (m - 1) // 2, m // 2
+    part = np.partition(x, [lo, hi])
+    return float((part[lo] + part[hi]) / 2)
 
 
 def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:

@@ -14,6 +14,7 @@ import re
 import struct
 import time
 import zlib
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -214,6 +215,18 @@ def test_round_trip_without_scenario(tmp_path):
     assert back.scenario is None
     assert (back.robot.urdf, back.robot.base_link, back.robot.tip_link) == \
         (robot.urdf, robot.base_link, robot.tip_link)
+
+
+def test_sample_period_is_the_median_spacing():
+    # foxglove's own median (np.median imports numpy.ma, 20 ms of `rrnn simulate`): the same
+    # value as np.median for odd and even counts, NaN if a time is NaN.
+    rng = np.random.default_rng(7)
+    for n in (1, 2, 3, 4, 9, 10, 40_001):
+        x = rng.normal(size=n) * 10.0 ** rng.integers(-9, 6)
+        assert fg._median(x) == float(np.median(x)), n
+    t = np.cumsum(np.r_[0.0, np.full(500, 1e-3), np.full(499, 2e-3)])
+    assert fg.sample_period(SimpleNamespace(t=t, dt=1e-3)) == float(np.median(np.diff(t)))
+    assert math.isnan(fg._median(np.array([1.0, np.nan, 2.0])))
 
 
 def test_rate_hz_subsamples(circle, tmp_path):
