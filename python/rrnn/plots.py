@@ -14,20 +14,72 @@ Units: s, m (errors in mm on the plots), rad/s^k.
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
-from typing import Iterable, Optional, Sequence
+from typing import Optional, Sequence
 
 import numpy as np
-from matplotlib.figure import Figure  # matplotlib registers the "3d" projection itself
 
 from rrnn import files
 from rrnn.errors import RrnnError
-
-PANEL_LETTERS = "abcdefghijklmnop"
-
-
 from rrnn.report import (METHOD_NAMES, fd_spacing, format_bound, gains_kind,  # noqa: F401
                          is_unstable, metrics_table_markdown, order_unit, trace_label, trace_stem)
+
+
+def _import_matplotlib() -> None:
+    """Import matplotlib's figures; inside the `rrnn` command without the property tables of
+    the Artist.set docstrings.
+
+    Each Artist subclass matplotlib defines builds the docstring of its set() at import time
+    from an inspection of all its setters (matplotlib.artist.kwdoc): 0.075 s of the ~1 s of
+    `rrnn plot`, for text that only help() shows. The command never shows it, so there the
+    tables are left empty; any other program (a library user's session, the tests) imports
+    matplotlib as usual. Drawing never reads a docstring: the figures are the same.
+
+    There too, fontTools.agl (the Adobe glyph list, 20 ms), which matplotlib imports for TeX
+    fonts only, is loaded on first use instead (importlib's LazyLoader)."""
+    if "matplotlib" in sys.modules or Path((getattr(sys, "argv", None) or [""])[0]).name != "rrnn":
+        return
+    _import_lazily("fontTools.agl")
+    import matplotlib.artist as artist
+
+    kwdoc = getattr(artist, "kwdoc", None)
+    if kwdoc is None:
+        return
+    artist.kwdoc = lambda _artist: ""
+    try:
+        import matplotlib.figure  # noqa: F401
+        import mpl_toolkits.mplot3d  # noqa: F401  (the "3d" projection's artists too)
+    finally:
+        artist.kwdoc = kwdoc
+
+
+def _import_lazily(name: str) -> None:
+    """Put module `name` (a submodule) in sys.modules to be executed on its first attribute
+    access; nothing if it is imported already or cannot be found."""
+    import importlib.util
+
+    parent, _, child = name.rpartition(".")
+    if name in sys.modules:
+        return
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):
+        return
+    if spec is None or spec.loader is None:
+        return
+    loader = importlib.util.LazyLoader(spec.loader)
+    spec.loader = loader
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    loader.exec_module(module)
+    setattr(sys.modules[parent], child, module)  # as an import binds a submodule
+
+
+_import_matplotlib()
+from matplotlib.figure import Figure  # noqa: E402  (matplotlib registers "3d" itself)
+
+PANEL_LETTERS = "abcdefghijklmnop"
 
 
 _SUPERSCRIPTS = str.maketrans("0123456789()", "⁰¹²³⁴⁵⁶⁷⁸⁹⁽⁾")

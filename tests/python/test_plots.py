@@ -234,6 +234,40 @@ def test_titles_clear_the_y_offset_text(traces):
             assert not title.overlaps(offset), (ax.get_title(), title, offset)
 
 
+def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
+    # Inside the `rrnn` command (argv[0] named rrnn) matplotlib is imported without the
+    # property tables of its Artist.set docstrings, kwdoc is put back, and a figure is the same,
+    # pixel for pixel, as in any other program, which keeps the docstrings.
+    import subprocess
+    import sys
+
+    script = tmp_path / "draw.py"
+    script.write_text(
+        "import hashlib, sys\n"
+        "sys.argv[0] = sys.argv[1]\n"
+        "import numpy as np, rrnn\n"
+        "from rrnn import plots\n"
+        "import matplotlib.artist\n"
+        "from matplotlib.backends.backend_agg import FigureCanvasAgg\n"
+        "from matplotlib.lines import Line2D\n"
+        "tr = rrnn.simulate(rrnn.Scenario.preset('line', size=0.01, duration=0.5,\n"
+        "                                         orders=2, method='pinv'))\n"
+        "canvas = FigureCanvasAgg(plots.joint_orders_figure(tr))\n"
+        "canvas.draw()\n"
+        "print(hashlib.sha256(bytes(canvas.buffer_rgba())).hexdigest(),\n"
+        "      'Properties' in (Line2D.set.__doc__ or ''),\n"
+        "      matplotlib.artist.kwdoc.__name__)\n")
+
+    def run(argv0):
+        out = subprocess.run([sys.executable, str(script), argv0], capture_output=True,
+                             text=True, check=True)
+        return out.stdout.split()
+
+    command, library = run("/somewhere/bin/rrnn"), run("python")
+    assert command[1:] == ["False", "kwdoc"] and library[1:] == ["True", "kwdoc"]
+    assert command[0] == library[0]
+
+
 def test_figures_are_not_pyplot_figures(traces):
     import matplotlib.pyplot as plt
 
