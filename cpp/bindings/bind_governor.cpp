@@ -15,13 +15,14 @@ void bind_governor(py::module_& m) {
                        "of every bound, stopping exactly at each rest point (docs/method.md §12).")
       .def(py::init([](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
                        const Limits& limits, int orders, double dt, double share, double min_box,
-                       int check_samples, double ik_gain, bool viable) {
+                       int check_samples, double ik_gain, bool viable, double max_speed) {
              GovernorConfig c;
              c.share = share;
              c.min_box = min_box;
              c.check_samples = check_samples;
              c.ik_gain = ik_gain;
              c.viable = viable;
+             c.max_speed = max_speed;
              // rrnn.Robot wraps the compiled robot as `_core`; either will do.
              const auto model =
                  shared_model_of(py::hasattr(robot, "_core") ? robot.attr("_core") : robot);
@@ -33,7 +34,8 @@ void bind_governor(py::module_& m) {
            py::arg("min_box") = GovernorConfig{}.min_box,
            py::arg("check_samples") = GovernorConfig{}.check_samples,
            py::arg("ik_gain") = GovernorConfig{}.ik_gain,
-           py::arg("viable") = GovernorConfig{}.viable)
+           py::arg("viable") = GovernorConfig{}.viable,
+           py::arg("max_speed") = GovernorConfig{}.max_speed)
       .def_property_readonly("identity", &Governor::identity)
       .def_property_readonly("end_time", &Governor::end_time)
       .def_property_readonly("end_lag", &Governor::end_lag)

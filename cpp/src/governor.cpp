@@ -136,7 +136,8 @@ std::string GovernorConfig::to_string() const {
   std::ostringstream out;
   out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
       << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain)
-      << " 1/s, viable=" << (viable ? "true" : "false") << ")";
+      << " 1/s, viable=" << (viable ? "true" : "false") << ", max_speed=" << fmt(max_speed)
+      << ")";
   return out.str();
 }
 
@@ -324,6 +325,10 @@ Governor::Governor(const RobotModel& model, const Path& path, const Eigen::Vecto
     throw Error("governor: check_samples must be in 16..1000000, got " +
                 std::to_string(config.check_samples));
   }
+  if (!(std::isfinite(config.max_speed) && config.max_speed >= 1)) {
+    throw Error("governor: max_speed must be finite and >= 1 (the path's own speed), got " +
+                fmt(config.max_speed));
+  }
   if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
     throw Error("governor: ik_gain must be finite and >= 0 1/s, got " + fmt(config.ik_gain));
   }
@@ -423,7 +428,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     const long last = std::clamp(static_cast<long>(std::ceil(piece.s_end / dt_ - 1e-9)) - 1,
                                  first, prof.samples - 1);
     // Cruise: v^k |θ_p^(k)| ≤ share b_k over the piece.
-    double v_max = 1.0;
+    double v_max = std::numeric_limits<double>::infinity();
     for (long i = first; i <= last; ++i) {
       for (int k = 1; k <= N; ++k) {
         for (int j = 0; j < n; ++j) {
@@ -434,6 +439,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     }
     // A little below the cruise limit, so that a ramp ending at v has room for s̈, s⃛, ….
     double v = v_max < 1.0 ? 0.97 * v_max : 1.0;
+    const double v_catch_up = std::min(config_.max_speed, 0.97 * v_max);
     // The cruise's reference states must lie in the viable sets too (every 10th sample: the
     // states change little in 10 steps, and the margin covers that).
     auto cruise_viable = [&](double speed) {
@@ -495,6 +501,45 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       if (fit(v, up_full, down_full, false)) {
         up = up_full;
         down = down_full;
+      }
+    }
+    // Catch-up (time scaling with recovery, as in Dahl and Nielsen's path-following controllers):
+    // where the path's own speed fits, the cruise runs faster, up to max_speed, so that the piece
+    // ends when the path's timing says it should instead of as late as its ramps made it. The
+    // ramps grow with the speed they reach, hence a few fixed-point rounds.
+    const double t_due = piece.s_end - t_wall;  // wall time the schedule leaves for this piece
+    for (int round = 0; round < 6 && v >= 1.0 && v_catch_up > v; ++round) {
+      double ramps = 0;
+      for (double w : up) ramps += w;
+      for (double w : down) ramps += w;
+      ramps /= 2;
+      // Within a control step of the schedule is on time (the rounds approach it from late).
+      if (L / v + ramps <= t_due + dt_) break;
+      const double room = t_due - ramps;
+      const double v_new = std::min(v_catch_up, room > 0 ? L / room : v_catch_up);
+      if (v_new <= v * (1 + 1e-9) || !cruise_viable(v_new)) break;
+      std::vector<double> u, d;
+      if (!fit(v_new, u, d, false)) break;
+      v = v_new;
+      up = std::move(u);
+      down = std::move(d);
+    }
+    if (v > 1.0) {
+      // Ramps designed at a higher speed can come out shorter (the shape search is discrete),
+      // which would end the piece early: then the speed that ends it on time, if these ramps
+      // still pass every check at it. The plan never runs ahead of the path's schedule.
+      double ramps = 0;
+      for (double w : up) ramps += w;
+      for (double w : down) ramps += w;
+      ramps /= 2;
+      const double room = t_due - ramps;
+      const double v_due = room > 0 ? L / room : v;
+      if (v_due < v && v_due >= 1.0 && cruise_viable(v_due) &&
+          designer.check(up, v_due, piece.s_begin, true, nullptr, false) <= 1.0 &&
+          designer.check(up, v_due, piece.s_begin, true, nullptr, true) <= 1.0 &&
+          designer.check(down, v_due, piece.s_end, false, nullptr, false) <= 1.0 &&
+          designer.check(down, v_due, piece.s_end, false, nullptr, true) <= 1.0) {
+        v = v_due;
       }
     }
     piece.speed = v;

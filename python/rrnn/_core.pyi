@@ -275,9 +275,11 @@ class Governor:
 
     def __init__(self, robot: Any, path: Path, q0: ArrayLike, limits: Limits, orders: int,
                  dt: float, share: float = ..., min_box: float = ...,
-                 check_samples: int = ..., ik_gain: float = ..., viable: bool = ...) -> None: ...
+                 check_samples: int = ..., ik_gain: float = ..., viable: bool = ...,
+                 max_speed: float = ...) -> None: ...
     # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s;
-    # viable: keep the reference inside the strict filter's viable sets
+    # viable: keep the reference inside the strict filter's viable sets; max_speed: ṡ at most
+    # (≥ 1), a cruise faster than the path's own timing only to make up the ramps' lag
     @property
     def identity(self) -> bool: ...  # True: the path's own timing is kept, bit for bit
     @property

@@ -25,7 +25,7 @@ MAX_ORDERS = 8
 #: rad: measurement noise at or above this is refused (it is not a measurement of an angle).
 MAX_NOISE_RAD = 1.0
 # What a Scenario's `governor` dict may set (rrnn.Governor's keyword arguments).
-GOVERNOR_SETTINGS = ("share", "min_box", "check_samples")
+GOVERNOR_SETTINGS = ("share", "min_box", "check_samples", "max_speed")
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
 SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side_m)
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
@@ -92,8 +92,10 @@ class Scenario:
         seed: seeds the noise; recorded with the run.
         governor: re-time the path so the joint reference stays within a share of every bound
             (rrnn.Governor, docs/method.md §12): None (default) does so for the strict robust
-            RRNN, True for any method, False never; a dict ({"share": 0.8, "min_box": 0.002,
-            "check_samples": 400}) turns it on with those settings.
+            RRNN, True for any method, False never; a dict ({"share": 0.8, "min_box": 0.05,
+            "check_samples": 400, "max_speed": 1.25}) turns it on with those settings
+            (max_speed 1: never faster than the path's own timing, not even to make up the lag
+            of the speed ramps).
     """
 
     name: str = "custom"

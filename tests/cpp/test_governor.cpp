@@ -27,6 +27,7 @@ namespace {
 
 using namespace rrnn_test;
 using rrnn::Governor;
+using rrnn::GovernorConfig;
 using rrnn::Path;
 using rrnn::Timing;
 
@@ -101,7 +102,28 @@ TEST_P(RetimedPath, LandsExactlyOnEveryRestPointWithDerivativesZero) {
     for (int k = 1; k <= N(); ++k) EXPECT_EQ(s[k], 0.0) << "piece " << p << ", s^(" << k << ")";
   }
   EXPECT_EQ(g.pieces().back().t_end, g.end_time());
-  EXPECT_GT(g.end_lag(), 0.0);
+}
+
+TEST_P(RetimedPath, CatchesUpButNeverEndsAPieceBeforeItsSchedule) {
+  // Where the path's own speed fits, the cruise runs faster (≤ max_speed) to make up what the
+  // ramps lost; a piece still never ends before the path's timing reaches its rest point.
+  const Governor& g = governor_;
+  const double max_speed = g.config().max_speed;
+  ASSERT_GT(max_speed, 1.0);
+  for (std::size_t p = 0; p < g.pieces().size(); ++p) {
+    const rrnn::GovernorPiece& piece = g.pieces()[p];
+    EXPECT_GE(piece.t_end, piece.s_end - 1e-9) << "piece " << p;
+    EXPECT_LE(piece.speed, max_speed) << "piece " << p;
+    double s[2];
+    g.progress(0.5 * (piece.t_begin + piece.t_end), 1, s);
+    EXPECT_LE(s[1], max_speed * (1 + 1e-12)) << "piece " << p;
+  }
+  GovernorConfig never_faster;
+  never_faster.max_speed = 1.0;
+  const Governor slow(iiwa(), g.path(), theta0(), square_limits(N()), N(), kDt, never_faster);
+  for (const rrnn::GovernorPiece& piece : slow.pieces()) EXPECT_LE(piece.speed, 1.0);
+  EXPECT_GT(slow.end_lag(), 0.0);
+  EXPECT_LE(g.end_lag(), slow.end_lag());
 }
 
 TEST_P(RetimedPath, ProgressIsMonotoneNonDecreasing) {

@@ -71,28 +71,38 @@ def test_grid_contour_error_within_the_issue_target(path, timing, speed, dt):
     assert 0 <= m["contour_error_m"] <= bound, (m["contour_error_m"], bound)
 
 
-@pytest.mark.parametrize("path,timing,bound_s", [("circle", "sin2", 3.0), ("square", "const", 10.0),
+@pytest.mark.parametrize("path,timing,bound_s", [("circle", "sin2", 3.0), ("circle", "const", 3.0),
+                                                 ("square", "const", 10.0),
                                                  ("square", "sin2", 10.0)])
 def test_end_lag_at_1x_within_the_issue_target(path, timing, bound_s):
     m = governed(path, timing, 1, 1e-3)
-    assert 0 < m["end_lag_s"] <= bound_s, m["end_lag_s"]
+    assert 0 <= m["end_lag_s"] <= bound_s, m["end_lag_s"]
     assert m["end_lag_s"] == m["governor"]["end_lag_s"]
 
 
-# Issue 9 asks for ≤ 3 s on the circle; with const timing the governor's ramps out of and into
-# rest take 3.26 s more than the path's own 30 s (measured, dt 1 ms and 10 ms alike). The
-# measured behaviour is pinned below; the target itself is an expected failure, so that a fix
-# turns it into an XPASS, which strict=True reports as a failure to be cleaned up.
-def test_circle_const_end_lag_at_1x_is_the_measured_3_26_s():
-    lag = governed("circle", "const", 1, 1e-3)["end_lag_s"]
-    # Below the 5 s a prototype reached (the issue's "lags of 5–58 s"), above the 3 s target.
-    assert 3.0 < lag < 5.0, lag
+@functools.lru_cache(maxsize=None)
+def never_faster(path, timing):
+    """Metrics of the same run with max_speed = 1: the cruise never outruns the path's timing."""
+    return rrnn.simulate(scenario(path, timing, governor={"max_speed": 1.0})).metrics
 
 
-@pytest.mark.xfail(strict=True, reason="issue 9 target not met: circle const end lag at 1x "
-                                       "measured 3.26 s > 3 s (governor author, N = 5, 1 ms)")
-def test_circle_const_end_lag_at_1x_within_3_s():
-    assert governed("circle", "const", 1, 1e-3)["end_lag_s"] <= 3.0
+@pytest.mark.parametrize("path,timing", [("circle", "const"), ("square", "const")])
+def test_catching_up_cuts_the_lag_that_never_faster_ramps_leave(path, timing):
+    """With max_speed = 1 the speed ramps out of and into each rest point cost their own time
+    (the circle with const timing: 3.26 s, the square: 9.26 s, measured 2026-12-16); the default
+    cruise makes it up where the bounds allow, at least halving it here, within the same bounds
+    and contour error."""
+    slow, fast = never_faster(path, timing), governed(path, timing, 1, 1e-3)
+    assert slow["end_lag_s"] > 2 * fast["end_lag_s"] >= 0, (slow["end_lag_s"], fast["end_lag_s"])
+    assert slow["end_lag_s"] > 3.0
+    for m in (slow, fast):
+        assert m["within_bounds_states"] and m["filter_active_steps"] == 0
+        assert m["contour_error_m"] <= CONTOUR_1MS_M[path]
+
+
+def test_max_speed_below_the_paths_own_speed_is_refused():
+    with pytest.raises(rrnn.RrnnError, match="max_speed"):
+        scenario("square", "const", dt=1e-2, governor={"max_speed": 0.5}).build()
 
 
 # ------------------------------------------------------------------------------ identity

@@ -30,6 +30,11 @@ struct GovernorConfig {
   /// viable sets (viability_table of the same bounds, N and dt), so that the filter stays idle
   /// while the cascade tracks: the sets are an inner approximation, smaller than the bound box.
   bool viable = true;
+  /// ṡ at most (≥ 1): where the path's own speed fits the bounds, a piece's cruise may run up to
+  /// this much faster than the path's timing to make up the time its speed ramps lost, so that
+  /// the piece ends on schedule (or as near as the bounds and max_speed allow). 1: never faster
+  /// than the path's own timing.
+  double max_speed = 1.25;
   std::string to_string() const;  ///< paste-able, round-trip precision
 };
 
@@ -40,7 +45,7 @@ struct GovernorConfig {
 struct GovernorPiece {
   double s_begin = 0, s_end = 0;  ///< s of the path's own time at the rest points
   double t_begin = 0, t_end = 0;  ///< s of wall time
-  double speed = 1;               ///< v: cruise ṡ (≤ 1: never faster than the path's timing)
+  double speed = 1;               ///< v: cruise ṡ (> 1 only to catch up: ≤ max_speed)
   std::vector<double> up, down;   ///< box widths (s) of the ramps up and down
   double up_duration() const;     ///< Σ up (s)
   double down_duration() const;   ///< Σ down (s)
@@ -51,6 +56,7 @@ struct GovernorPiece {
 /// - the path is cut at its rest points (start, square corners, waypoints, end);
 /// - per piece the cruise speed v is the largest ≤ 1 at which v^k |θ_p^(k)(s)| ≤ share · b_k for
 ///   every order k = 1..N and joint, θ_p the joint reference along the path at its own timing;
+///   where v = 1 fits, v up to max_speed makes up the ramps' lag, so the piece ends on schedule;
 /// - each ramp's boxes are chosen so that the composed joint derivatives
 ///   θ_d^(k) = Σ_l θ_p^(l)(s) B_{k,l}(ṡ, s̈, …) (Faà di Bruno), evaluated on the ramp, stay within
 ///   share · b_k; shorter ramps (smaller lag) are searched over a family of box shapes.
