@@ -197,9 +197,11 @@ class ViabilityFilter {
   const FilterCounts& counts() const { return counts_; }
   void reset_counts() { counts_ = {}; }
   int current_set() const { return current_; }
-  /// Budget of visited() per call (default 2000, about 20 µs); beyond it filter() returns the
-  /// current set's brake, which is admissible. At N = 5, 1 ms, circle bounds, driven at the
-  /// boundary, 3e-5 of the calls need more than 1000 and none more than 2000.
+  /// Budget of visited() per call (default 2000); beyond it filter() returns the current set's
+  /// brake, which is admissible. It bounds the visits, not the time: 2.7–4.5 ns per visit from a
+  /// warm cache, 4.8–6.2 ns from a cold one (docs/viability.md §5). At N = 5, 1 ms, circle
+  /// bounds, a bang-bang drive never needs more than 2000; a drive pressing against an angle
+  /// bound runs out on about 1e-3 of the calls.
   void set_budget(long budget) { budget_ = budget; }
   long budget() const { return budget_; }
   const ViabilityTable& table() const { return *table_; }
