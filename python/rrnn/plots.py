@@ -14,7 +14,9 @@ Units: s, m (errors in mm on the plots), rad/s^k.
 from __future__ import annotations
 
 import math
+import struct
 import sys
+import zlib
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -289,16 +291,60 @@ def joint_orders_figure(trace) -> Figure:
     return fig
 
 
-#: zlib level of the PNGs: 3 encodes the joint figure in 30 ms instead of 42 ms at PIL's
-#: default 6, for 6 % more bytes (184 KB against 173 KB); the pixels are the same.
+#: zlib level of the PNGs (see png_bytes).
 PNG_COMPRESS_LEVEL = 3
 
 
 def save_figure(fig: Figure, path, dpi: int = 110) -> Path:
-    """Save as PNG atomically: a temporary file in the same directory, then a rename."""
+    """Save as PNG atomically: a temporary file in the same directory, then a rename. The
+    pixels are those savefig renders (Agg at `dpi`), encoded by png_bytes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    dpi_was, canvas_was = fig.dpi, fig.canvas
+    try:
+        # What savefig does for a PNG, less its encoder: Agg at the dpi asked for, then the
+        # figure's own dpi and canvas back.
+        fig.dpi = dpi
+        data, (width, height) = FigureCanvasAgg(fig).print_to_buffer()
+    finally:
+        fig.dpi = dpi_was
+        fig.set_canvas(canvas_was)
+    png = png_bytes(np.frombuffer(data, np.uint8).reshape(height, width, 4), dpi)
     with files.atomic_output(path, "figure") as fh:
-        fig.savefig(fh, format="png", dpi=dpi, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+        fh.write(png)
     return Path(path)
+
+
+def png_bytes(rgba: np.ndarray, dpi: float = 110, level: int = PNG_COMPRESS_LEVEL) -> bytes:
+    """A PNG of the (height, width, 4) uint8 image `rgba`, with matplotlib's Software text and
+    the dpi (pixels per metre) as matplotlib writes them.
+
+    Stored as RGB when every pixel is opaque (a figure's face always is; the decoded pixels are
+    the same), rows unfiltered, zlib at `level`. PIL's encoder, which savefig uses, tries every
+    PNG row filter on every row: 45 ms for the two figures of a log against 23 ms here, for
+    files within 5 % of the size (these figures are mostly flat colour, which zlib compresses
+    well without a filter)."""
+    import matplotlib
+
+    height, width, _ = rgba.shape
+    opaque = bool((rgba[..., 3] == 255).all())
+    pixels = rgba[..., :3] if opaque else rgba
+    rows = np.zeros((height, 1 + width * pixels.shape[2]), np.uint8)  # filter byte 0: none
+    rows[:, 1:] = pixels.reshape(height, -1)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
+    per_metre = round(dpi / 0.0254)
+    return b"".join([
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2 if opaque else 6, 0, 0, 0)),
+        chunk(b"tEXt", b"Software\0" + software.encode("latin-1")),
+        chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
+        chunk(b"IDAT", zlib.compress(rows.tobytes(), level)),
+        chunk(b"IEND", b"")])
 
 
 def save_figures(traces, out_dir, dpi: int = 110) -> list:

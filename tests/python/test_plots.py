@@ -184,6 +184,31 @@ def test_save_figures(traces, tmp_path):
         plots.save_figures(traces["rrnn"], tmp_path / "nope")
 
 
+def test_saved_png_has_savefigs_pixels(traces, tmp_path):
+    # save_figure encodes Agg's rendering itself (png_bytes): the decoded pixels must be those
+    # of matplotlib's own PNG at the same dpi, and the figure keeps its dpi and canvas.
+    import io
+
+    from PIL import Image
+
+    for fig in (plots.tracking_figure(traces["rrnn"]), plots.joint_orders_figure(traces["pinv"])):
+        reference = io.BytesIO()
+        fig.savefig(reference, format="png", dpi=110)
+        dpi, canvas = fig.dpi, fig.canvas
+        path = plots.save_figure(fig, tmp_path / "f.png", dpi=110)
+        assert fig.dpi == dpi and fig.canvas is canvas
+        with Image.open(path) as mine, Image.open(reference) as theirs:
+            assert mine.mode == "RGB" and mine.info["Software"] == theirs.info["Software"]
+            np.testing.assert_array_equal(np.asarray(mine.convert("RGBA")),
+                                          np.asarray(theirs.convert("RGBA")))
+            assert mine.info["dpi"] == theirs.info["dpi"]
+    # Not every pixel opaque: stored with its alpha.
+    rgba = np.random.default_rng(3).integers(0, 256, (7, 5, 4), dtype=np.uint8)
+    with Image.open(io.BytesIO(plots.png_bytes(rgba))) as image:
+        assert image.mode == "RGBA"
+        np.testing.assert_array_equal(np.asarray(image), rgba)
+
+
 def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
     # Plain Unicode text and fixed margins: mathtext's parser and the constrained layout's
     # measuring pass took half of `rrnn plot`. No panel (ticks, labels, title included) may
