@@ -203,6 +203,14 @@ class Float32RangeError(_core.RrnnError):
     """A value to be stored as float32 is beyond float32's range."""
 
 
+#: The smallest float64 magnitude that float32 rounds to infinity: FLT_MAX plus half a step.
+_FLOAT32_OVERFLOW = 2.0**128 - 2.0**103
+#: Below this magnitude float32 is subnormal, with fewer than 24 significant bits.
+_FLOAT32_TINY = 2.0**-126
+#: The float64 significand bits float32 does not have.
+_BELOW_FLOAT32 = np.uint64((1 << 29) - 1)
+
+
 def to_float32(values) -> np.ndarray:
     """`values` as float32, rounded toward zero: |stored| <= |exact|, so a value within bounds
     that contain 0 (every derivative bound does) stays within them after rounding. Off by less
@@ -210,16 +218,25 @@ def to_float32(values) -> np.ndarray:
 
     Raises ValueError (naming the first such value) for a finite value beyond float32's range
     (±3.4e38), which float32 cannot store."""
-    x = np.asarray(values, dtype=float)
-    with np.errstate(over="ignore"):
-        f = x.astype(np.float32)
-    big = np.isinf(f) & np.isfinite(x)
+    x = np.ascontiguousarray(values, dtype=float)
+    magnitude = np.abs(x)
+    big = (magnitude >= _FLOAT32_OVERFLOW) & np.isfinite(x)
     if big.any():
         where = np.unravel_index(np.flatnonzero(big)[0], x.shape)
-        raise ValueError(f"value {float(x[where])!r} at index {tuple(int(i) for i in where)} is beyond "
-                         f"float32's range (|value| <= {_FLOAT32_MAX:.6g})")
-    away = np.abs(f.astype(float)) > np.abs(x)
-    f[away] = np.nextafter(f[away], np.float32(0))
+        raise ValueError(f"value {float(x[where])!r} at index {tuple(int(i) for i in where)} is "
+                         f"beyond float32's range (|value| <= {_FLOAT32_MAX:.6g})")
+    # Toward zero is truncation: with the 29 significand bits float32 lacks cleared, a normal
+    # float32 magnitude is exact in float32 and converts without rounding (one pass, no
+    # fix-up of the half that rounding to nearest moves away from zero). NaN keeps its bits.
+    bits = x.view(np.uint64)
+    f = np.where(np.isnan(x), bits, bits & ~_BELOW_FLOAT32).view(np.float64).astype(np.float32)
+    tiny = (magnitude < _FLOAT32_TINY) & (magnitude > 0)
+    if tiny.any():  # subnormal in float32: round, then step back toward zero where it went out
+        small = x[tiny]
+        g = small.astype(np.float32)
+        away = np.abs(g.astype(float)) > np.abs(small)
+        g[away] = np.nextafter(g[away], np.float32(0))
+        f[tiny] = g
     return f
 
 
@@ -583,7 +600,8 @@ def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
     bounds = encode_bounds(robot.joint_names, np.asarray(trace.lower, dtype=float),
                            np.asarray(trace.upper, dtype=float))
     bound_times = _periodic(ns[logged], BOUNDS_PERIOD_S)
-    add("/bounds", rrnn_schema(BOUNDS, precision), bound_times, [bounds] * len(bound_times), latched=True)
+    add("/bounds", rrnn_schema(BOUNDS, precision), bound_times, [bounds] * len(bound_times),
+        latched=True)
 
     tf_idx = logged[::tf_every]
     add("/tf", foxglove_schema("FrameTransforms"), ns[tf_idx],
@@ -621,7 +639,8 @@ def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
     add("/scene", foxglove_schema("SceneUpdate"), [t0_ns, end_ns], [scene_start, scene_end],
         latched=True)
 
-    add("/metrics", rrnn_schema(METRICS, precision), [end_ns], [encode_metrics(trace.metrics, trace.gains)],
+    add("/metrics", rrnn_schema(METRICS, precision), [end_ns],
+        [encode_metrics(trace.metrics, trace.gains)],
         latched=True)
     return out
 

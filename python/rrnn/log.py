@@ -253,7 +253,9 @@ def read(path) -> Trace:
     ee_desired = _vectors(tool, "desired")
     if scenario is not None:
         _check_scenario(scenario, run, lower, upper, joint["t"], ee_desired, metrics, where)
-    derivatives = np.stack([joint[fg.ORDER_FIELDS[k]] for k in range(top + 1)]).astype(float)
+    derivatives = np.empty((top + 1, len(joint), n))
+    for k in range(top + 1):  # one converting copy per order (stack then astype made two)
+        derivatives[k] = joint[fg.ORDER_FIELDS[k]]
     fields = dict(
         scenario=scenario, method=run["method"], orders=run["orders"], dt=run["dt"],
         t=joint["t"].copy(), q=derivatives[0].copy(), derivatives=derivatives,
@@ -506,7 +508,10 @@ def _first(mcap: _Mcap, where: str, topic: str, last: bool = False) -> bytes:
 
 
 def _vectors(table: np.ndarray, name: str) -> np.ndarray:
-    return np.stack([table[f"{name}.{a}"] for a in "xyz"], axis=1).astype(float)
+    out = np.empty((len(table), 3))
+    for i, a in enumerate("xyz"):
+        out[:, i] = table[f"{name}.{a}"]
+    return out
 
 
 # ---------------------------------------------------------------------- verifying MCAP reader

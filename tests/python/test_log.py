@@ -186,6 +186,22 @@ def test_to_float32_rounds_toward_zero():
     assert special[0] == np.inf and special[1] == -np.inf and np.isnan(special[2])
     with pytest.raises(ValueError, match=r"1e\+39 at index \(1,\).*float32's range"):
         fg.to_float32([1.0, 1e39])
+    # Around the ends of float32's normal range: below FLT_MAX plus half a step the value is
+    # stored as FLT_MAX (round to nearest would too), from there on it is refused; around the
+    # smallest normal magnitude 2**-126 the same rule as everywhere.
+    flt_max = float(np.finfo(np.float32).max)
+    below = np.nextafter(2.0**128 - 2.0**103, 0.0)
+    assert fg.to_float32([below, -below]).tolist() == [flt_max, -flt_max]
+    with pytest.raises(ValueError, match="float32's range"):
+        fg.to_float32([-(2.0**128 - 2.0**103)])
+    edge = np.array([2.0**-126, np.nextafter(2.0**-126, 0.0), np.nextafter(2.0**-126, 1.0),
+                     -np.nextafter(2.0**-126, 0.0), 2.0**-149 * 1.5, 2.0**-150])
+    stored = fg.to_float32(edge).astype(float)
+    assert np.all(np.abs(stored) <= np.abs(edge)) and np.all(stored * edge >= 0)
+    assert stored.tolist() == [2.0**-126, 2.0**-126 - 2.0**-149, 2.0**-126,
+                               -(2.0**-126 - 2.0**-149), 2.0**-149, 0.0]
+    strided = rng.normal(size=(50, 6))[:, ::2]  # a column view of the logged arrays
+    np.testing.assert_array_equal(fg.to_float32(strided), fg.to_float32(strided.copy()))
 
 
 def test_round_trip_baseline_with_array_fields(tmp_path):
