@@ -289,12 +289,17 @@ def python_steps(calls: int, repeats: int) -> dict:
 # ------------------------------------------------------------------------------ end to end
 
 def wall(cmd, runs: int, cwd: Path) -> float:
+    """Median wall time (s) of `runs` runs of `cmd`, after one untimed run. Bytecode caching on
+    (PYTHONDONTWRITEBYTECODE dropped), as a user's install has it: otherwise every run would
+    compile each module edited since its cache was last written."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     ts = []
-    for _ in range(runs):
+    for i in range(runs + 1):
         t0 = time.perf_counter()
         subprocess.run(cmd, cwd=cwd, check=True, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
-        ts.append(time.perf_counter() - t0)
+                       stderr=subprocess.DEVNULL, env=env)
+        if i:
+            ts.append(time.perf_counter() - t0)
     return statistics.median(ts)
 
 
@@ -318,6 +323,51 @@ def end_to_end(runs: int, work: Path) -> dict:
             "start": t_start, "import": t_import}
 
 
+def table(rows: list, e2e: dict | None, args, load_before: str, load_after: str) -> list:
+    """The Markdown lines: the machine, then `rows` and the end-to-end rows."""
+    steps_measured = bool(rows)
+    if e2e is not None:
+        rows.append(("`rrnn simulate --path square --orders 5 --quiet --out X.mcap` (wall)",
+                     e2e["sim"], f"{fmt(e2e['sim'] / e2e['start'])} × bare `python -c pass`; "
+                     f"{fmt(e2e['sim'] / e2e['import'])} × `import rrnn`",
+                     "< 1 s", verdict(e2e["sim"] < 1.0)))
+        rows.append(("`python -c \"import rrnn; rrnn.simulate(Scenario.preset('square'))\"` "
+                     "(wall)", e2e["nolog"],
+                     f"{fmt(e2e['nolog'] / e2e['start'])} × bare `python -c pass`; "
+                     f"{fmt(e2e['nolog'] / e2e['import'])} × `import rrnn`",
+                     "< 1 s", verdict(e2e["nolog"] < 1.0)))
+        rows.append(("`rrnn plot X.mcap --out DIR --quiet` (wall)", e2e["plot"],
+                     f"{fmt(e2e['plot'] / e2e['start'])} × bare `python -c pass`; "
+                     f"{fmt(e2e['plot'] / e2e['import'])} × `import rrnn`; "
+                     f"{fmt(e2e['plot'] / e2e['sim'])} × the simulate run",
+                     "< 1 s", verdict(e2e["plot"] < 1.0)))
+        rows.append(("`python -c pass` / `python -c \"import rrnn\"` — baselines", e2e["start"],
+                     f"import rrnn: {fmt_time(e2e['import'])}", "", ""))
+    out = []
+    steps = (f"C++: Google Benchmark, median of {args.repetitions} repetitions, min time "
+             f"{args.min_time} s, CPU time; \"paired\": BM_Paired, blocks of 256 steps and 256 "
+             f"KDL FK + J interleaved in one binary, median per-pair ratio. Python steps: CPU "
+             f"time, median of {args.repetitions} loops. ")
+    out.append(f"**Machine:** {machine()}; load average (1/5/15 min) {load_before} before, "
+               f"{load_after} after. " + (steps if steps_measured else "")
+               + (f"End to end: wall time, median of {args.runs} runs, each command run once "
+                  "before, untimed, with bytecode caching on as in a user's install (the "
+                  "caches written, the file cache warm). " if e2e else "")
+               + "One run of `benchmarks/readme_table.py`; absolute times are for reference "
+               "only.")
+    out.append("")
+    out.append("| measured | median | ratio (same run) | target | |")
+    out.append("|---|---:|---|---|---|")
+    for what, t, ratio, target, ok in rows:
+        out.append(f"| {what} | {fmt_time(t)} | {ratio} | {target} | {ok} |")
+    if e2e is not None:
+        size, sim_s = e2e["size"], e2e["sim_s"]
+        out.append(f"| MCAP log of the {sim_s:g} s square | {size / 1e6:.3g} MB | "
+                   f"{size / sim_s / 1e6:.3g} MB per simulated second | ≤ 10 MB | "
+                   f"{verdict(size <= 10e6)} |")
+    return out
+
+
 # ------------------------------------------------------------------------------ main
 
 def main() -> int:
@@ -329,12 +379,21 @@ def main() -> int:
     ap.add_argument("--calls", type=int, default=2000, help="numpy steps per Python repeat")
     ap.add_argument("--skip-end-to-end", action="store_true",
                     help="only the C++ and Python step rows (no CLI runs, no log)")
+    ap.add_argument("--end-to-end-only", action="store_true",
+                    help="only the CLI rows and the log size (no C++ build needed)")
     args = ap.parse_args()
+    if args.skip_end_to_end and args.end_to_end_only:
+        ap.error("--skip-end-to-end and --end-to-end-only leave nothing to measure")
     bench = Path(args.bench_dir)
 
     load_before = load()
     with tempfile.TemporaryDirectory(prefix="rrnn-readme-") as tmp:
         work = Path(tmp)
+        if args.end_to_end_only:
+            e2e = end_to_end(args.runs, work)
+            load_after = load()
+            print("\n".join(table([], e2e, args, load_before, load_after)))
+            return 0
         kin = run_bench(bench / "bench_kinematics",
                         "BM_Kdl_FkJacobian/0$|BM_Rrnn_PositionJacobian<.*kAuto>/0$",
                         args.min_time, args.repetitions, work)
@@ -408,39 +467,7 @@ def main() -> int:
     rows.append(("`ctrl.step(ref, state)` from Python, paper N = 5", py["binding"],
                  f"{fmt(py['binding'] / step_ff0)} × the C++ step", "", ""))
     rows.append(("C++ step alone (BM_Step_Rrnn/N:5/ff:0) — baseline", step_ff0, "1", "", ""))
-    if e2e is not None:
-        rows.append(("`rrnn simulate --path square --orders 5 --quiet --out X.mcap` (wall)",
-                     e2e["sim"], f"{fmt(e2e['sim'] / e2e['start'])} × bare `python -c pass`; "
-                     f"{fmt(e2e['sim'] / e2e['import'])} × `import rrnn`",
-                     "< 1 s", verdict(e2e["sim"] < 1.0)))
-        rows.append(("`python -c \"import rrnn; rrnn.simulate(Scenario.preset('square'))\"` "
-                     "(wall)", e2e["nolog"],
-                     f"{fmt(e2e['nolog'] / e2e['start'])} × bare `python -c pass`; "
-                     f"{fmt(e2e['nolog'] / e2e['import'])} × `import rrnn`",
-                     "< 1 s", verdict(e2e["nolog"] < 1.0)))
-        rows.append(("`rrnn plot X.mcap --out DIR --quiet` (wall)", e2e["plot"],
-                     f"{fmt(e2e['plot'] / e2e['sim'])} × the simulate run", "", ""))
-        rows.append(("`python -c pass` / `python -c \"import rrnn\"` — baselines", e2e["start"],
-                     f"import rrnn: {fmt_time(e2e['import'])}", "", ""))
-    out = []
-    out.append(f"**Machine:** {machine()}; load average (1/5/15 min) {load_before} before, "
-               f"{load_after} after. C++: Google Benchmark, median of {args.repetitions} "
-               f"repetitions, min time {args.min_time} s, CPU time; \"paired\": BM_Paired, "
-               f"blocks of 256 steps and 256 KDL FK + J interleaved in one binary, median "
-               f"per-pair ratio. Python steps: CPU time, median of {args.repetitions} loops. "
-               + (f"End to end: wall time, median of {args.runs} runs. " if e2e else "")
-               + "One run of `benchmarks/readme_table.py`; absolute times are for reference "
-               "only.")
-    out.append("")
-    out.append("| measured | median | ratio (same run) | target | |")
-    out.append("|---|---:|---|---|---|")
-    for what, t, ratio, target, ok in rows:
-        out.append(f"| {what} | {fmt_time(t)} | {ratio} | {target} | {ok} |")
-    if e2e is not None:
-        size, sim_s = e2e["size"], e2e["sim_s"]
-        out.append(f"| MCAP log of the {sim_s:g} s square | {size / 1e6:.3g} MB | "
-                   f"{size / sim_s / 1e6:.3g} MB per simulated second | ≤ 10 MB | "
-                   f"{verdict(size <= 10e6)} |")
+    out = table(rows, e2e, args, load_before, load_after)
     out.append("")
     out.append(f"numpy step: FK and Jacobian from `robot.forward_kinematics` / `robot.jacobian` "
                f"(rrnn's C++ kinematics behind them, one binding call each); the targets, "
