@@ -469,12 +469,13 @@ FilterOutcome ViabilityFilter::run(const double* x, double u_nominal, double& u)
   }
   // Nothing admissible. In exact arithmetic x lies in the current set and its brake keeps it
   // there; if x is outside only by round-off, that brake is still the rigorous choice.
+  // The walk shares the call's budget, so visited() and the worst case count it too; a walk cut
+  // short by the budget also takes the brake (rigorous in exact arithmetic, as above).
   if (current_ >= 0) {
     double y[8];
     scaled_state(T, x, y);
-    long visited = 0;
-    if (tree_violated(T.sets_[current_], n_, y, kRoundoffTolerance, visited, budget_) == -1)
-      return brake(FilterOutcome::Brake);
+    const int r = tree_violated(T.sets_[current_], n_, y, kRoundoffTolerance, visited_, budget_);
+    if (r == -1 || r == -2) return brake(FilterOutcome::Brake);
   }
   return brake(FilterOutcome::Infeasible);
 }
