@@ -39,21 +39,35 @@ def _import_matplotlib() -> None:
     matplotlib as usual. Drawing never reads a docstring: the figures are the same.
 
     There too, fontTools.agl (the Adobe glyph list, 20 ms), which matplotlib imports for TeX
-    fonts only, is loaded on first use instead (importlib's LazyLoader)."""
+    fonts only, is loaded on first use instead (importlib's LazyLoader); and the cyclic garbage
+    collector is off while matplotlib is imported and then leaves every object there is
+    (gc.freeze): modules, classes and tables that live until the command exits, ~100 000
+    objects each collection would otherwise walk again, the last ones at the interpreter's
+    exit (0.1 s of `rrnn plot` in all). The command ends soon after drawing, so nothing it
+    frees later is kept for long."""
     if "matplotlib" in sys.modules or Path((getattr(sys, "argv", None) or [""])[0]).name != "rrnn":
         return
-    _import_lazily("fontTools.agl")
-    import matplotlib.artist as artist
+    import gc
 
-    kwdoc = getattr(artist, "kwdoc", None)
-    if kwdoc is None:
-        return
-    artist.kwdoc = lambda _artist: ""
+    collecting = gc.isenabled()
+    gc.disable()
     try:
-        import matplotlib.figure  # noqa: F401
-        import mpl_toolkits.mplot3d  # noqa: F401  (the "3d" projection's artists too)
+        _import_lazily("fontTools.agl")
+        import matplotlib.artist as artist
+
+        kwdoc = getattr(artist, "kwdoc", None)
+        if kwdoc is not None:
+            artist.kwdoc = lambda _artist: ""
+        try:
+            import matplotlib.figure  # noqa: F401
+            import mpl_toolkits.mplot3d  # noqa: F401  (the "3d" projection's artists too)
+        finally:
+            if kwdoc is not None:
+                artist.kwdoc = kwdoc
     finally:
-        artist.kwdoc = kwdoc
+        if collecting:
+            gc.enable()
+        gc.freeze()
 
 
 def _import_lazily(name: str) -> None:

@@ -261,8 +261,10 @@ def test_titles_clear_the_y_offset_text(traces):
 
 def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
     # Inside the `rrnn` command (argv[0] named rrnn) matplotlib is imported without the
-    # property tables of its Artist.set docstrings, kwdoc is put back, and a figure is the same,
-    # pixel for pixel, as in any other program, which keeps the docstrings.
+    # property tables of its Artist.set docstrings, kwdoc is put back, the objects of the
+    # imports are left out of later garbage collections, the collector is on, and a figure is
+    # the same, pixel for pixel, as in any other program, which keeps the docstrings and
+    # freezes nothing.
     import subprocess
     import sys
 
@@ -279,9 +281,10 @@ def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
         "                                         orders=2, method='pinv'))\n"
         "canvas = FigureCanvasAgg(plots.joint_orders_figure(tr))\n"
         "canvas.draw()\n"
+        "import gc\n"
         "print(hashlib.sha256(bytes(canvas.buffer_rgba())).hexdigest(),\n"
         "      'Properties' in (Line2D.set.__doc__ or ''),\n"
-        "      matplotlib.artist.kwdoc.__name__)\n")
+        "      matplotlib.artist.kwdoc.__name__, gc.get_freeze_count() > 0, gc.isenabled())\n")
 
     def run(argv0):
         out = subprocess.run([sys.executable, str(script), argv0], capture_output=True,
@@ -289,7 +292,8 @@ def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
         return out.stdout.split()
 
     command, library = run("/somewhere/bin/rrnn"), run("python")
-    assert command[1:] == ["False", "kwdoc"] and library[1:] == ["True", "kwdoc"]
+    assert command[1:] == ["False", "kwdoc", "True", "True"]
+    assert library[1:] == ["True", "kwdoc", "False", "True"]
     assert command[0] == library[0]
 
 
