@@ -309,11 +309,23 @@ def joint_orders_figure(trace) -> Figure:
 PNG_COMPRESS_LEVEL = 3
 
 
+#: The savefig settings under which savefig's PNG is the figure's Agg rendering as it is.
+_PLAIN_SAVEFIG = {"savefig.facecolor": "auto", "savefig.edgecolor": "auto",
+                  "savefig.transparent": False, "savefig.bbox": None}
+
+
 def save_figure(fig: Figure, path, dpi: int = 110) -> Path:
     """Save as PNG atomically: a temporary file in the same directory, then a rename. The
-    pixels are those savefig renders (Agg at `dpi`), encoded by png_bytes."""
+    pixels are those savefig renders (Agg at `dpi`), encoded by png_bytes; with other
+    savefig.* settings than matplotlib's defaults (another face colour, a tight bounding box),
+    savefig's own PNG."""
+    import matplotlib
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
+    if any(matplotlib.rcParams[k] != v for k, v in _PLAIN_SAVEFIG.items()):
+        with files.atomic_output(path, "figure") as fh:
+            fig.savefig(fh, format="png", dpi=dpi)
+        return Path(path)
     dpi_was, canvas_was = fig.dpi, fig.canvas
     try:
         # What savefig does for a PNG, less its encoder: Agg at the dpi asked for, then the

@@ -202,6 +202,19 @@ def test_saved_png_has_savefigs_pixels(traces, tmp_path):
             np.testing.assert_array_equal(np.asarray(mine.convert("RGBA")),
                                           np.asarray(theirs.convert("RGBA")))
             assert mine.info["dpi"] == theirs.info["dpi"]
+    # savefig settings of the user's matplotlibrc still apply.
+    import matplotlib
+
+    for setting in ({"savefig.facecolor": "black"}, {"savefig.transparent": True},
+                    {"savefig.bbox": "tight"}):
+        with matplotlib.rc_context(setting):
+            fig = plots.joint_orders_figure(traces["pinv"])
+            reference = io.BytesIO()
+            fig.savefig(reference, format="png", dpi=110)
+            path = plots.save_figure(fig, tmp_path / "g.png", dpi=110)
+            with Image.open(path) as mine, Image.open(reference) as theirs:
+                np.testing.assert_array_equal(np.asarray(mine.convert("RGBA")),
+                                              np.asarray(theirs.convert("RGBA")))
     # Not every pixel opaque: stored with its alpha.
     rgba = np.random.default_rng(3).integers(0, 256, (7, 5, 4), dtype=np.uint8)
     with Image.open(io.BytesIO(plots.png_bytes(rgba))) as image:
