@@ -272,12 +272,12 @@ def test_titles_clear_the_y_offset_text(traces):
             assert not title.overlaps(offset), (ax.get_title(), title, offset)
 
 
-def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
+def test_the_command_imports_matplotlib_without_set_signatures(tmp_path):
     # Inside the `rrnn` command (argv[0] named rrnn) matplotlib is imported without the
-    # property tables of its Artist.set docstrings, kwdoc is put back, the objects of the
-    # imports are left out of later garbage collections, the collector is on, and a figure is
-    # the same, pixel for pixel, as in any other program, which keeps the docstrings and
-    # freezes nothing.
+    # signatures and property tables of its Artist.set (which still sets), the two functions
+    # that build them are put back, the objects of the imports are left out of later garbage
+    # collections, the collector is on, and a figure is the same, pixel for pixel, as in any
+    # other program, which keeps the signatures and docstrings and freezes nothing.
     import subprocess
     import sys
 
@@ -294,10 +294,15 @@ def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
         "                                         orders=2, method='pinv'))\n"
         "canvas = FigureCanvasAgg(plots.joint_orders_figure(tr))\n"
         "canvas.draw()\n"
-        "import gc\n"
+        "import gc, inspect\n"
+        "line = Line2D([0, 1], [0, 1])\n"
+        "line.set(linewidth=3, color='red')\n"
+        "assert line.get_linewidth() == 3 and line.get_color() == 'red'\n"
         "print(hashlib.sha256(bytes(canvas.buffer_rgba())).hexdigest(),\n"
         "      'Properties' in (Line2D.set.__doc__ or ''),\n"
-        "      matplotlib.artist.kwdoc.__name__, gc.get_freeze_count() > 0, gc.isenabled())\n")
+        "      'linewidth' in inspect.signature(Line2D.set).parameters,\n"
+        "      matplotlib.artist.kwdoc.__name__, gc.get_freeze_count() > 0, gc.isenabled(),\n"
+        "      matplotlib.artist.Artist._update_set_signature_and_docstring.__name__)\n")
 
     def run(argv0):
         out = subprocess.run([sys.executable, str(script), argv0], capture_output=True,
@@ -305,8 +310,9 @@ def test_the_command_imports_matplotlib_without_set_docstrings(tmp_path):
         return out.stdout.split()
 
     command, library = run("/somewhere/bin/rrnn"), run("python")
-    assert command[1:] == ["False", "kwdoc", "True", "True"]
-    assert library[1:] == ["True", "kwdoc", "False", "True"]
+    restored = "_update_set_signature_and_docstring"
+    assert command[1:] == ["False", "False", "kwdoc", "True", "True", restored]
+    assert library[1:] == ["True", "True", "kwdoc", "False", "True", restored]
     assert command[0] == library[0]
 
 
