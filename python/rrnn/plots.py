@@ -205,6 +205,33 @@ def envelope(t, values, max_points: int = MAX_POINTS):
     return t[idx], v[idx]
 
 
+def column_envelopes(t, values, max_points: int = MAX_POINTS) -> list:
+    """[envelope(t, values[:, j]) for each column j] of `values` (T, m), in one pass over the
+    array (one envelope call per line of a panel cost 12 ms of `rrnn plot`)."""
+    t = np.asarray(t)
+    v = np.asarray(values)
+    n, m = v.shape
+    if n <= max_points:
+        return [(t, v[:, j]) for j in range(m)]
+    buckets = max(1, max_points // 2)
+    size = -(-n // buckets)
+    grid = np.minimum(np.arange(buckets * size), n - 1).reshape(buckets, size)
+    cells = v[grid]                                         # (buckets, size, m)
+    rows = np.arange(buckets)[:, None]
+    lo, hi = grid[rows, cells.argmin(axis=1)], grid[rows, cells.argmax(axis=1)]
+    picks = np.empty((2 * buckets + 2, m), dtype=np.intp)
+    picks[0], picks[-1] = 0, n - 1
+    picks[1:-1:2], picks[2:-1:2] = np.minimum(lo, hi), np.maximum(lo, hi)
+    out = []
+    for j in range(m):
+        # Buckets follow one another, so each column's picks never decrease: dropping the
+        # repeats leaves what np.unique would.
+        idx = picks[:, j]
+        idx = idx[np.r_[True, idx[1:] > idx[:-1]]]
+        out.append((t[idx], v[idx, j]))
+    return out
+
+
 def _thin_path(points: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     step = max(1, len(points) // max_points)
     return np.vstack([points[::step], points[-1:]])
@@ -250,8 +277,8 @@ def tracking_figure(traces_or_trace) -> Figure:
         ax = fig.add_subplot(2, cols, cols + c + 1)
         e_mm = (ee - ed) * 1e3
         t = np.asarray(tr.t)
-        for i, name in enumerate("xyz"):
-            ax.plot(*envelope(t, e_mm[:, i]), lw=0.9, label=name)
+        for (te, ve), name in zip(column_envelopes(t, e_mm), "xyz"):
+            ax.plot(te, ve, lw=0.9, label=name)
         ax.plot(*envelope(t, np.asarray(tr.error) * 1e3), "k", lw=0.9, label="|e|")
         ax.set_xlabel("t (s)")
         ax.set_ylabel("error (mm)")
@@ -287,7 +314,7 @@ def joint_orders_figure(trace) -> Figure:
         else:
             t, values, H = finite_differences(trace, k)
             source = f"FD at H = {H * 1e3:g} ms"
-        lines = [ax.plot(*envelope(t, values[:, j]), lw=0.8)[0] for j in range(values.shape[1])]
+        lines = [ax.plot(tj, vj, lw=0.8)[0] for tj, vj in column_envelopes(t, values)]
         lo, hi = np.asarray(trace.lower[k], float), np.asarray(trace.upper[k], float)
         for bound in (lo, hi):
             finite = np.isfinite(bound)

@@ -122,6 +122,22 @@ def test_envelope_keeps_every_extreme_and_thins():
     assert len(short_t) == 100
 
 
+def test_column_envelopes_are_each_columns_envelope():
+    rng = np.random.default_rng(11)
+    t = np.linspace(0, 40, 40_001)
+    values = np.cumsum(rng.normal(size=(40_001, 7)), axis=0)
+    values[12_345, 2] = 1e3   # a spike in one column only
+    values[20_000:20_010, 5] = values[19_999, 5]  # a flat stretch: repeated picks
+    for max_points in (plots.MAX_POINTS, 500, 40_001):
+        both = plots.column_envelopes(t, values, max_points)
+        assert len(both) == 7
+        for j, (tj, vj) in enumerate(both):
+            et, ev = plots.envelope(t, values[:, j], max_points)
+            np.testing.assert_array_equal(tj, et)
+            np.testing.assert_array_equal(vj, ev)
+    assert plots.column_envelopes(t, values)[2][1].max() == 1e3
+
+
 def _dashed_levels(ax):
     return sorted({round(float(line.get_ydata()[0]), 12) for line in ax.get_lines()
                    if line.get_linestyle() == "--"})
