@@ -138,6 +138,29 @@ def test_column_envelopes_are_each_columns_envelope():
     assert plots.column_envelopes(t, values)[2][1].max() == 1e3
 
 
+def test_thinned_panels_have_the_full_data_limits(traces):
+    # Drawing envelopes instead of every sample must not move an axis: each panel's data
+    # limits are those of the full series (and of the dashed bounds).
+    tr = traces["rrnn"]
+    t = np.asarray(tr.t)
+    for k, ax in enumerate(plots.joint_orders_figure(tr).get_axes()):
+        full = np.asarray(tr.derivatives[k])
+        bounds = np.concatenate([np.asarray(tr.lower[k], float), np.asarray(tr.upper[k], float)])
+        bounds = bounds[np.isfinite(bounds)]
+        low, high = min(full.min(), *bounds), max(full.max(), *bounds)
+        lim = ax.dataLim
+        assert (lim.x0, lim.x1) == (t[0], t[-1]), k
+        # A dashed bound enters the limits through axhline's axes-to-data transform, which
+        # rounds in the last bits (0.4 -> 0.40000000000000013); the samples' own are exact.
+        np.testing.assert_allclose((lim.y0, lim.y1), (low, high), rtol=1e-14, atol=0,
+                                   err_msg=str(k))
+    error_panel = plots.tracking_figure(tr).get_axes()[1]
+    e_mm = np.column_stack([(np.asarray(tr.ee) - np.asarray(tr.ee_desired)) * 1e3,
+                            np.asarray(tr.error) * 1e3])
+    lim = error_panel.dataLim
+    assert (lim.x0, lim.x1, lim.y0, lim.y1) == (t[0], t[-1], e_mm.min(), e_mm.max())
+
+
 def _dashed_levels(ax):
     return sorted({round(float(line.get_ydata()[0]), 12) for line in ax.get_lines()
                    if line.get_linestyle() == "--"})
