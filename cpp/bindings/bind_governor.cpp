@@ -53,6 +53,19 @@ void bind_governor(py::module_& m) {
                                  d["speed"] = p.speed;
                                  d["up"] = p.up;
                                  d["down"] = p.down;
+                                 py::list slow;
+                                 for (const GovernorSlowdown& z : p.slowdowns) {
+                                   py::dict e;
+                                   e["s_begin"] = z.s_begin;
+                                   e["s_end"] = z.s_end;
+                                   e["t_begin"] = z.t_begin;
+                                   e["t_end"] = z.t_end;
+                                   e["speed"] = z.speed;
+                                   e["down"] = z.down;
+                                   e["up"] = z.up;
+                                   slow.append(e);
+                                 }
+                                 d["slowdowns"] = slow;
                                  out.append(d);
                                }
                                return out;

@@ -161,10 +161,27 @@ class RampDesigner {
   RampDesigner(const Profile& prof, const GovernorConfig& config, long first, long last)
       : prof_(prof), config_(config), first_(first), last_(last) {}
 
+  /// A ramp's speeds and where it sits: Start: ṡ from v_from to v_to starting at s = anchor;
+  /// End: the same, ending at s = anchor; Land: from v_from to rest, landing exactly on anchor
+  /// (evaluated from the landing backwards, as Governor::progress does).
+  struct Spec {
+    enum Mode { kStart, kEnd, kLand };
+    double v_from = 0, v_to = 0, anchor = 0;
+    Mode mode = kStart;
+  };
+  static Spec up_spec(double v, double s_anchor, bool up) {
+    return up ? Spec{0.0, v, s_anchor, Spec::kStart} : Spec{v, 0.0, s_anchor, Spec::kLand};
+  }
+
   /// Checks a ramp 0 → v (up = true: starting at s_anchor; else landing at s_anchor).
   /// `samples`: points checked (0: config.check_samples).
   double check(const std::vector<double>& widths, double v, double s_anchor, bool up,
                double* ratio, bool viable = false, int samples = 0) {
+    return check(widths, up_spec(v, s_anchor, up), ratio, viable, samples);
+  }
+
+  double check(const std::vector<double>& widths, const Spec& spec, double* ratio,
+               bool viable = false, int samples = 0) {
     const int N = prof_.orders;
     subset_sums(widths, shift_, sign_);
     double product = 1, duration = 0;
@@ -172,7 +189,11 @@ class RampDesigner {
       product *= w;
       duration += w;
     }
-    const double scale = v / product;
+    const bool land = spec.mode == Spec::kLand;
+    const double scale = (land ? spec.v_from : spec.v_to - spec.v_from) / product;
+    const double s0 = spec.mode == Spec::kEnd
+                          ? spec.anchor - 0.5 * (spec.v_from + spec.v_to) * duration
+                          : spec.anchor;
     const int count = std::max(16, samples > 0 ? samples : config_.check_samples);
     sd_.resize(static_cast<std::size_t>(count) * (N + 1));
     double g[kMaxK + 2];
@@ -180,11 +201,12 @@ class RampDesigner {
       const double tau = duration * (i + 0.5) / count;
       box_sums(shift_, sign_, tau, N + 1, g);
       double* x = &sd_[static_cast<std::size_t>(i) * (N + 1)];
-      if (up) {
-        x[0] = s_anchor + scale * g[N + 1];
-        for (int k = 1; k <= N; ++k) x[k] = scale * g[N + 1 - k];
+      if (!land) {
+        x[0] = s0 + spec.v_from * tau + scale * g[N + 1];
+        x[1] = spec.v_from + scale * g[N];
+        for (int k = 2; k <= N; ++k) x[k] = scale * g[N + 1 - k];
       } else {
-        x[0] = s_anchor - scale * g[N + 1];
+        x[0] = s0 - scale * g[N + 1];
         for (int k = 1; k <= N; ++k) x[k] = ((k % 2) ? 1.0 : -1.0) * scale * g[N + 1 - k];
       }
     }
@@ -196,6 +218,10 @@ class RampDesigner {
   /// at full resolution and against the viable sets, and stretched until it passes both.
   /// `quick` (used while searching the speed of a short piece) tries only geometric shapes.
   std::vector<double> design(double v, double s_anchor, bool up, bool quick = false) {
+    return design(up_spec(v, s_anchor, up), quick);
+  }
+
+  std::vector<double> design(const Spec& spec, bool quick = false) {
     const int N = prof_.orders;
     const int free = N - 1;  // the last box only shapes θ_d^(N+1), which no bound limits
     const int coarse = std::max(64, config_.check_samples / 2);
@@ -208,7 +234,7 @@ class RampDesigner {
       return w;
     };
     auto fits = [&](const std::vector<double>& w) {
-      return check(w, v, s_anchor, up, nullptr, false, coarse) <= 1.0;
+      return check(w, spec, nullptr, false, coarse) <= 1.0;
     };
     auto stretched = [&](const std::vector<double>& w) {
       // Full resolution, then the viable sets (they cost most): the free boxes are stretched by
@@ -219,8 +245,7 @@ class RampDesigner {
         return x;
       };
       auto passes = [&](const std::vector<double>& x) {
-        return check(x, v, s_anchor, up, nullptr, false) <= 1.0 &&
-               check(x, v, s_anchor, up, nullptr, true) <= 1.0;
+        return check(x, spec, nullptr, false) <= 1.0 && check(x, spec, nullptr, true) <= 1.0;
       };
       if (passes(w)) return w;
       double lo = 1.0, hi = 1.05;
@@ -304,6 +329,108 @@ class RampDesigner {
   long first_, last_;
   std::vector<double> shift_, sign_, sd_;
 };
+
+double total(const std::vector<double>& widths) {
+  double d = 0;
+  for (double w : widths) d += w;
+  return d;
+}
+
+/// True when every joint's reference state at profile sample i, at speed ṡ = speed (its
+/// derivatives scaled by speed^k and by kViableMargin), lies in that joint's viable sets.
+bool viable_at(const Profile& prof, long i, double speed) {
+  double x[kMaxK + 1];
+  for (int j = 0; j < prof.n; ++j) {
+    x[0] = prof.row(i, 0)[j];
+    double vk = 1;
+    for (int k = 1; k < prof.orders; ++k) {
+      vk *= speed;
+      x[k] = kViableMargin * prof.row(i, k)[j] * vk;
+    }
+    if (!prof.tables[j]->contains(x)) return false;
+  }
+  return true;
+}
+
+/// The slowdowns of a piece cruising at v, whose ramps up and down are designed: the stretches
+/// (every 10th profile sample) where the reference at v leaves the viable sets, each widened and
+/// run at the largest of 0.9 v · 0.95^m that keeps it viable, with ramps into and out of it.
+/// False when they do not fit between the piece's ramps; the caller then slows the whole piece.
+bool plan_slowdowns(const Profile& prof, RampDesigner& designer, GovernorPiece& piece, double v,
+                    const std::vector<double>& up, const std::vector<double>& down, long first,
+                    long last) {
+  using Spec = RampDesigner::Spec;
+  const double dt = prof.dt;
+  const double s_up = piece.s_begin + 0.5 * v * total(up);
+  const double s_down = piece.s_end - 0.5 * v * total(down);
+  // Stretches closer than this (s of path time) share one slowdown: two ramps cost more.
+  constexpr double kJoin = 2.0;
+  std::vector<std::pair<double, double>> zones;
+  for (long i = first; i <= last; i += 10) {
+    if (viable_at(prof, i, v)) continue;
+    const double at = static_cast<double>(i) * dt;
+    if (!zones.empty() && at - zones.back().second <= kJoin) {
+      zones.back().second = at;
+    } else {
+      zones.emplace_back(at, at);
+    }
+  }
+  if (zones.empty()) return false;
+  piece.slowdowns.clear();
+  double s_free = s_up;  // the cruise at v may start to slow down from here
+  const long i_first = std::clamp(static_cast<long>(std::ceil(s_up / dt)), first, last);
+  const long i_last = std::clamp(static_cast<long>(std::floor(s_down / dt)), first, last);
+  for (const auto& [a, b] : zones) {
+    long ia = std::clamp(static_cast<long>(std::floor(a / dt)), i_first, i_last);
+    long ib = std::clamp(static_cast<long>(std::ceil(b / dt)), i_first, i_last);
+    auto stretch_viable = [&](double speed) {
+      for (long i = ia; i <= ib; i += 10)
+        if (!viable_at(prof, i, speed)) return false;
+      return viable_at(prof, ib, speed);
+    };
+    // The sets are not star-shaped along the re-timing (x_k scales as speed^k): next to a
+    // stretch that is not viable at v, a sample can be viable at v but not at some speed the
+    // ramps pass through. The slow stretch grows over such samples until the ramps' speeds
+    // (9 points of [slow speed, v]) are viable on both sides of it.
+    double slow = 0.9 * v;
+    auto bad_between = [&](long i) {
+      for (int g = 0; g <= 8; ++g)
+        if (!viable_at(prof, i, slow + (v - slow) * g / 8.0)) return true;
+      return false;
+    };
+    for (int round = 0; round < 12; ++round) {
+      int tries = 0;
+      while (!stretch_viable(slow) && ++tries < 80) slow *= 0.95;
+      if (tries >= 80) return false;
+      bool grew = false;
+      while (ia - 10 >= i_first && bad_between(ia - 10)) ia -= 10, grew = true;
+      while (ib + 10 <= i_last && bad_between(ib + 10)) ib += 10, grew = true;
+      if (!grew) break;
+    }
+    if (!stretch_viable(slow)) return false;
+    bool done = false;
+    for (int attempt = 0; attempt < 4 && !done; ++attempt) {
+      const double widen = 0.25 * attempt;  // s of path time on each side
+      GovernorSlowdown z;
+      z.s_begin = std::max(static_cast<double>(ia) * dt - widen, s_free);
+      z.s_end = std::min(static_cast<double>(ib) * dt + widen, s_down);
+      z.speed = slow;
+      if (!(z.s_end > z.s_begin)) return false;
+      z.down = designer.design(Spec{v, z.speed, z.s_begin, Spec::kEnd});
+      if (z.down.empty()) continue;
+      z.up = designer.design(Spec{z.speed, v, z.s_end, Spec::kStart});
+      if (z.up.empty()) continue;
+      const double s_in = z.s_begin - 0.5 * (v + z.speed) * total(z.down);
+      const double s_out = z.s_end + 0.5 * (v + z.speed) * total(z.up);
+      if (s_in < s_free || s_out > s_down) continue;
+      piece.slowdowns.push_back(z);
+      s_free = s_out;
+      done = true;
+    }
+    if (!done) return false;
+  }
+  return true;
+}
 
 }  // namespace
 
@@ -394,6 +521,21 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
           viability_table(ViabilityBounds::from_limits(limits, j, dt_, N)));
     }
   }
+  // A reference whose angle alone leaves the viable sets (it crosses, or nearly touches, an
+  // angle bound) stays outside at any speed: no re-timing keeps the filter idle there, and
+  // slowing down would only stretch the run, so the sets are left to the filter.
+  if (!prof.tables.empty()) {
+    double x[kMaxK + 1] = {0};
+    for (long i = 0; i < prof.samples && !prof.tables.empty(); i += 10) {
+      for (int j = 0; j < n; ++j) {
+        x[0] = prof.row(i, 0)[j];
+        if (!prof.tables[j]->contains(x)) {
+          prof.tables.clear();
+          break;
+        }
+      }
+    }
+  }
   // A reference outside the filter's viable sets (an approached angle bound: the sets are an
   // inner approximation) makes the filter act while the cascade tracks, so it is re-timed too.
   bool viable = true;
@@ -417,6 +559,14 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
 
   const std::vector<double> rests = path_.rest_times();
   double t_wall = 0;
+  auto ramp_table = [](const std::vector<double>& widths) {
+    RampTable r;
+    subset_sums(widths, r.shift, r.sign);
+    r.inv_product = 1;
+    for (double w : widths) r.inv_product /= w;
+    r.duration = total(widths);
+    return r;
+  };
   for (std::size_t p = 0; p + 1 < rests.size(); ++p) {
     GovernorPiece piece;
     piece.s_begin = rests[p];
@@ -458,7 +608,6 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       }
       return true;
     };
-    for (int tries = 0; tries < 60 && !cruise_viable(v); ++tries) v *= 0.95;
     RampDesigner designer(prof, config_, first, last);
     auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down,
                    bool quick) {
@@ -471,7 +620,17 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       return speed * d / 2 <= L;
     };
     std::vector<double> up, down;
-    if (!fit(v, up, down, false)) {
+    bool planned = false;  // up, down and the slowdowns designed at v
+    if (!cruise_viable(v)) {
+      planned = fit(v, up, down, false) &&
+                plan_slowdowns(prof, designer, piece, v, up, down, first, last);
+      if (!planned) {
+        // One speed for the whole piece, lowered until its reference stays viable.
+        piece.slowdowns.clear();
+        for (int tries = 0; tries < 60 && !cruise_viable(v); ++tries) v *= 0.95;
+      }
+    }
+    if (!planned && !fit(v, up, down, false)) {
       // A piece too short for both ramps at v: the largest speed at which they fit (geometric
       // bisection with quick designs, then a full design at that speed).
       double lo = 1e-4 * v, hi = v;
@@ -508,7 +667,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     // ends when the path's timing says it should instead of as late as its ramps made it. The
     // ramps grow with the speed they reach, hence a few fixed-point rounds.
     const double t_due = piece.s_end - t_wall;  // wall time the schedule leaves for this piece
-    for (int round = 0; round < 6 && v >= 1.0 && v_catch_up > v; ++round) {
+    for (int round = 0; round < 6 && piece.slowdowns.empty() && v >= 1.0 && v_catch_up > v;
+         ++round) {
       double ramps = 0;
       for (double w : up) ramps += w;
       for (double w : down) ramps += w;
@@ -524,7 +684,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       up = std::move(u);
       down = std::move(d);
     }
-    if (v > 1.0) {
+    if (v > 1.0 && piece.slowdowns.empty()) {
       // Ramps designed at a higher speed can come out shorter (the shape search is discrete),
       // which would end the piece early: then the speed that ends it on time, if these ramps
       // still pass every check at it. The plan never runs ahead of the path's schedule.
@@ -549,6 +709,10 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     double ratio[kMaxK] = {0};
     designer.check(up, v, piece.s_begin, true, ratio);
     designer.check(down, v, piece.s_end, false, ratio);
+    for (const GovernorSlowdown& z : piece.slowdowns) {
+      designer.check(z.down, {v, z.speed, z.s_begin, RampDesigner::Spec::kEnd}, ratio);
+      designer.check(z.up, {z.speed, v, z.s_end, RampDesigner::Spec::kStart}, ratio);
+    }
     for (long i = first; i <= last; ++i) {
       for (int k = 1; k <= N; ++k) {
         for (int j = 0; j < n; ++j) {
@@ -561,7 +725,30 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       planned_shares_(k) = std::max(planned_shares_(k), ratio[k] * config_.share);
     }
     piece.t_begin = t_wall;
-    piece.t_end = t_wall + L / v + 0.5 * (piece.up_duration() + piece.down_duration());
+    std::vector<Segment> middle;
+    if (piece.slowdowns.empty()) {
+      piece.t_end = t_wall + L / v + 0.5 * (piece.up_duration() + piece.down_duration());
+    } else {
+      // Cruise at v from the end of the ramp up; per slowdown a ramp down to its speed (ending at
+      // its s_begin), its cruise, a ramp back up (starting at its s_end); then the ramp down.
+      double t = t_wall + piece.up_duration();
+      double s_at = piece.s_begin + 0.5 * v * piece.up_duration();
+      middle.push_back({t, s_at, v, v, {}});
+      for (GovernorSlowdown& z : piece.slowdowns) {
+        const double d_in = total(z.down), d_out = total(z.up);
+        const double s_in = z.s_begin - 0.5 * (v + z.speed) * d_in;
+        t += (s_in - s_at) / v;
+        middle.push_back({t, s_in, v, z.speed, ramp_table(z.down)});
+        z.t_begin = t + d_in;
+        z.t_end = z.t_begin + (z.s_end - z.s_begin) / z.speed;
+        middle.push_back({z.t_end, z.s_end, z.speed, v, ramp_table(z.up)});
+        t = z.t_end + d_out;
+        s_at = z.s_end + 0.5 * (v + z.speed) * d_out;
+      }
+      const double s_down = piece.s_end - 0.5 * v * piece.down_duration();
+      piece.t_end = t + (s_down - s_at) / v + piece.down_duration();
+    }
+    middle_.push_back(std::move(middle));
     t_wall = piece.t_end;
     pieces_.push_back(piece);
     RampTable ru, rd;
@@ -616,9 +803,27 @@ void Governor::progress(double t, int K, double* out) const noexcept {
     for (int k = 1; k <= std::min(K, N + 1); ++k) {
       out[k] = ((k % 2) ? 1.0 : -1.0) * scale * g[N + 1 - k];
     }
-  } else {
+  } else if (middle_[p].empty()) {
     out[0] = piece.s_begin + v * (0.5 * up.duration + (tau - up.duration));
     if (K >= 1) out[1] = v;
+  } else {
+    const std::vector<Segment>& segments = middle_[p];
+    std::size_t m = 0;
+    while (m + 1 < segments.size() && t >= segments[m + 1].t0) ++m;
+    const Segment& seg = segments[m];
+    const double x = t - seg.t0;
+    const double dv = seg.v_to - seg.v_from;
+    if (x < seg.ramp.duration) {
+      box_sums(seg.ramp.shift, seg.ramp.sign, x, N + 1, g);
+      const double scale = dv * seg.ramp.inv_product;
+      out[0] = seg.s0 + seg.v_from * x + scale * g[N + 1];
+      if (K >= 1) out[1] = seg.v_from + scale * g[N];
+      for (int k = 2; k <= std::min(K, N + 1); ++k) out[k] = scale * g[N + 1 - k];
+    } else {
+      // Past the ramp (or none): the cruise at v_to, which the ramp covered half of ΔV · D.
+      out[0] = seg.s0 + seg.v_from * x + dv * (x - 0.5 * seg.ramp.duration);
+      if (K >= 1) out[1] = seg.v_to;
+    }
   }
   out[0] = std::clamp(out[0], piece.s_begin, piece.s_end);
 }
@@ -684,7 +889,11 @@ std::string Governor::to_string() const {
     const GovernorPiece& p = pieces_[i];
     out << (i ? ", " : "") << "{s=" << fmt(p.s_begin) << ".." << fmt(p.s_end)
         << " s, v=" << fmt(p.speed) << ", ramps " << fmt(p.up_duration()) << " / "
-        << fmt(p.down_duration()) << " s}";
+        << fmt(p.down_duration()) << " s";
+    for (const GovernorSlowdown& z : p.slowdowns) {
+      out << ", v=" << fmt(z.speed) << " over s=" << fmt(z.s_begin) << ".." << fmt(z.s_end) << " s";
+    }
+    out << "}";
   }
   out << "])";
   return out.str();

@@ -1,7 +1,8 @@
 // The reference governor (cpp/include/rrnn/governor.hpp): a re-timed square and line at N = 3
-// and 5 land exactly on every rest point with derivatives 1..N zero, progress is monotone and
-// C^N across every box switch, the re-timed reference lies on the geometric path; for smooth
-// timing the governor is the identity, bit for bit sample_reference.
+// and 5, and a circle slowed down near an approached angle bound, land exactly on every rest
+// point with derivatives 1..N zero, progress is monotone and C^N across every box switch, the
+// re-timed reference lies on the geometric path; for smooth timing the governor is the identity,
+// bit for bit sample_reference.
 //
 // Allocation-freedom of Governor::sample is not tested here: the counter
 // (allocation_counter.hpp) is included by test_realtime.cpp, and its state has internal linkage,
@@ -44,14 +45,31 @@ rrnn::Limits square_limits(int orders) {
   return rrnn::Limits::symmetric(7, std::vector<double>(b.begin(), b.begin() + orders + 1));
 }
 
+/// "circle125": the paper's circle (smooth timing, whatever `timing` says) with its bounds but
+/// |θ| ≤ 1.25 rad, which the elbow's reference approaches to 4 mrad: on the way its states leave
+/// the filter's viable sets, so the governor slows that stretch down.
 Path make_path(const std::string& kind, Timing timing) {
   const Eigen::Vector3d start = tip_at(theta0());
   if (kind == "square") return Path::square(start, kSide, kSquareTime, timing);
+  if (kind == "circle125") {
+    return Path::circle(start, rrnn::paper::circle_radius_m, rrnn::paper::circle_duration_s,
+                        Timing::Smooth);
+  }
   return Path::line(start, start + kSide * Eigen::Vector3d::UnitY(), kLineTime, timing);
 }
 
-Governor make_governor(const std::string& kind, int orders, Timing timing) {
-  return Governor(iiwa(), make_path(kind, timing), theta0(), square_limits(orders), orders, kDt);
+rrnn::Limits limits_for(const std::string& kind, int orders) {
+  if (kind != "circle125") return square_limits(orders);
+  std::vector<double> b = rrnn::paper::circle_bounds();
+  b[0] = 1.25;  // rad
+  b.resize(orders + 1);
+  return rrnn::Limits::symmetric(7, b);
+}
+
+Governor make_governor(const std::string& kind, int orders, Timing timing,
+                       const GovernorConfig& config = {}) {
+  return Governor(iiwa(), make_path(kind, timing), theta0(), limits_for(kind, orders), orders, kDt,
+                  config);
 }
 
 /// Every time (s) of a piece where s^(N+1) may jump: the subset sums of each ramp's box widths,
@@ -69,6 +87,12 @@ std::vector<double> knots(const rrnn::GovernorPiece& piece) {
   std::vector<double> t;
   for (double x : sums(piece.up)) t.push_back(piece.t_begin + x);
   for (double x : sums(piece.down)) t.push_back(piece.t_end - x);
+  for (const rrnn::GovernorSlowdown& z : piece.slowdowns) {
+    double in = 0;
+    for (double w : z.down) in += w;
+    for (double x : sums(z.down)) t.push_back(z.t_begin - in + x);
+    for (double x : sums(z.up)) t.push_back(z.t_end + x);
+  }
   return t;
 }
 
@@ -120,10 +144,37 @@ TEST_P(RetimedPath, CatchesUpButNeverEndsAPieceBeforeItsSchedule) {
   }
   GovernorConfig never_faster;
   never_faster.max_speed = 1.0;
-  const Governor slow(iiwa(), g.path(), theta0(), square_limits(N()), N(), kDt, never_faster);
+  if (!g.pieces()[0].slowdowns.empty()) {
+    EXPECT_EQ(g.pieces()[0].speed, 1.0);  // a piece that slows down does not also catch up
+  }
+  const Governor slow = make_governor(GetParam().kind, N(), Timing::Const, never_faster);
   for (const rrnn::GovernorPiece& piece : slow.pieces()) EXPECT_LE(piece.speed, 1.0);
   EXPECT_GT(slow.end_lag(), 0.0);
   EXPECT_LE(g.end_lag(), slow.end_lag());
+}
+
+TEST(GovernorSlowdown, SlowsOnlyTheStretchNearAnApproachedAngleBound) {
+  // The elbow's reference leaves the viable sets for s ≈ 12.4–16.2 s of the path's timing
+  // (and, at the speeds a ramp passes through, a little beyond): that stretch is run slower,
+  // the rest of the circle at the path's own speed. One speed for the whole piece needed
+  // v = 0.26, 84 s of lag; measured with the slowdown: 22.9 s.
+  const Governor g = make_governor("circle125", 5, Timing::Smooth);
+  ASSERT_FALSE(g.identity());
+  ASSERT_EQ(g.pieces().size(), 1u);
+  const rrnn::GovernorPiece& piece = g.pieces()[0];
+  EXPECT_EQ(piece.speed, 1.0);
+  ASSERT_EQ(piece.slowdowns.size(), 1u);
+  const rrnn::GovernorSlowdown& z = piece.slowdowns[0];
+  EXPECT_LT(z.speed, 1.0);
+  EXPECT_LE(z.s_begin, 12.4);
+  EXPECT_GE(z.s_end, 16.2);
+  EXPECT_GT(z.t_begin, piece.t_begin);
+  EXPECT_LT(z.t_end, piece.t_end);
+  double s[2];
+  g.progress(0.5 * (z.t_begin + z.t_end), 1, s);
+  EXPECT_NEAR(s[1], z.speed, 1e-12);
+  EXPECT_NEAR(s[0], 0.5 * (z.s_begin + z.s_end), 1e-9);
+  EXPECT_LT(g.end_lag(), 25.0);
 }
 
 TEST_P(RetimedPath, ProgressIsMonotoneNonDecreasing) {
@@ -182,7 +233,7 @@ TEST_P(RetimedPath, ReferenceLiesOnTheGeometricPath) {
 
 INSTANTIATE_TEST_SUITE_P(Governor, RetimedPath,
                          testing::Values(Case{"square", 3}, Case{"square", 5}, Case{"line", 3},
-                                         Case{"line", 5}),
+                                         Case{"line", 5}, Case{"circle125", 5}),
                          case_name);
 
 class SmoothPath : public testing::TestWithParam<Case> {};

@@ -244,14 +244,28 @@ def test_strict_mode_ends_on_the_path_near_the_approached_angle_bound():
     """The same circle in strict mode as it is by default (with the governor): the reference's
     states leave the filter's viable sets near the bound, so the governor does not pass the
     path through but slows it until they stay inside; the filter then never acts, every order
-    holds, the tool stays on the path and ends on it (issue 9: final error ≤ 1e-9 m)."""
+    holds, the tool stays on the path and ends on it (issue 9: final error ≤ 1e-9 m). Only the
+    stretch near the bound is slowed (one speed for the whole circle: 84 s of lag; measured
+    with the slowdown: 22.9 s)."""
     tr = run(bounds=ANGLE_125)
     m = tr.metrics
     assert not m["governor"]["identity"]
+    assert 0 < m["end_lag_s"] < 30.0, m["end_lag_s"]
     assert m["filter_active_steps"] == 0
     assert m["filter_infeasible_steps"] == 0
     assert m["final_error_m"] <= 1e-9, m["final_error_m"]
     assert m["contour_error_m"] <= 1e-8, m["contour_error_m"]
+    for o in m["per_order"]:
+        assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
+
+
+def test_a_reference_that_crosses_the_angle_bound_is_not_slowed_for_nothing():
+    """|θ| ≤ 1.24 rad: the elbow's reference itself goes 6 mrad past the bound, so no speed
+    keeps it viable. The governor does not crawl (it did: 621 s of lag) but leaves the bound to
+    the filter, which holds every order while the tool leaves the path near the bound."""
+    m = run(bounds=(1.24,) + ANGLE_125[1:]).metrics
+    assert m["end_lag_s"] == 0 and m["governor"]["identity"]
+    assert m["filter_active_steps"] > 0 and m["filter_infeasible_steps"] == 0
     for o in m["per_order"]:
         assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
 

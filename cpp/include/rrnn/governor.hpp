@@ -38,6 +38,17 @@ struct GovernorConfig {
   std::string to_string() const;  ///< paste-able, round-trip precision
 };
 
+/// A stretch of a piece's cruise run slower: where the reference at the cruise speed would leave
+/// the strict filter's viable sets (an approached angle bound; the sets are an inner
+/// approximation), ṡ ramps down to `speed` ending at s_begin, cruises there to s_end, and ramps
+/// back up starting at s_end. Each ramp is a step through boxes, as the piece's own ramps.
+struct GovernorSlowdown {
+  double s_begin = 0, s_end = 0;  ///< s of the path's own time: the slow cruise
+  double t_begin = 0, t_end = 0;  ///< s of wall time at s_begin and s_end
+  double speed = 1;               ///< ṡ of the slow cruise (< the piece's speed)
+  std::vector<double> down, up;   ///< box widths (s) of the ramps into and out of it
+};
+
 /// Path progress s(t) (s of the path's own time) for one rest-to-rest piece of the path:
 /// a speed ramp 0 → v, a cruise at ṡ = v, a ramp v → 0 that lands exactly on the piece's end.
 /// A ramp is ṡ = v · (step ∗ box_T1 ∗ … ∗ box_TN): N boxes make s a C^N function whose
@@ -47,6 +58,7 @@ struct GovernorPiece {
   double t_begin = 0, t_end = 0;  ///< s of wall time
   double speed = 1;               ///< v: cruise ṡ (> 1 only to catch up: ≤ max_speed)
   std::vector<double> up, down;   ///< box widths (s) of the ramps up and down
+  std::vector<GovernorSlowdown> slowdowns;  ///< slower stretches of the cruise, in order
   double up_duration() const;     ///< Σ up (s)
   double down_duration() const;   ///< Σ down (s)
 };
@@ -57,6 +69,8 @@ struct GovernorPiece {
 /// - per piece the cruise speed v is the largest ≤ 1 at which v^k |θ_p^(k)(s)| ≤ share · b_k for
 ///   every order k = 1..N and joint, θ_p the joint reference along the path at its own timing;
 ///   where v = 1 fits, v up to max_speed makes up the ramps' lag, so the piece ends on schedule;
+/// - where the reference at v would leave the strict filter's viable sets, the cruise slows
+///   down over that stretch only (GovernorSlowdown), or, failing that, the whole piece does;
 /// - each ramp's boxes are chosen so that the composed joint derivatives
 ///   θ_d^(k) = Σ_l θ_p^(l)(s) B_{k,l}(ṡ, s̈, …) (Faà di Bruno), evaluated on the ramp, stay within
 ///   share · b_k; shorter ramps (smaller lag) are searched over a family of box shapes.
@@ -107,6 +121,13 @@ class Governor {
     double duration = 0;
   };
   std::vector<RampTable> up_, down_;
+  // Between a piece's ramps: from t0 (wall time) on, s = s0 + v_from τ + a ramp to v_to (none:
+  // a cruise at v_from), then a cruise at v_to until the next segment.
+  struct Segment {
+    double t0 = 0, s0 = 0, v_from = 0, v_to = 0;
+    RampTable ramp;
+  };
+  std::vector<std::vector<Segment>> middle_;
   Eigen::VectorXd planned_shares_;
 };
 
