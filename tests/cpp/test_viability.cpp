@@ -778,11 +778,31 @@ class EnvVar {
   std::string old_;
 };
 
+// Every scratch directory fresh_dir made, removed when the test program ends (they are per pid,
+// so runs would otherwise leave one set each behind in the temporary directory).
+std::vector<std::string>& scratch_dirs() {
+  static std::vector<std::string> dirs;
+  return dirs;
+}
+
+class RemoveScratchDirs : public testing::Environment {
+ public:
+  void TearDown() override {
+    for (const std::string& d : scratch_dirs()) {
+      const std::string cmd = "rm -rf '" + d + "'";
+      EXPECT_EQ(std::system(cmd.c_str()), 0) << d;
+    }
+  }
+};
+testing::Environment* const kRemoveScratchDirs =
+    testing::AddGlobalTestEnvironment(new RemoveScratchDirs);
+
 std::string fresh_dir(const std::string& name) {
   const std::string d = testing::TempDir() + "/rrnn_cache_" + name + "_" +
                         std::to_string(static_cast<long>(getpid()));
   std::string cmd = "rm -rf '" + d + "'";
   EXPECT_EQ(std::system(cmd.c_str()), 0);
+  scratch_dirs().push_back(d);
   return d;
 }
 
