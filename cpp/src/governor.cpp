@@ -540,14 +540,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   // inner approximation) makes the filter act while the cascade tracks, so it is re-timed too.
   bool viable = true;
   if (within && !prof.tables.empty()) {
-    double x[kMaxK + 1];
     // Every 10th sample, as for the cruise below: the states change little in 10 steps.
-    for (long i = 0; i < prof.samples && viable; i += 10) {
-      for (int j = 0; j < n && viable; ++j) {
-        for (int k = 0; k < N; ++k) x[k] = (k ? kViableMargin : 1.0) * prof.row(i, k)[j];
-        viable = prof.tables[j]->contains(x);
-      }
-    }
+    for (long i = 0; i < prof.samples && viable; i += 10) viable = viable_at(prof, i, 1.0);
   }
   identity_ = within && viable && path_.timing() == Timing::Smooth && N <= 5;
   if (identity_) {
@@ -594,18 +588,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     // states change little in 10 steps, and the margin covers that).
     auto cruise_viable = [&](double speed) {
       if (prof.tables.empty()) return true;
-      double x[kMaxK + 1];
-      for (long i = first; i <= last; i += 10) {
-        for (int j = 0; j < n; ++j) {
-          x[0] = prof.row(i, 0)[j];
-          double vk = 1;
-          for (int k = 1; k < N; ++k) {
-            vk *= speed;
-            x[k] = kViableMargin * prof.row(i, k)[j] * vk;
-          }
-          if (!prof.tables[j]->contains(x)) return false;
-        }
-      }
+      for (long i = first; i <= last; i += 10)
+        if (!viable_at(prof, i, speed)) return false;
       return true;
     };
     RampDesigner designer(prof, config_, first, last);
