@@ -826,12 +826,15 @@ def test_truncated_logs_fail_cleanly(short_log, tmp_path):
             message
 
 
-def _rewrite(source, target, urdf: bytes):
-    """A copy of `source` with another URDF attachment and valid CRCs throughout."""
+def _copy_log(source, target, urdf: bytes = None, edit=None):
+    """A copy of `source` written by the `mcap` writer, with valid CRCs throughout: the URDF
+    attachment replaced by `urdf` (bytes) and metadata records passed through
+    `edit(name, values) -> values`, when given. Only rrnn's own checks of the content can tell
+    such a copy from the original."""
     with open(source, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        metadata = list(reader.iter_metadata())
+        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
         attachments = list(reader.iter_attachments())
         messages = list(reader.iter_messages())
     with open(target, "wb") as f:
@@ -842,14 +845,21 @@ def _rewrite(source, target, urdf: bytes):
         channel_ids = {c.id: writer.register_channel(c.topic, c.message_encoding,
                                                      schema_ids[c.schema_id])
                        for c in summary.channels.values()}
-        for m in metadata:
-            writer.add_metadata(m.name, m.metadata)
+        for name, values in metadata:
+            writer.add_metadata(name, edit(name, values) if edit else values)
         for a in attachments:
-            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, urdf)
+            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type,
+                                  a.data if urdf is None else urdf)
         for _, channel, message in messages:
             writer.add_message(channel_ids[channel.id], message.log_time, message.data,
                                message.publish_time)
         writer.finish()
+    return target
+
+
+def _rewrite(source, target, urdf: bytes):
+    """A copy of `source` with another URDF attachment and valid CRCs throughout."""
+    return _copy_log(source, target, urdf=urdf)
 
 
 def test_edited_urdf_attachment_is_refused(short_log, tmp_path):
@@ -1014,31 +1024,11 @@ def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
 def _edit_metadata(source, target, record, key, value):
     """A copy of `source` with metadata `record`'s `key` set to the JSON text `value`, written
     by the `mcap` writer: every CRC is valid, so only rrnn's own checks of the content can tell."""
-    with open(source, "rb") as f:
-        reader = make_reader(f)
-        summary = reader.get_summary()
-        metadata = [(m.name, dict(m.metadata)) for m in reader.iter_metadata()]
-        attachments = list(reader.iter_attachments())
-        messages = list(reader.iter_messages())
-    with open(target, "wb") as f:
-        writer = Writer(f)
-        writer.start()
-        schema_ids = {s.id: writer.register_schema(s.name, s.encoding, s.data)
-                      for s in summary.schemas.values()}
-        channel_ids = {c.id: writer.register_channel(c.topic, c.message_encoding,
-                                                     schema_ids[c.schema_id])
-                       for c in summary.channels.values()}
-        for name, values in metadata:
-            if name == record:
-                values[key] = value
-            writer.add_metadata(name, values)
-        for a in attachments:
-            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
-        for _, channel, message in messages:
-            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
-                               message.publish_time)
-        writer.finish()
-    return target
+    def edit(name, values):
+        if name == record:
+            values[key] = value
+        return values
+    return _copy_log(source, target, edit=edit)
 
 
 @pytest.fixture(scope="module")
