@@ -302,6 +302,22 @@ void bind_control(py::module_& m) {
              return py::make_tuple(r, v);
            },
            py::arg("t"))
+      .def("positions",
+           [](const Path& p, const Eigen::Ref<const Eigen::VectorXd>& times) {
+             // One call for a whole grid of times: a Python loop of sample() and a norm per
+             // time cost ~2 us per time (Scenario's 512-sample reach check: 1.1 ms per run),
+             // the sampling itself ~35 ns.
+             Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> out(times.size(), 3);
+             Eigen::Vector3d r, v;
+             for (Eigen::Index i = 0; i < times.size(); ++i) {
+               p.sample(times[i], r, v);
+               out.row(i) = r.transpose();
+             }
+             return out;
+           },
+           py::arg("times"),
+           "r_d (m) at each of `times` (s): shape (len(times), 3), row i bit for bit "
+           "sample(times[i])[0].")
       .def("reference",
            [](const Path& p, double t, double dt, int order) {
              TaskReference ref;

@@ -177,9 +177,8 @@ def _draw(rng, i: int, seed: int, robot: Robot, orders: int, dt: float, timing: 
 
 
 def _within_reach(scenario: Scenario, base: np.ndarray, reach: float) -> bool:
-    path = scenario.make_path()
-    times = np.linspace(0.0, scenario.duration, REACH_SAMPLES)
-    far = max(float(np.linalg.norm(path.sample(t)[0] - base)) for t in times)
+    points = scenario.make_path().positions(np.linspace(0.0, scenario.duration, REACH_SAMPLES))
+    far = float(np.max(np.linalg.norm(points - base, axis=1)))
     return far <= REACH_SHARE * reach
 
 
@@ -233,12 +232,15 @@ def generate_indices(indices: Iterable[int], seed: int, pool: int,
     base = poses[0]
     # The arm's reach as Scenario's plausibility check measures it (the sum of its link lengths).
     reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
-    out = []
+    out, pools = [], {}
     for i in indices:
         orders, dt, timing, kind = _COMBOS[order[i % len(_COMBOS)]]
         rng = _case_rng(seed, i)
         j = int(rng.integers(pool))
-        bounds = bound_set(seed, orders, dt, j)
+        # A task's cases share one bound set (plan): drawn once, not once per case.
+        if (orders, dt, j) not in pools:
+            pools[orders, dt, j] = bound_set(seed, orders, dt, j)
+        bounds = pools[orders, dt, j]
         for attempt in range(REDRAWS):
             scenario, estimate = _draw(rng, i, seed, robot, orders, dt, timing, kind, bounds,
                                        shrink=REDRAW_SHRINK ** attempt)
@@ -269,9 +271,20 @@ def _robot(d: dict) -> Robot:
     return robots[key]
 
 
-def _config_key(config) -> str:
-    """Every field of a controller config, as text: equal keys build equal controllers."""
-    return repr(type(config)) + repr([(f, repr(getattr(config, f))) for f in config.fields])
+def _config_key(config) -> tuple:
+    """Every field of a controller config, exactly: equal keys build equal controllers."""
+    return (type(config),) + tuple((f, _exact(getattr(config, f))) for f in config.fields)
+
+
+def _exact(value):
+    """A hashable stand-in for a config field equal only for equal values: arrays and limits by
+    their bytes (a numpy repr rounds to 8 digits and costs tens of us per array), the rest by
+    repr (exact for the numbers, strings and bools a config holds)."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.str, value.shape, value.tobytes()
+    if isinstance(value, _core.Limits):
+        return "Limits", _exact(np.asarray(value.lower)), _exact(np.asarray(value.upper))
+    return repr(value)
 
 
 def _controller(robot: Robot, config) -> tuple:
@@ -337,23 +350,36 @@ def _check(raw, limits, result: dict) -> list:
     result["steps"] = int(raw.steps)
     result["filter_active_steps"] = int(raw.filter_active_steps)
     result["max_error_m"] = float(m["max_error"])
-    for k, s in enumerate(m["states"]):
-        if not s["available"]:
+    # The orders as rows of (orders + 1, n) arrays, tested in a few whole-array operations:
+    # numpy's per-call cost, not the data, dominates at 7 joints. (Limits.lower/upper also build
+    # a new array on every access.)
+    lower, upper = limits.lower, limits.upper
+    states = m["states"]
+    measured = [k for k, s in enumerate(states) if s["available"]]
+    if measured:
+        bounded = (np.isfinite(lower) | np.isfinite(upper))[measured]
+        ratio = np.array([states[k]["ratio"] for k in measured], dtype=float)
+        max_abs = np.array([states[k]["max_abs"] for k in measured], dtype=float)
+        over = bounded & ((np.array([states[k]["violations"] for k in measured]) > 0)
+                          | ~(ratio <= 1 + TOLERANCE))
+        finite, any_bounded, any_over = (np.isfinite(max_abs).all(axis=1).tolist(),
+                                         bounded.any(axis=1).tolist(), over.any(axis=1).tolist())
+        top = np.where(bounded, ratio, -np.inf).max(axis=1)
+    row = {k: i for i, k in enumerate(measured)}
+    for k, s in enumerate(states):
+        if k not in row:
             problems.append(f"order {k} ({_core.order_name(k)}) was not measured from the states")
             continue
-        bounded = np.isfinite(limits.lower[k]) | np.isfinite(limits.upper[k])
-        ratio = np.asarray(s["ratio"], dtype=float)
-        max_abs = np.asarray(s["max_abs"], dtype=float)
-        if not np.all(np.isfinite(max_abs)):
+        i = row[k]
+        if not finite[i]:
             problems.append(f"order {k} ({_core.order_name(k)}): a non-finite value (NaN/Inf)")
-        if np.any(bounded):
-            result["max_ratio"][k] = float(np.max(ratio[bounded]))
-        for j in np.flatnonzero(bounded & ((np.asarray(s["violations"]) > 0)
-                                           | ~(ratio <= 1 + TOLERANCE))):
-            bound = max(-limits.lower[k][j], limits.upper[k][j])
+        if any_bounded[i]:
+            result["max_ratio"][k] = float(top[i])
+        for j in (np.flatnonzero(over[i]) if any_over[i] else ()):
+            bound = max(-lower[k][j], upper[k][j])
             problems.append(f"joint {j + 1} order {k} ({_core.order_name(k)}): max |x| "
-                            f"{max_abs[j]:.17g} {_core.order_unit(k)} exceeds its bound "
-                            f"{bound:.17g} by ratio {ratio[j]:.17g} on {s['violations'][j]} "
+                            f"{max_abs[i, j]:.17g} {_core.order_unit(k)} exceeds its bound "
+                            f"{bound:.17g} by ratio {ratio[i, j]:.17g} on {s['violations'][j]} "
                             f"samples (tolerance {TOLERANCE:g} relative)")
     for name, value in (("max tracking error (m)", m["max_error"]),
                         ("final tracking error (m)", m["final_error"]),
@@ -361,9 +387,9 @@ def _check(raw, limits, result: dict) -> list:
         if value is not None and not math.isfinite(value):
             problems.append(f"{name} is not finite: {value}")
     for what in ("q", "error"):
-        if not np.all(np.isfinite(getattr(raw, what))):
+        if not np.isfinite(getattr(raw, what)).all():
             problems.append(f"the trace's {what} holds NaN/Inf")
-    if not all(np.all(np.isfinite(x)) for x in raw.derivatives):
+    if not all(np.isfinite(x).all() for x in raw.derivatives):
         problems.append("the trace's derivatives hold NaN/Inf")
     # The filter without an admissible u: counted once the trace reports it (issue 9).
     infeasible = getattr(raw, "filter_infeasible_steps", None)

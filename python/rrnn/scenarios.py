@@ -31,6 +31,9 @@ SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
 #: at full rate but recorded at this rate; the metrics use every step).
 TRACE_RATE_HZ = 1000.0
+#: Times (evenly spaced over the motion, both ends included) at which the path's distance from
+#: the base is compared with the arm's reach.
+REACH_CHECK_SAMPLES = 512
 #: m: a start whose position Jacobian's smallest singular value is below this is refused; the
 #: robust cascade's reference inverts J Jᵀ without damping.
 SINGULAR_SIGMA_M = 1e-5
@@ -363,12 +366,15 @@ class Scenario:
         arm's reach (the sum of its link lengths, measured at q0)."""
         robot = self.robot
         lo, hi = robot.position_limits
-        for j, (q, a, b) in enumerate(zip(q0, lo, hi)):
-            if not a <= q <= b:
-                raise RrnnError(f"q0 of joint {j + 1} ({robot.joint_names[j]}) is {q:.6g} rad, "
-                                f"outside the model's joint limits [{a:.6g}, {b:.6g}] rad")
+        # Joint by joint (for the message) only once a whole-array test has found a joint out.
+        if not np.all((lo <= q0) & (q0 <= hi)):
+            for j, (q, a, b) in enumerate(zip(q0, lo, hi)):
+                if not a <= q <= b:
+                    raise RrnnError(f"q0 of joint {j + 1} ({robot.joint_names[j]}) is {q:.6g} "
+                                    f"rad, outside the model's joint limits [{a:.6g}, {b:.6g}] "
+                                    "rad")
         offset = np.asarray(start_offset, dtype=float)
-        if offset.size:
+        if offset.size and not np.all((lo <= q0 + offset) & (q0 + offset <= hi)):
             for j, (q, a, b) in enumerate(zip(q0 + offset, lo, hi)):
                 if not a <= q <= b:
                     raise RrnnError(f"start_offset of joint {j + 1} ({robot.joint_names[j]}): "
@@ -388,8 +394,8 @@ class Scenario:
         poses = np.array([p[:3, 3] for p in robot.link_poses(q0).values()])
         reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
         base = poses[0]
-        times = np.linspace(0.0, path.duration, 512)
-        far = max(float(np.linalg.norm(path.sample(t)[0] - base)) for t in times)
+        far = float(np.max(np.linalg.norm(
+            path.positions(np.linspace(0.0, path.duration, REACH_CHECK_SAMPLES)) - base, axis=1)))
         if far > reach:
             raise RrnnError(f"the path reaches {far:.4g} m from the base, beyond the arm's reach "
                             f"of {reach:.4g} m (the sum of its link lengths)")

@@ -85,6 +85,57 @@ def test_every_case_is_a_scenario_that_round_trips_through_json():
         assert json.dumps(again.to_dict()) == json.dumps(case["scenario"])
 
 
+@pytest.mark.parametrize("timing", ["smooth", "sin2", "const"])
+def test_path_positions_are_sample_one_by_one_bit_for_bit(timing):
+    start = np.array([0.55, 0.05, 0.6])
+    paths = [rrnn.Path.circle(start, 0.12, 0.7, timing),
+             rrnn.Path.square(start, 0.1, 0.9, timing),
+             rrnn.Path.line(start, start + [0.0, 0.2, -0.05], 0.4, timing),
+             rrnn.Path.waypoints(start + np.array([[0, 0, 0], [0, 0.1, 0], [0.02, 0.1, 0.1]]),
+                                 0.6, timing)]
+    for path in paths:
+        # Before the start, both ends, the rest points (corners) and past the end included.
+        times = np.concatenate([[-0.1], np.linspace(0.0, path.duration, 257), path.rest_times,
+                                [path.duration * (1 + 1e-12), 2 * path.duration]])
+        one_by_one = np.array([path.sample(t)[0] for t in times])
+        batch = path.positions(times)
+        assert batch.shape == (len(times), 3)
+        assert batch.tobytes() == one_by_one.tobytes(), path.kind
+    assert paths[0].positions(np.empty(0)).shape == (0, 3)
+
+
+def test_the_reach_checks_farthest_distance_is_that_of_the_one_by_one_samples():
+    """Scenario's reach check and the generator's redraw compare the farthest of a path's
+    samples from the base with the reach; the vectorised distance is the loop's, bit for bit,
+    so a case is kept or redrawn (and a path refused) exactly as before."""
+    robot = rrnn.Robot.iiwa14()
+    base = np.array([p[:3, 3] for p in robot.link_poses(robot.home).values()])[0]
+    for case in cert.generate(40, 6):
+        path = rrnn.Scenario.from_dict(case["scenario"]).make_path()
+        for samples in (cert.REACH_SAMPLES, rrnn.scenarios.REACH_CHECK_SAMPLES):
+            times = np.linspace(0.0, path.duration, samples)
+            loop = max(float(np.linalg.norm(path.sample(t)[0] - base)) for t in times)
+            batch = float(np.max(np.linalg.norm(path.positions(times) - base, axis=1)))
+            assert batch == loop
+
+
+def test_controller_keys_are_equal_only_for_equal_configs():
+    """Equal configs share a cached controller; configs that differ anywhere (an array entry in
+    its 12th digit, which numpy's 8-digit repr would not show) do not."""
+    def config(shares, velocity_rad_s=1.0):
+        c = rrnn.Rrnn()
+        c.orders, c.reference_shares = 2, shares
+        c.limits = rrnn.Limits(np.array([[-2.0] * 7, [-velocity_rad_s] * 7, [-50.0] * 7]),
+                               np.array([[2.0] * 7, [velocity_rad_s] * 7, [50.0] * 7]))
+        return c
+    key = cert._config_key(config([0.1, 0.2]))
+    assert key == cert._config_key(config([0.1, 0.2]))
+    assert hash(key) == hash(cert._config_key(config([0.1, 0.2])))
+    assert key != cert._config_key(config([0.1 + 1e-12, 0.2]))
+    assert key != cert._config_key(config([0.1, 0.2, 0.0]))
+    assert key != cert._config_key(config([0.1, 0.2], np.nextafter(1.0, 2.0)))
+
+
 # -------------------------------------------------------------------------------- runner
 def test_a_reused_controller_runs_a_case_exactly_as_a_fresh_one_and_as_rrnn_simulate():
     cases = [c for c in cert.generate(40, 9, pool=1) if c["scenario"]["orders"] in (3, 5)][:6]
