@@ -11,8 +11,8 @@ LocalCluster of 2 processes with 1 thread each.
 Usage:
     .venv/bin/python benchmarks/certify_speed.py [--cases 1000000] [--seed 0]
         [--modes 1,2,dask] [--json]
-At 10⁶ cases expect hours on 2 cores (about 50 cases/s per core here); --cases 2000 takes a
-minute or two.
+At 10⁶ cases expect 40–80 min per mode (about 415 cases/s per core on a quiet machine, 200 under
+load; docs/certify.md); --cases 3000 takes under a minute.
 """
 
 from __future__ import annotations
