@@ -418,7 +418,7 @@ std::vector<std::pair<const void*, std::size_t>> table_regions(const rrnn::Viabi
   for (int i = 0; i < t.sets(); ++i) {
     const auto& s = t.set(i);
     add(s.w), add(s.lo), add(s.hi), add(s.step), add(s.order), add(s.nodes), add(s.next),
-        add(s.box);
+        add(s.box), add(s.walk);
     r.emplace_back(s.gain.data(), s.gain.size() * sizeof(double));
   }
   r.emplace_back(&t, sizeof(t));

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <climits>
+#include <cstring>
 #include <cmath>
 #include <limits>
 #include <vector>
@@ -33,45 +34,60 @@ constexpr double kRowTolerance = 1e-12;
 // A state outside its set by less than this (same measure) is there by round-off only.
 constexpr double kRoundoffTolerance = 1e-9;
 
-inline bool row_violated(const Set& S, int i, const double* y, int n, double rel) {
-  const double* w = &S.w[static_cast<std::size_t>(i) * n];
+// r: a row record [w (n), lo, hi].
+inline bool row_violated(const double* r, const double* y, int n, double rel) {
   double v = 0, size = 1;
   for (int k = 0; k < n; ++k) {
-    const double t = w[k] * y[k];
+    const double t = r[k] * y[k];
     v += t;
     size += std::abs(t);
   }
   const double tol = rel * size;
-  return !(v <= S.hi[i] + tol && v >= S.lo[i] - tol);
+  return !(v <= r[n + 1] + tol && v >= r[n] - tol);
 }
 
 // Depth-first search for a violated row: a node whose box bound |(w − c)·ŷ| <= Σ r_k|ŷ_k| keeps
-// every row below it inside [max lo, min hi] is skipped. The preorder layout makes it stackless:
-// skip to next[id], or descend to id + 1. −1: none; −2: budget spent.
+// every row below it inside [max lo, min hi] is skipped. Nodes are in preorder, so the search is
+// stackless: skip to the node after the subtree, or step to the next node (the first child). The
+// violated row; −1: none; −2: budget spent.
+struct WalkMeta {
+  std::int32_t a, rows;  // Set::walk: inner node: next and 0; leaf: its first row and count
+};
+inline WalkMeta walk_meta(const double* record) {
+  WalkMeta m;
+  std::memcpy(&m, record, sizeof m);
+  return m;
+}
+
 int tree_violated(const Set& S, int n, const double* y, double rel, long& visited, long budget) {
+  const double* walk = S.walk.data();
+  const int node_size = detail::walk_node_size(n), row_size = detail::walk_row_size(n);
   const int count = static_cast<int>(S.nodes.size());
   for (int id = 0; id < count;) {
     if (++visited > budget) return -2;
-    const double* b = &S.box[static_cast<std::size_t>(id) * (2 * n + 2)];
-    double v = 0, spread = 0;
+    const double* b = walk + static_cast<std::size_t>(id) * node_size;
+    const WalkMeta m = walk_meta(b);
+    double v = 0, vd = 0, spread = 0;
     for (int k = 0; k < n; ++k) {
-      v += b[2 + k] * y[k];
-      spread += b[2 + n + k] * std::abs(y[k]);
+      v += b[5 + k] * y[k];
+      vd += b[5 + n + k] * y[k];
+      spread += b[5 + 2 * n + k] * std::abs(y[k]);
     }
-    const ViabilityTable::Node& nd = S.nodes[id];
-    if (v + spread <= b[1] && v - spread >= b[0]) {
-      id = S.next[id];
+    const double up = std::max(b[3] * vd, b[4] * vd), down = std::min(b[3] * vd, b[4] * vd);
+    if (v + up + spread <= b[2] && v + down - spread >= b[1]) {
+      id = m.rows ? id + 1 : m.a;
       continue;
     }
-    if (nd.leaf) {
-      for (int i = nd.a; i < nd.a + nd.b; ++i) {
-        ++visited;
-        if (row_violated(S, i, y, n, rel)) return i;
-      }
-      id = S.next[id];
-    } else {
+    if (m.rows == 0) {
       ++id;
+      continue;
     }
+    const double* r = S.walk_rows.data() + static_cast<std::size_t>(m.a) * row_size;
+    for (int i = 0; i < m.rows; ++i, r += row_size) {
+      ++visited;
+      if (row_violated(r, y, n, rel)) return m.a + i;
+    }
+    ++id;
   }
   return -1;
 }
@@ -223,18 +239,16 @@ void ViabilityFilter::scaled_parts(const double* x) noexcept {
   }
 }
 
-// Moves uc onto row v (uc = clamp(un, [lo, hi] ∩ row's interval)). 0: moved, 1: the interval is
-// empty, 2: no progress, i.e. the row is violated only by the round-off of
-// the interval formula, and counts as held.
-int ViabilityFilter::tighten(int set, int v, double un, double& lo, double& hi,
-                             double& uc) noexcept {
-  const Set& S = table_->sets_[set];
-  const double* w = &S.w[static_cast<std::size_t>(v) * n_];
+// Moves uc onto the row w·ŷ ∈ [row_lo, row_hi] (uc = clamp(un, [lo, hi] ∩ row's interval)).
+// 0: moved, 1: the interval is empty, 2: no progress, i.e. the row is violated only by the
+// round-off of the interval formula, and counts as held.
+int ViabilityFilter::tighten(const double* w, double row_lo, double row_hi, double un, double& lo,
+                             double& hi, double& uc) noexcept {
   const double alpha = dot(w, y0_.data(), n_), beta = dot(w, gamma_.data(), n_);
   if (!(std::abs(beta) > 0)) {
     return 1;
   }
-  double a = (S.lo[v] - alpha) / beta, b = (S.hi[v] - alpha) / beta;
+  double a = (row_lo - alpha) / beta, b = (row_hi - alpha) / beta;
   if (beta < 0) std::swap(a, b);
   lo = std::max(lo, a);
   hi = std::min(hi, b);
@@ -258,11 +272,9 @@ namespace {
 // The same predicate as row_violated(), with the size of the terms formed only for a value
 // outside [lo, hi] (the tolerance is >= 0, so a value inside holds whatever it is).
 template <int N>
-inline bool row_violated_n(const Set& S, int i, const double* y) {
-  const double* w = &S.w[static_cast<std::size_t>(i) * N];
+inline bool row_violated_n(const double* w, double lo, double hi, const double* y) {
   double v = 0;
   for (int k = 0; k < N; ++k) v += w[k] * y[k];
-  const double lo = S.lo[i], hi = S.hi[i];
   if (v <= hi && v >= lo) return false;
   double size = 1;
   for (int k = 0; k < N; ++k) size += std::abs(w[k] * y[k]);
@@ -270,26 +282,34 @@ inline bool row_violated_n(const Set& S, int i, const double* y) {
   return !(v <= hi + tol && v >= lo - tol);
 }
 
-// The node bound in two interleaved partial sums (half the dependency chain). Its round-off,
-// ~1e-16 of O(1) terms, is far below the rows' tolerance (1e-12 of their terms), so a node that
-// holds in one summation order but not in another has no violated row below it either way: the
-// rows found, and so the answer, do not depend on the order; only a visit count could.
+// The node bound (see Set::walk) in interleaved partial sums (shorter dependency chains). Its
+// round-off, ~1e-16 of O(1) terms, is far below the rows' tolerance (1e-12 of their terms), so a
+// node that holds in one summation order but not in another has no violated row below it either
+// way: the rows found, and so the answer, do not depend on the order; only a visit count could.
+// b: the record after its first word [lo, hi, t_min, t_max, c, d, r].
 template <int N>
 inline bool node_holds_n(const double* b, const double* y, const double* ay) {
-  double v0 = 0, v1 = 0, s0 = 0, s1 = 0;
+  double v0 = 0, v1 = 0, d0 = 0, d1 = 0, s0 = 0, s1 = 0;
+  const double* c = b + 4;
+  const double* d = c + N;
+  const double* r = d + N;
   int k = 0;
   for (; k + 1 < N; k += 2) {
-    v0 += b[2 + k] * y[k];
-    v1 += b[3 + k] * y[k + 1];
-    s0 += b[2 + N + k] * ay[k];
-    s1 += b[3 + N + k] * ay[k + 1];
+    v0 += c[k] * y[k];
+    v1 += c[k + 1] * y[k + 1];
+    d0 += d[k] * y[k];
+    d1 += d[k + 1] * y[k + 1];
+    s0 += r[k] * ay[k];
+    s1 += r[k + 1] * ay[k + 1];
   }
   if (k < N) {
-    v0 += b[2 + k] * y[k];
-    s0 += b[2 + N + k] * ay[k];
+    v0 += c[k] * y[k];
+    d0 += d[k] * y[k];
+    s0 += r[k] * ay[k];
   }
-  const double v = v0 + v1, spread = s0 + s1;
-  return v + spread <= b[1] && v - spread >= b[0];
+  const double v = v0 + v1, vd = d0 + d1, spread = s0 + s1;
+  const double up = std::max(b[2] * vd, b[3] * vd), down = std::min(b[2] * vd, b[3] * vd);
+  return v + up + spread <= b[1] && v + down - spread >= b[0];
 }
 
 }  // namespace
@@ -337,27 +357,28 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
     }
   };
   place();
+  const double* walk = S.walk.data();
+  const double* walk_rows = S.walk_rows.data();
+  constexpr int kNode = detail::walk_node_size(N), kRow = detail::walk_row_size(N);
   if (!Flat && warm_[set] >= 0) {
     ++visited_;
-    if (row_violated_n<N>(S, warm_[set], y_.data())) {
+    const double* r = walk_rows + static_cast<std::size_t>(warm_[set]) * kRow;
+    if (row_violated_n<N>(r, r[N], r[N + 1], y_.data())) {
       touched = true;
-      if (tighten(set, warm_[set], un, lo, hi, uc) == 1) return false;
+      if (tighten(r, r[N], r[N + 1], un, lo, hi, uc) == 1) return false;
       place();
     }
   }
   const int rows = static_cast<int>(S.lo.size());
   const int count = static_cast<int>(S.nodes.size());
-  const double* box = S.box.data();
-  const ViabilityTable::Node* nodes = S.nodes.data();
-  const std::int32_t* next = S.next.data();
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
-    auto on_row = [&](int i) {  // false: the set's interval is empty
+    auto on_row = [&](const double* w, double row_lo, double row_hi, int i) {
       ++visited_;
-      if (!row_violated_n<N>(S, i, y_.data())) return true;
+      if (!row_violated_n<N>(w, row_lo, row_hi, y_.data())) return true;
       touched = true;
-      const int r = tighten(set, i, un, lo, hi, uc);
-      if (r == 1) return false;
+      const int r = tighten(w, row_lo, row_hi, un, lo, hi, uc);
+      if (r == 1) return false;  // the set's interval is empty
       if (r == 0) {
         moved = true;
         place();
@@ -367,23 +388,32 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
     };
     if (Flat) {
       for (int i = 0; i < rows; ++i)
-        if (!on_row(i)) return false;
+        if (!on_row(&S.w[static_cast<std::size_t>(i) * N], S.lo[i], S.hi[i], i)) return false;
     } else {
       // Preorder without a stack: the same visits in the same order as a depth-first search.
       for (int id = 0; id < count;) {
         if (++visited_ > budget_) return over_budget_ = true, false;
-        if (node_holds_n<N>(box + static_cast<std::size_t>(id) * (2 * N + 2), y_.data(), ay)) {
-          id = next[id];
+        const double* b = walk + static_cast<std::size_t>(id) * kNode;
+        const WalkMeta m = walk_meta(b);
+        // From cold caches the walk waits on memory, not on arithmetic: ask for what the node
+        // test may lead to while it runs (a leaf's rows, or the node after an inner subtree).
+        if (m.rows) {
+          const char* r = reinterpret_cast<const char*>(walk_rows + static_cast<std::size_t>(m.a) * kRow);
+          for (int k = 0; k < m.rows * kRow * 8; k += 64) __builtin_prefetch(r + k);
+        } else {
+          __builtin_prefetch(walk + static_cast<std::size_t>(m.a) * kNode);
+          __builtin_prefetch(walk + static_cast<std::size_t>(m.a) * kNode + 8);
+        }
+        if (node_holds_n<N>(b + 1, y_.data(), ay)) {
+          id = m.rows ? id + 1 : m.a;
           continue;
         }
-        const ViabilityTable::Node& nd = nodes[id];
-        if (nd.leaf) {
-          for (int i = nd.a; i < nd.a + nd.b; ++i)
-            if (!on_row(i)) return false;
-          id = next[id];
-        } else {
-          ++id;
+        if (m.rows) {
+          const double* r = walk_rows + static_cast<std::size_t>(m.a) * kRow;
+          for (int i = m.a; i < m.a + m.rows; ++i, r += kRow)
+            if (!on_row(r, r[N], r[N + 1], i)) return false;
         }
+        ++id;
       }
     }
     // When x is in this set its brake is in I, so I is not empty and one pass is exact.

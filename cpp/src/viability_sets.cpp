@@ -7,16 +7,51 @@
 #include <chrono>
 #include <climits>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <new>
 #include <fstream>
 #include <functional>
 #include <sstream>
+
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 #include "format.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/viability.hpp"
 
 namespace rrnn {
+
+namespace detail {
+
+// 2 MiB: the x86-64 and arm64 (4 KiB granule) transparent huge page.
+constexpr std::size_t kHugePage = std::size_t{1} << 21;
+
+void* huge_page_allocate(std::size_t bytes) {
+  if (bytes < kHugePage) {
+    void* p = ::operator new(bytes);
+    return p;
+  }
+  const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+  void* p = std::aligned_alloc(kHugePage, rounded);
+  if (!p) throw std::bad_alloc();
+#ifdef MADV_HUGEPAGE
+  (void)madvise(p, rounded, MADV_HUGEPAGE);  // advice only: a refusal leaves 4 KiB pages
+#endif
+  return p;
+}
+
+void huge_page_free(void* p, std::size_t bytes) noexcept {
+  if (bytes < kHugePage) {
+    ::operator delete(p);
+    return;
+  }
+  std::free(p);
+}
+
+}  // namespace detail
 
 using detail::fmt;
 using Eigen::MatrixXd;
@@ -439,6 +474,86 @@ std::uint64_t ViabilityTable::key_for(const ViabilityBounds& b, const ViabilityO
 
 namespace {
 
+// Set::walk and Set::walk_rows from the tree (in preorder, next[] linked) and the rows. False
+// when an offset would not fit 32 bits.
+bool pack_walk(ViabilityTable::Set& S) {
+  const std::size_t count = S.nodes.size(), rows = S.lo.size();
+  const int n = static_cast<int>(S.w.size() / std::max<std::size_t>(rows, 1));
+  const std::size_t node_size = detail::walk_node_size(n), row_size = detail::walk_row_size(n);
+  if (count * node_size > INT32_MAX || rows * row_size > INT32_MAX) return false;
+  S.walk.assign(count * node_size, 0.0);
+  S.walk_rows.assign(rows * row_size, 0.0);
+  // Rows below each node: a contiguous range [first, end) when the leaves below it hold
+  // consecutive rows (as build_tree makes them), else end = −1 (the box bound is kept).
+  std::vector<std::int64_t> first(count), end(count);
+  for (std::size_t id = count; id-- > 0;) {
+    const ViabilityTable::Node& nd = S.nodes[id];
+    if (nd.leaf) {
+      first[id] = nd.a, end[id] = nd.a + nd.b;
+      continue;
+    }
+    first[id] = first[nd.a], end[id] = end[nd.a];
+    if (nd.b >= 0) end[id] = end[id] >= 0 && first[nd.b] == end[id] ? end[nd.b] : -1;
+  }
+  const std::size_t stride = 2 * n + 2;
+  std::vector<double> e(n), r(n);
+  for (std::size_t id = 0; id < count; ++id) {
+    double* out = &S.walk[id * node_size];
+    const ViabilityTable::Node& nd = S.nodes[id];
+    // A leaf's subtree is itself, so its next is id + 1 and the first word can name its rows.
+    const std::int32_t meta[2] = {nd.leaf ? nd.a : S.next[id], nd.leaf ? nd.b : 0};
+    std::memcpy(out, meta, sizeof meta);
+    const double* box = &S.box[id * stride];
+    double* c = out + 5;
+    double* d = c + n;
+    double* rad = d + n;
+    out[1] = box[0], out[2] = box[1];
+    std::copy_n(box + 2, n, c);
+    std::copy_n(box + 2 + n, n, rad);  // the box bound: d = 0, t = 0
+    if (end[id] < 0 || end[id] - first[id] < 2) continue;
+    const double* w0 = &S.w[first[id] * n];
+    const double* w1 = &S.w[(end[id] - 1) * n];
+    double dd = 0;
+    for (int k = 0; k < n; ++k) dd += (w1[k] - w0[k]) * (w1[k] - w0[k]);
+    if (!(dd > 0) || !std::isfinite(dd)) continue;
+    double tmin = INFINITY, tmax = -INFINITY;
+    std::fill(r.begin(), r.end(), 0.0);
+    for (std::int64_t i = first[id]; i < end[id]; ++i) {
+      const double* w = &S.w[i * n];
+      double t = 0;
+      for (int k = 0; k < n; ++k) t += (w[k] - c[k]) * (w1[k] - w0[k]);
+      t /= dd;
+      tmin = std::min(tmin, t), tmax = std::max(tmax, t);
+      for (int k = 0; k < n; ++k) {
+        const double dk = w1[k] - w0[k];
+        // The residual's own round-off (a few ulps of the largest term) is added, so the bound
+        // stays a bound.
+        const double res = std::abs(w[k] - c[k] - t * dk) +
+                           4e-16 * (std::abs(w[k]) + std::abs(c[k]) + std::abs(t * dk));
+        r[k] = std::max(r[k], res);
+      }
+    }
+    // The segment bound's width is 2 Σ r_k|ŷ_k| + (t_max − t_min)|d·ŷ|, the box's 2 Σ r_k|ŷ_k|
+    // with the larger r: the segment wins where d·ŷ is small, which is where the row values
+    // are flat in n, at their peak, near the boundary; kept where its residual is small.
+    double line = 0, plain = 0;
+    for (int k = 0; k < n; ++k) line += r[k], plain += box[2 + n + k];
+    if (!(line < 0.25 * plain)) continue;
+    out[3] = tmin, out[4] = tmax;
+    for (int k = 0; k < n; ++k) {
+      d[k] = w1[k] - w0[k];
+      rad[k] = r[k] * (1 + 1e-14) + 1e-300;  // rounded up, as the box radius is
+    }
+  }
+  for (std::size_t i = 0; i < rows; ++i) {
+    double* out = &S.walk_rows[i * row_size];
+    std::copy_n(&S.w[i * n], n, out);
+    out[n] = S.lo[i];
+    out[n + 1] = S.hi[i];
+  }
+  return true;
+}
+
 // next[] of a preorder tree (see Set::next). False unless the nodes form one: every inner node's
 // first child follows it, its second child starts where the first subtree ends, every leaf's
 // rows are in range. A stackless search then always moves forwards and ends.
@@ -466,7 +581,7 @@ bool link_tree(ViabilityTable::Set& S) {
       S.next[nd.a] = after;
     }
   }
-  return true;
+  return pack_walk(S);
 }
 
 // Leaves of block_rows consecutive rows of one family (consecutive n, so nearly parallel rows and
@@ -720,7 +835,8 @@ std::size_t ViabilityTable::bytes() const {
   std::size_t b = sizeof(*this);
   for (const auto& s : sets_) {
     b += sizeof(Set) +
-         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.box.size() + s.gain.size()) +
+         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.box.size() +
+                           s.walk.size() + s.walk_rows.size() + s.gain.size()) +
          sizeof(std::int32_t) * s.step.size() + s.order.size() + sizeof(Node) * s.nodes.size();
   }
   return b;

@@ -15,6 +15,31 @@
 
 namespace rrnn {
 
+namespace detail {
+/// Memory for a table's search array: blocks of 2 MiB or more are placed on 2 MiB boundaries and
+/// offered to Linux's transparent huge pages (madvise), so a search that starts from cold caches
+/// misses the TLB once per 2 MiB instead of once per 4 KiB page. Elsewhere, or when the kernel
+/// declines, it is plain aligned memory.
+void* huge_page_allocate(std::size_t bytes);
+void huge_page_free(void* p, std::size_t bytes) noexcept;
+template <class T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <class U>
+  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) { return static_cast<T*>(huge_page_allocate(n * sizeof(T))); }
+  void deallocate(T* p, std::size_t n) noexcept { huge_page_free(p, n * sizeof(T)); }
+  template <class U>
+  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+  template <class U>
+  bool operator!=(const HugePageAllocator<U>&) const noexcept { return false; }
+};
+/// Doubles per node record and per row record of Set::walk for N orders.
+constexpr int walk_node_size(int n) { return 5 + 3 * n; }
+constexpr int walk_row_size(int n) { return n + 2; }
+}  // namespace detail
+
 /// The bounds of one joint's chain x = (θ, θ̇, …, θ^(N−1)) driven by u = θ^(N) held over dt.
 ///
 /// Only symmetric bounds are supported for orders >= 1: from_limits() takes the conservative
@@ -93,6 +118,16 @@ class ViabilityTable {
     /// nodes × (2N + 2), one record per node: max lo, min hi of the rows below it, then the
     /// centre c and radius r of the box around their coefficients: |(w − c)·ŷ| <= Σ r_k |ŷ_k|.
     std::vector<double> box;
+    /// The search's copy of the tree and of the rows, one record per node and per row, so that a
+    /// search from cold caches reads two forward streams instead of six (docs/viability.md §4).
+    /// walk: per node walk_node_size(N) doubles [a | rows, max lo, min hi, t_min, t_max, c, d,
+    /// r]: every row w below the node is c + t d + e with t in [t_min, t_max] and |e_k| <= r_k
+    /// (a segment bound: the rows of one family bend slowly with the step n, so along the chord
+    /// d they spread far more than across it). An inner node has rows = 0 and a = the node after
+    /// its subtree (next); a leaf has a = its first row. walk_rows: per row walk_row_size(N)
+    /// doubles [w, lo, hi]. Derived from nodes, next, box, w, lo and hi (build and load), not
+    /// stored in the file.
+    std::vector<double, detail::HugePageAllocator<double>> walk, walk_rows;
     int depth = 0;
     long rows() const { return static_cast<long>(lo.size()); }
   };
@@ -215,7 +250,8 @@ class ViabilityFilter {
   template <bool Flat, int N>
   bool clamp_n(int set, double lo, double hi, double u_nom, bool trusted, double& best,
                bool& touched) noexcept;
-  int tighten(int set, int row, double un, double& lo, double& hi, double& uc) noexcept;
+  int tighten(const double* w, double row_lo, double row_hi, double un, double& lo, double& hi,
+              double& uc) noexcept;
   void scaled_parts(const double* x) noexcept;
 
   std::shared_ptr<const ViabilityTable> table_;
