@@ -395,15 +395,6 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
         if (++visited_ > budget_) return over_budget_ = true, false;
         const double* b = walk + static_cast<std::size_t>(id) * kNode;
         const WalkMeta m = walk_meta(b);
-        // From cold caches the walk waits on memory, not on arithmetic: ask for what the node
-        // test may lead to while it runs (a leaf's rows, or the node after an inner subtree).
-        if (m.rows) {
-          const char* r = reinterpret_cast<const char*>(walk_rows + static_cast<std::size_t>(m.a) * kRow);
-          for (int k = 0; k < m.rows * kRow * 8; k += 64) __builtin_prefetch(r + k);
-        } else {
-          __builtin_prefetch(walk + static_cast<std::size_t>(m.a) * kNode);
-          __builtin_prefetch(walk + static_cast<std::size_t>(m.a) * kNode + 8);
-        }
         if (node_holds_n<N>(b + 1, y_.data(), ay)) {
           id = m.rows ? id + 1 : m.a;
           continue;

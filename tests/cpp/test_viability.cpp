@@ -464,6 +464,80 @@ TEST(Viability, TreeSearchEqualsFlatScan) {
   EXPECT_GT(clamped, compared / 10);
 }
 
+// The search prunes a node when its bound keeps every row below it inside [max lo, min hi]; that
+// is rigorous only if the bound holds for each row. Checked for every node of every set of
+// random tables, at random scaled states and at the sign patterns that maximise each term.
+TEST(Viability, NodeBoundsHoldForEveryRowBelow) {
+  std::mt19937_64 rng(seed() + 11);
+  std::uniform_real_distribution<double> U(-1.5, 1.5);
+  long nodes = 0, segments = 0, checks = 0;
+  for (auto [n, dt] : {std::pair{2, 1e-2}, {3, 1e-3}, {5, 1e-2}, {5, 1e-3}, {8, 1e-2}}) {
+    const auto t = ViabilityTable::build(random_bounds(rng, n, dt, 1.0));
+    const int ns = rrnn::detail::walk_node_size(n), rs = rrnn::detail::walk_row_size(n);
+    for (int i = 0; i < t->sets(); ++i) {
+      const auto& S = t->set(i);
+      ASSERT_EQ(S.walk.size(), S.nodes.size() * ns);
+      ASSERT_EQ(S.walk_rows.size(), S.lo.size() * rs);
+      for (std::size_t r = 0; r < S.lo.size(); ++r) {  // the rows' copy is exact
+        for (int k = 0; k < n; ++k) ASSERT_EQ(S.walk_rows[r * rs + k], S.w[r * n + k]);
+        ASSERT_EQ(S.walk_rows[r * rs + n], S.lo[r]);
+        ASSERT_EQ(S.walk_rows[r * rs + n + 1], S.hi[r]);
+      }
+      // Rows below each node, from the leaves up (children follow their parent).
+      std::vector<std::vector<int>> below(S.nodes.size());
+      for (std::size_t id = S.nodes.size(); id-- > 0;) {
+        const auto& nd = S.nodes[id];
+        if (nd.leaf) {
+          for (int r = nd.a; r < nd.a + nd.b; ++r) below[id].push_back(r);
+          continue;
+        }
+        below[id] = below[nd.a];
+        if (nd.b >= 0) below[id].insert(below[id].end(), below[nd.b].begin(), below[nd.b].end());
+      }
+      for (std::size_t id = 0; id < S.nodes.size(); ++id) {
+        const double* b = &S.walk[id * ns];
+        const double lo = b[1], hi = b[2], tmin = b[3], tmax = b[4];
+        const double *c = b + 5, *d = c + n, *rad = d + n;
+        ++nodes;
+        segments += tmax > tmin;
+        std::vector<std::vector<double>> ys;
+        for (int q = 0; q < 6; ++q) {
+          std::vector<double> y(n);
+          for (int k = 0; k < n; ++k) y[k] = U(rng);
+          ys.push_back(y);
+        }
+        for (int sign : {-1, 1}) {  // along ±d, where the segment term is largest
+          std::vector<double> y(n);
+          for (int k = 0; k < n; ++k) y[k] = 1.5 * sign * (d[k] >= 0 ? 1 : -1);
+          ys.push_back(y);
+        }
+        for (const auto& y : ys) {
+          double v = 0, vd = 0, spread = 0, scale = 1;
+          for (int k = 0; k < n; ++k) {
+            v += c[k] * y[k], vd += d[k] * y[k], spread += rad[k] * std::abs(y[k]);
+            scale += std::abs(c[k] * y[k]) + std::abs(d[k] * y[k]) * std::max(-tmin, tmax);
+          }
+          const double up = v + std::max(tmin * vd, tmax * vd) + spread;
+          const double down = v + std::min(tmin * vd, tmax * vd) - spread;
+          for (int r : below[id]) {
+            double w = 0;
+            for (int k = 0; k < n; ++k) w += S.w[static_cast<std::size_t>(r) * n + k] * y[k];
+            ++checks;
+            // 1e-14 of the terms: the round-off of the two sums, far below the rows' 1e-12.
+            ASSERT_LE(w, up + 1e-14 * scale) << "set " << i << " node " << id << " row " << r;
+            ASSERT_GE(w, down - 1e-14 * scale) << "set " << i << " node " << id << " row " << r;
+            ASSERT_LE(S.lo[r], lo);  // [max lo, min hi] lies inside every row's interval
+            ASSERT_GE(S.hi[r], hi);
+          }
+        }
+      }
+    }
+  }
+  std::printf("[ viability ] node bounds: %ld nodes (%ld with a segment), %ld row checks\n", nodes,
+              segments, checks);
+  EXPECT_GT(segments, nodes / 2);  // the segment bound is the one in use, not the box fallback
+}
+
 std::string temp_path(const std::string& name) {
   return testing::TempDir() + "/rrnn_viability_" + name + ".bin";
 }
@@ -484,6 +558,8 @@ TEST(Viability, SaveLoadRoundTripAndWrongKeyRefused) {
     EXPECT_EQ(back->set(i).hi, t->set(i).hi);
     EXPECT_EQ(back->set(i).box, t->set(i).box);
     EXPECT_EQ(back->set(i).gain, t->set(i).gain);
+    EXPECT_TRUE(back->set(i).walk == t->set(i).walk);  // derived on load exactly as on build
+    EXPECT_TRUE(back->set(i).walk_rows == t->set(i).walk_rows);
   }
   // Same answers along a driven run.
   ViabilityFilter fa(t), fb(back);
