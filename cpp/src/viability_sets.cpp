@@ -538,7 +538,7 @@ bool pack_walk(ViabilityTable::Set& S) {
     // are flat in n, at their peak, near the boundary; kept where its residual is small.
     double line = 0, plain = 0;
     for (int k = 0; k < n; ++k) line += r[k], plain += box[2 + n + k];
-    if (!(line < 0.25 * plain)) continue;
+    if (!(line < 0.5 * plain)) continue;
     out[3] = tmin, out[4] = tmax;
     for (int k = 0; k < n; ++k) {
       d[k] = w1[k] - w0[k];
