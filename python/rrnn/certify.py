@@ -61,11 +61,16 @@ ANGLE_BOUND_RANGE_RAD = (1.25, 2.09)
 #: Velocity bound (rad/s), log-uniform.
 VELOCITY_BOUND_RANGE = (0.1, 10.0)
 #: b_k = b_(k−1) / τ_k with τ_k (s) log-uniform over TAU_DECADES decades below τ_max =
-#: min(TAU_MAX_S, c_N h): the tables' horizons grow with τ/h, so the slowest chains are capped
-#: in steps to keep one table's build below about a second (docs/certify.md).
+#: min(TAU_MAX_S, TAU_MAX_STEPS[N]·h): the tables' horizons grow with τ/h, so the slowest chains
+#: are capped in steps to keep one table's build below about a second (docs/certify.md).
+#: τ_k is never below TAU_MIN_STEPS·h: a sampled controller cannot hold a derivative whose time
+#: constant is shorter than a sample, and the table build refuses a set in which h²/8·b_(k+2)
+#: reaches half of b_k (about τ_(k+1)·τ_(k+2) <= h²/4); τ >= h keeps that share <= 1/8.
+#: TAU_MAX_STEPS >= 10^3 · TAU_MIN_STEPS for every N, so the floor never narrows the 3 decades.
 TAU_DECADES = 3.0
 TAU_MAX_S = 10 ** 1.5
-TAU_MAX_STEPS = {1: 3000, 2: 3000, 3: 3000, 4: 1000, 5: 1000, 6: 400, 7: 400, 8: 400}
+TAU_MIN_STEPS = 1
+TAU_MAX_STEPS = {1: 3000, 2: 3000, 3: 3000, 4: 1000, 5: 1000, 6: 1000, 7: 1000, 8: 1000}
 #: Bound sets per (N, h) when the pool size is not given: about one per CASES_PER_BOUND_SET
 #: cases, between 1 and MAX_POOL (so 10 000 cases use 4 per (N, h), 160 in all).
 CASES_PER_BOUND_SET = 2500
@@ -105,11 +110,17 @@ def bound_set(seed: int, orders: int, dt: float, index: int) -> list:
     rng = np.random.default_rng([seed, 1, orders, STEPS_S.index(dt), index])
     b = [float(rng.uniform(*ANGLE_BOUND_RANGE_RAD)),
          float(10 ** rng.uniform(*np.log10(VELOCITY_BOUND_RANGE)))]
-    tau_max = min(TAU_MAX_S, TAU_MAX_STEPS[orders] * dt)
+    lo, hi = tau_range_log10_s(orders, dt)
     for _ in range(2, orders + 1):
-        tau = 10 ** rng.uniform(math.log10(tau_max) - TAU_DECADES, math.log10(tau_max))
+        tau = 10 ** rng.uniform(lo, hi)
         b.append(b[-1] / tau)
     return b
+
+
+def tau_range_log10_s(orders: int, dt: float) -> tuple:
+    """(log10 τ_min, log10 τ_max), τ in s: the range bound_set draws each τ_k from."""
+    hi = math.log10(min(TAU_MAX_S, TAU_MAX_STEPS[orders] * dt))
+    return max(hi - TAU_DECADES, math.log10(TAU_MIN_STEPS * dt)), hi
 
 
 def feasible_duration(kind: str, size: float, bounds: list, waypoints=None) -> float:

@@ -71,11 +71,81 @@ def test_generator_covers_every_order_step_timing_and_path_within_its_ranges(iiw
 
 
 def test_bounds_of_a_pool_span_three_decades_per_order():
-    for orders, dt in ((3, 10e-3), (8, 0.5e-3)):
-        sets = np.array([cert.bound_set(0, orders, dt, j) for j in range(400)])
-        ratios = sets[:, 2:] / sets[:, 1:-1]  # b_k / b_(k-1) = 1 / τ_k (1/s)
-        spread = np.log10(ratios.max(axis=0) / ratios.min(axis=0))
-        assert np.all(spread > 2.8), spread
+    for orders in cert.ORDERS[1:]:
+        for dt in cert.STEPS_S:
+            lo, hi = cert.tau_range_log10_s(orders, dt)
+            assert hi - lo >= 3 - 1e-12 and lo >= math.log10(dt) - 1e-12, (orders, dt, lo, hi)
+            sets = np.array([cert.bound_set(0, orders, dt, j) for j in range(400)])
+            ratios = sets[:, 2:] / sets[:, 1:-1]  # b_k / b_(k-1) = 1 / τ_k (1/s)
+            spread = np.log10(ratios.max(axis=0) / ratios.min(axis=0))
+            assert np.all(spread > 2.8), (orders, dt, spread)
+
+
+#: ViabilityOptions' defaults (cpp/include/rrnn/viability.hpp), with which a strict controller
+#: builds its tables.
+_TIGHTENING = 1e-6
+
+
+def _between_samples_slack(b, dt):
+    """The slack of the checks by which the table build (make_model in
+    cpp/src/viability_sets.cpp, between_samples on) refuses the symmetric bound set b_0..b_N
+    (rad, rad/s, …) at step dt (s); refused iff the slack is not > 0. Order k = 1..N−1 is refused
+    unless c_k = 1 − t − (h²/8·b_(k+2))/b_k > 0.5 (no excess for k + 2 > N), the angle unless
+    its tightening t + (h²/8·b_2)/b_0 is below 1 (the box [−b_0, b_0] scaled by b_0). N = 1
+    builds no model."""
+    n = len(b) - 1
+    if n == 1:
+        return math.inf
+    slack = 1 - (_TIGHTENING + dt * dt / 8 * b[2] / b[0])
+    for k in range(1, n):
+        excess = dt * dt / 8 * b[k + 2] if k + 2 <= n else 0.0
+        slack = min(slack, 1 - _TIGHTENING - excess / b[k] - 0.5)
+    return slack
+
+
+def _build(b, orders, dt):
+    b = np.asarray(b, dtype=float)[:, None]
+    return rrnn._core.prepare_viability_tables(rrnn._core.Limits(-b, b), orders, dt)
+
+
+@pytest.mark.parametrize("side", [-1, 1])
+def test_the_between_samples_slack_is_the_table_builds_refusal_on_both_sides_of_it(
+        side, tmp_path, monkeypatch):
+    monkeypatch.setenv("RRNN_CACHE_DIR", str(tmp_path))
+    dt = 1e-3
+    # Order 2 against order 4: τ_3 = τ_4 = τ at 1 ± 1e-3 of the limit τ² = h²/(4 (1 − 2t)).
+    tau = dt / 2 / math.sqrt(1 - 2 * _TIGHTENING) * (1 + side * 1e-3)
+    b = [1.5, 1.0, 1.0, 1.0 / tau, 1.0 / tau ** 2]
+    # The angle against order 2: h²/8·b_2 at 1 ± 1e-3 of b_0 (1 − t).
+    angle = [1.0, 10.0, 8 / dt ** 2 * (1 - _TIGHTENING) * (1 - side * 1e-3)]
+    for bounds, refusal in ((b, "cannot be held between samples"),
+                            (angle, "narrower than their tightening")):
+        assert np.sign(_between_samples_slack(bounds, dt)) == side
+        if side < 0:
+            with pytest.raises(rrnn.RrnnError, match=refusal):
+                _build(bounds, len(bounds) - 1, dt)
+        else:
+            assert _build(bounds, len(bounds) - 1, dt)["tables"] == 1
+
+
+def _pool_slacks(seeds):
+    return sorted((_between_samples_slack(cert.bound_set(seed, orders, dt, j), dt),
+                   seed, orders, dt, j)
+                  for seed in seeds for orders in cert.ORDERS for dt in cert.STEPS_S
+                  for j in range(cert.MAX_POOL))
+
+
+def test_no_bound_set_of_the_pool_is_refused_by_the_table_build(tmp_path, monkeypatch):
+    """Every bound set of the pool (seeds 0..9, every N and h, indices up to MAX_POOL) passes
+    the build's between-samples check, and the tables of the few nearest its limit build. A τ_k
+    below the sample period let about 1 set in 300 be refused (seed 0, N = 7, h = 0.5 ms, set
+    0: its every case a violation)."""
+    slacks = _pool_slacks(range(10))
+    refused = [s for s in slacks if not s[0] > 0]
+    assert not refused, f"{len(refused)} of {len(slacks)} refused, e.g. {refused[:3]}"
+    monkeypatch.setenv("RRNN_CACHE_DIR", str(tmp_path))
+    for _, seed, orders, dt, j in slacks[:4]:
+        assert _build(cert.bound_set(seed, orders, dt, j), orders, dt)["tables"] == 1
 
 
 def test_every_case_is_a_scenario_that_round_trips_through_json():
