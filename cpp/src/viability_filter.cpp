@@ -371,6 +371,16 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
   }
   const int rows = static_cast<int>(S.lo.size());
   const int count = static_cast<int>(S.nodes.size());
+  // [lo, hi] ∩ the row's interval of û; false when empty (or when the row does not depend on û).
+  auto narrow = [&](const double* w, double row_lo, double row_hi, double& lo, double& hi) {
+    const double alpha = dot(w, y0_.data(), N), beta = dot(w, gamma_.data(), N);
+    if (!(std::abs(beta) > 0)) return false;
+    double a = (row_lo - alpha) / beta, b = (row_hi - alpha) / beta;
+    if (beta < 0) std::swap(a, b);
+    lo = std::max(lo, a);
+    hi = std::min(hi, b);
+    return lo <= hi;
+  };
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
     auto on_row = [&](const double* w, double row_lo, double row_hi, int i) {
@@ -400,9 +410,32 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
           continue;
         }
         if (m.rows) {
+          // A leaf's rows are one family at consecutive steps n: where one is violated the
+          // next ones usually are too, each a little more, and moving onto each in turn made
+          // the candidate creep (1 510 moves in one call). So the leaf's violated rows are
+          // intersected first and the candidate moved once. Every row's interval contains
+          // the set's, so intersecting any of them is sound, and a row violated after a move
+          // was violated before it (the move is towards the set's interval), so none is
+          // missed: the same interval as moving row by row, up to rows violated within the
+          // round-off tolerance.
+          int last = -1;
           const double* r = walk_rows + static_cast<std::size_t>(m.a) * kRow;
-          for (int i = m.a; i < m.a + m.rows; ++i, r += kRow)
-            if (!on_row(r, r[N], r[N + 1], i)) return false;
+          for (int i = m.a; i < m.a + m.rows; ++i, r += kRow) {
+            ++visited_;
+            if (!row_violated_n<N>(r, r[N], r[N + 1], y_.data())) continue;
+            touched = true;
+            if (!narrow(r, r[N], r[N + 1], lo, hi)) return false;  // the set's interval is empty
+            last = i;
+          }
+          if (last >= 0) {
+            const double next = std::clamp(un, lo, hi);
+            if (next != uc) {
+              uc = next;
+              moved = true;
+              place();
+              warm_[set] = last;
+            }
+          }
         }
         ++id;
       }
