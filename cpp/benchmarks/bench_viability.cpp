@@ -664,8 +664,8 @@ BENCHMARK(BM_FilterWorstCase7)->Iterations(1)->UseManualTime()->Unit(benchmark::
 
 // ---- The node budget --------------------------------------------------------------------------
 //
-// The budget (2000 visits per filter() call by default) is what bounds the worst case in the
-// documentation: 7 joints x 2000 visits. The drives above never reach it, so a search looks for
+// The budget (650 visits per filter() call by default) is what bounds the worst case in the
+// documentation: 7 joints x 650 visits. The drives above rarely reach it, so a search looks for
 // a joint state that does, with the budget lifted: (a) every joint of the stored cases, (b) random
 // states on the boundary of the viable set (a random direction, bisected against contains(); the
 // union of convex sets around the origin is star-shaped about it) with a nominal pushing outwards

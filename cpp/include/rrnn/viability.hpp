@@ -232,11 +232,12 @@ class ViabilityFilter {
   const FilterCounts& counts() const { return counts_; }
   void reset_counts() { counts_ = {}; }
   int current_set() const { return current_; }
-  /// Budget of visited() per call (default 2000); beyond it filter() returns the current set's
-  /// brake, which is admissible. It bounds the visits, not the time: 2.7–4.5 ns per visit from a
-  /// warm cache, 4.8–6.2 ns from a cold one (docs/viability.md §5). At N = 5, 1 ms, circle
-  /// bounds, a bang-bang drive never needs more than 2000; a drive pressing against an angle
-  /// bound runs out on about 1e-3 of the calls.
+  /// Budget of visited() per call (default 650); beyond it filter() returns the current set's
+  /// brake, which is admissible. It bounds the visits, and so the time: about 7 ns per visit
+  /// from a warm cache and 9.5 ns from a cold one at N = 5 in the heaviest state a search found
+  /// (nearly every row violated; docs/viability.md §5), so 7 joints stay below 50 µs. At N = 5,
+  /// circle bounds, a drive pressing against the angle bounds runs out on 4 of 210 000 calls at
+  /// 1 ms and on 59 at 10 ms.
   void set_budget(long budget) { budget_ = budget; }
   long budget() const { return budget_; }
   const ViabilityTable& table() const { return *table_; }
@@ -258,7 +259,7 @@ class ViabilityFilter {
   int n_ = 1;
   int current_ = -1;
   long visited_ = 0;
-  long budget_ = 2000;
+  long budget_ = 650;
   bool over_budget_ = false;
   double gap_ = 0;    // how empty (in units of b_N) the last set's interval came out
   double u_max_ = 0;  // b_N, rad/s^N
