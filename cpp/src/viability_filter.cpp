@@ -239,22 +239,25 @@ void ViabilityFilter::scaled_parts(const double* x) noexcept {
   }
 }
 
-// Moves uc onto the row w·ŷ ∈ [row_lo, row_hi] (uc = clamp(un, [lo, hi] ∩ row's interval)).
-// 0: moved, 1: the interval is empty, 2: no progress, i.e. the row is violated only by the
-// round-off of the interval formula, and counts as held.
-int ViabilityFilter::tighten(const double* w, double row_lo, double row_hi, double un, double& lo,
-                             double& hi, double& uc) noexcept {
+// [lo, hi] ∩ the interval of û on which the row w·ŷ ∈ [row_lo, row_hi] holds. False when that is
+// empty, or when the row does not depend on û (it is violated whatever û is).
+bool ViabilityFilter::narrow(const double* w, double row_lo, double row_hi, double& lo,
+                             double& hi) const noexcept {
   const double alpha = dot(w, y0_.data(), n_), beta = dot(w, gamma_.data(), n_);
-  if (!(std::abs(beta) > 0)) {
-    return 1;
-  }
+  if (!(std::abs(beta) > 0)) return false;
   double a = (row_lo - alpha) / beta, b = (row_hi - alpha) / beta;
   if (beta < 0) std::swap(a, b);
   lo = std::max(lo, a);
   hi = std::min(hi, b);
-  if (lo > hi) {
-    return 1;
-  }
+  return lo <= hi;
+}
+
+// Moves uc onto the row (uc = clamp(un, [lo, hi] ∩ the row's interval)). 0: moved, 1: the
+// interval is empty, 2: no progress, i.e. the row is violated only by the round-off of the
+// interval formula, and counts as held.
+int ViabilityFilter::tighten(const double* w, double row_lo, double row_hi, double un, double& lo,
+                             double& hi, double& uc) noexcept {
+  if (!narrow(w, row_lo, row_hi, lo, hi)) return 1;
   const double next = std::clamp(un, lo, hi);
   if (next == uc) return 2;
   uc = next;
@@ -371,16 +374,6 @@ bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool tru
   }
   const int rows = static_cast<int>(S.lo.size());
   const int count = static_cast<int>(S.nodes.size());
-  // [lo, hi] ∩ the row's interval of û; false when empty (or when the row does not depend on û).
-  auto narrow = [&](const double* w, double row_lo, double row_hi, double& lo, double& hi) {
-    const double alpha = dot(w, y0_.data(), N), beta = dot(w, gamma_.data(), N);
-    if (!(std::abs(beta) > 0)) return false;
-    double a = (row_lo - alpha) / beta, b = (row_hi - alpha) / beta;
-    if (beta < 0) std::swap(a, b);
-    lo = std::max(lo, a);
-    hi = std::min(hi, b);
-    return lo <= hi;
-  };
   for (int pass = 0; pass < 16; ++pass) {
     bool moved = false;
     auto on_row = [&](const double* w, double row_lo, double row_hi, int i) {

@@ -251,6 +251,7 @@ class ViabilityFilter {
   template <bool Flat, int N>
   bool clamp_n(int set, double lo, double hi, double u_nom, bool trusted, double& best,
                bool& touched) noexcept;
+  bool narrow(const double* w, double row_lo, double row_hi, double& lo, double& hi) const noexcept;
   int tighten(const double* w, double row_lo, double row_hi, double un, double& lo, double& hi,
               double& uc) noexcept;
   void scaled_parts(const double* x) noexcept;
