@@ -30,10 +30,7 @@ namespace detail {
 constexpr std::size_t kHugePage = std::size_t{1} << 21;
 
 void* huge_page_allocate(std::size_t bytes) {
-  if (bytes < kHugePage) {
-    void* p = ::operator new(bytes);
-    return p;
-  }
+  if (bytes < kHugePage) return ::operator new(bytes);
   const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
   void* p = std::aligned_alloc(kHugePage, rounded);
   if (!p) throw std::bad_alloc();
@@ -496,7 +493,7 @@ bool pack_walk(ViabilityTable::Set& S) {
     if (nd.b >= 0) end[id] = end[id] >= 0 && first[nd.b] == end[id] ? end[nd.b] : -1;
   }
   const std::size_t stride = 2 * n + 2;
-  std::vector<double> e(n), r(n);
+  std::vector<double> chord(n), r(n);
   for (std::size_t id = 0; id < count; ++id) {
     double* out = &S.walk[id * node_size];
     const ViabilityTable::Node& nd = S.nodes[id];
@@ -514,22 +511,21 @@ bool pack_walk(ViabilityTable::Set& S) {
     const double* w0 = &S.w[first[id] * n];
     const double* w1 = &S.w[(end[id] - 1) * n];
     double dd = 0;
-    for (int k = 0; k < n; ++k) dd += (w1[k] - w0[k]) * (w1[k] - w0[k]);
+    for (int k = 0; k < n; ++k) chord[k] = w1[k] - w0[k], dd += chord[k] * chord[k];
     if (!(dd > 0) || !std::isfinite(dd)) continue;
     double tmin = INFINITY, tmax = -INFINITY;
     std::fill(r.begin(), r.end(), 0.0);
     for (std::int64_t i = first[id]; i < end[id]; ++i) {
       const double* w = &S.w[i * n];
       double t = 0;
-      for (int k = 0; k < n; ++k) t += (w[k] - c[k]) * (w1[k] - w0[k]);
+      for (int k = 0; k < n; ++k) t += (w[k] - c[k]) * chord[k];
       t /= dd;
       tmin = std::min(tmin, t), tmax = std::max(tmax, t);
       for (int k = 0; k < n; ++k) {
-        const double dk = w1[k] - w0[k];
         // The residual's own round-off (a few ulps of the largest term) is added, so the bound
         // stays a bound.
-        const double res = std::abs(w[k] - c[k] - t * dk) +
-                           4e-16 * (std::abs(w[k]) + std::abs(c[k]) + std::abs(t * dk));
+        const double res = std::abs(w[k] - c[k] - t * chord[k]) +
+                           4e-16 * (std::abs(w[k]) + std::abs(c[k]) + std::abs(t * chord[k]));
         r[k] = std::max(r[k], res);
       }
     }
@@ -541,7 +537,7 @@ bool pack_walk(ViabilityTable::Set& S) {
     if (!(line < 0.5 * plain)) continue;
     out[3] = tmin, out[4] = tmax;
     for (int k = 0; k < n; ++k) {
-      d[k] = w1[k] - w0[k];
+      d[k] = chord[k];
       rad[k] = r[k] * (1 + 1e-14) + 1e-300;  // rounded up, as the box radius is
     }
   }
