@@ -252,8 +252,9 @@ def simulate_options(command):
         _timing_option,
         click.option("--strict/--no-strict", default=None,
                   help="RRNN, robust structure: the viability filter on the top derivative keeps "
-                       "every order of every joint inside its bound at every sample (default: on; "
-                       "the paper structure has none)."),
+                       "every order of every joint inside its bound at every sample (default: on "
+                       "when every order 1..N has a bound for every joint; the paper structure "
+                       "has none)."),
         click.option("--governor/--no-governor", default=None,
                   help="Re-time the path so the joint reference uses at most 80 % of every bound "
                        "and stops exactly at each corner (default: on for the strict RRNN, off "

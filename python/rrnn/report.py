@@ -257,6 +257,15 @@ def strict_line(m: dict) -> str:
                  (f", {infeasible} WITHOUT an admissible u" if infeasible else ""))
     elif m.get("method") == "rrnn" and m.get("structure") == "robust":
         text += "; strict mode off"
+        # Off by default when an order has no bound: say which, or the run looks filtered.
+        open_orders = [o["order"] for o in m.get("per_order", [])
+                       if 1 <= o["order"] <= (m.get("controller_orders") or 0)
+                       and not all(v is not None and math.isfinite(v)
+                                   for v in list(o["lower"]) + list(o["upper"]))]
+        if open_orders:
+            text += (f" (order{'s' if len(open_orders) > 1 else ''} "
+                     f"{', '.join(map(str, open_orders))} unbounded: the filter needs a bound "
+                     "on every order 1..N, e.g. from --limits)")
     return text
 
 

@@ -196,6 +196,20 @@ def test_summary_marks_violations(tmp_path):
     assert "BOUNDS VIOLATED at order(s) 2" in result.stdout
 
 
+def test_summary_says_why_strict_mode_is_off_by_default(tmp_path):
+    # The preset bounds orders 0..5 only, so N = 7 runs without the filter unless asked: the
+    # summary names the unbounded orders; with every order bounded it stays on.
+    result = invoke(["simulate", *QUICK, "-N", "7", "--out", str(tmp_path / "a.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert "strict mode off (orders 6, 7 unbounded: the filter needs a bound" in result.stdout
+    result = invoke(["simulate", *QUICK, "--no-strict", "--out", str(tmp_path / "b.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert "strict mode off\n" in result.stdout and "unbounded" not in result.stdout
+    result = invoke(["simulate", *QUICK, "--out", str(tmp_path / "c.mcap")])
+    assert result.exit_code == 0, result.stderr
+    assert "strict filter acted on" in result.stdout and "strict mode off" not in result.stdout
+
+
 def test_limits_yaml_and_json(tmp_path):
     yaml_file = tmp_path / "lim.yaml"
     yaml_file.write_text("orders:\n  0: 2.0\n  1: [0.2, 0.2, 0.2, 0.2, 0.3, 0.3, 0.3]\n"
