@@ -124,6 +124,9 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
     }
     state.derivatives.row(0) += o.start_offset.transpose();
   }
+  // Where the arm starts (q0 plus the start offset): the order-0 finite difference adds its
+  // displacement to this, not to q0, or an offset start reads as off by the offset.
+  const Eigen::VectorXd theta_start = state.derivatives.row(0).transpose();
   if (!(std::isfinite(o.noise_sigma) && o.noise_sigma >= 0)) {
     throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma));
   }
@@ -175,7 +178,7 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   // Finite differences: each window of length H sums its own step increments (not differences
   // of θ, and not differences of a running total, whose ulp(|θ − θ0|)/H round-off the higher
   // differences would amplify by 2^(k−1)/H^(k−1)); v holds the last N interval-mean velocities,
-  // zero before t = 0 (arm at rest). p, the displacement θ − θ0, serves order 0 only.
+  // zero before t = 0 (arm at rest). p, the displacement θ − θ(0), serves order 0 only.
   Eigen::VectorXd p = Eigen::VectorXd::Zero(n), pc = Eigen::VectorXd::Zero(n),
                   window = Eigen::VectorXd::Zero(n), wc = Eigen::VectorXd::Zero(n),
                   window_abs = Eigen::VectorXd::Zero(n);
@@ -291,7 +294,7 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
       window.setZero();
       wc.setZero();
       for (int j = 0; j < n; ++j) {
-        fd[0].add(j, o.q0(j) + p(j));
+        fd[0].add(j, theta_start(j) + p(j));
         for (int k = 1; k <= N; ++k) {
           // Backward difference of order k-1 of the interval-mean velocity, over H.
           double d = 0.0;

@@ -91,6 +91,22 @@ def test_a_tenth_of_a_radian_start_offset_converges(joint):
     assert_bounds_and_no_relay(tr)
 
 
+def test_the_finite_difference_angle_starts_where_the_arm_starts():
+    # Order 0 at spacing H samples the same angles the states hold (every H-th of them), so
+    # its per-joint max |θ| can only fall short of the states' by what the arm moves within one
+    # window. A 0.8 rad offset on joint 4 (q0 = -1.2 rad) used to read as θ − offset: 2.05 rad
+    # against the ±2 rad bound, a violation the arm never made.
+    tr = run(start_offset={4: 0.8}, duration=5.0, governor=False)
+    angle = tr.metrics["per_order"][0]
+    states = np.asarray(angle["states"]["max_abs"])
+    fd = np.asarray(angle["finite_differences"]["max_abs"])
+    window_rad = tr.metrics["per_order"][1]["upper"][0] * tr.metrics["fd_spacing_s"]
+    assert np.all(fd <= states + 1e-12), (fd, states)
+    assert np.all(fd >= states - window_rad), (fd, states)
+    assert angle["finite_differences"]["violations_total"] == 0
+    assert tr.metrics["within_bounds_finite_differences"]
+
+
 # ----------------------------------------------------------------------- noise and steps
 
 
