@@ -61,6 +61,12 @@ IkReference::IkReference(const RobotModel& model, const IkReferenceConfig& confi
   require_non_negative(config.damping, "damping mu", "m");
   require_non_negative(config.null_gain, "null_gain k_null", "1/s");
   if (n_ < 1) throw Error("IkReference: the model " + model.name() + " has no moving joint");
+  // Fewer than 3 joints give J J^T rank < 3 at every configuration, so without damping every
+  // advance() would fail at t = 0 with nothing to say why.
+  if (n_ < 3 && config.damping == 0)
+    throw Error("IkReference: the model " + model.name() + " has " + std::to_string(n_) +
+                " moving joint(s); the exact reference (damping 0) solves J J^T y = r for the "
+                "3-D tool position, which needs at least 3 joints (a position Jacobian of rank 3)");
   const std::vector<std::string>& names = model.joint_names();
   if (config.null_target.size() != 0) {
     if (config.null_target.size() != n_)

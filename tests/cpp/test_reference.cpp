@@ -566,6 +566,26 @@ TEST(IkReference, SingularJacobianWithoutDampingIsReported) {
   EXPECT_EQ(robust.advance(path, 0.0), Result::Working);
 }
 
+TEST(IkReference, AChainOfTwoJointsIsRefusedUpFrontWithoutDamping) {
+  // A planar 2R arm: J J^T is 3x3 of rank 2 everywhere, so the exact reference cannot exist.
+  const rrnn::RobotModel planar = rrnn::RobotModel::from_urdf_file(RRNN_FIXTURE_DIR "/planar2.urdf");
+  const std::string message = error_of([&] { IkReference r(planar); });
+  EXPECT_NE(message.find("has 2 moving joint(s)"), std::string::npos) << message;
+  EXPECT_NE(message.find("at least 3 joints"), std::string::npos) << message;
+  // Damped, the reference is a least-squares one and is built (and runs).
+  IkReferenceConfig damped;
+  damped.damping = 1e-3;
+  IkReference ref(planar, damped);
+  Eigen::VectorXd q0(2);
+  q0 << 0.3, 1.2;
+  ref.reset(q0);
+  rrnn::Kinematics kin(planar);
+  Eigen::Vector3d p0;
+  kin.tip_position(q0, p0);
+  const Path path = Path::line(p0, p0 + Eigen::Vector3d(0, 0.01, 0), 1.0, Timing::Smooth);
+  EXPECT_EQ(ref.advance(path, 0.0), Result::Working);
+}
+
 TEST(IkReference, ValidatesConfigAndStart) {
   const auto make = [](IkReferenceConfig c) { return [c] { IkReference r(iiwa(), c); }; };
   IkReferenceConfig c;

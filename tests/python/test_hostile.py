@@ -25,6 +25,7 @@ EXE = str(Path(sys.executable).with_name("rrnn"))
 QUICK = ["--path", "line", "--size", "0.02", "--duration", "2"]
 LONG = "n" * 300  # above NAME_MAX (255 bytes) on every Linux file system
 DEFAULT_LOG = "line-rrnn-N5.mcap"
+FIXTURE_DIR = Path(__file__).resolve().parents[1] / "fixtures"
 #: compare on a short, coarse run: every method, every figure, in a few seconds.
 FAST_COMPARE = ["compare", "--duration", "0.2", "--dt", "0.01"]
 
@@ -255,6 +256,9 @@ CASES = [
      "start_offset of joint 4 (iiwa_joint_4): the arm would start at -2.2 rad"),
     (["simulate", *QUICK, "--noise", "1e300"], "pipe", "is not a measurement"),
     (["simulate", "--dt", "10"], "pipe", "strict mode at --dt 10: viability"),
+    # --- a chain too short for the exact joint reference (its J J^T is singular everywhere)
+    (["simulate", "--urdf", str(FIXTURE_DIR / "planar2.urdf"), "--path", "line", "--size", "0.02"],
+     "pipe", "planar2 has 2 moving joint(s); the exact reference"),
     # --- logging rates no whole number of samples gives (the QUICK run samples at 1 kHz)
     (["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"], "pipe",
      "(--log-rate) 1e-300 Hz is below one logged interval"),

@@ -60,7 +60,8 @@ struct IkReferenceConfig {
 class IkReference {
  public:
   /// Throws rrnn::Error unless orders is in 1..8, dt is finite > 0, task_gain, damping and
-  /// null_gain are finite >= 0, and null_target is empty or has n finite entries.
+  /// null_gain are finite >= 0, null_target is empty or has n finite entries, and the model has
+  /// at least 3 joints unless damping > 0 (J J^T of fewer is singular everywhere).
   IkReference(const RobotModel& model, const IkReferenceConfig& config = {});
 
   /// Restarts at theta0 (n entries, rad or m, finite; else rrnn::Error). derivatives() then holds
