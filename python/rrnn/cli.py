@@ -441,11 +441,12 @@ def compare(path_name, timing, orders, dt, duration, out_dir, quiet) -> None:
         table += "\n" + "\n".join(f"- {n}" for n in notes) + "\n"
     md = Path(out_dir) / "metrics.md"
     lines = []
+    width = max(len(report.trace_label(tr)) for tr in traces)
     for tr in traces:
         m = tr.metrics
         ok = m["within_bounds_states"] and m["within_bounds_finite_differences"]
         flag = "UNSTABLE gains; " if report.is_unstable(tr) else ""
-        lines.append(f"{report.trace_label(tr):<36} max error {m['max_error_m'] * 1e3:10.4g} "
+        lines.append(f"{report.trace_label(tr):<{width}} max error {m['max_error_m'] * 1e3:10.4g} "
                      f"mm, RMS {m['rms_error_m'] * 1e3:10.4g} mm, {flag}"
                      f"{'within bounds' if ok else 'BOUNDS VIOLATED'}")
     # The figures, metrics.md and the summary: all of them, or no file new or changed.

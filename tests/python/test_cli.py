@@ -301,7 +301,10 @@ def test_compare_writes_the_figures_and_the_table(tmp_path):
                   "RRNN N=5, tuned gains, paper structure", "pseudoinverse", "RNN"):
         assert f"| {label} |" in md
     assert "UNSTABLE" in result.stdout
-    assert len([line for line in result.stdout.splitlines() if "max error" in line]) == 6
+    rows = [line for line in result.stdout.splitlines() if "max error" in line]
+    assert len(rows) == 6
+    # One column for every label, the longest ("…, paper structure") included.
+    assert len({line.index(" max error") for line in rows}) == 1, rows
 
 
 def test_compare_skips_the_paper_gains_for_other_orders(tmp_path):
