@@ -11,8 +11,8 @@ LocalCluster of 2 processes with 1 thread each.
 Usage:
     .venv/bin/python benchmarks/certify_speed.py [--cases 1000000] [--seed 0]
         [--modes 1,2,dask] [--json]
-At 10⁶ cases expect 40–80 min per mode (about 415 cases/s per core on a quiet machine, 200 under
-load; docs/certify.md); --cases 3000 takes under a minute.
+At 10⁶ cases expect 30–60 min per mode (measured on 2 cores: 54.5 min on 1 worker, 31.8 on 2,
+41.3 on Dask; docs/certify.md); --cases 3000 takes under a minute.
 """
 
 from __future__ import annotations
