@@ -59,6 +59,10 @@ def _library(option: str, fn, *args, **kwargs):
     except (rrnn.RrnnError, OSError) as exc:
         detail = getattr(exc, "strerror", None) if isinstance(exc, OSError) else None
         text = str(detail or exc).removeprefix("rrnn: ")
+        # A file's own error starts with its name, which the option already shows.
+        value = option.partition(" ")[2]
+        if value and text.startswith(value + ": "):
+            text = text[len(value) + 2:]
         _fail(f"{option}: {text}" if option else text)
 
 

@@ -223,6 +223,7 @@ def load_waypoints(path) -> np.ndarray:
 def parse_waypoints(text: str, source: str = "waypoints") -> np.ndarray:
     """The points of waypoints CSV text (see `load_waypoints`)."""
     rows = []
+    previous_line = None
     first = True
     for lineno, row in _csv_rows(text):
         cells = [c.strip() for c in row]
@@ -242,7 +243,13 @@ def parse_waypoints(text: str, source: str = "waypoints") -> np.ndarray:
                 raise InputFileError(f"{source}: line {lineno}: {c!r} is not a number")
             if not math.isfinite(x):
                 raise InputFileError(f"{source}: line {lineno}: {c!r} is not a finite number")
+        # Told here by line: the path's own message numbers points from 0, after the start.
+        if rows and numbers == rows[-1]:
+            raise InputFileError(f"{source}: line {lineno} repeats the point of line "
+                                 f"{previous_line} ({', '.join(f'{x:g}' for x in numbers)} m): "
+                                 "a waypoints path cannot have a segment of zero length")
         rows.append(numbers)
+        previous_line = lineno
     if len(rows) < 2:
         raise InputFileError(f"{source}: {len(rows)} point(s); a waypoints path needs at least 2 "
                              "(x, y, z offsets from the start tool point, m)")

@@ -383,6 +383,7 @@ def _files(tmp_path):
         "nan.csv": "0,0.1,0\n0,abc,0.1\n",
         "cols.csv": "0,0.1\n0,0.2\n",
         "ok.csv": "0,0.01,0\n0,0.01,0.01\n",
+        "dup.csv": "0,0,0\n0.05,0,0\n0.05,0,0\n",
         "a_file": "not a directory\n",
     }
     for name, text in contents.items():
@@ -422,6 +423,8 @@ BAD = [
     (["simulate", "--waypoints", "{in}/one.csv"], "1 point(s); a waypoints path needs at least 2"),
     (["simulate", "--waypoints", "{in}/nan.csv"], "line 2: 'abc' is not a number"),
     (["simulate", "--waypoints", "{in}/cols.csv"], "2 columns; expected 3"),
+    (["simulate", "--waypoints", "{in}/dup.csv"],
+     "dup.csv: line 3 repeats the point of line 2 (0.05, 0, 0 m)"),
     (["simulate", "--waypoints", "{in}/ok.csv", "--path", "circle"],
      "--waypoints needs --path waypoints"),
     (["simulate", "--out", "{out}/nowhere/run.mcap"], "nowhere' does not exist"),
@@ -462,6 +465,9 @@ def test_bad_input(tmp_path, args, message):
     assert len(lines) == 1, result.stderr
     assert message in lines[0], lines[0]
     assert lines[0].startswith(f"rrnn {args[0]}: error: ")
+    for a in args:  # a file named once, after its option, not again by its own error
+        if os.sep in a:
+            assert lines[0].count(a) <= 1, lines[0]
     assert "Traceback" not in result.output
     assert list(out.iterdir()) == []  # no partial file, nothing written
     assert sorted(p.name for p in inputs.iterdir()) == before
@@ -647,7 +653,9 @@ def test_parse_waypoints():
     assert limits_file.polyline_length(pts) == pytest.approx(0.3)
     for text, message in (("", "0 point(s)"), ("0,0,0\n0,0,inf\n", "not a finite number"),
                           ("a,b\n1,2,3\n", "the header has 2 columns"),
-                          ("1,2,3\nx,y,z\n", "line 2: 'x' is not a number")):
+                          ("1,2,3\nx,y,z\n", "line 2: 'x' is not a number"),
+                          ("x,y,z\n0,0,0\n0.05,0,0\n\n0.05,0,0\n",
+                           "line 5 repeats the point of line 3 (0.05, 0, 0 m)")):
         with pytest.raises(limits_file.InputFileError, match=None) as err:
             limits_file.parse_waypoints(text, source="w.csv")
         assert message in str(err.value)
