@@ -5,7 +5,10 @@
 // checksum, and made_from() checks the bounds and options bit for bit.
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <deque>
@@ -13,6 +16,7 @@
 #include <map>
 #include <mutex>
 #include <string>
+#include <vector>
 
 #include "rrnn/error.hpp"
 #include "rrnn/viability.hpp"
@@ -92,9 +96,59 @@ std::shared_ptr<const ViabilityTable> load_from_disk(const std::string& path, st
   if (!fs::is_regular_file(path, ec)) return nullptr;
   try {
     auto t = ViabilityTable::load(path, key);
-    return t->made_from(b, o) ? t : nullptr;
+    if (!t->made_from(b, o)) return nullptr;
+    // The modification time is the pruning's "last used": a hit counts as a use.
+    fs::last_write_time(path, fs::file_time_type::clock::now(), ec);
+    return t;
   } catch (const std::exception&) {
     return nullptr;  // damaged, truncated, foreign or unreadable: rebuilt and overwritten
+  }
+}
+
+bool starts_with(const std::string& s, const char* prefix) {
+  return s.rfind(prefix, 0) == 0;
+}
+
+// Keeps the directory's table files within viability_cache_max_bytes(): a certification run
+// meets thousands of bound sets (1 280 at 10^6 cases, 1.7 GB), and a table at h = 10 us is
+// 0.6 GB, so an unbounded cache fills a disk. Best effort, like the rest of the disk cache:
+// files another process removes or replaces meanwhile are skipped.
+void prune_disk(const std::string& dir, const std::string& keep_name) {
+  const std::uintmax_t budget = viability_cache_max_bytes();
+  struct Entry {
+    fs::file_time_type time;
+    std::uintmax_t size;
+    fs::path path;
+  };
+  std::vector<Entry> tables;
+  std::uintmax_t total = 0;
+  const auto now = fs::file_time_type::clock::now();
+  std::error_code ec;
+  fs::directory_iterator it(dir, ec), end;
+  for (; !ec && it != end; it.increment(ec)) {
+    std::error_code e;
+    if (!it->is_regular_file(e)) continue;
+    const std::string name = it->path().filename().string();
+    if (!starts_with(name, "viability-")) continue;
+    const auto time = it->last_write_time(e);
+    if (e) continue;
+    if (name.find(".bin.tmp-") != std::string::npos) {
+      if (now - time > std::chrono::hours(1)) fs::remove(it->path(), e);
+      continue;
+    }
+    if (name.size() < 4 || name.compare(name.size() - 4, 4, ".bin") != 0) continue;
+    const std::uintmax_t size = it->file_size(e);
+    if (e) continue;
+    total += size;
+    if (name != keep_name) tables.push_back({time, size, it->path()});
+  }
+  if (total <= budget) return;
+  std::sort(tables.begin(), tables.end(),
+            [](const Entry& a, const Entry& b) { return a.time < b.time; });
+  for (const Entry& t : tables) {
+    if (total <= budget) break;
+    std::error_code e;
+    if (fs::remove(t.path, e)) total -= t.size;
   }
 }
 
@@ -112,7 +166,10 @@ void store_on_disk(const ViabilityTable& t, const std::string& dir, const std::s
   try {
     t.save(temp);
     fs::rename(temp, path, ec);
-    if (!ec) return;
+    if (!ec) {
+      prune_disk(dir, fs::path(path).filename().string());
+      return;
+    }
   } catch (const std::exception&) {
     // Read-only directory, full disk, ...: the table is still used, only not cached.
   }
@@ -148,6 +205,18 @@ std::string viability_cache_file(std::uint64_t key) {
   char name[64];
   std::snprintf(name, sizeof name, "viability-%016llx.bin", static_cast<unsigned long long>(key));
   return (fs::path(dir) / name).string();
+}
+
+std::uintmax_t viability_cache_max_bytes() {
+  constexpr double kDefaultMiB = 2048;
+  double mib = kDefaultMiB;
+  if (const char* v = std::getenv("RRNN_CACHE_MAX_MB"); v && *v) {
+    char* stop = nullptr;
+    const double x = std::strtod(v, &stop);
+    // Not a number, or trailing text: the default (the cache is an optimisation, never an error).
+    if (stop != v && *stop == '\0' && std::isfinite(x) && x >= 0) mib = x;
+  }
+  return static_cast<std::uintmax_t>(std::min(mib * 1048576.0, 9.0e18));
 }
 
 void viability_forget_tables() {

@@ -17,6 +17,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <functional>
 #include <iterator>
@@ -1037,6 +1038,78 @@ TEST(ViabilityCache, UnwritableDirectoryStillGivesTheTable) {
   rrnn::viability_forget_tables();
   rrnn::viability_table(b, {}, {}, &src);
   EXPECT_EQ(src, rrnn::TableSource::Built);  // nothing could be stored
+}
+
+TEST(ViabilityCache, SizeBudgetFromTheEnvironment) {
+  {
+    EnvVar a("RRNN_CACHE_MAX_MB", nullptr);
+    EXPECT_EQ(rrnn::viability_cache_max_bytes(), std::uintmax_t(2048) << 20);
+  }
+  {
+    EnvVar a("RRNN_CACHE_MAX_MB", "0.5");
+    EXPECT_EQ(rrnn::viability_cache_max_bytes(), std::uintmax_t(1) << 19);
+  }
+  {
+    EnvVar a("RRNN_CACHE_MAX_MB", "0");
+    EXPECT_EQ(rrnn::viability_cache_max_bytes(), 0u);
+  }
+  for (const char* bad : {"-1", "lots", "12abc", "nan", "inf", ""}) {
+    EnvVar a("RRNN_CACHE_MAX_MB", bad);
+    EXPECT_EQ(rrnn::viability_cache_max_bytes(), std::uintmax_t(2048) << 20) << bad;
+  }
+}
+
+TEST(ViabilityCache, LeastRecentlyUsedFilesArePrunedToTheBudget) {
+  namespace fs = std::filesystem;
+  const std::string dir = fresh_dir("prune");
+  EnvVar on("RRNN_CACHE_DIR", dir.c_str());
+  EnvVar budget("RRNN_CACHE_MAX_MB", nullptr);  // the default: nothing pruned below
+  rrnn::viability_forget_tables();
+  rrnn::TableSource src;
+  const ViabilityBounds a = circle_bounds(3, 1e-2), b = circle_bounds(3, 2e-2),
+                        c = circle_bounds(3, 5e-3);
+  const std::string fa = rrnn::viability_cache_file(ViabilityTable::key_for(a)),
+                    fb = rrnn::viability_cache_file(ViabilityTable::key_for(b)),
+                    fc = rrnn::viability_cache_file(ViabilityTable::key_for(c));
+  rrnn::viability_table(a, {}, {}, &src);
+  rrnn::viability_table(b, {}, {}, &src);
+  ASSERT_TRUE(file_exists(fa) && file_exists(fb));
+  // A stale temporary of a killed writer, and one being written now.
+  const std::string stale = fa + ".tmp-999999-0", fresh = fb + ".tmp-999999-1";
+  write_bytes(stale, "half a table");
+  write_bytes(fresh, "half a table");
+  const auto now = fs::file_time_type::clock::now();
+  fs::last_write_time(stale, now - std::chrono::hours(2));
+  // a is older than b on disk, but a disk hit on a makes it the most recently used.
+  fs::last_write_time(fa, now - std::chrono::hours(3));
+  fs::last_write_time(fb, now - std::chrono::hours(2));
+  rrnn::viability_forget_tables();
+  rrnn::viability_table(a, {}, {}, &src);
+  ASSERT_EQ(src, rrnn::TableSource::Disk);
+  EXPECT_GT(fs::last_write_time(fa), fs::last_write_time(fb));
+  // Room for a and c exactly: storing c evicts b, the least recently used.
+  const std::string probe = dir + "-probe.bin";
+  ViabilityTable::build(c)->save(probe);
+  char budget_text[64];
+  std::snprintf(budget_text, sizeof budget_text, "%.17g",
+                static_cast<double>(fs::file_size(fa) + fs::file_size(probe)) / 1048576.0);
+  fs::remove(probe);
+  EnvVar small("RRNN_CACHE_MAX_MB", budget_text);
+  rrnn::viability_table(c, {}, {}, &src);
+  ASSERT_EQ(src, rrnn::TableSource::Built);
+  EXPECT_TRUE(file_exists(fc)) << "the table just stored is never pruned";
+  EXPECT_TRUE(file_exists(fa));
+  EXPECT_FALSE(file_exists(fb));
+  EXPECT_FALSE(file_exists(stale));
+  EXPECT_TRUE(file_exists(fresh)) << "a temporary younger than an hour may be in use";
+  // A budget of 0 keeps only the newest file.
+  EnvVar none("RRNN_CACHE_MAX_MB", "0");
+  rrnn::viability_forget_tables();
+  rrnn::viability_table(b, {}, {}, &src);
+  EXPECT_EQ(src, rrnn::TableSource::Built);
+  EXPECT_TRUE(file_exists(fb));
+  EXPECT_FALSE(file_exists(fa));
+  EXPECT_FALSE(file_exists(fc));
 }
 
 TEST(ViabilityCache, ProgressExceptionStopsTheBuildAndCachesNothing) {

@@ -294,6 +294,12 @@ std::shared_ptr<const ViabilityTable> viability_table(
 std::string viability_cache_dir();
 /// The file viability_table() uses for this key inside viability_cache_dir().
 std::string viability_cache_file(std::uint64_t key);
+/// The most the cache directory's table files may hold, in bytes: $RRNN_CACHE_MAX_MB (MiB, a
+/// finite number >= 0) if set and valid, else 2048 MiB. Read at every call. After storing a
+/// table, viability_table() deletes the least recently used table files (by modification time,
+/// which a disk hit refreshes) until the rest fit, never the one just stored, and deletes
+/// temporary files a killed writer left behind more than an hour ago.
+std::uintmax_t viability_cache_max_bytes();
 /// Forgets every table of this process (the weak map and the recently used ones); tables still
 /// referenced elsewhere stay alive there. For tests and for freeing memory.
 void viability_forget_tables();
