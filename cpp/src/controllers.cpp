@@ -69,18 +69,36 @@ GainReport joint_space_report(const Eigen::VectorXd& gains, double dt) {
 
 }  // namespace
 
-JointState Controller::initial_state(const Eigen::VectorXd& q0) const {
-  const int n = model().n_joints();
-  if (q0.size() != n) {
-    throw Error("initial state: q0 has " + std::to_string(q0.size()) + " entries, the model has " +
-                std::to_string(n) + " joints");
+namespace {
+
+void require_angles(const RobotModel& model, const Eigen::VectorXd& q, const char* what) {
+  const int n = model.n_joints();
+  if (q.size() != n) {
+    throw Error(std::string("initial state: ") + what + " has " + std::to_string(q.size()) +
+                " entries, the model has " + std::to_string(n) + " joints");
   }
   for (int j = 0; j < n; ++j) {
-    if (!std::isfinite(q0(j))) {
-      throw Error("initial state: q0 of joint " + std::to_string(j + 1) + " (" +
-                  model().joint_names()[j] + ") is not finite");
+    if (!std::isfinite(q(j))) {
+      throw Error(std::string("initial state: ") + what + " of joint " + std::to_string(j + 1) +
+                  " (" + model.joint_names()[j] + ") is not finite");
     }
   }
+}
+
+}  // namespace
+
+JointState Controller::initial_state(const Eigen::VectorXd& q0,
+                                     const Eigen::VectorXd& start) const {
+  // The base's own q0 state (not the virtual one): an override of both calls this.
+  JointState s = Controller::initial_state(q0);
+  require_angles(model(), start, "start");
+  s.derivatives.row(0) = start.transpose();
+  return s;
+}
+
+JointState Controller::initial_state(const Eigen::VectorXd& q0) const {
+  const int n = model().n_joints();
+  require_angles(model(), q0, "q0");
   JointState s;
   s.derivatives = Eigen::MatrixXd::Zero(orders() + 1, n);
   s.derivatives.row(0) = q0.transpose();

@@ -116,13 +116,24 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   o.limits.validate(n, N, model.joint_names());
   const long fd_every = fd_steps(o.fd_spacing, dt);
   const double H = fd_every * dt;
-  JointState state = controller.initial_state(o.q0);
-  if (o.start_offset.size() != 0) {
-    if (o.start_offset.size() != n || !o.start_offset.allFinite()) {
-      throw Error("simulate: start_offset must have one finite angle per joint (" +
-                  std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()));
+  if (o.start_offset.size() != 0 &&
+      (o.start_offset.size() != n || !o.start_offset.allFinite())) {
+    throw Error("simulate: start_offset must have one finite angle per joint (" +
+                std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()));
+  }
+  JointState state;
+  if (o.start_offset.size() == 0) {
+    state = controller.initial_state(o.q0);
+  } else {
+    // Checked as a start (the strict filter's viable set), not added after the check.
+    const Eigen::VectorXd start = o.q0 + o.start_offset;
+    try {
+      state = controller.initial_state(o.q0, start);
+    } catch (const Error& e) {
+      const std::string inner = e.what();
+      const std::size_t skip = inner.rfind("rrnn: ", 0) == 0 ? 6 : 0;
+      throw Error("simulate: the start q0 + start_offset: " + inner.substr(skip));
     }
-    state.derivatives.row(0) += o.start_offset.transpose();
   }
   // Where the arm starts (q0 plus the start offset): the order-0 finite difference adds its
   // displacement to this, not to q0, or an offset start reads as off by the offset.

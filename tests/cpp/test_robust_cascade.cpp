@@ -95,6 +95,40 @@ TEST(RobustCascade, StrictModeHoldsEveryOrderOfAnInfeasibleReference) {
   }
 }
 
+// A start off the path: the reference starts at q0, the state (and the filters) at the start,
+// which strict mode checks against its viable set; the simulator's start_offset goes the same way.
+TEST(RobustCascade, AStartOffThePathIsCheckedAgainstTheViableSet) {
+  rrnn::RrnnConfig c = robust(5);
+  c.strict = true;  // box_limits: ±2 rad on every angle
+  auto ctl = rrnn::make_rrnn(iiwa(), c);
+  Eigen::VectorXd start = theta0();
+  start(3) += 0.3;
+  const rrnn::JointState s = ctl->initial_state(theta0(), start);
+  EXPECT_EQ(s.derivatives.row(0).transpose(), start);
+  EXPECT_TRUE((s.derivatives.bottomRows(5).array() == 0).all());
+  const auto& rc = dynamic_cast<const rrnn::RobustCascade<5>&>(*ctl);
+  EXPECT_EQ(rc.reference().theta(), theta0());
+  start(3) = -2.05;  // outside the angle bound of joint 4, inside the model's ±2.0944 rad
+  EXPECT_THAT(error_of([&] { ctl->initial_state(theta0(), start); }),
+              testing::HasSubstr("joint 4 order 0 (angle) value -2.05 rad is outside its bounds "
+                                 "[-2, 2] rad"));
+  rrnn::SimulationOptions o;
+  o.q0 = theta0();
+  o.start_offset = start - theta0();
+  o.limits = c.limits;
+  const rrnn::Path path = rrnn::Path::circle(tip_at(theta0()), 0.15, 30.0, rrnn::Timing::Smooth);
+  EXPECT_THAT(error_of([&] { rrnn::simulate(*ctl, path, o); }),
+              testing::HasSubstr("simulate: the start q0 + start_offset: viability: joint 4 "
+                                 "order 0 (angle) value -2.05 rad"));
+  // Not strict, the same start runs (and the metrics show the bound broken at the start).
+  c.strict = false;
+  auto loose = rrnn::make_rrnn(iiwa(), c);
+  o.duration = 0.1;
+  const rrnn::Trace tr = rrnn::simulate(*loose, path, o);
+  ASSERT_EQ(tr.result, rrnn::Result::Finished) << tr.message;
+  EXPECT_GT(tr.metrics.states[0].violations.sum(), 0);
+}
+
 TEST(RobustCascade, StepWithoutHigherDerivativesIsInvalidInput) {
   auto ctl = rrnn::make_rrnn(iiwa(), robust(3));
   rrnn::JointState s = ctl->initial_state(theta0());

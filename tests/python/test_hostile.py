@@ -255,6 +255,10 @@ CASES = [
     (["simulate", *QUICK, "--start-offset", "4=-1"], "pipe",
      "start_offset of joint 4 (iiwa_joint_4): the arm would start at -2.2 rad"),
     (["simulate", *QUICK, "--noise", "1e300"], "pipe", "is not a measurement"),
+    # inside the model's limits (±2.0944 rad) but outside the ±2 rad bound strict mode holds
+    (["simulate", *QUICK, "--start-offset", "4=-0.85"], "pipe",
+     "the start q0 + start_offset: viability: joint 4 order 0 (angle) value -2.05 rad is "
+     "outside its bounds [-2, 2] rad"),
     (["simulate", "--dt", "10"], "pipe", "strict mode at --dt 10: viability"),
     # --- a chain too short for the exact joint reference (its J J^T is singular everywhere)
     (["simulate", "--urdf", str(FIXTURE_DIR / "planar2.urdf"), "--path", "line", "--size", "0.02"],

@@ -103,6 +103,12 @@ class Controller {
   /// At rest at q0 (rad): every derivative of order ≥ 1 zero. Throws rrnn::Error on a size
   /// mismatch or a non-finite entry.
   virtual JointState initial_state(const Eigen::VectorXd& q0) const;
+  /// At rest at `start` (rad) while the path starts at q0 (rad): a start off the path, which the
+  /// loop then absorbs. Controllers that keep a joint reference (the robust RRNN) start it at q0.
+  /// Throws as initial_state(q0) does, for either argument; the strict RRNN also when `start`
+  /// lies outside its viable set (naming the joint, the order, the value and the bound). A
+  /// controller that overrides one of the two overrides both.
+  virtual JointState initial_state(const Eigen::VectorXd& q0, const Eigen::VectorXd& start) const;
   /// An output of the right size for `step`.
   StepOutput make_output() const;
   /// One control period: reads the state at time t, writes the state at t + dt and what the step

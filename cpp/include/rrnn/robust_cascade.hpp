@@ -64,7 +64,11 @@ class RobustCascade final : public Controller {
 
   /// Also restarts the joint reference at q0: θ_d(0) = q0, so a start on the path has no error.
   JointState initial_state(const Eigen::VectorXd& q0) const override {
-    JointState s = Controller::initial_state(q0);
+    return initial_state(q0, q0);
+  }
+  /// The reference restarts at q0 and the filters at `start`, which must be viable.
+  JointState initial_state(const Eigen::VectorXd& q0, const Eigen::VectorXd& start) const override {
+    JointState s = Controller::initial_state(q0, start);
     reference_.reset(q0);
     for (int j = 0; j < static_cast<int>(filters_.size()); ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
