@@ -284,7 +284,8 @@ void bind_control(py::module_& m) {
           py::arg("start"), py::arg("end"), py::arg("duration"), py::arg("timing") = "smooth")
       .def_static(
           "waypoints",
-          [](const Eigen::MatrixXd& points, double duration, const std::string& timing) {
+          [](const Eigen::MatrixXd& points, double duration, const std::string& timing,
+             double blend) {
             if (points.cols() != 3) {
               throw Error("waypoints must have shape (m, 3) (m), got (" +
                           std::to_string(points.rows()) + ", " + std::to_string(points.cols()) +
@@ -292,9 +293,10 @@ void bind_control(py::module_& m) {
             }
             std::vector<Eigen::Vector3d> p;
             for (int i = 0; i < points.rows(); ++i) p.push_back(points.row(i).transpose());
-            return Path::waypoints(p, duration, timing_from_string(timing));
+            return Path::waypoints(p, duration, timing_from_string(timing), blend);
           },
-          py::arg("points"), py::arg("duration"), py::arg("timing") = "smooth")
+          py::arg("points"), py::arg("duration"), py::arg("timing") = "smooth",
+          py::arg("blend") = 0.0)
       .def("sample",
            [](const Path& p, double t) {
              Eigen::Vector3d r, v;
@@ -327,6 +329,16 @@ void bind_control(py::module_& m) {
            py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
            "The TaskReference at t (s): r_d^(0..order) at t and at t + dt (s).")
       .def_property_readonly("duration", &Path::duration)
+      .def_property_readonly_static(
+          "default_blend", [](const py::object&) { return Path::kDefaultBlend; },
+          "m: the corner tolerance of a waypoints path where none is chosen")
+      .def_property_readonly("blend", &Path::blend,
+                             "m: the corner tolerance (0: exact stops at every waypoint)")
+      .def_property_readonly("blended_corners", &Path::blended_corners,
+                             "waypoints rounded instead of stopped at")
+      .def_property_readonly("blend_deviation", &Path::blend_deviation,
+                             "m: largest distance of the rounded path from the polyline, "
+                             "measured when built (<= blend)")
       .def_property_readonly("rest_times", &Path::rest_times,
                              "s: times at rest (0, corners or waypoints, the end)")
       .def("distance_to", [](const Path& p, const Eigen::VectorXd& point) {
@@ -442,7 +454,8 @@ void bind_control(py::module_& m) {
                   Callable::Static);
   guard_arguments(path, "line", "start and end (3,) m, duration (s), timing name",
                   Callable::Static);
-  guard_arguments(path, "waypoints", "points (m, 3) in m, duration (s), timing name",
+  guard_arguments(path, "waypoints",
+                  "points (m, 3) in m, duration (s), timing name, blend (m)",
                   Callable::Static);
   guard_arguments(m, "simulate", "a Controller, a Path and SimulationOptions",
                   Callable::Function);

@@ -15,7 +15,9 @@ void bind_governor(py::module_& m) {
                        "of every bound, stopping exactly at each rest point (docs/method.md §12).")
       .def(py::init([](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
                        const Limits& limits, int orders, double dt, double share, double min_box,
-                       int check_samples, double ik_gain, bool viable, double max_speed) {
+                       int check_samples, double ik_gain, bool viable, double max_speed,
+                       double min_singular_value, double max_ik_error, double max_plan_ratio,
+                       double max_plan_extra) {
              GovernorConfig c;
              c.share = share;
              c.min_box = min_box;
@@ -23,6 +25,10 @@ void bind_governor(py::module_& m) {
              c.ik_gain = ik_gain;
              c.viable = viable;
              c.max_speed = max_speed;
+             c.min_singular_value = min_singular_value;
+             c.max_ik_error = max_ik_error;
+             c.max_plan_ratio = max_plan_ratio;
+             c.max_plan_extra = max_plan_extra;
              // rrnn.Robot wraps the compiled robot as `_core`; either will do.
              const auto model =
                  shared_model_of(py::hasattr(robot, "_core") ? robot.attr("_core") : robot);
@@ -35,7 +41,11 @@ void bind_governor(py::module_& m) {
            py::arg("check_samples") = GovernorConfig{}.check_samples,
            py::arg("ik_gain") = GovernorConfig{}.ik_gain,
            py::arg("viable") = GovernorConfig{}.viable,
-           py::arg("max_speed") = GovernorConfig{}.max_speed)
+           py::arg("max_speed") = GovernorConfig{}.max_speed,
+           py::arg("min_singular_value") = GovernorConfig{}.min_singular_value,
+           py::arg("max_ik_error") = GovernorConfig{}.max_ik_error,
+           py::arg("max_plan_ratio") = GovernorConfig{}.max_plan_ratio,
+           py::arg("max_plan_extra") = GovernorConfig{}.max_plan_extra)
       .def_property_readonly("identity", &Governor::identity)
       .def_property_readonly("end_time", &Governor::end_time)
       .def_property_readonly("end_lag", &Governor::end_lag)

@@ -6,10 +6,15 @@
 #include <random>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
+#include <kdl/chain.hpp>
+
 #include "format.hpp"
+#include "rrnn/kinematics.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/reference.hpp"
 #include "rrnn/simulator.hpp"
+#include "rrnn/taylor.hpp"
 #include "rrnn/viability.hpp"
 
 namespace rrnn {
@@ -70,27 +75,25 @@ struct Profile {
   }
 };
 
+/// "rad" or "m": the unit of joint j's position (revolute or prismatic) in messages.
+const char* position_unit(const RobotModel& model, int j) {
+  int moving = 0;
+  for (const KDL::Segment& segment : model.chain().segments) {
+    const KDL::Joint::JointType type = segment.getJoint().getType();
+    if (type == KDL::Joint::None) continue;
+    if (moving++ == j) {
+      return (type == KDL::Joint::TransAxis || type == KDL::Joint::TransX ||
+              type == KDL::Joint::TransY || type == KDL::Joint::TransZ)
+                 ? "m"
+                 : "rad";
+    }
+  }
+  return "rad";
+}
+
 /// Margin of the viability check: the reference's derivatives, scaled up by this, must still
 /// lie in a viable set, so that the tracking state (within ~1e-9 of it) leaves the filter idle.
 constexpr double kViableMargin = 1.02;
-
-/// Partial Bell polynomials B_{k,l}(s', s'', …), k, l = 0..N, from x[k] = s^(k), by
-/// B_{k,l} = Σ_m C(k−1, m−1) x_m B_{k−m,l−1}.
-void bell_table(const double* x, int N, double bell[kMaxK + 2][kMaxK + 2]) {
-  for (int k = 0; k <= N; ++k)
-    for (int l = 0; l <= N; ++l) bell[k][l] = 0;
-  bell[0][0] = 1;
-  for (int k = 1; k <= N; ++k) {
-    for (int l = 1; l <= k; ++l) {
-      double sum = 0, binom = 1;  // C(k−1, m−1)
-      for (int m = 1; m <= k - l + 1; ++m) {
-        sum += binom * x[m] * bell[k - m][l - 1];
-        binom = binom * (k - m) / m;
-      }
-      bell[k][l] = sum;
-    }
-  }
-}
 
 /// θ_d^(k) of joint j at a sample: Σ_l θ_p^(l)(s) B_{k,l} (Faà di Bruno), k ≥ 1.
 double composed(const Profile& prof, long i, int j, int k, double bell[kMaxK + 2][kMaxK + 2]) {
@@ -110,7 +113,7 @@ double check_samples(const Profile& prof, const std::vector<double>& sd, int cou
   double x[kMaxK + 1];
   for (int i = 0; i < count; ++i) {
     const double* sk = &sd[static_cast<std::size_t>(i) * (N + 1)];  // sk[k] = s^(k)
-    bell_table(sk, N, bell);
+    taylor::partial_bell(sk, N, bell);
     const long at = prof.index(sk[0], first, last);
     for (int j = 0; j < prof.n; ++j) {
       for (int k = 1; k <= N; ++k) {
@@ -137,7 +140,9 @@ std::string GovernorConfig::to_string() const {
   out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
       << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain)
       << " 1/s, viable=" << (viable ? "true" : "false") << ", max_speed=" << fmt(max_speed)
-      << ")";
+      << ", min_singular_value=" << fmt(min_singular_value) << " m, max_ik_error="
+      << fmt(max_ik_error) << " m, max_plan_ratio=" << fmt(max_plan_ratio)
+      << ", max_plan_extra=" << fmt(max_plan_extra) << " s)";
   return out.str();
 }
 
@@ -459,6 +464,22 @@ Governor::Governor(const RobotModel& model, const Path& path, const Eigen::Vecto
   if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
     throw Error("governor: ik_gain must be finite and >= 0 1/s, got " + fmt(config.ik_gain));
   }
+  if (!(std::isfinite(config.min_singular_value) && config.min_singular_value > 0)) {
+    throw Error("governor: min_singular_value must be finite and > 0 m, got " +
+                fmt(config.min_singular_value));
+  }
+  if (!(std::isfinite(config.max_ik_error) && config.max_ik_error > 0)) {
+    throw Error("governor: max_ik_error must be finite and > 0 m, got " +
+                fmt(config.max_ik_error));
+  }
+  if (!(std::isfinite(config.max_plan_ratio) && config.max_plan_ratio >= 1)) {
+    throw Error("governor: max_plan_ratio must be finite and >= 1, got " +
+                fmt(config.max_plan_ratio));
+  }
+  if (!(std::isfinite(config.max_plan_extra) && config.max_plan_extra >= 0)) {
+    throw Error("governor: max_plan_extra must be finite and >= 0 s, got " +
+                fmt(config.max_plan_extra));
+  }
   limits.validate(model.n_joints(), orders, model.joint_names());
   plan(model, q0, limits);
 }
@@ -488,14 +509,55 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   prof.samples = static_cast<long>(std::floor(T / dt_ + 1e-9)) + 1;
   prof.values.resize(static_cast<std::size_t>(prof.samples) * prof.stride());
   Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(N, n);
+  // One line that says where on the path and why: the run is refused before it starts.
+  const auto refuse = [this](double t, const std::string& why) {
+    Eigen::Vector3d r, v;
+    path_.sample(t, r, v);
+    throw Error("governor: the path cannot be followed at path time t = " + fmt(t) +
+                " s (tool at (" + fmt(r.x()) + ", " + fmt(r.y()) + ", " + fmt(r.z()) +
+                ") m): " + why);
+  };
+  Kinematics kinematics(model);
+  Eigen::Vector3d tip;
+  Matrix3Xd jacobian(3, n);
+  const std::vector<std::string>& names = model.joint_names();
   for (long i = 0; i < prof.samples; ++i) {
     const double t = i * dt_;
     const Result r = reference.advance(path_, t);
     if (is_error(r)) {
-      throw Error("governor: the joint reference along " + path_.to_string() + " failed at t = " +
-                  fmt(t) + " s: " + rrnn::to_string(r) + " (a singular configuration on the path?)");
+      refuse(t, "the joint reference is not finite (" + std::string(rrnn::to_string(r)) +
+                    "): the path runs through a singular configuration");
+    }
+    const double ik_error = reference.task_error().norm();
+    if (!(ik_error <= config_.max_ik_error)) {
+      refuse(t, "the joint reference is " + fmt(ik_error) + " m off the path (at most " +
+                    fmt(config_.max_ik_error) +
+                    " m): a stretch the arm cannot reach or follow (out of reach, or singular)");
     }
     const Eigen::MatrixXd& d = reference.derivatives();
+    for (int j = 0; j < n; ++j) {
+      const double angle = d(0, j);
+      if (!(angle >= limits.lower[0](j) && angle <= limits.upper[0](j))) {
+        const bool low = !(angle >= limits.lower[0](j));
+        refuse(t, "joint " + std::to_string(j + 1) + " (" + names[static_cast<std::size_t>(j)] +
+                      ")'s reference reaches " + fmt(angle) + " " + position_unit(model, j) +
+                      ", beyond its angle bound " +
+                      fmt(low ? limits.lower[0](j) : limits.upper[0](j)) + " " +
+                      position_unit(model, j));
+      }
+    }
+    if (i % 10 == 0) {
+      kinematics.position_jacobian(d.row(0).transpose(), tip, jacobian);
+      const Eigen::Matrix3d gram = jacobian * jacobian.transpose();
+      const double sigma_min =
+          std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(
+                                      gram, Eigen::EigenvaluesOnly).eigenvalues()(0)));
+      if (!(sigma_min >= config_.min_singular_value)) {
+        refuse(t, "the position Jacobian's smallest singular value falls to " + fmt(sigma_min) +
+                      " m/rad (at least " + fmt(config_.min_singular_value) +
+                      " m/rad): too near a singular configuration");
+      }
+    }
     double* row = prof.values.data() + static_cast<std::size_t>(i) * prof.stride();
     for (int k = 0; k <= N; ++k) {
       for (int j = 0; j < n; ++j) {
@@ -526,12 +588,16 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   // slowing down would only stretch the run, so the sets are left to the filter.
   if (!prof.tables.empty()) {
     double x[kMaxK + 1] = {0};
-    for (long i = 0; i < prof.samples && !prof.tables.empty(); i += 10) {
+    for (long i = 0; i < prof.samples; ++i) {
       for (int j = 0; j < n; ++j) {
         x[0] = prof.row(i, 0)[j];
         if (!prof.tables[j]->contains(x)) {
-          prof.tables.clear();
-          break;
+          refuse(i * dt_, "joint " + std::to_string(j + 1) + " (" +
+                              names[static_cast<std::size_t>(j)] + ")'s reference reaches " +
+                              fmt(x[0]) + " " + position_unit(model, j) +
+                              ", outside the strict filter's viable set even at rest (angle "
+                              "bound " + fmt(limits.lower[0](j)) + " .. " +
+                              fmt(limits.upper[0](j)) + " " + position_unit(model, j) + ")");
         }
       }
     }
@@ -747,6 +813,33 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     down_.push_back(std::move(rd));
   }
   end_time_ = t_wall;
+  if (end_time_ > config_.max_plan_ratio * T && end_time_ > T + config_.max_plan_extra) {
+    // Name the slowest stretch: that is where the bounds (or the viable sets) bind.
+    double slowest = std::numeric_limits<double>::infinity(), from = 0, to = T;
+    for (const GovernorPiece& piece : pieces_) {
+      if (piece.speed < slowest) {
+        slowest = piece.speed;
+        from = piece.s_begin;
+        to = piece.s_end;
+      }
+      for (const GovernorSlowdown& z : piece.slowdowns) {
+        if (z.speed < slowest) {
+          slowest = z.speed;
+          from = z.s_begin;
+          to = z.s_end;
+        }
+      }
+    }
+    Eigen::Vector3d r, v;
+    path_.sample(from, r, v);
+    throw Error("governor: the plan would take " + fmt(end_time_) + " s, more than " +
+                fmt(config_.max_plan_ratio) + " x the path's " + fmt(T) + " s (and " +
+                fmt(config_.max_plan_extra) + " s beyond it): the path cannot be followed within the bounds at a useful speed; slowest "
+                "from path time " + fmt(from) + " to " + fmt(to) + " s (tool at (" + fmt(r.x()) +
+                ", " + fmt(r.y()) + ", " + fmt(r.z()) + ") m), at " + fmt(slowest) +
+                " x its own speed (give the path more time, or check it for a near-singular or "
+                "near-bound stretch)");
+  }
 }
 
 void Governor::progress(double t, int K, double* out) const noexcept {

@@ -12,6 +12,8 @@
 #include "rrnn/error.hpp"
 #include "rrnn/taylor.hpp"
 
+#include <Eigen/Geometry>
+
 namespace rrnn {
 namespace {
 
@@ -192,6 +194,14 @@ void derivatives_in_range(Timing timing, double tau, int order, double* d) noexc
   for (int k = 2; k <= order; ++k) d[k] = 0.0;  // unreachable for valid enum values
 }
 
+/// ∫_0^y S(v) dv (S the degree-11 smoothstep) for y in [0, 1/2], where the factored monomial
+/// form has no cancellation: the corner rounding's offset from the polyline, per unit window.
+double smooth_integral(double y) noexcept {
+  const double y2 = y * y;
+  const double y7 = y2 * y2 * y2 * y;
+  return y7 * (66.0 + y * (-247.5 + y * (385.0 + y * (-308.0 + y * (126.0 - 21.0 * y)))));
+}
+
 }  // namespace
 
 Timing timing_from_string(const std::string& name) {
@@ -300,7 +310,7 @@ Path Path::line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double
 }
 
 Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
-                     Timing timing) {
+                     Timing timing, double blend_m) {
   constexpr const char* kWhere = "path waypoints";
   if (points.size() < 2) {
     throw Error(std::string(kWhere) + ": need at least 2 points, got " +
@@ -310,6 +320,10 @@ Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration
     check_finite(kWhere, ("point " + std::to_string(i)).c_str(), points[i]);
   }
   check_positive(kWhere, "duration", duration_s, "s");
+  if (!(std::isfinite(blend_m) && blend_m >= 0.0)) {
+    throw Error(std::string(kWhere) + ": blend (the corner tolerance) must be finite and >= 0 m, "
+                "got " + fmt(blend_m) + " m");
+  }
   const std::size_t n = points.size() - 1;
   std::vector<double> cumulative(n + 1, 0.0);  // arc length up to point i, m
   for (std::size_t i = 0; i < n; ++i) {
@@ -342,7 +356,241 @@ Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration
     path.segments_.push_back(
         {points[i], points[i + 1], points[i + 1] - points[i], boundary[i], 1.0 / safe_span});
   }
+  path.blend_ = blend_m;
+  if (blend_m > 0.0 && n >= 2) path.round_corners(cumulative);
   return path;
+}
+
+namespace {
+
+/// Douglas–Peucker: the indices first..last of `points` to keep so that every dropped point lies
+/// within `tolerance` (m) of the chord between the kept points around it.
+std::vector<std::size_t> simplify(const std::vector<Eigen::Vector3d>& points, std::size_t first,
+                                  std::size_t last, double tolerance) {
+  std::vector<char> keep(last - first + 1, 0);
+  keep.front() = keep.back() = 1;
+  std::vector<std::pair<std::size_t, std::size_t>> stack{{first, last}};
+  while (!stack.empty()) {
+    const auto [i, j] = stack.back();
+    stack.pop_back();
+    const Eigen::Vector3d chord = points[j] - points[i];
+    const double length2 = chord.squaredNorm();
+    double worst = -1.0;
+    std::size_t at = i;
+    for (std::size_t k = i + 1; k < j; ++k) {
+      // A closed polyline's chord has zero length: the distance is then to its end point.
+      const double s = length2 > 0.0
+                           ? std::clamp((points[k] - points[i]).dot(chord) / length2, 0.0, 1.0)
+                           : 0.0;
+      const double d = (points[k] - (points[i] + s * chord)).norm();
+      if (d > worst) {
+        worst = d;
+        at = k;
+      }
+    }
+    if (worst > tolerance) {
+      keep[at - first] = 1;
+      stack.push_back({i, at});
+      stack.push_back({at, j});
+    }
+  }
+  std::vector<std::size_t> kept;
+  for (std::size_t k = first; k <= last; ++k) {
+    if (keep[k - first]) kept.push_back(k);
+  }
+  return kept;
+}
+
+}  // namespace
+
+void Path::round_corners(const std::vector<double>& cumulative) {
+  const std::size_t n = segments_.size();
+  // Half the tolerance thins the polyline first: a dense or noisy one keeps only the points that
+  // shape it, so that its turns are the path's own (not its sampling noise's), the corner
+  // windows can be wide and the path's high derivatives small. The rounding gets what the
+  // measured deviation leaves.
+  const std::vector<std::size_t> kept = simplify(vertices_, 0, n, 0.5 * blend_);
+  std::vector<Eigen::Vector3d> direction(kept.size() - 1);
+  for (std::size_t i = 0; i + 1 < kept.size(); ++i) {
+    direction[i] = (vertices_[kept[i + 1]] - vertices_[kept[i]]).normalized();
+  }
+  // Pieces end at the ends and at every corner of the thinned polyline sharper than
+  // kMaxBlendTurn between sides longer than kMinStopSide tolerances (a sharp turn between
+  // short sides is a feature of the tolerance's own size, noise included: it is rounded).
+  std::vector<std::size_t> stops{0};  // indices into kept
+  for (std::size_t i = 1; i + 1 < kept.size(); ++i) {
+    const double turn = std::acos(std::clamp(direction[i - 1].dot(direction[i]), -1.0, 1.0));
+    const double side = std::min((vertices_[kept[i]] - vertices_[kept[i - 1]]).norm(),
+                                 (vertices_[kept[i + 1]] - vertices_[kept[i]]).norm());
+    if (turn > kMaxBlendTurn && side > kMinStopSide * blend_) stops.push_back(i);
+  }
+  stops.push_back(kept.size() - 1);
+  if (kept.size() == n + 1 && stops.size() == n + 1) return;  // nothing to round: exact stops
+  source_lambda_ = cumulative;
+  for (std::size_t k = 0; k < kept.size(); ++k) {
+    geo_points_.push_back(vertices_[kept[k]]);
+    geo_source_.push_back(kept[k]);
+  }
+  for (std::size_t p = 0; p + 1 < stops.size(); ++p) {
+    Piece piece;
+    piece.first = stops[p];
+    piece.last = stops[p + 1];
+    pieces_.push_back(piece);
+  }
+  const std::size_t m = geo_points_.size() - 1;
+  geo_lambda_.assign(m + 1, 0.0);
+  geo_direction_.resize(m);
+  for (std::size_t i = 0; i < m; ++i) {
+    const Eigen::Vector3d delta = geo_points_[i + 1] - geo_points_[i];
+    geo_lambda_[i + 1] = geo_lambda_[i] + delta.norm();
+    geo_direction_[i] = delta / delta.norm();
+  }
+  const double total = geo_lambda_[m];
+  const double half_integral = smooth_integral(0.5);
+  for (std::size_t p = 0; p < pieces_.size(); ++p) {
+    Piece& piece = pieces_[p];
+    piece.lambda_begin = geo_lambda_[piece.first];
+    piece.length = geo_lambda_[piece.last] - piece.lambda_begin;
+    piece.t_begin = p == 0 ? 0.0 : duration_ * (piece.lambda_begin / total);
+    const double t_end =
+        p + 1 == pieces_.size() ? duration_ : duration_ * (geo_lambda_[piece.last] / total);
+    piece.inv_duration = 1.0 / std::max(t_end - piece.t_begin, std::numeric_limits<double>::min());
+    // An isolated corner turning by φ in a window w lies w I(1/2) sin φ off the polyline: start
+    // from the window that puts the sharpest corner at the tolerance, then shrink while the
+    // measured deviation from the given polyline (overlapping windows add up) exceeds it.
+    double sharpest = 0.0;
+    const std::size_t first_corner = corners_.size();
+    for (std::size_t i = piece.first + 1; i < piece.last; ++i) {
+      sharpest = std::max(sharpest, geo_direction_[i - 1].cross(geo_direction_[i]).norm());
+      corners_.push_back({geo_lambda_[i], geo_direction_[i] - geo_direction_[i - 1], 0.0});
+    }
+    if (corners_.size() == first_corner) continue;
+    double width = std::min(blend_ / (half_integral * std::max(sharpest, 1e-12)), piece.length);
+    double deviation = 0.0;
+    for (int attempt = 0; attempt < 60; ++attempt) {
+      for (std::size_t c = first_corner; c < corners_.size(); ++c) {
+        const double from_ends =
+            2.0 * std::min(corners_[c].lambda - piece.lambda_begin,
+                           piece.lambda_begin + piece.length - corners_[c].lambda);
+        corners_[c].width = std::min(width, from_ends);
+      }
+      max_width_ = 0.0;
+      for (const Corner& c : corners_) max_width_ = std::max(max_width_, c.width);
+      deviation = piece_deviation(piece, first_corner);
+      if (deviation <= 0.95 * blend_) break;
+      width *= std::clamp(0.9 * blend_ / deviation, 0.5, 0.9);
+    }
+    if (!(deviation <= blend_)) {
+      throw Error("path waypoints: could not round the corners between point " +
+                  std::to_string(geo_source_[piece.first]) + " and point " +
+                  std::to_string(geo_source_[piece.last]) + " within blend " + fmt(blend_) +
+                  " m (deviation " + fmt(deviation) + " m)");
+    }
+    blend_deviation_ = std::max(blend_deviation_, deviation);
+  }
+}
+
+double Path::piece_deviation(const Piece& piece, std::size_t first_corner) const {
+  double worst = 0.0;
+  Eigen::Vector3d g[1];
+  const double reach = max_width_ + blend_;
+  const auto check = [&](double lambda) {
+    lambda = std::clamp(lambda, piece.lambda_begin, piece.lambda_begin + piece.length);
+    blended_geometry(piece, lambda, 0, g);
+    // The given polyline around the thinned segment λ lies on: an upper bound on the distance
+    // to all of it.
+    const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
+    std::size_t a = after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
+    a = std::clamp(a, piece.first, piece.last - 1);
+    const double from = source_lambda_[geo_source_[a]] - reach;
+    const double to = source_lambda_[geo_source_[a + 1]] + reach;
+    const auto lo = std::upper_bound(source_lambda_.begin(), source_lambda_.end(), from);
+    std::size_t k = lo == source_lambda_.begin() ? 0 : static_cast<std::size_t>(lo - source_lambda_.begin()) - 1;
+    double best = std::numeric_limits<double>::infinity();
+    for (; k < segments_.size() && source_lambda_[k] <= to; ++k) {
+      const Segment& seg = segments_[k];
+      const double s =
+          std::clamp((g[0] - seg.from).dot(seg.delta) / seg.delta.squaredNorm(), 0.0, 1.0);
+      best = std::min(best, (g[0] - ((1.0 - s) * seg.from + s * seg.to)).norm());
+    }
+    worst = std::max(worst, best);
+  };
+  for (std::size_t c = first_corner; c < corners_.size(); ++c) {
+    if (corners_[c].lambda > piece.lambda_begin + piece.length) break;
+    for (int q = -8; q <= 8; ++q) check(corners_[c].lambda + 0.0625 * q * corners_[c].width);
+  }
+  for (std::size_t i = piece.first; i < piece.last; ++i) {
+    // The dropped points themselves, at their share of the thinned segment.
+    for (std::size_t k = geo_source_[i] + 1; k < geo_source_[i + 1]; ++k) {
+      const double share = (source_lambda_[k] - source_lambda_[geo_source_[i]]) /
+                           (source_lambda_[geo_source_[i + 1]] - source_lambda_[geo_source_[i]]);
+      check(geo_lambda_[i] + share * (geo_lambda_[i + 1] - geo_lambda_[i]));
+    }
+    check(0.5 * (geo_lambda_[i] + geo_lambda_[i + 1]));
+  }
+  return worst;
+}
+
+void Path::blended_geometry(const Piece& piece, double lambda, int order,
+                            Eigen::Vector3d* g) const noexcept {
+  const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
+  std::size_t a = after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
+  a = std::clamp(a, piece.first, piece.last - 1);
+  g[0] = geo_points_[a] + geo_direction_[a] * (lambda - geo_lambda_[a]);
+  if (order >= 1) g[1] = geo_direction_[a];
+  for (int l = 2; l <= order; ++l) g[l].setZero();
+  const auto first = std::lower_bound(
+      corners_.begin(), corners_.end(), lambda - 0.5 * max_width_,
+      [](const Corner& c, double value) { return c.lambda < value; });
+  double d[kMaxPathOrder + 1];
+  for (auto c = first; c != corners_.end() && c->lambda <= lambda + 0.5 * max_width_; ++c) {
+    const double x = (lambda - c->lambda) / c->width;
+    if (!(std::abs(x) < 0.5)) continue;
+    const double y = 0.5 - std::abs(x);
+    g[0] += (c->width * smooth_integral(y)) * c->turn;
+    if (order < 1) continue;
+    double s_y = 0.0, ds_y = 0.0;
+    law(Timing::Smooth, y, s_y, ds_y);
+    g[1] += (x < 0.0 ? s_y : -s_y) * c->turn;
+    if (order < 2) continue;
+    derivatives_in_range(Timing::Smooth, x + 0.5, order - 1, d);
+    double scale = 1.0;  // w^(1 - l)
+    for (int l = 2; l <= order; ++l) {
+      scale /= c->width;
+      g[l] += (scale * d[l - 1]) * c->turn;
+    }
+  }
+}
+
+void Path::sample_blended(double t, int order,
+                          Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept {
+  const auto after = std::upper_bound(
+      pieces_.begin(), pieces_.end(), t,
+      [](double time, const Piece& piece) { return time < piece.t_begin; });
+  const Piece& piece = *(after - 1);
+  const double tau = std::min(1.0, (t - piece.t_begin) * piece.inv_duration);
+  double d[kMaxPathOrder + 2];
+  derivatives_in_range(timing_, tau, std::max(order, 1), d);
+  // λ(t) = λ_begin + L s(τ): its time derivatives, then Faà di Bruno through the geometry.
+  double lam[kMaxPathOrder + 2];
+  double rate = 1.0;
+  for (int m = 1; m <= order; ++m) {
+    rate *= piece.inv_duration;
+    lam[m] = piece.length * d[m] * rate;
+  }
+  const double lambda = piece.lambda_begin + piece.length * d[0];
+  Eigen::Vector3d g[kMaxPathOrder + 1];
+  blended_geometry(piece, lambda, order, g);
+  out.col(0) = g[0];
+  if (order >= 1) out.col(1) = g[1] * lam[1];
+  if (order < 2) return;
+  double bell[kMaxPathOrder + 2][kMaxPathOrder + 2];
+  taylor::partial_bell(lam, order, bell);
+  for (int k = 2; k <= order; ++k) {
+    Eigen::Vector3d v = Eigen::Vector3d::Zero();
+    for (int l = 1; l <= k; ++l) v += bell[k][l] * g[l];
+    out.col(k) = v;
+  }
 }
 
 void Path::sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity) const noexcept {
@@ -359,6 +607,13 @@ void Path::sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity
   if (t >= duration_) {
     position = end_;
     velocity.setZero();
+    return;
+  }
+  if (!pieces_.empty()) {
+    Eigen::Matrix<double, 3, 2> cols;
+    sample_blended(t, 1, cols);
+    position = cols.col(0);
+    velocity = cols.col(1);
     return;
   }
   double s = 0.0;
@@ -399,6 +654,10 @@ void Path::sample_derivatives(
   }
   if (t >= duration_) {
     cols.col(0) = end_;
+    return;
+  }
+  if (!pieces_.empty()) {
+    sample_blended(t, order, cols);
     return;
   }
   double d[kMaxPathOrder + 1];  // s^(k)(tau)
@@ -448,6 +707,11 @@ double Path::duration() const noexcept { return duration_; }
 
 std::vector<double> Path::rest_times() const {
   std::vector<double> times{0.0};
+  if (!pieces_.empty()) {
+    for (std::size_t i = 1; i < pieces_.size(); ++i) times.push_back(pieces_[i].t_begin);
+    times.push_back(duration_);
+    return times;
+  }
   for (std::size_t i = 1; i < segments_.size(); ++i) times.push_back(segments_[i].t_begin);
   times.push_back(duration_);
   return times;
@@ -499,6 +763,7 @@ std::string Path::to_string() const {
     }
   }
   out << ", duration=" << fmt(duration_) << " s, timing=" << rrnn::to_string(timing_);
+  if (blend_ > 0.0) out << ", blend=" << fmt(blend_) << " m";
   if (kind_ == PathKind::Circle || kind_ == PathKind::Square) {
     if (u_ != Eigen::Vector3d::UnitY()) out << ", u=" << fmt(u_);
     if (v_ != Eigen::Vector3d::UnitZ()) out << ", v=" << fmt(v_);

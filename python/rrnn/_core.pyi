@@ -251,9 +251,12 @@ class Path:
     @staticmethod
     def line(start: ArrayLike, end: ArrayLike, duration: float,
              timing: str = "smooth") -> "Path": ...  # start, end (3,) m
+    default_blend: float  # m: the corner tolerance of a waypoints path where none is chosen
     @staticmethod
-    def waypoints(points: ArrayLike, duration: float, timing: str = "smooth") -> "Path": ...
-    # points (m, 3) m, visited in order over `duration` s
+    def waypoints(points: ArrayLike, duration: float, timing: str = "smooth",
+                  blend: float = 0.0) -> "Path": ...
+    # points (m, 3) m, visited in order over `duration` s; blend m: the corner tolerance (0: stop
+    # exactly at every point; > 0: corners rounded within it, passed without stopping)
     def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]: ...  # t s -> r_d (3,) m, ṙ_d (3,) m/s
     def positions(self, times: ArrayLike) -> np.ndarray: ...
     # times (n,) s -> r_d (n, 3) m, row i bit for bit sample(times[i])[0]
@@ -261,6 +264,12 @@ class Path:
     # r_d^(0..order) at t and at t + dt (s)
     @property
     def duration(self) -> float: ...  # s
+    @property
+    def blend(self) -> float: ...  # m: the corner tolerance, 0 for exact stops
+    @property
+    def blended_corners(self) -> int: ...  # waypoints rounded instead of stopped at
+    @property
+    def blend_deviation(self) -> float: ...  # m: largest distance from the polyline (<= blend)
     @property
     def kind(self) -> str: ...  # "circle", "square", "line", "waypoints"
     @property
@@ -278,10 +287,15 @@ class Governor:
     def __init__(self, robot: Any, path: Path, q0: ArrayLike, limits: Limits, orders: int,
                  dt: float, share: float = ..., min_box: float = ...,
                  check_samples: int = ..., ik_gain: float = ..., viable: bool = ...,
-                 max_speed: float = ...) -> None: ...
+                 max_speed: float = ..., min_singular_value: float = ...,
+                 max_ik_error: float = ..., max_plan_ratio: float = ...,
+                 max_plan_extra: float = ...) -> None: ...
     # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s;
     # viable: keep the reference inside the strict filter's viable sets; max_speed: ṡ at most
-    # (≥ 1), a cruise faster than the path's own timing only to make up the ramps' lag
+    # (≥ 1), a cruise faster than the path's own timing only to make up the ramps' lag;
+    # refuses a path it cannot follow: σ_min(J) < min_singular_value (m/rad), IK error >
+    # max_ik_error (m), a joint past its angle bound, a plan > max_plan_ratio × the duration
+    # and > max_plan_extra (s) beyond it
     @property
     def identity(self) -> bool: ...  # True: the path's own timing is kept, bit for bit
     @property

@@ -26,6 +26,9 @@ MAX_ORDERS = 8
 MAX_NOISE_RAD = 1.0
 # What a Scenario's `governor` dict may set (rrnn.Governor's keyword arguments).
 GOVERNOR_SETTINGS = ("share", "min_box", "check_samples", "max_speed")
+#: m: the corner tolerance of a waypoints path unless Scenario.blend says otherwise.
+DEFAULT_BLEND_M = _core.Path.default_blend
+
 #: Seconds of motion per metre of path for line and waypoints (the square's speed).
 SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side_m)
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
@@ -75,6 +78,11 @@ class Scenario:
         path: "circle", "square", "line" or "waypoints".
         size: circle radius, square side or line length (m).
         waypoints: for "waypoints", points (m) as offsets from the start tool point, shape (m, 3).
+        blend: for "waypoints", the corner tolerance (m): every waypoint whose corner turns by at
+            most 45° is rounded within this distance of the polyline and passed without stopping
+            (rrnn.Path.waypoints); sharper corners stay exact stops. None (default):
+            DEFAULT_BLEND_M for "waypoints"; 0: stop exactly at every waypoint. Only waypoint
+            paths take a blend > 0.
         timing: "smooth" (degree-11 smoothstep), "sin2" or "const".
         duration: s.
         bounds: per order k = 0..K, a scalar (symmetric ±b, every joint), shape (n,) or a (2, n)
@@ -105,6 +113,7 @@ class Scenario:
     path: str = "circle"
     size: float = _core.paper.circle_radius_m
     waypoints: Optional[np.ndarray] = None
+    blend: Optional[float] = None
     timing: str = "smooth"
     duration: float = _core.paper.circle_duration_s
     bounds: tuple = tuple(_core.paper.circle_bounds)
@@ -217,6 +226,9 @@ class Scenario:
         u = np.array([0.0, 1.0, 0.0])
         if self.timing not in TIMINGS:
             raise RrnnError(f"unknown timing {self.timing!r}; choose one of {', '.join(TIMINGS)}")
+        if self.path != "waypoints" and self.blend_m() > 0:
+            raise RrnnError(f"blend {self.blend!r} m: only a waypoints path has corners to round "
+                            f"(the {self.path} keeps its own geometry); use blend 0 or None")
         if self.path == "circle":
             return _core.Path.circle(r0, self.size, self.duration, self.timing)
         if self.path == "square":
@@ -231,7 +243,7 @@ class Scenario:
                 raise RrnnError(f"waypoints must be finite numbers of shape (m, 3), got {pts!r}")
             if len(pts) == 0 or np.any(pts[0] != 0):
                 pts = np.vstack([np.zeros(3), pts])
-            return _core.Path.waypoints(r0 + pts, self.duration, self.timing)
+            return _core.Path.waypoints(r0 + pts, self.duration, self.timing, self.blend_m())
         raise RrnnError(f"unknown path {self.path!r}; choose one of {', '.join(PATHS)}")
 
     def controller_config(self):
@@ -432,6 +444,16 @@ class Scenario:
         return offset if any(offset) else []
 
     # ----------------------------------------------------------------- serialisation
+    def blend_m(self) -> float:
+        """The corner tolerance (m) the path is built with: `blend`, or its default."""
+        if self.blend is None:
+            return DEFAULT_BLEND_M if self.path == "waypoints" else 0.0
+        if isinstance(self.blend, bool) or not isinstance(
+                self.blend, (int, float, np.floating, np.integer)) \
+                or not (math.isfinite(self.blend) and self.blend >= 0):
+            raise RrnnError(f"blend must be a finite number >= 0 (m), got {self.blend!r}")
+        return float(self.blend)
+
     def to_dict(self) -> dict:
         """Every parameter, JSON-ready (for logs and reports); from_dict inverts it."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "robot"}
@@ -454,6 +476,8 @@ class Scenario:
         if unknown:
             raise RrnnError(f"scenario has unknown fields {sorted(unknown)}")
         values = dict(d)
+        if "blend" not in values and values.get("path") == "waypoints":
+            values["blend"] = 0.0  # written before blending existed: it stopped at every point
         values["bounds"] = tuple(values.get("bounds", cls.bounds))
         for key in ("q0", "waypoints"):
             if values.get(key) is not None:

@@ -275,12 +275,17 @@ def test_strict_mode_ends_on_the_path_near_the_approached_angle_bound():
         assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])
 
 
-def test_a_reference_that_crosses_the_angle_bound_is_not_slowed_for_nothing():
+def test_a_reference_that_crosses_the_angle_bound_is_refused_and_the_filter_still_holds():
     """|θ| ≤ 1.24 rad: the elbow's reference itself goes 6 mrad past the bound, so no speed
-    keeps it viable. The governor does not crawl (it did: 621 s of lag) but leaves the bound to
-    the filter, which holds every order while the tool leaves the path near the bound."""
-    m = run(bounds=(1.24,) + ANGLE_125[1:]).metrics
-    assert m["end_lag_s"] == 0 and m["governor"]["identity"]
+    keeps it viable and the tool would leave the path there. The governor refuses the run before
+    it starts, naming the place, the joint and the bound (it used to leave the bound to the
+    filter and let the tool leave the path by 10.8 mm without a word). Forced to run without the
+    governor, the filter still holds every order."""
+    bounds = (1.24,) + ANGLE_125[1:]
+    with pytest.raises(rrnn.RrnnError, match=r"path time t = .* joint 4 .* angle bound -1.24 rad"):
+        run(bounds=bounds)
+    m = run(bounds=bounds, governor=False).metrics
+    assert m["governor"] is None
     assert m["filter_active_steps"] > 0 and m["filter_infeasible_steps"] == 0
     for o in m["per_order"]:
         assert o["states"]["max_ratio"] <= 1.0, (o["order"], o["states"]["max_ratio"])

@@ -35,6 +35,22 @@ struct GovernorConfig {
   /// the piece ends on schedule (or as near as the bounds and max_speed allow). 1: never faster
   /// than the path's own timing.
   double max_speed = 1.25;
+  /// m/rad: the smallest singular value of the 3 × n position Jacobian the reference may reach;
+  /// a path that passes nearer a singular configuration is refused (its joint speeds grow as
+  /// 1/σ_min, and the exact IK reference with them). > 0.
+  double min_singular_value = 0.01;
+  /// m: the largest IK error |r_d − f(θ_d)| of the joint reference along the path; a larger one
+  /// (a stretch the arm cannot reach or follow) is refused. > 0. The profile runs at the path's
+  /// own timing: on the paper's tasks the error stays below 1e-9 m, but a path asked to run far
+  /// faster than the bounds allow (a 0.2 s circle at 10 ms: 1.3e-6 m) reaches more from the
+  /// Taylor step's truncation alone, which the re-timed run does not see; a singular stretch
+  /// reaches 0.1–1 m.
+  double max_ik_error = 1e-4;
+  /// A plan longer than max_plan_ratio × the path's own duration and more than max_plan_extra
+  /// beyond it is refused, naming its slowest stretch, instead of running for hours. (The slack
+  /// lets a path of a fraction of a second take the few seconds its speed ramps need.)
+  double max_plan_ratio = 10.0;  ///< ≥ 1
+  double max_plan_extra = 30.0;  ///< s, ≥ 0
   std::string to_string() const;  ///< paste-able, round-trip precision
 };
 
@@ -82,7 +98,12 @@ class Governor {
  public:
   /// Profiles `path` from q0 (rad) with the joint reference of an N-order robust cascade at step
   /// dt (s) and plans s(t). `limits` must cover orders 0..N for the model's joints. Throws
-  /// rrnn::Error for bad arguments or when the path cannot be profiled (singular IK).
+  /// rrnn::Error for bad arguments, and refuses a path it cannot follow, naming the path time
+  /// and tool position: where the joint reference is not finite, its IK error exceeds
+  /// config.max_ik_error, the position Jacobian's smallest singular value falls below
+  /// config.min_singular_value, or a joint's reference leaves its angle bound (or the strict
+  /// filter's viable set of it); and a plan longer than config.max_plan_ratio × the path's
+  /// duration (and config.max_plan_extra beyond it), naming its slowest stretch.
   Governor(const RobotModel& model, const Path& path, const Eigen::VectorXd& q0,
            const Limits& limits, int orders, double dt, const GovernorConfig& config = {});
 

@@ -59,10 +59,30 @@ class Path {
   /// Straight rest-to-rest line from start to end (m) in duration_s (s).
   static Path line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double duration_s,
                    Timing timing);
-  /// Polyline through >= 2 points (m), each segment rest-to-rest, segment durations proportional
-  /// to segment length so that the peak speed is the same on every segment.
+  /// Polyline through >= 2 points (m), durations proportional to arc length so that the peak
+  /// speed is the same on every rest-to-rest piece.
+  /// blend_m = 0: every segment is a rest-to-rest piece (the arm stops exactly at each point).
+  /// blend_m > 0 (m, the corner tolerance, as a blend radius or zone): the polyline is thinned
+  /// within blend_m / 2 (Douglas–Peucker), and every corner left is rounded instead of stopped
+  /// at, except one turning by more than kMaxBlendTurn between sides longer than kMinStopSide ×
+  /// blend_m: the pieces run from one such corner (or the ends) to the next without stopping,
+  /// the timing law applied once per piece along its arc length. The rounding is a convolution of the polyline
+  /// with a smooth kernel of compact support (the derivative of the degree-11 smoothstep), one
+  /// window per corner: the path is C^6 in arc length, exact (on the polyline) outside the
+  /// windows, and every point of it lies within blend_m of the polyline (checked when built,
+  /// the windows shrunk until it holds). Throws Error for blend_m < 0 or not finite.
   static Path waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
-                        Timing timing);
+                        Timing timing, double blend_m = 0.0);
+  /// rad: the sharpest turn of the direction at a waypoint that blending rounds; sharper corners
+  /// stay exact stops (a one-speed-per-piece re-timing would otherwise run the whole piece at
+  /// the speed the tight corner allows).
+  static constexpr double kMaxBlendTurn = 0.7853981633974483;  // 45 degrees
+  /// m: the corner tolerance a waypoints path gets where the user does not choose one (as a
+  /// controller's zone or blend radius would): a polyline sampled from a smooth curve then runs
+  /// without stopping at its samples.
+  static constexpr double kDefaultBlend = 1e-3;
+  /// A sharp corner stops only between sides longer than this many tolerances (blend_m).
+  static constexpr double kMinStopSide = 10.0;
 
   /// Desired position (m) and velocity (m/s) at time t (s). Motion covers the half-open interval
   /// [0, duration): t < 0 gives the start at rest, t >= duration the end at rest. A NaN t gives
@@ -90,6 +110,13 @@ class Path {
   double distance_to(const Eigen::Vector3d& point) const noexcept;
   PathKind kind() const noexcept;
   Timing timing() const noexcept;
+  /// m: the corner tolerance the path was built with (0: exact stops at every waypoint).
+  double blend() const noexcept { return blend_; }
+  /// Waypoints rounded (not stopped at); 0 unless blend() > 0.
+  int blended_corners() const noexcept { return static_cast<int>(corners_.size()); }
+  /// m: the largest distance of the rounded path from the polyline, measured when it was built
+  /// (≤ blend()); 0 without rounding.
+  double blend_deviation() const noexcept { return blend_deviation_; }
   /// The corner/waypoint list (m) for plotting and logs: square gives its 5 corners as a closed
   /// polyline (start repeated at the end), line {start, end}, waypoints the points; circle: empty.
   const std::vector<Eigen::Vector3d>& vertices() const noexcept;
@@ -108,7 +135,34 @@ class Path {
     double inv_duration = 0.0;  ///< 1/s
   };
 
+  /// A rounded corner: the polyline plus turn · w · I(1/2 − |x|), x = (λ − lambda) / w, inside
+  /// the window |x| < 1/2 (λ the arc length, I the integral of the smoothstep).
+  struct Corner {
+    double lambda = 0.0;                     ///< m: arc length of the waypoint
+    Eigen::Vector3d turn = Eigen::Vector3d::Zero();  ///< d_after − d_before (unit directions)
+    double width = 0.0;                      ///< m: w, the window's length in arc length
+  };
+  /// A rest-to-rest stretch of a rounded polyline: λ = lambda_begin + length · s(τ).
+  struct Piece {
+    double t_begin = 0.0;       ///< s
+    double inv_duration = 0.0;  ///< 1/s
+    double lambda_begin = 0.0;  ///< m
+    double length = 0.0;        ///< m
+    std::size_t first = 0, last = 0;  ///< its first and last point of the thinned polyline
+  };
+
   Path(PathKind kind, Timing timing, double duration_s);
+  /// Arc-length derivatives d^l p / dλ^l, l = 0..order, of the rounded polyline at λ (m) in
+  /// piece `piece`, into g[l].
+  void blended_geometry(const Piece& piece, double lambda, int order,
+                        Eigen::Vector3d* g) const noexcept;
+  /// Rounds the corners (blend_ > 0): pieces, corner windows, the measured deviation.
+  void round_corners(const std::vector<double>& cumulative);
+  /// m: the largest distance from the polyline, over samples of each window and segment middle,
+  /// of the rounded piece whose corners start at corners_[first_corner].
+  double piece_deviation(const Piece& piece, std::size_t first_corner) const;
+  void sample_blended(double t, int order,
+                      Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept;
 
   PathKind kind_;
   Timing timing_;
@@ -125,6 +179,19 @@ class Path {
   Eigen::Vector3d radius_v_ = Eigen::Vector3d::Zero();  ///< R v (m)
   std::vector<Segment> segments_;  ///< square, line, waypoints; sorted by t_begin
   std::vector<Eigen::Vector3d> vertices_;
+  // Rounded waypoints only (blend_ > 0 and at least one corner rounded).
+  double blend_ = 0.0;
+  double blend_deviation_ = 0.0;
+  double max_width_ = 0.0;           ///< m: the widest corner window
+  // The thinned polyline the rounding is built on: its points, their arc length (m) along it,
+  // segment directions, and each point's index among the given points.
+  std::vector<Eigen::Vector3d> geo_points_;
+  std::vector<double> geo_lambda_;
+  std::vector<Eigen::Vector3d> geo_direction_;
+  std::vector<std::size_t> geo_source_;
+  std::vector<double> source_lambda_;  ///< m: arc length of the given points
+  std::vector<Corner> corners_;      ///< sorted by lambda
+  std::vector<Piece> pieces_;        ///< sorted by t_begin
 };
 
 }  // namespace rrnn

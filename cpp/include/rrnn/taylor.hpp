@@ -44,4 +44,24 @@ inline void sincos(const double* x, double* s, double* c, int m) noexcept {
   c[m] = dc * inv;
 }
 
+/// Partial Bell polynomials B_{k,l}(x_1, x_2, ...) for k, l = 0..N into bell[k][l], from x[k] =
+/// d^k g / dt^k (x[0] unused): the Faa di Bruno weights of d^k f(g(t)) / dt^k =
+/// sum_l f^(l)(g) B_{k,l}. Recurrence B_{k,l} = sum_m C(k-1, m-1) x_m B_{k-m,l-1}.
+template <int Size>
+inline void partial_bell(const double* x, int N, double (&bell)[Size][Size]) noexcept {
+  for (int k = 0; k <= N; ++k)
+    for (int l = 0; l <= N; ++l) bell[k][l] = 0;
+  bell[0][0] = 1;
+  for (int k = 1; k <= N; ++k) {
+    for (int l = 1; l <= k; ++l) {
+      double sum = 0, binom = 1;  // C(k-1, m-1)
+      for (int m = 1; m <= k - l + 1; ++m) {
+        sum += binom * x[m] * bell[k - m][l - 1];
+        binom = binom * (k - m) / m;
+      }
+      bell[k][l] = sum;
+    }
+  }
+}
+
 }  // namespace rrnn::taylor
