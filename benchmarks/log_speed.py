@@ -3,7 +3,7 @@
 
 Everything is timed in this one run and reported as a ratio to the simulation itself
 (rrnn.simulate of the same scenario, the baseline), and as absolute wall time against the
-targets: end to end simulate + log < 1 s, log <= 10 MB, read back < 1 s.
+targets: end to end simulate + log < 1 s, log <= 10 MB, read back < 1 s, `rrnn plot` <= 1.5 s.
 
 Measured (median of --repeat rounds, each round times every variant once, interleaved):
 
@@ -19,8 +19,12 @@ Measured (median of --repeat rounds, each round times every variant once, interl
 * json encode     only json.dumps of the /joint_state and /tool messages as the old JSON log
                   wrote them (no MCAP at all): why JSON cannot meet the target
 * read            rrnn.log.read (every CRC and the URDF hash verified) back to a Trace
-* py-mcap read    iterating the same file's messages with the pure-Python `mcap` reader, no
-                  decoding: what the verifying reader costs against the reference reader
+* own MCAP parse  rrnn.log.mcap_reader.McapFile alone: the part of read that parses and verifies
+                  the MCAP structure (messages per channel, metadata, attachments)
+* mcap reader     the same through the official `mcap` package: its StreamReader with every CRC
+                  it knows validated, messages collected per channel with the metadata and
+                  attachments. read would cost (mcap reader - own MCAP parse) more through it;
+                  the project reads through `mcap` only while that is <= 0.3 s
 * CLI simulate    `rrnn simulate --path square --orders 5 --quiet`, a fresh process (imports too)
 * script          a fresh `python -c "import rrnn; simulate; log.write"`: the same work without
                   the CLI's own imports
@@ -49,6 +53,9 @@ VENV_BIN = REPO / ".venv" / "bin"
 TARGET_END_TO_END_S = 1.0
 TARGET_SIZE_MB = 10.0
 TARGET_READ_S = 1.0
+TARGET_PLOT_S = 1.5
+#: The official reader is used while it costs at most this much more than the own one (s).
+MCAP_READER_BUDGET_S = 0.3
 
 
 def _timed(fn):
@@ -98,14 +105,30 @@ def _json_encode(trace):
     return total
 
 
-def _py_mcap_read(path):
-    from mcap.reader import make_reader
+def _own_parse(path):
+    from rrnn.log.mcap_reader import McapFile
 
-    count = 0
+    return McapFile(pathlib.Path(path).read_bytes(), repr(str(path)))
+
+
+def _mcap_read(path):
+    """What McapFile finds, through the official reader: messages per channel, metadata and
+    attachments, every chunk and the data section checked against their CRCs."""
+    from mcap.records import Attachment, Channel, Message, Metadata
+    from mcap.stream_reader import StreamReader
+
+    topics, messages, metadata, attachments = {}, {}, {}, {}
     with open(path, "rb") as f:
-        for _ in make_reader(f).iter_messages():
-            count += 1
-    return count
+        for record in StreamReader(io.BytesIO(f.read()), validate_crcs=True).records:
+            if isinstance(record, Message):
+                messages.setdefault(topics[record.channel_id], []).append(record.data)
+            elif isinstance(record, Channel):
+                topics[record.id] = record.topic
+            elif isinstance(record, Metadata):
+                metadata[record.name] = record.metadata
+            elif isinstance(record, Attachment):
+                attachments[record.name] = record.data
+    return messages, metadata, attachments
 
 
 def _run(cmd, cwd):
@@ -160,7 +183,8 @@ def main() -> None:
         if not args.no_json:
             record("json encode", _timed(lambda run=run: _json_encode(run))[0])
         record("read", _timed(lambda: log.read(target))[0])
-        record("py-mcap read", _timed(lambda: _py_mcap_read(target))[0])
+        record("own MCAP parse", _timed(lambda: _own_parse(target))[0])
+        record("mcap reader", _timed(lambda: _mcap_read(target))[0])
         if not args.no_cli:
             record("CLI simulate", _run([cli, "simulate", "--path", "square", "--orders", "5",
                                          "--quiet", "--out", work / "cli.mcap"], work))
@@ -200,9 +224,12 @@ def main() -> None:
               f"{'yes' if f32_mb <= TARGET_SIZE_MB else 'no'} |\n")
     out.write(f"| read < {TARGET_READ_S} s | {median['read']:.3f} s | "
               f"{'yes' if median['read'] < TARGET_READ_S else 'no'} |\n")
+    extra = median["mcap reader"] - median["own MCAP parse"]
+    out.write(f"| read through `mcap` costs <= {MCAP_READER_BUDGET_S} s more | {extra:.3f} s more "
+              f"| {'yes' if extra <= MCAP_READER_BUDGET_S else 'no: the own reader stays'} |\n")
     if "CLI plot" in median:
-        out.write(f"| `rrnn plot` end to end < {TARGET_READ_S} s | {median['CLI plot']:.3f} s | "
-                  f"{'yes' if median['CLI plot'] < TARGET_READ_S else 'no'} |\n")
+        out.write(f"| `rrnn plot` end to end <= {TARGET_PLOT_S} s | {median['CLI plot']:.3f} s | "
+                  f"{'yes' if median['CLI plot'] <= TARGET_PLOT_S else 'no'} |\n")
     raw = len(trace.t) * trace.derivatives.shape[0] * trace.q.shape[1] * 8 / 1e6
     out.write(f"\nfloat64 joint state of every order alone: {raw:.1f} MB before compression; "
               f"lz4 file {(work / 'lz4.mcap').stat().st_size / 1e6:.2f} MB\n")

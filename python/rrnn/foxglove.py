@@ -3,12 +3,16 @@
 Shared by the MCAP log (`rrnn.log`) and the live view (`rrnn.live`), so a file and a live session
 carry the same channels and bytes.
 
-Every message is protobuf. The rrnn.* schemas are described here (one FileDescriptorSet, package
-`rrnn`); the foxglove.* ones are Foxglove's own, taken from the foxglove-sdk (`foxglove.messages`).
+Every message is protobuf. The rrnn.* schemas are those of rrnn.proto, in this package's
+proto folder (one FileDescriptorSet, package `rrnn`, built by the protobuf runtime:
+`file_descriptor`); the foxglove.* ones are Foxglove's own, and their messages are encoded by the
+foxglove-sdk's message classes (`foxglove.messages`). The protobuf runtime encodes and decodes
+/bounds and /metrics.
 Why protobuf and not JSON: formatting 2.9 M floats as JSON text costs ~0.3 s even from C++ and
-~10 s from Python, and the text is twice the size of the binary doubles. The rrnn.* messages have
-every field present at a fixed size, so T of them are one numpy structured array: encoding and
-decoding are column copies, not a Python loop over values.
+~10 s from Python, and the text is twice the size of the binary doubles. /joint_state and /tool
+(two messages per sample, 80 000 for the 40 s square) have every field present at a fixed size,
+so T of them are one numpy structured array (`Layout`): encoding and decoding are column copies,
+not a Python object per message; the tests decode them with the protobuf runtime.
 
 Times are SIMULATED: log time = round(t · 1e9) ns, so a run starts at the epoch in Foxglove's
 timeline.
@@ -44,6 +48,7 @@ and the paths; a Plot panel takes /joint_state.<order>[j] against /bounds.<order
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -76,8 +81,10 @@ _NS = 1_000_000_000
 
 # ------------------------------------------------------------------------ protobuf wire format
 # https://protobuf.dev/programming-guides/encoding/ : a key is varint(field << 3 | wire type);
-# wire type 1 = 8 bytes little-endian (double), 2 = varint length + bytes (strings, messages,
-# packed repeated scalars).
+# wire type 1 = 8 bytes little-endian (double), 5 = 4 bytes (float), 2 = varint length + bytes
+# (messages, packed repeated scalars). Only the constant key and length bytes of the fixed
+# layouts (`Layout`) are written here; every other message goes through the protobuf runtime
+# or the foxglove-sdk's message classes.
 _FIXED64, _LEN, _FIXED32 = 1, 2, 5
 
 
@@ -94,84 +101,6 @@ def _varint(n: int) -> bytes:
 
 def _key(number: int, wire: int) -> bytes:
     return _varint(number << 3 | wire)
-
-
-def _len_field(number: int, payload: bytes) -> bytes:
-    return _key(number, _LEN) + _varint(len(payload)) + payload
-
-
-def _str_field(number: int, text: str) -> bytes:
-    return _len_field(number, text.encode())
-
-
-def _int_field(number: int, value: int) -> bytes:
-    return _key(number, 0) + _varint(value)
-
-
-def _packed_doubles(number: int, values) -> bytes:
-    return _len_field(number, np.asarray(values, dtype="<f8").tobytes())
-
-
-def parse_fields(data: bytes) -> list:
-    """Top-level fields of a protobuf message: [(number, wire type, value)], value an int
-    (varint), 8 bytes (fixed64), 4 bytes (fixed32) or bytes (length-delimited). Raises ValueError
-    on a malformed message."""
-    out = []
-    pos, end = 0, len(data)
-    while pos < end:
-        key, pos = _read_varint(data, pos)
-        number, wire = key >> 3, key & 7
-        if wire == 0:
-            value, pos = _read_varint(data, pos)
-        elif wire == 1:
-            value, pos = data[pos:pos + 8], pos + 8
-        elif wire == 5:
-            value, pos = data[pos:pos + 4], pos + 4
-        elif wire == 2:
-            size, pos = _read_varint(data, pos)
-            value, pos = data[pos:pos + size], pos + size
-        else:
-            raise ValueError(f"unsupported protobuf wire type {wire} at byte {pos}")
-        if pos > end or number == 0:
-            raise ValueError("protobuf message ends inside a field")
-        out.append((number, wire, value))
-    return out
-
-
-def _read_varint(data: bytes, pos: int):
-    value = shift = 0
-    while True:
-        if pos >= len(data) or shift > 63:
-            raise ValueError("protobuf varint runs past the end of the message")
-        byte = data[pos]
-        pos += 1
-        value |= (byte & 0x7F) << shift
-        if byte < 0x80:
-            return value, pos
-        shift += 7
-
-
-# ----------------------------------------------------------------- rrnn.* schema (descriptors)
-# google/protobuf/descriptor.proto, written by hand so that no protobuf runtime is needed:
-# FileDescriptorSet.file = 1; FileDescriptorProto: name 1, package 2, message_type 4, syntax 12;
-# DescriptorProto: name 1, field 2; FieldDescriptorProto: name 1, number 3, label 4, type 5,
-# type_name 6, json_name 10.
-_TYPE_DOUBLE, _TYPE_FLOAT, _TYPE_STRING, _TYPE_MESSAGE = 1, 2, 9, 11
-_LABEL_OPTIONAL, _LABEL_REPEATED = 1, 3
-
-
-def _field_descriptor(name: str, number: int, type_: int, repeated: bool = False,
-                      type_name: Optional[str] = None) -> bytes:
-    out = (_str_field(1, name) + _int_field(3, number)
-           + _int_field(4, _LABEL_REPEATED if repeated else _LABEL_OPTIONAL)
-           + _int_field(5, type_))
-    if type_name is not None:
-        out += _str_field(6, type_name)
-    return out + _str_field(10, name)  # json_name = name: Foxglove shows the snake_case name
-
-
-def _message_descriptor(name: str, fields: list) -> bytes:
-    return _str_field(1, name) + b"".join(_len_field(2, f) for f in fields)
 
 
 def _bounds_fields(top: int) -> list:
@@ -195,7 +124,6 @@ PRECISIONS = {
     "mixed": {"position": "<f8", "derivatives": "<f4", "point": "<f8", "error": "<f4"},
     "float32": {"position": "<f4", "derivatives": "<f4", "point": "<f4", "error": "<f4"},
 }
-_WIRE_TYPE = {"<f8": _TYPE_DOUBLE, "<f4": _TYPE_FLOAT}
 _FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
@@ -240,38 +168,63 @@ def to_float32(values) -> np.ndarray:
     return f
 
 
-def _descriptor_set(precision: str) -> bytes:
-    """All rrnn.* messages in one file, rrnn/rrnn.proto (proto3: repeated doubles are packed).
-    Every order's field exists in the schema; a log fills those of its orders."""
-    types = {group: _WIRE_TYPE[dtype] for group, dtype in PRECISIONS[precision].items()}
-    vector = _message_descriptor("Vector3", [
-        _field_descriptor(a, i + 1, types["point"]) for i, a in enumerate("xyz")])
-    joint_state = _message_descriptor("JointState", [
-        _field_descriptor("t", 1, _TYPE_DOUBLE),
-        *(_field_descriptor(name, k + 2, types["position" if k == 0 else "derivatives"],
-                            repeated=True)
-          for k, name in enumerate(ORDER_FIELDS))])
-    tool = _message_descriptor("ToolPoint", [
-        _field_descriptor("t", 1, _TYPE_DOUBLE),
-        *(_field_descriptor(name, i + 2, _TYPE_MESSAGE, type_name=".rrnn.Vector3")
-          for i, name in enumerate(("actual", "desired"))),
-        _field_descriptor("error_norm", 5, types["error"])])
-    bounds = _message_descriptor("Bounds", [
-        _field_descriptor("joint_names", 1, _TYPE_STRING, repeated=True),
-        *(_field_descriptor(name, i + 2, _TYPE_DOUBLE, repeated=True)
-          for i, name in enumerate(_bounds_fields(len(ORDER_FIELDS) - 1)))])
-    metrics = _message_descriptor("Metrics", [
-        _field_descriptor("metrics_json", 1, _TYPE_STRING),
-        _field_descriptor("gains", 2, _TYPE_DOUBLE, repeated=True)])
-    file = (_str_field(1, "rrnn/rrnn.proto") + _str_field(2, "rrnn")
-            + b"".join(_len_field(4, m) for m in (vector, joint_state, tool, bounds, metrics))
-            + _str_field(12, "proto3"))
-    return _len_field(1, file)
+#: The schema file of the rrnn.* messages, as the logs name it; its text (at precision "mixed")
+#: is python/rrnn/proto/rrnn.proto.
+PROTO_FILE = "rrnn/rrnn.proto"
 
 
-#: The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf"), per precision.
-DESCRIPTOR_SETS = {p: _descriptor_set(p) for p in PRECISIONS}
-DESCRIPTOR_SET = DESCRIPTOR_SETS["float64"]
+@functools.lru_cache(maxsize=None)
+def file_descriptor(precision: str = "float64"):
+    """The FileDescriptorProto (google.protobuf.descriptor_pb2) of every rrnn.* message, their
+    reals typed as `precision` gives (see PRECISIONS and rrnn/proto/rrnn.proto). proto3, so the
+    repeated reals are packed."""
+    from google.protobuf import descriptor_pb2 as pb
+
+    F = pb.FieldDescriptorProto
+    real = {"<f8": F.TYPE_DOUBLE, "<f4": F.TYPE_FLOAT}
+    types = {group: real[dtype] for group, dtype in PRECISIONS[precision].items()}
+    file = pb.FileDescriptorProto(name=PROTO_FILE, package="rrnn", syntax="proto3")
+
+    def message(name: str, fields: list) -> None:
+        m = file.message_type.add(name=name)
+        for field, number, type_, *repeated in fields:
+            # json_name = name: Foxglove shows the snake_case name.
+            f = m.field.add(name=field, number=number, json_name=field, type=type_,
+                            label=F.LABEL_REPEATED if repeated else F.LABEL_OPTIONAL)
+            if type_ == F.TYPE_MESSAGE:
+                f.type_name = ".rrnn.Vector3"
+
+    message("Vector3", [(a, i + 1, types["point"]) for i, a in enumerate("xyz")])
+    message("JointState", [("t", 1, F.TYPE_DOUBLE)] + [
+        (name, k + 2, types["position" if k == 0 else "derivatives"], "repeated")
+        for k, name in enumerate(ORDER_FIELDS)])
+    message("ToolPoint", [("t", 1, F.TYPE_DOUBLE), ("actual", 2, F.TYPE_MESSAGE),
+                          ("desired", 3, F.TYPE_MESSAGE), ("error_norm", 5, types["error"])])
+    message("Bounds", [("joint_names", 1, F.TYPE_STRING, "repeated")] + [
+        (name, i + 2, F.TYPE_DOUBLE, "repeated")
+        for i, name in enumerate(_bounds_fields(len(ORDER_FIELDS) - 1))])
+    message("Metrics", [("metrics_json", 1, F.TYPE_STRING),
+                        ("gains", 2, F.TYPE_DOUBLE, "repeated")])
+    return file
+
+
+@functools.lru_cache(maxsize=None)
+def descriptor_set(precision: str = "float64") -> bytes:
+    """The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf") at
+    `precision`, serialized: what a log stores as each rrnn.* channel's schema."""
+    from google.protobuf import descriptor_pb2 as pb
+
+    return pb.FileDescriptorSet(file=[file_descriptor(precision)]).SerializeToString()
+
+
+@functools.lru_cache(maxsize=None)
+def message_class(name: str, precision: str = "float64"):
+    """The protobuf runtime's message class of rrnn.* message `name` (e.g. "rrnn.Bounds")."""
+    from google.protobuf import descriptor_pool, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(file_descriptor(precision))
+    return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
 
 
 @dataclass(frozen=True)
@@ -284,7 +237,7 @@ class SchemaSpec:
 
 
 def rrnn_schema(name: str, precision: str = "float64") -> SchemaSpec:
-    return SchemaSpec(name, "protobuf", DESCRIPTOR_SETS[precision])
+    return SchemaSpec(name, "protobuf", descriptor_set(precision))
 
 
 def foxglove_schema(name: str) -> SchemaSpec:
@@ -426,51 +379,51 @@ def encode_tool_points(t: np.ndarray, ee: np.ndarray, ee_desired: np.ndarray,
 
 def encode_bounds(joint_names: list, lower: np.ndarray, upper: np.ndarray) -> bytes:
     """lower, upper (N + 1, n) rad/s^k, ±inf = none (protobuf doubles carry ±inf exactly)."""
-    out = b"".join(_str_field(1, name) for name in joint_names)
+    fields = {}
     for k in range(len(lower)):
-        out += _packed_doubles(2 + 2 * k, lower[k]) + _packed_doubles(3 + 2 * k, upper[k])
-    return out
+        fields[f"{ORDER_FIELDS[k]}_lower"] = np.asarray(lower[k], dtype=float).tolist()
+        fields[f"{ORDER_FIELDS[k]}_upper"] = np.asarray(upper[k], dtype=float).tolist()
+    return message_class(BOUNDS)(joint_names=list(joint_names), **fields).SerializeToString()
+
+
+def _parse(name: str, data: bytes):
+    from google.protobuf.message import DecodeError
+
+    try:
+        return message_class(name).FromString(data)
+    except DecodeError as exc:
+        raise ValueError(f"the {name} message cannot be parsed: {exc}") from None
 
 
 def decode_bounds(data: bytes, top: int, n_joints: int):
-    """(joint names, lower (top + 1, n), upper (top + 1, n)) of an rrnn.Bounds message."""
-    names, rows = [], {}
-    for number, wire, value in parse_fields(data):
-        if number == 1 and wire == _LEN:
-            names.append(value.decode())
-        elif wire == _LEN and 2 <= number < 2 + 2 * len(ORDER_FIELDS):
-            rows[number] = np.frombuffer(value, dtype="<f8").copy()
+    """(joint names, lower (top + 1, n), upper (top + 1, n)) of an rrnn.Bounds message; raises
+    ValueError naming a field of orders 0..top that does not have n_joints values."""
+    message = _parse(BOUNDS, data)
     lower = np.empty((top + 1, n_joints))
     upper = np.empty((top + 1, n_joints))
     for k in range(top + 1):
-        for number, out in ((2 + 2 * k, lower), (3 + 2 * k, upper)):
-            row = rows.get(number)
-            if row is None or row.shape != (n_joints,):
-                raise ValueError(f"field {_bounds_fields(top)[number - 2]!r} is missing or has "
-                                 f"{0 if row is None else row.size} values, not {n_joints}")
+        for side, out in (("lower", lower), ("upper", upper)):
+            name = f"{ORDER_FIELDS[k]}_{side}"
+            row = getattr(message, name)
+            if len(row) != n_joints:
+                raise ValueError(f"field {name!r} is missing or has {len(row)} values, not "
+                                 f"{n_joints}")
             out[k] = row
-    return names, lower, upper
+    return list(message.joint_names), lower, upper
 
 
 def encode_metrics(metrics: dict, gains) -> bytes:
     text = json.dumps(_json_safe(metrics), allow_nan=False, separators=(",", ":"))
-    out = _str_field(1, text)
-    if gains is not None:
-        out += _packed_doubles(2, gains)
-    return out
+    gains = [] if gains is None else np.asarray(gains, dtype=float).tolist()
+    return message_class(METRICS)(metrics_json=text, gains=gains).SerializeToString()
 
 
 def decode_metrics(data: bytes):
-    """(metrics dict, gains array or None) of an rrnn.Metrics message."""
-    metrics, gains = None, None
-    for number, wire, value in parse_fields(data):
-        if number == 1 and wire == _LEN:
-            metrics = json.loads(value.decode())
-        elif number == 2 and wire == _LEN:
-            gains = np.frombuffer(value, dtype="<f8").copy()
-    if metrics is None:
+    """(metrics dict, gains array, empty without gains) of an rrnn.Metrics message."""
+    message = _parse(METRICS, data)
+    if not message.metrics_json:
         raise ValueError("no metrics_json field")
-    return metrics, gains
+    return json.loads(message.metrics_json), np.array(message.gains, dtype=float)
 
 
 # ----------------------------------------------------------------------- what a run publishes
@@ -553,18 +506,8 @@ def check_log_rate(rate_hz, sample_period_s: float, span_s: float) -> int:
 def sample_period(trace) -> float:
     """Spacing (s) of the trace's samples: the median of the differences of the times."""
     t = trace.t
-    return _median(np.diff(np.asarray(t, dtype=float))) if len(t) > 1 else float(trace.dt)
-
-
-def _median(x: np.ndarray) -> float:
-    """np.median of a 1-D float array (NaN if one is NaN), without np.median's import of
-    numpy.ma (20 ms of `rrnn simulate`)."""
-    if np.isnan(x).any():
-        return math.nan
-    m = len(x)
-    lo, hi = (m - 1) // 2, m // 2
-    part = np.partition(x, [lo, hi])
-    return float((part[lo] + part[hi]) / 2)
+    return float(np.median(np.diff(np.asarray(t, dtype=float)))) if len(t) > 1 else \
+        float(trace.dt)
 
 
 def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
@@ -718,36 +661,26 @@ def quaternions(R: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-#: foxglove.FrameTransform fields 4 (translation, a foxglove.Vector3) and 5 (rotation, a
-#: foxglove.Quaternion), all doubles: one fixed-layout block per transform.
-_POSE_BLOCK = Layout([("translation", 4, _VECTOR3),
-                      ("rotation", 5, [*_VECTOR3, ("w", 4, None)])])
-
-
 def frame_transforms(robot, times_ns: np.ndarray, q: np.ndarray) -> list[bytes]:
-    """One foxglove.FrameTransforms per configuration: each link after the base in its parent
-    link's frame (the base link is the root frame, so it has no transform of its own).
+    """One foxglove.FrameTransforms per configuration (the foxglove-sdk's message classes): each
+    link after the base in its parent link's frame (the base link is the root frame, so it has
+    no transform of its own)."""
+    from foxglove import messages as fm
 
-    Encoded here against Foxglove's schema (FrameTransforms.transforms = 1; FrameTransform:
-    timestamp 1, parent_frame_id 2, child_frame_id 3, translation 4, rotation 5) rather than
-    through the SDK's message objects, which cost 4 Python objects per transform (~50 µs per
-    message, 0.1 s of a 40 s log). Zero values are written explicitly, which protobuf allows."""
     names = robot.link_names
     poses = link_poses_batch(robot, q)                       # (m, L, 4, 4)
     rel = relative(poses[:, :-1], poses[:, 1:])              # (m, L - 1, 4, 4)
-    m, links = rel.shape[:2]
-    quats = quaternions(rel[..., :3, :3]).reshape(-1, 4)
-    trans = rel[..., :3, 3].reshape(-1, 3)
-    values = {f"translation.{a}": trans[:, i] for i, a in enumerate("xyz")}
-    values.update({f"rotation.{a}": quats[:, i] for i, a in enumerate("xyzw")})
-    blocks = _POSE_BLOCK.encode(m * links, values)
-    frames = [_str_field(2, names[i]) + _str_field(3, names[i + 1]) for i in range(links)]
+    quats = quaternions(rel[..., :3, :3]).tolist()           # (m, L - 1, 4)
+    trans = rel[..., :3, 3].tolist()                         # (m, L - 1, 3)
+    pairs = list(zip(names[:-1], names[1:]))
     out = []
-    for j, when in enumerate(times_ns.tolist()):
-        sec, nsec = divmod(when, _NS)
-        stamp = _len_field(1, _int_field(1, sec) + _int_field(2, nsec))
-        out.append(b"".join(_len_field(1, stamp + frames[i] + blocks[j * links + i])
-                            for i in range(links)))
+    for when, translations, rotations in zip(times_ns.tolist(), trans, quats):
+        stamp = _stamp(fm, when)
+        out.append(fm.FrameTransforms(transforms=[
+            fm.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+                              translation=fm.Vector3(x=t[0], y=t[1], z=t[2]),
+                              rotation=fm.Quaternion(x=r[0], y=r[1], z=r[2], w=r[3]))
+            for (parent, child), t, r in zip(pairs, translations, rotations)]).encode())
     return out
 
 

@@ -23,6 +23,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
 from rrnn import files, log
+from rrnn.log import mcap_reader
 from rrnn import foxglove as fg
 
 ARRAYS = ("t", "q", "derivatives", "ee", "ee_desired", "error", "lower", "upper")
@@ -234,15 +235,14 @@ def test_round_trip_without_scenario(tmp_path):
 
 
 def test_sample_period_is_the_median_spacing():
-    # foxglove's own median (np.median imports numpy.ma, 20 ms of `rrnn simulate`): the same
-    # value as np.median for odd and even counts, NaN if a time is NaN.
-    rng = np.random.default_rng(7)
-    for n in (1, 2, 3, 4, 9, 10, 40_001):
-        x = rng.normal(size=n) * 10.0 ** rng.integers(-9, 6)
-        assert fg._median(x) == float(np.median(x)), n
+    # The median of the differences (odd and even counts), not the mean or the first one; dt
+    # for a single sample; NaN if a time is NaN.
     t = np.cumsum(np.r_[0.0, np.full(500, 1e-3), np.full(499, 2e-3)])
     assert fg.sample_period(SimpleNamespace(t=t, dt=1e-3)) == float(np.median(np.diff(t)))
-    assert math.isnan(fg._median(np.array([1.0, np.nan, 2.0])))
+    assert fg.sample_period(SimpleNamespace(t=t[:4], dt=5.0)) == 1e-3
+    assert fg.sample_period(SimpleNamespace(t=np.array([0.0, 1.0, 3.0]), dt=5.0)) == 1.5
+    assert fg.sample_period(SimpleNamespace(t=np.array([7.0]), dt=0.25)) == 0.25
+    assert math.isnan(fg.sample_period(SimpleNamespace(t=np.array([0.0, 1.0, np.nan]), dt=1.0)))
 
 
 def test_rate_hz_subsamples(circle, tmp_path):
@@ -364,7 +364,7 @@ def test_write_progress_bar_shows_a_percentage(circle, tmp_path, monkeypatch):
 
     from rrnn import progress
 
-    monkeypatch.setattr(log, "_PROGRESS_EVERY", 50)
+    monkeypatch.setattr(log.writer, "_PROGRESS_EVERY", 50)
     done = [0.0]
     seen = []
 
@@ -400,7 +400,7 @@ def test_channels_schemas_and_encodings(circle_log):
             official = getattr(messages, name.split(".")[1]).get_schema()
             assert schema.data == bytes(official.data), topic
         else:
-            assert schema.data == fg.DESCRIPTOR_SETS["mixed"], topic
+            assert schema.data == fg.descriptor_set("mixed"), topic
     counts = summary.statistics.channel_message_counts
     ids = {t: c.id for t, c in by_topic.items()}
     assert counts[ids["/metrics"]] == counts[ids["/path/desired"]] == 1
@@ -549,9 +549,9 @@ def test_tf_chains_to_forward_kinematics(circle, circle_log):
 
 
 def test_tf_bytes_equal_the_sdks_encoding(circle_log):
-    # /tf is encoded by rrnn against Foxglove's schema: the same message, built with the SDK's
-    # own foxglove.messages objects, decodes to an equal protobuf message, with no field left
-    # unknown to the official schema.
+    # /tf is the foxglove-sdk's encoding: the message built again with the SDK's own
+    # foxglove.messages objects from what the official schema decodes is the same bytes, with
+    # no field left unknown to that schema.
     from foxglove import messages as fm
     from google.protobuf.unknown_fields import UnknownFieldSet
 
@@ -567,7 +567,8 @@ def test_tf_bytes_equal_the_sdks_encoding(circle_log):
             translation=fm.Vector3(x=tf.translation.x, y=tf.translation.y, z=tf.translation.z),
             rotation=fm.Quaternion(x=tf.rotation.x, y=tf.rotation.y, z=tf.rotation.z,
                                    w=tf.rotation.w)) for tf in d.transforms]).encode()
-        assert cls.FromString(sdk) == cls.FromString(message.data)
+        assert sdk == message.data
+        assert cls.FromString(sdk) == d
 
 
 def test_quaternions_of_every_pivot():
@@ -634,7 +635,7 @@ def test_urdf_attachment(circle, circle_log):
 # ------------------------------------------------------------------------------- atomic writes
 def test_failed_write_leaves_nothing(circle, tmp_path, monkeypatch):
     # Interrupted midway: the file already holds chunks of messages.
-    monkeypatch.setattr(log, "_PROGRESS_EVERY", 100)
+    monkeypatch.setattr(log.writer, "_PROGRESS_EVERY", 100)
     for error in (RuntimeError("boom"), KeyboardInterrupt()):
         seen = []
 
@@ -901,13 +902,13 @@ def test_read_rejects_other_files(tmp_path):
 def _chunk_walks(monkeypatch) -> list:
     """Counts the chunks read record by record (not through their message index)."""
     walks = []
-    walk = log._Mcap._chunk_records
+    walk = mcap_reader.McapFile._chunk_records
 
     def counted(self, records, chunk_pos):
         walks.append(chunk_pos)
         return walk(self, records, chunk_pos)
 
-    monkeypatch.setattr(log._Mcap, "_chunk_records", counted)
+    monkeypatch.setattr(mcap_reader.McapFile, "_chunk_records", counted)
     return walks
 
 
@@ -916,7 +917,8 @@ def test_read_locates_messages_through_the_index(circle, circle_log, monkeypatch
     fast = log.read(circle_log)
     assert walks == []  # every chunk of a log `write` wrote is read through its index
     _assert_same_trace(fast, circle)
-    monkeypatch.setattr(log._Mcap, "_indexed_chunk_records", lambda self, records, idx: False)
+    monkeypatch.setattr(mcap_reader.McapFile, "_indexed_chunk_records",
+                        lambda self, records, idx: False)
     walked = log.read(circle_log)
     assert len(walks) >= 1
     for name in ARRAYS:
@@ -994,12 +996,12 @@ def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
     starts = np.cumsum([0] + [len(p) for p in parts])[:-1]
 
     def index(offsets, cid=3):
-        entries = np.zeros(len(offsets), log._INDEX_ENTRY)
+        entries = np.zeros(len(offsets), mcap_reader._INDEX_ENTRY)
         entries["offset"] = offsets
         return [(cid, entries)]
 
     def fresh():
-        mcap = object.__new__(log._Mcap)
+        mcap = object.__new__(mcap_reader.McapFile)
         mcap.channels, mcap._messages = {}, {}
         return mcap
 
@@ -1147,3 +1149,133 @@ def test_checked_logs_of_every_kind_still_read(tmp_path):
         back = log.read(log.write(trace, tmp_path / f"{name}.mcap", **kwargs))
         assert back.scenario.to_dict() == scenario.to_dict(), name
         assert len(back.t) == len(trace.t[::10 if "rate_hz" in kwargs else 1]), name
+
+
+# ------------------------------------------------------------- the schema file, the old logs
+PROTO = pathlib.Path(__file__).resolve().parents[2] / "python" / "rrnn" / "proto" / "rrnn.proto"
+FIXTURES = pathlib.Path(__file__).resolve().parents[1] / "fixtures" / "logs"
+#: Logs written by rrnn 0.1.0 in log format 2 (before the protobuf runtime wrote the rrnn.*
+#: messages and the foxglove-sdk's classes /tf), with the precision each was written in.
+OLD_LOGS = {"format2-line-rrnn.mcap": "mixed", "format2-line-pinv-float64-lz4.mcap": "float64"}
+
+
+def _proto_lines(file) -> list:
+    """A FileDescriptorProto as the lines of a .proto file (no comments, no blank lines)."""
+    F = descriptor_pb2.FieldDescriptorProto
+    types = {F.TYPE_DOUBLE: "double", F.TYPE_FLOAT: "float", F.TYPE_STRING: "string"}
+    lines = [f'syntax = "{file.syntax}";', f"package {file.package};"]
+    for message in file.message_type:
+        lines.append(f"message {message.name} {{")
+        for f in message.field:
+            assert f.json_name == f.name  # Foxglove shows the snake_case names
+            kind = f.type_name.rsplit(".", 1)[1] if f.type == F.TYPE_MESSAGE else types[f.type]
+            repeated = "repeated " if f.label == F.LABEL_REPEATED else ""
+            lines.append(f"{repeated}{kind} {f.name} = {f.number};")
+        lines.append("}")
+    return lines
+
+
+def test_proto_file_is_the_schema_the_logs_carry():
+    # The checked-in .proto is the readable schema: the same messages, fields, numbers and types
+    # as the descriptor every log stores at the default precision.
+    text = [line.split("//")[0].strip() for line in PROTO.read_text().splitlines()]
+    assert [line for line in text if line] == _proto_lines(fg.file_descriptor("mixed"))
+    # The other precisions change the types of their value groups only.
+    mixed = _proto_lines(fg.file_descriptor("mixed"))
+    for precision, floats in (("float64", set()),
+                              ("float32", {"x", "y", "z", "position", *fg.ORDER_FIELDS[1:],
+                                           "error_norm"})):
+        lines = _proto_lines(fg.file_descriptor(precision))
+        assert len(lines) == len(mixed)
+        for ours, theirs in zip(lines, mixed):
+            if ours != theirs:
+                assert ours.replace("float", "double") == theirs.replace("float", "double")
+            name = ours.split(" = ")[0].split()[-1] if " = " in ours else None
+            if "float" in ours:
+                assert name in floats, (precision, ours)
+        parsed = descriptor_pb2.FileDescriptorSet.FromString(fg.descriptor_set(precision))
+        assert list(parsed.file) == [fg.file_descriptor(precision)]
+
+
+@pytest.mark.parametrize("name", sorted(OLD_LOGS))
+def test_logs_of_format_2_still_read(name):
+    # A log of an earlier rrnn reads to what the official reader and the protobuf runtime decode
+    # from it, and today's encoders write its rrnn.* schemas and messages byte for byte.
+    path, precision = FIXTURES / name, OLD_LOGS[name]
+    back = log.read(path)
+    joint = _messages(path, "/joint_state")
+    assert len(back.t) == len(joint) >= 10
+    for i, (message, decoded) in enumerate(joint):
+        assert decoded.t == back.t[i] and message.log_time == round(back.t[i] * 1e9)
+        for k in range(back.derivatives.shape[0]):
+            np.testing.assert_array_equal(getattr(decoded, fg.ORDER_FIELDS[k]),
+                                          back.derivatives[k, i])
+    np.testing.assert_array_equal(back.q, back.derivatives[0])
+    tool = [d for _, d in _messages(path, "/tool")]
+    np.testing.assert_array_equal([[d.desired.x, d.desired.y, d.desired.z] for d in tool],
+                                  back.ee_desired)
+    np.testing.assert_array_equal([d.error_norm for d in tool], back.error)
+    (_, bounds), *_ = _messages(path, "/bounds")
+    np.testing.assert_array_equal(bounds.velocity_upper, back.upper[1])
+    (_, metrics), = _messages(path, "/metrics")
+    assert json.loads(metrics.metrics_json) == back.metrics
+    assert back.scenario.to_dict()["path"] == "line"
+
+    summary = _summary(path)
+    for channel in summary.channels.values():
+        if channel.topic in RRNN:
+            assert summary.schemas[channel.schema_id].data == fg.descriptor_set(precision)
+    with open(path, "rb") as f:
+        stored = {}
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            stored.setdefault(channel.topic, []).append(message.data)
+    assert fg.encode_joint_states(back.t, back.derivatives, precision) == stored["/joint_state"]
+    assert fg.encode_tool_points(back.t, back.ee, back.ee_desired, back.error,
+                                 precision) == stored["/tool"]
+    assert fg.encode_bounds(back.robot.joint_names, back.lower, back.upper) == stored["/bounds"][0]
+    assert fg.decode_metrics(fg.encode_metrics(back.metrics, back.gains))[0] == back.metrics
+
+
+# --------------------------------------------------- the own MCAP reader against `mcap`'s
+def _official(path) -> dict:
+    """What the `mcap` package's reader, every CRC it knows validated, finds in `path`."""
+    from mcap.reader import NonSeekingReader
+
+    def reader(f):
+        return NonSeekingReader(f, validate_crcs=True)
+
+    with open(path, "rb") as f:
+        messages = {}
+        for _, channel, message in reader(f).iter_messages(log_time_order=False):
+            messages.setdefault(channel.topic, []).append(message.data)
+    with open(path, "rb") as f:
+        metadata = {m.name: dict(m.metadata) for m in reader(f).iter_metadata()}
+    with open(path, "rb") as f:
+        attachments = {a.name: a.data for a in reader(f).iter_attachments()}
+    return {"messages": messages, "metadata": metadata, "attachments": attachments}
+
+
+def _own(path) -> dict:
+    mcap = mcap_reader.McapFile(pathlib.Path(path).read_bytes(), repr(str(path)))
+    topics = set(mcap.channels.values())
+    messages = {t: [bytes(m) for m in mcap.messages_of(t)] for t in topics}
+    for topic, payloads in messages.items():  # the array views agree with the payloads
+        np.testing.assert_array_equal(mcap.sizes_of(topic), [len(m) for m in payloads])
+        if len(set(map(len, payloads))) == 1:
+            assert mcap.rows_of(topic, len(payloads[0])).tobytes() == b"".join(payloads)
+    return {"messages": {t: m for t, m in messages.items() if m}, "metadata": mcap.metadata,
+            "attachments": {k: bytes(v) for k, v in mcap.attachments.items()}}
+
+
+def test_own_reader_reads_what_the_mcap_package_reads(circle, circle_log, short_log, tmp_path):
+    # The verifying reader is rrnn's own (the official one costs ~8x as much, see its module):
+    # on the same files, both find the same messages per topic in the same order, the same
+    # metadata and the same attachments.
+    files_ = [circle_log, short_log[0], *(FIXTURES / n for n in sorted(OLD_LOGS)),
+              log.write(circle, tmp_path / "lz4.mcap", compression="lz4"),
+              log.write(circle, tmp_path / "plain.mcap", compression=None, rate_hz=250),
+              _copy_log(short_log[0], tmp_path / "copy.mcap")]  # the `mcap` writer's layout
+    for path in files_:
+        ours, theirs = _own(path), _official(path)
+        assert ours == theirs, path
+        assert sum(map(len, ours["messages"].values())) >= 40, path

@@ -223,42 +223,25 @@ def test_save_figures(traces, tmp_path):
         plots.save_figures(traces["rrnn"], tmp_path / "nope")
 
 
-def test_saved_png_has_savefigs_pixels(traces, tmp_path):
-    # save_figure encodes Agg's rendering itself (png_bytes): the decoded pixels must be those
-    # of matplotlib's own PNG at the same dpi, and the figure keeps its dpi and canvas.
+def test_saved_png_is_savefigs_png(traces, tmp_path):
+    # save_figure is savefig into a temporary file renamed into place: the file holds savefig's
+    # PNG byte for byte, the figure keeps its dpi, and the savefig settings of the user's
+    # matplotlibrc apply.
     import io
 
-    from PIL import Image
-
-    for fig in (plots.tracking_figure(traces["rrnn"]), plots.joint_orders_figure(traces["pinv"])):
-        reference = io.BytesIO()
-        fig.savefig(reference, format="png", dpi=110)
-        dpi, canvas = fig.dpi, fig.canvas
-        path = plots.save_figure(fig, tmp_path / "f.png", dpi=110)
-        assert fig.dpi == dpi and fig.canvas is canvas
-        with Image.open(path) as mine, Image.open(reference) as theirs:
-            assert mine.mode == "RGB" and mine.info["Software"] == theirs.info["Software"]
-            np.testing.assert_array_equal(np.asarray(mine.convert("RGBA")),
-                                          np.asarray(theirs.convert("RGBA")))
-            assert mine.info["dpi"] == theirs.info["dpi"]
-    # savefig settings of the user's matplotlibrc still apply.
     import matplotlib
 
-    for setting in ({"savefig.facecolor": "black"}, {"savefig.transparent": True},
+    for setting in ({}, {"savefig.facecolor": "black"}, {"savefig.transparent": True},
                     {"savefig.bbox": "tight"}):
         with matplotlib.rc_context(setting):
             fig = plots.joint_orders_figure(traces["pinv"])
             reference = io.BytesIO()
             fig.savefig(reference, format="png", dpi=110)
-            path = plots.save_figure(fig, tmp_path / "g.png", dpi=110)
-            with Image.open(path) as mine, Image.open(reference) as theirs:
-                np.testing.assert_array_equal(np.asarray(mine.convert("RGBA")),
-                                              np.asarray(theirs.convert("RGBA")))
-    # Not every pixel opaque: stored with its alpha.
-    rgba = np.random.default_rng(3).integers(0, 256, (7, 5, 4), dtype=np.uint8)
-    with Image.open(io.BytesIO(plots.png_bytes(rgba))) as image:
-        assert image.mode == "RGBA"
-        np.testing.assert_array_equal(np.asarray(image), rgba)
+            dpi = fig.dpi
+            path = plots.save_figure(fig, tmp_path / "f.png", dpi=110)
+            assert fig.dpi == dpi
+            assert path.read_bytes() == reference.getvalue(), setting
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]  # no temporary file left
 
 
 def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
@@ -311,48 +294,26 @@ def test_titles_clear_the_y_offset_text(traces):
             assert not title.overlaps(offset), (ax.get_title(), title, offset)
 
 
-def test_the_command_imports_matplotlib_without_set_signatures(tmp_path):
-    # Inside the `rrnn` command (argv[0] named rrnn) matplotlib is imported without the
-    # signatures and property tables of its Artist.set (which still sets), the two functions
-    # that build them are put back, the objects of the imports are left out of later garbage
-    # collections, the collector is on, and a figure is the same, pixel for pixel, as in any
-    # other program, which keeps the signatures and docstrings and freezes nothing.
+def test_importing_plots_changes_nothing_of_matplotlib_or_the_collector(tmp_path):
+    # Importing rrnn.plots, under any program name (the `rrnn` command's too), leaves
+    # matplotlib as it is (Artist.set keeps its signature and property table) and the garbage
+    # collector on, with nothing frozen.
     import subprocess
     import sys
 
     script = tmp_path / "draw.py"
     script.write_text(
-        "import hashlib, sys\n"
+        "import gc, inspect, sys\n"
         "sys.argv[0] = sys.argv[1]\n"
-        "import numpy as np, rrnn\n"
         "from rrnn import plots\n"
-        "import matplotlib.artist\n"
-        "from matplotlib.backends.backend_agg import FigureCanvasAgg\n"
         "from matplotlib.lines import Line2D\n"
-        "tr = rrnn.simulate(rrnn.Scenario.preset('line', size=0.01, duration=0.5,\n"
-        "                                         orders=2, method='pinv'))\n"
-        "canvas = FigureCanvasAgg(plots.joint_orders_figure(tr))\n"
-        "canvas.draw()\n"
-        "import gc, inspect\n"
-        "line = Line2D([0, 1], [0, 1])\n"
-        "line.set(linewidth=3, color='red')\n"
-        "assert line.get_linewidth() == 3 and line.get_color() == 'red'\n"
-        "print(hashlib.sha256(bytes(canvas.buffer_rgba())).hexdigest(),\n"
-        "      'Properties' in (Line2D.set.__doc__ or ''),\n"
+        "print('Properties' in (Line2D.set.__doc__ or ''),\n"
         "      'linewidth' in inspect.signature(Line2D.set).parameters,\n"
-        "      matplotlib.artist.kwdoc.__name__, gc.get_freeze_count() > 0, gc.isenabled(),\n"
-        "      matplotlib.artist.Artist._update_set_signature_and_docstring.__name__)\n")
-
-    def run(argv0):
+        "      gc.get_freeze_count() == 0, gc.isenabled())\n")
+    for argv0 in ("/somewhere/bin/rrnn", "python"):
         out = subprocess.run([sys.executable, str(script), argv0], capture_output=True,
                              text=True, check=True)
-        return out.stdout.split()
-
-    command, library = run("/somewhere/bin/rrnn"), run("python")
-    restored = "_update_set_signature_and_docstring"
-    assert command[1:] == ["False", "False", "kwdoc", "True", "True", restored]
-    assert library[1:] == ["True", "True", "kwdoc", "False", "True", restored]
-    assert command[0] == library[0]
+        assert out.stdout.split() == ["True"] * 4, (argv0, out.stdout)
 
 
 def test_figures_are_not_pyplot_figures(traces):
