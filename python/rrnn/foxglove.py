@@ -12,7 +12,8 @@ Why protobuf and not JSON: formatting 2.9 M floats as JSON text costs ~0.3 s eve
 ~10 s from Python, and the text is twice the size of the binary doubles. /joint_state and /tool
 (two messages per sample, 80 000 for the 40 s square) have every field present at a fixed size,
 so T of them are one numpy structured array (`Layout`): encoding and decoding are column copies,
-not a Python object per message; the tests decode them with the protobuf runtime.
+not a Python object per message (the protobuf runtime takes ~7 µs a message: 0.3 s for the
+square's 40 000 /joint_state messages, against 0.04 s); the tests decode them with the runtime.
 
 Times are SIMULATED: log time = round(t · 1e9) ns, so a run starts at the epoch in Foxglove's
 timeline.

@@ -7,11 +7,11 @@ or structure check, so damage anywhere is an error (LogError naming the byte), n
 different number.
 
 Why not the `mcap` package's reader: on the 40 s square's log (`rrnn simulate --path square
---orders 5`, 81 000 messages) its CRC-validating reader takes ~0.9 s against ~0.1 s here
-(benchmarks/log_speed.py measures both in one run), because it builds a Python object per
-message, where this one locates a chunk's messages through its message index in a few numpy
-operations. It checks less too: not the summary's CRC, nor each attachment's. The tests compare
-what both read from the same files.
+--orders 5`, 81 000 messages) its CRC-validating StreamReader took 1.08 s against 0.13 s here in
+one run of benchmarks/log_speed.py on a loaded machine (0.95 s more, beyond the 0.3 s the project
+allows for it), because it builds a Python object per message, where this reader locates a
+chunk's messages through its message index in a few numpy operations. It also checks neither
+the summary's CRC nor an attachment's own. The tests compare what both read from the same files.
 """
 
 from __future__ import annotations
