@@ -107,6 +107,8 @@ void bind_robot(py::module_& m) {
       .def_property_readonly("n_joints", [](const PyRobot& r) { return r.model->n_joints(); })
       .def_property_readonly("joint_names", [](const PyRobot& r) { return r.model->joint_names(); })
       .def_property_readonly("link_names", [](const PyRobot& r) { return r.model->link_names(); })
+      .def_property_readonly("joint_types",
+                             [](const PyRobot& r) { return r.model->joint_types(); })
       .def_property_readonly("base_link", [](const PyRobot& r) { return r.model->base_link(); })
       .def_property_readonly("tip_link", [](const PyRobot& r) { return r.model->tip_link(); })
       .def_property_readonly("source", [](const PyRobot& r) { return r.model->source(); })

@@ -84,6 +84,12 @@ py::dict prepare(const Limits& limits, int orders, double dt, const py::object& 
     }
   }
   if (error) throw std::move(*error);
+  // The cache's first failure in this process, as one warning: the run goes on without it.
+  const std::string cache_warning = viability_cache_take_warning();
+  if (!cache_warning.empty() &&
+      PyErr_WarnEx(PyExc_RuntimeWarning, ("rrnn: " + cache_warning).c_str(), 1) != 0) {
+    throw py::error_already_set();
+  }
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   double build_seconds = 0;
@@ -113,6 +119,8 @@ py::dict prepare(const Limits& limits, int orders, double dt, const py::object& 
   out["hits"] = h;
   const std::string dir = viability_cache_dir();
   out["cache_dir"] = dir.empty() ? py::object(py::none()) : py::object(py::str(dir));
+  out["cache_warning"] =
+      cache_warning.empty() ? py::object(py::none()) : py::object(py::str(cache_warning));
   return out;
 }
 
@@ -129,7 +137,9 @@ void bind_viability(py::module_& m) {
         "The tables stay alive in the process (most recently used, up to 64 MiB), so a strict\n"
         "controller made next with the same limits finds them. Returns a dict: tables,\n"
         "joint_table (table index per joint), keys (hex), seconds (wall), build_seconds (of the\n"
-        "tables built now), bytes, rows, hits {memory, disk, built}, cache_dir (None: off).");
+        "tables built now), bytes, rows, hits {memory, disk, built}, cache_dir (None: off),\n"
+        "cache_warning (the cache directory's first problem in this process, else None; it is\n"
+        "also issued once as a RuntimeWarning, and the run goes on without the disk cache).");
 }
 
 }  // namespace rrnn::py_bind

@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <mutex>
@@ -18,6 +19,8 @@ namespace rrnn {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// A URDF is read whole into memory; the shipped iiwa's is 3.4 KB.
+constexpr std::uintmax_t kMaxUrdfBytes = std::uintmax_t(64) << 20;
 
 // urdfdom reports why a parse failed only through console_bridge; capture those lines so the
 // exception can carry them instead of leaving them on stderr.
@@ -116,6 +119,54 @@ std::string link_list(const std::vector<urdf::LinkSharedPtr>& links) {
   return s;
 }
 
+// urdfdom links a link to the parent of every joint naming it as child, the last one (by joint
+// name) as its parent, and takes any link no joint names as child for the root: a link with two
+// parents or a ring of links is accepted, and the walk from a tip through such a ring never ends.
+// So the joints are checked to form a tree before any walk.
+void require_tree(const urdf::ModelInterface& model, const std::string& source) {
+  std::map<std::string, std::vector<urdf::JointConstSharedPtr>> parents;  // child link -> joints
+  for (const auto& [name, joint] : model.joints_) {
+    if (joint->child_link_name == joint->parent_link_name) {
+      throw Error(source + ": joint '" + name + "' connects link '" + joint->child_link_name +
+                  "' to itself; a URDF is a tree");
+    }
+    parents[joint->child_link_name].push_back(joint);
+  }
+  for (const auto& [link, joints] : parents) {
+    if (joints.size() < 2) continue;
+    std::string list;
+    for (const auto& j : joints) {
+      list += (list.empty() ? "" : ", ") + ("joint '" + j->name + "' from link '" +
+                                            j->parent_link_name + "'");
+    }
+    throw Error(source + ": link '" + link + "' has " + std::to_string(joints.size()) +
+                " parents (" + list + "); a URDF is a tree, every link but the root has one "
+                "parent joint");
+  }
+  // One parent each: following parents from any link either reaches a link without one or
+  // comes back to a link already met (a ring). Each link is walked from at most once.
+  std::map<std::string, int> state;  // 1: on the current walk, 2: reaches a link without parent
+  for (const auto& [start, unused] : parents) {
+    std::vector<std::string> walk;
+    std::string link = start;
+    while (state[link] == 0) {
+      state[link] = 1;
+      walk.push_back(link);
+      const auto up = parents.find(link);
+      if (up == parents.end()) break;
+      link = up->second.front()->parent_link_name;
+      if (state[link] == 1) {
+        std::string ring;
+        const auto first = std::find(walk.begin(), walk.end(), link);
+        for (auto it = first; it != walk.end(); ++it) ring += "'" + *it + "' -> ";
+        throw Error(source + ": link '" + link + "' is its own ancestor (from child to parent: " +
+                    ring + "'" + link + "'); a URDF is a tree");
+      }
+    }
+    for (const auto& l : walk) state[l] = 2;
+  }
+}
+
 void collect_leaves(const urdf::LinkConstSharedPtr& link, std::vector<urdf::LinkSharedPtr>& out) {
   if (link->child_links.empty()) {
     out.push_back(std::const_pointer_cast<urdf::Link>(link));
@@ -128,16 +179,40 @@ void collect_leaves(const urdf::LinkConstSharedPtr& link, std::vector<urdf::Link
 
 RobotModel RobotModel::from_urdf_file(const std::string& path, const std::string& base,
                                       const std::string& tip) {
+  // Bounded before it is read: a device (/dev/zero), a pipe or a huge file would otherwise be
+  // read into memory until it is full.
+  std::error_code ec;
+  const auto status = std::filesystem::status(path, ec);
+  if (!ec && std::filesystem::is_directory(status)) throw Error(path + ": URDF file is a directory");
+  if (!ec && !std::filesystem::is_regular_file(status)) {
+    throw Error(path + ": URDF file is not a regular file (a device, pipe or socket, whose size "
+                "is unknown and may be endless); give a file");
+  }
+  if (!ec) {
+    const std::uintmax_t size = std::filesystem::file_size(path, ec);
+    if (!ec && size > kMaxUrdfBytes) {
+      throw Error(path + ": URDF file is " + std::to_string(size) + " bytes, above the limit of " +
+                  std::to_string(kMaxUrdfBytes) + " bytes (64 MiB) for a URDF file");
+    }
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(path + ": cannot open URDF file (missing or unreadable)");
-  std::ostringstream ss;
-  ss << in.rdbuf();
-  return from_urdf_string(ss.str(), base, tip, path);
+  std::string xml;
+  char buffer[1 << 16];
+  while (in.read(buffer, sizeof buffer) || in.gcount() > 0) {
+    xml.append(buffer, static_cast<std::size_t>(in.gcount()));
+    if (xml.size() > kMaxUrdfBytes) {  // grew while it was read
+      throw Error(path + ": URDF file grew above the limit of " + std::to_string(kMaxUrdfBytes) +
+                  " bytes (64 MiB) while it was read");
+    }
+  }
+  return from_urdf_string(xml, base, tip, path);
 }
 
 RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::string& base,
                                         const std::string& tip, const std::string& source) {
   urdf::ModelInterfaceSharedPtr urdf_model = parse(xml, source);
+  require_tree(*urdf_model, source);
 
   urdf::LinkConstSharedPtr base_link =
       base.empty() ? urdf_model->getRoot() : urdf_model->getLink(base);
@@ -217,6 +292,7 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
         hi.push_back(upper);
         vel.push_back(velocity);
         m.joint_names_.push_back(j->name);
+        m.joint_types_.push_back(joint_type_name(j->type));
         break;
       }
       default:

@@ -89,11 +89,40 @@ std::shared_ptr<const ViabilityTable> remember(std::shared_ptr<const ViabilityTa
   return t;
 }
 
-std::shared_ptr<const ViabilityTable> load_from_disk(const std::string& path, std::uint64_t key,
+// The first problem met with the cache directory in this process (a folder that cannot be
+// read, created or written), kept for one warning: the run goes on without the disk cache, and
+// every table it needs is built, which can take seconds.
+struct Problem {
+  std::mutex mutex;
+  std::string first;
+  bool taken = false;
+};
+
+Problem& problem() {
+  static Problem* p = new Problem;
+  return *p;
+}
+
+void note_problem(const std::string& dir, const std::string& reason) {
+  Problem& p = problem();
+  std::lock_guard<std::mutex> lock(p.mutex);
+  if (!p.first.empty()) return;
+  p.first = "viability cache '" + dir + "' is not usable (" + reason +
+            "): tables are built and not kept on disk; set RRNN_CACHE_DIR to a writable "
+            "folder, or to '' to turn the disk cache off";
+}
+
+std::shared_ptr<const ViabilityTable> load_from_disk(const std::string& dir,
+                                                     const std::string& path, std::uint64_t key,
                                                      const ViabilityBounds& b,
                                                      const ViabilityOptions& o) {
   std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) return nullptr;
+  const fs::file_status status = fs::status(path, ec);
+  if (ec && ec != std::errc::no_such_file_or_directory) {
+    note_problem(dir, ec.message());
+    return nullptr;
+  }
+  if (!fs::is_regular_file(status)) return nullptr;
   try {
     auto t = ViabilityTable::load(path, key);
     if (!t->made_from(b, o)) return nullptr;
@@ -158,7 +187,13 @@ void store_on_disk(const ViabilityTable& t, const std::string& dir, const std::s
   static std::atomic<unsigned> serial{0};
   std::error_code ec;
   fs::create_directories(dir, ec);
-  if (ec && !fs::is_directory(dir)) return;
+  if (ec) {
+    std::error_code e;
+    if (!fs::is_directory(dir, e)) {
+      note_problem(dir, ec.message());
+      return;
+    }
+  }
   char suffix[64];
   std::snprintf(suffix, sizeof suffix, ".tmp-%ld-%u", static_cast<long>(getpid()),
                 serial.fetch_add(1));
@@ -170,8 +205,10 @@ void store_on_disk(const ViabilityTable& t, const std::string& dir, const std::s
       prune_disk(dir, fs::path(path).filename().string());
       return;
     }
-  } catch (const std::exception&) {
+    note_problem(dir, ec.message());
+  } catch (const std::exception& e) {
     // Read-only directory, full disk, ...: the table is still used, only not cached.
+    note_problem(dir, e.what());
   }
   fs::remove(temp, ec);
 }
@@ -219,6 +256,14 @@ std::uintmax_t viability_cache_max_bytes() {
   return static_cast<std::uintmax_t>(std::min(mib * 1048576.0, 9.0e18));
 }
 
+std::string viability_cache_take_warning() {
+  Problem& p = problem();
+  std::lock_guard<std::mutex> lock(p.mutex);
+  if (p.taken || p.first.empty()) return "";
+  p.taken = true;
+  return p.first;
+}
+
 void viability_forget_tables() {
   Memory& m = memory();
   std::deque<std::shared_ptr<const ViabilityTable>> drop;
@@ -243,14 +288,26 @@ std::shared_ptr<const ViabilityTable> viability_table(const ViabilityBounds& bou
   const std::string dir = viability_cache_dir();
   const std::string path = dir.empty() ? "" : viability_cache_file(key);
   if (!path.empty()) {
-    if (auto t = load_from_disk(path, key, bounds, options)) {
+    std::shared_ptr<const ViabilityTable> t;
+    try {
+      t = load_from_disk(dir, path, key, bounds, options);
+    } catch (const std::exception& e) {  // e.g. std::bad_alloc of a huge damaged header
+      note_problem(dir, e.what());
+    }
+    if (t) {
       if (source) *source = TableSource::Disk;
       return remember(std::move(t));
     }
   }
   auto t = ViabilityTable::build(bounds, options, progress);
   // A table without sets is a clamp, built in microseconds: not worth a file.
-  if (!path.empty() && t->has_sets()) store_on_disk(*t, dir, path);
+  if (!path.empty() && t->has_sets()) {
+    try {
+      store_on_disk(*t, dir, path);
+    } catch (const std::exception& e) {  // the cache is an optimisation, never an error
+      note_problem(dir, e.what());
+    }
+  }
   if (source) *source = TableSource::Built;
   return remember(std::move(t));
 }

@@ -107,6 +107,8 @@ def pool_size(cases: int) -> int:
 def bound_set(seed: int, orders: int, dt: float, index: int) -> list:
     """Bound set `index` of the pool for (N = orders, h = dt): symmetric scalars of orders 0..N
     (rad, rad/s, …, rad/s^N), the same for every joint."""
+    seed, index = _seed(seed), _index(index, "bound set index")
+    orders, dt = _orders_dt(orders, dt)
     rng = np.random.default_rng([seed, 1, orders, STEPS_S.index(dt), index])
     b = [float(rng.uniform(*ANGLE_BOUND_RANGE_RAD)),
          float(10 ** rng.uniform(*np.log10(VELOCITY_BOUND_RANGE)))]
@@ -203,6 +205,8 @@ def _case_rng(seed: int, i: int):
 
 def case_key(seed: int, i: int, pool: int, order: Optional[np.ndarray] = None) -> tuple:
     """(N, h, bound set index) of case i, without drawing the rest of it."""
+    if order is None:
+        seed, i, pool = _seed(seed), _index(i), _pool(pool)
     orders, dt, _, _ = _COMBOS[(_order(seed) if order is None else order)[i % len(_COMBOS)]]
     return orders, dt, int(_case_rng(seed, i).integers(pool))
 
@@ -216,27 +220,86 @@ def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0,
     permutation, so every value of each appears within a few cases and every combination within
     480. `governor`: False turns the reference governor off in every case (the filter alone is
     certified); True leaves the Scenario's default (on for strict mode), see GOVERNOR_NOTE."""
-    cases = _count(cases)
+    cases, seed = _count(cases), _seed(seed)
+    start = _index(start, "start (first case index)")
     pool = pool_size(cases) if pool is None else _pool(pool)
     return generate_indices(range(start, start + cases), seed, pool, governor)
 
 
+#: Largest case count of one run: plan() holds every case's index in memory (about 100 bytes
+#: each with its task), so 10^8 cases need about 10 GB before the first case runs.
+MAX_CASES = 10 ** 8
+#: Largest pool (bound sets per N and h): each set costs one table build per worker meeting it.
+MAX_POOL_ARG = 10 ** 6
+#: Largest number of local worker processes: each is a Python process with its own tables.
+MAX_WORKERS = 256
+#: Seeds are those numpy's SeedSequence takes: integers 0 .. 2^64 - 1.
+MAX_SEED = 2 ** 64 - 1
+
+
+def _integer(value, name: str, low: int, high: int, why: str = "") -> int:
+    """`value` as an int in low..high, else RrnnError naming `name`, the value and the range."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+            or not low <= value <= high:
+        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:40] + "…"
+        raise RrnnError(f"{name} must be an integer {low}..{high:.6g}{why}, got {shown}"
+                        if high > 10 ** 6 else
+                        f"{name} must be an integer {low}..{high}{why}, got {shown}")
+    return int(value)
+
+
 def _count(cases) -> int:
-    if isinstance(cases, bool) or not isinstance(cases, (int, np.integer)) or cases < 1:
-        raise RrnnError(f"cases must be an integer >= 1, got {cases!r}")
-    return int(cases)
+    return _integer(cases, "cases", 1, MAX_CASES,
+                    " (the plan lists every case in memory, about 100 bytes each)")
 
 
 def _pool(pool) -> int:
-    if isinstance(pool, bool) or not isinstance(pool, (int, np.integer)) or pool < 1:
-        raise RrnnError(f"pool (bound sets per N and h) must be an integer >= 1, got {pool!r}")
-    return int(pool)
+    return _integer(pool, "pool (bound sets per N and h)", 1, MAX_POOL_ARG)
+
+
+def _seed(seed) -> int:
+    return _integer(seed, "seed", 0, MAX_SEED)
+
+
+def _workers(workers) -> int:
+    return _integer(workers, "workers", 1, MAX_WORKERS,
+                    " (local processes, each holding its own viability tables)")
+
+
+def _index(i, name: str = "case index") -> int:
+    return _integer(i, name, 0, 2 ** 63 - 1)
+
+
+def _orders_dt(orders, dt) -> tuple:
+    orders = _integer(orders, "orders", 1, MAX_ORDERS)
+    if dt not in STEPS_S:
+        raise RrnnError(f"dt {dt!r} s is not one of the steps certification draws from "
+                        f"({', '.join(f'{h:g}' for h in STEPS_S)} s)")
+    return orders, dt
+
+
+def _callback(fn, name: str):
+    if fn is not None and not callable(fn):
+        raise RrnnError(f"{name} must be callable or None, got {type(fn).__name__}")
+    return fn
+
+
+def _flag(value, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise RrnnError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
 
 
 def generate_indices(indices: Iterable[int], seed: int, pool: int,
                      governor: bool = False) -> list:
     """The cases of the given indices (see generate), drawn where they run: a worker needs only
     (seed, pool, indices), so nothing but indices travels to it."""
+    seed, pool, governor = _seed(seed), _pool(pool), _flag(governor, "governor")
+    try:
+        indices = [_index(i) for i in indices]
+    except TypeError:
+        raise RrnnError(f"indices must be an iterable of case indices, got "
+                        f"{type(indices).__name__}") from None
     order = _order(seed)
     robot = _robot({})
     poses = np.array([p[:3, 3] for p in robot.link_poses(robot.home).values()])
@@ -414,8 +477,9 @@ def plan(cases: int, seed: int, pool: Optional[int] = None, size: int = BATCH_CA
          governor: bool = False) -> list:
     """The run's tasks: {"seed", "pool", "indices"} with up to `size` cases of one bound set
     each (so a task builds at most one table set), the largest groups first."""
-    cases = _count(cases)
+    cases, seed, governor = _count(cases), _seed(seed), _flag(governor, "governor")
     pool = pool_size(cases) if pool is None else _pool(pool)
+    size = _integer(size, "size (cases per task)", 1, MAX_CASES)
     order = _order(seed)
     groups = collections.defaultdict(list)
     for i in range(cases):
@@ -429,6 +493,9 @@ def plan(cases: int, seed: int, pool: Optional[int] = None, size: int = BATCH_CA
 def run_task(task: dict) -> dict:
     """One task of the process pool or of Dask: draw its cases, run them, and return their
     partial summary (see accumulate)."""
+    if not isinstance(task, dict) or not {"indices", "seed", "pool"} <= set(task):
+        raise RrnnError("a task must be a dict with the keys 'seed', 'pool' and 'indices' "
+                        "(as plan() gives)")
     cases = generate_indices(task["indices"], task["seed"], task["pool"],
                              task.get("governor", False))
     return accumulate(run_case(c) for c in cases)
@@ -555,7 +622,11 @@ TIMING_KEYS = ("table_build_s", "table_builds", "run_s", "elapsed_s", "cases_per
 
 def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None]] = None) -> list:
     """Every task's partial summary, on `workers` processes (1: in this process). `on_batch(n)`
-    is called with the number of cases each finished task held (for a progress bar)."""
+    is called with the number of cases each finished task held (for a progress bar).
+
+    The worker processes end with this one, however it ends (SIGKILL included): on Linux the
+    kernel sends them SIGKILL when it dies (PR_SET_PDEATHSIG), elsewhere each polls its parent."""
+    workers, on_batch = _workers(workers), _callback(on_batch, "on_batch")
     if workers <= 1:
         out = []
         for t in tasks:
@@ -568,13 +639,45 @@ def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None
     # spawn: the parent may hold threads (a progress bar), which fork would copy half-way.
     context = multiprocessing.get_context("spawn")
     out = []
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as ex:
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                                initializer=_end_with_parent,
+                                                initargs=(os.getpid(),)) as ex:
         futures = {ex.submit(run_task, t): len(t["indices"]) for t in tasks}
         for f in concurrent.futures.as_completed(futures):
             out.append(f.result())
             if on_batch:
                 on_batch(futures[f])
     return out
+
+
+#: How often (s) a worker without PR_SET_PDEATHSIG checks that its parent is alive.
+PARENT_POLL_S = 0.5
+_PR_SET_PDEATHSIG = 1
+
+
+def _end_with_parent(parent_pid: int) -> None:
+    """Worker initializer: this process ends when `parent_pid` does. The pool's own clean-up
+    runs only when the parent can run it; after a SIGKILL a worker would finish its task (and
+    the queued ones) first, 10-60 s."""
+    import signal
+    try:
+        import ctypes
+        libc = ctypes.CDLL(None, use_errno=True)
+        armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
+    except (OSError, AttributeError):  # not Linux
+        armed = False
+    # The parent may have died before the prctl: then this process was already re-parented.
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    if armed:
+        return
+
+    def watch():
+        while True:
+            time.sleep(PARENT_POLL_S)
+            if os.getppid() != parent_pid:
+                os._exit(1)
+    threading.Thread(target=watch, name="rrnn-parent-watch", daemon=True).start()
 
 
 DASK_MISSING = ("rrnn certify --scheduler needs Dask: install the optional extra "
@@ -594,8 +697,15 @@ def run_dask(tasks: list, scheduler, on_batch: Optional[Callable[[int], None]] =
     ("tcp://host:8786") or a `distributed.Client`. The workers need rrnn installed (same
     version)."""
     distributed = _distributed()
+    on_batch = _callback(on_batch, "on_batch")
     own = not isinstance(scheduler, distributed.Client)
-    client = distributed.Client(scheduler) if own else scheduler
+    if own and not isinstance(scheduler, str):
+        raise RrnnError(f"scheduler must be an address such as 'tcp://host:8786' or a "
+                        f"distributed.Client, got {type(scheduler).__name__}")
+    if own:
+        client = _connect(distributed, scheduler)
+    else:
+        client = scheduler
     try:
         futures = client.map(run_task, tasks, pure=False)
         sizes = {f.key: len(t["indices"]) for f, t in zip(futures, tasks)}
@@ -610,22 +720,41 @@ def run_dask(tasks: list, scheduler, on_batch: Optional[Callable[[int], None]] =
             client.close()
 
 
+def _connect(distributed, address: str):
+    """A distributed.Client of the scheduler at `address`; RrnnError naming it if the address is
+    malformed or nothing answers there."""
+    try:
+        return distributed.Client(address)
+    except (ValueError, TypeError, OSError, TimeoutError) as exc:  # incl. CommClosedError
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise RrnnError(f"cannot connect to the Dask scheduler {address!r}: {reason}") from None
+
+
 def certify(cases: int, seed: int, workers: Optional[int] = None, scheduler=None,
             pool: Optional[int] = None, on_batch: Optional[Callable[[int], None]] = None,
             governor: bool = False) -> dict:
     """Generate `cases` cases from `seed`, run them (locally on `workers` processes, default the
     CPU count, or on the Dask cluster at `scheduler`) and return the summary."""
+    # Every argument is checked before any work (a plan of many cases takes seconds).
+    cases, seed, governor = _count(cases), _seed(seed), _flag(governor, "governor")
+    pool = None if pool is None else _pool(pool)
+    on_batch = _callback(on_batch, "on_batch")
     if scheduler is not None:
-        _distributed()  # the missing extra is reported before any work
+        distributed = _distributed()  # the missing extra is reported before any work
+        if workers is not None:
+            raise RrnnError("workers and scheduler exclude each other: the Dask cluster's "
+                            "workers run the cases")
+        if not isinstance(scheduler, (str, distributed.Client)):
+            raise RrnnError(f"scheduler must be an address such as 'tcp://host:8786' or a "
+                            f"distributed.Client, got {type(scheduler).__name__}")
+    else:
+        workers = min(os.cpu_count() or 1, MAX_WORKERS) if workers is None else _workers(workers)
     tasks = plan(cases, seed, pool, governor=governor)
     t0 = time.perf_counter()
     if scheduler is not None:
         results = run_dask(tasks, scheduler, on_batch)
         workers = None
     else:
-        workers = (os.cpu_count() or 1) if workers is None else int(workers)
-        if workers < 1:
-            raise RrnnError(f"workers must be >= 1, got {workers}")
         results = run_local(tasks, workers, on_batch)
     label = None if scheduler is None else _address(scheduler)
     return summarize(results, cases, seed, time.perf_counter() - t0, workers, label)

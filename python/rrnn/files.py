@@ -10,6 +10,10 @@ that name; the lock dies with the process (SIGKILL included), so the next writer
 can tell a killed writer's leftover from a file still being written, and removes it.
 
 Symbolic links are written through: the file the link points to is replaced, the link stays.
+
+The one bounded reader, `read_input`: an input file is read whole only if it is a regular file
+no larger than a stated cap, so a device (/dev/zero), a pipe or a huge file is refused in one line
+before it fills the memory.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import os
 import pathlib
 import re
 import secrets
+import stat
 import time
 
 from rrnn.errors import RrnnError
@@ -353,3 +358,75 @@ def write_text(target, text: str, what: str = "file") -> pathlib.Path:
     with atomic_output(target, what) as stream:
         stream.write(text.encode("utf-8"))
     return pathlib.Path(target)
+
+
+def _size_text(n: int) -> str:
+    for unit, scale in (("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= scale:
+            return f"{n / scale:.4g} {unit}"
+    return f"{n} bytes"
+
+
+#: Caps (bytes) on the input files read whole into memory. A limits file for 9 orders of 7 joints
+#: is under 2 KiB and a waypoints row under 100 bytes, so these leave a margin of 1000x and more.
+MAX_LIMITS_FILE_BYTES = 1 << 20
+MAX_WAYPOINTS_FILE_BYTES = 16 << 20
+#: A log is decoded from memory whole: the cap stops a file no run writes before it fills the
+#: memory, not a long run's log.
+MAX_LOG_BYTES = 16 << 30
+
+
+def _check_stat(info: os.stat_result, where: str, what: str, max_bytes: int, error) -> None:
+    if stat.S_ISDIR(info.st_mode):
+        raise error(f"{where}: {what} is a directory")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"{where}: {what} is not a regular file (a device, pipe or socket, whose "
+                    "size is unknown and may be endless); give a file")
+    if info.st_size > max_bytes:
+        raise error(f"{where}: {what} is {_size_text(info.st_size)} ({info.st_size} bytes), "
+                    f"above the limit of {_size_text(max_bytes)} ({max_bytes} bytes) for a {what}")
+
+
+def check_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> None:
+    """Refuses (raises `error`) an input file that is a directory, not a regular file or larger
+    than `max_bytes`, before the caller reads it whole; a file that does not exist or cannot be
+    examined is left to the caller's own read to report."""
+    try:
+        info = os.stat(path)
+    except OSError:
+        return
+    _check_stat(info, shown(path) if where is None else where, what, max_bytes, error)
+
+
+def read_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> bytes:
+    """The bytes of the input file `path`, read whole; `error` (an RrnnError class) naming the
+    file (`where`, default its quoted name) and the reason if it is missing, a directory, not a
+    regular file (a device such as /dev/zero, a pipe or a socket: their size is unknown, possibly
+    endless) or larger than `max_bytes` (the cap is stated)."""
+    where = shown(path) if where is None else where
+    try:
+        # O_NONBLOCK: opening a FIFO without a writer returns at once instead of waiting.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except FileNotFoundError:
+        raise error(f"{where}: {what} not found") from None
+    except OSError as exc:
+        raise error(f"{where}: cannot read {what}: {exc.strerror or exc}") from None
+    try:
+        _check_stat(os.fstat(fd), where, what, max_bytes, error)
+        os.set_blocking(fd, True)
+        chunks, total = [], 0
+        # Read to the cap + 1 byte: a file that grows while it is read is caught too.
+        while total <= max_bytes:
+            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+        if total > max_bytes:
+            raise error(f"{where}: {what} grew above the limit of {_size_text(max_bytes)} "
+                        f"({max_bytes} bytes) while it was read")
+        return b"".join(chunks)
+    except OSError as exc:
+        raise error(f"{where}: cannot read {what}: {exc.strerror or exc}") from None
+    finally:
+        os.close(fd)

@@ -32,12 +32,13 @@ import csv
 import io
 import json
 import math
+import re
 from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-from rrnn import _core
+from rrnn import _core, files
 from rrnn.scenarios import MAX_ORDERS
 
 
@@ -163,10 +164,19 @@ def _number(value, where: str, fail, signed: bool, none: float) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, str)):
         fail(f"{where}: {value!r} is not a number")
     text = value.strip().lower().replace(".inf", "inf") if isinstance(value, str) else value
+    if isinstance(value, str) and len(text) > _MAX_NUMBER_CHARS:
+        fail(f"{where}: {_short(repr(value))} is not a number of at most {_MAX_NUMBER_CHARS} "
+             "characters")
     try:
         x = float(text)  # "inf" and YAML's ".inf", if quoted, are accepted
     except ValueError:
-        fail(f"{where}: {value!r} is not a number")
+        fail(f"{where}: {_short(repr(value))} is not a number")
+    except OverflowError:  # an integer above the largest double
+        fail(f"{where}: {_short(repr(value))} overflows a double (above 1.8e308); write null "
+             "or .inf for an unbounded order")
+    if math.isinf(x) and isinstance(value, str) and "inf" not in text:
+        fail(f"{where}: {_short(repr(value))} overflows a double (above 1.8e308); write null "
+             "or .inf for an unbounded order")
     if math.isnan(x):
         fail(f"{where}: NaN is not a bound")
     if not signed and x < 0:
@@ -176,18 +186,19 @@ def _number(value, where: str, fail, signed: bool, none: float) -> float:
 
 
 def _parse_structured(path: Path):
-    text = _read_text(path, "limits file")
+    text = _read_text(path, "limits file", files.MAX_LIMITS_FILE_BYTES)
     stripped = text.lstrip()
     json_error = None
     if path.suffix.lower() == ".json" or stripped[:1] in ("{", "["):
         try:
-            return json.loads(text)
+            return json.loads(text, object_pairs_hook=_json_object(path, text),
+                              parse_float=_json_float(path), parse_int=_json_int(path))
         except json.JSONDecodeError as exc:
             json_error = exc
     import yaml
 
     try:
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_unique_key_loader(path))
     except yaml.YAMLError as exc:
         if json_error is not None and path.suffix.lower() == ".json":
             raise InputFileError(f"{path}: not valid JSON: {json_error.msg} at line "
@@ -196,19 +207,122 @@ def _parse_structured(path: Path):
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         raise InputFileError(f"{path}: not valid YAML or JSON: {problem}{at}") from None
+    except ValueError as exc:  # e.g. an integer of more digits than Python converts
+        if isinstance(exc, InputFileError):
+            raise
+        raise InputFileError(f"{path}: not valid YAML or JSON: {_short(str(exc))}") from None
 
 
-def _read_text(path: Path, what: str) -> str:
+#: Longest text of a value quoted in a message (longer ones are shortened).
+_SHOWN_VALUE_CHARS = 60
+#: Longest number literal read (characters): more digits than a double holds by far, while an
+#: integer of thousands of digits would cost Python a quadratic conversion.
+_MAX_NUMBER_CHARS = 400
+
+
+def _short(text: str) -> str:
+    if len(text) <= _SHOWN_VALUE_CHARS:
+        return text
+    return f"{text[:40]}…{text[-10:]} ({len(text)} characters)"
+
+
+def _duplicate(path, key, lines) -> InputFileError:
+    where = " and ".join(str(n) for n in lines) if lines else "?"
+    return InputFileError(f"{path}: key {_short(repr(key))} is given twice (lines {where}); "
+                          "each key may be given once (none is silently replaced)")
+
+
+def _json_object(path, text: str):
+    def hook(pairs):
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                # json gives no positions: the lines where the key is written as a key.
+                pattern = re.compile(r'"' + re.escape(json.dumps(key)[1:-1]) + r'"\s*:')
+                lines = sorted({text.count("\n", 0, m.start()) + 1
+                                for m in pattern.finditer(text)})
+                raise _duplicate(path, key, lines)
+            seen.add(key)
+        return dict(pairs)
+    return hook
+
+
+def _json_float(path):
+    def parse(literal: str) -> float:
+        if len(literal) > _MAX_NUMBER_CHARS:
+            raise InputFileError(f"{path}: the number {_short(literal)} has more than "
+                                 f"{_MAX_NUMBER_CHARS} characters")
+        x = float(literal)
+        if math.isinf(x):  # 1e999: infinity by overflow, not by intent
+            raise InputFileError(f"{path}: the number {_short(literal)} overflows a double "
+                                 "(above 1.8e308); write null for an unbounded order")
+        return x
+    return parse
+
+
+def _json_int(path):
+    def parse(literal: str) -> int:
+        if len(literal) > _MAX_NUMBER_CHARS:
+            raise InputFileError(f"{path}: the number {_short(literal)} has more than "
+                                 f"{_MAX_NUMBER_CHARS} characters")
+        return int(literal)
+    return parse
+
+
+def _unique_key_loader(path):
+    """yaml.SafeLoader refusing a key given twice in one mapping, naming it and both lines (the
+    safe loader itself keeps the last value)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    def mapping(loader, node, deep=False):
+        seen = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            if isinstance(key_node, yaml.ScalarNode) and len(key_node.value) > _MAX_NUMBER_CHARS:
+                raise InputFileError(f"{path}: line {key_node.start_mark.line + 1}: the key "
+                                     f"{_short(key_node.value)} has more than "
+                                     f"{_MAX_NUMBER_CHARS} characters")
+            key = loader.construct_object(key_node, deep=True)
+            try:
+                line = seen.get(key)
+            except TypeError:  # unhashable: the safe loader refuses it itself
+                continue
+            if line is not None:
+                raise _duplicate(path, key, [line, key_node.start_mark.line + 1])
+            seen[key] = key_node.start_mark.line + 1
+        return loader.construct_mapping(node, deep=deep)
+
+    def scalar_int(loader, node):
+        if len(node.value) > _MAX_NUMBER_CHARS:
+            raise InputFileError(f"{path}: line {node.start_mark.line + 1}: the number "
+                                 f"{_short(node.value)} has more than {_MAX_NUMBER_CHARS} "
+                                 "characters")
+        return yaml.SafeLoader.construct_yaml_int(loader, node)
+
+    def scalar_float(loader, node):
+        x = yaml.SafeLoader.construct_yaml_float(loader, node)
+        if math.isinf(x) and "inf" not in node.value.lower():  # 1e999: by overflow, not intent
+            raise InputFileError(f"{path}: line {node.start_mark.line + 1}: the number "
+                                 f"{_short(node.value)} overflows a double (above 1.8e308); "
+                                 "write null or .inf for an unbounded order")
+        return x
+
+    Loader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, mapping)
+    Loader.add_constructor("tag:yaml.org,2002:float", scalar_float)
+    Loader.add_constructor("tag:yaml.org,2002:int", scalar_int)
+    return Loader
+
+
+def _read_text(path: Path, what: str, max_bytes: int) -> str:
+    data = files.read_input(path, what, max_bytes, InputFileError, where=str(path))
     try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputFileError(f"{path}: {what} not found") from None
-    except IsADirectoryError:
-        raise InputFileError(f"{path}: {what} is a directory") from None
-    except UnicodeDecodeError:
-        raise InputFileError(f"{path}: {what} is not UTF-8 text") from None
-    except OSError as exc:
-        raise InputFileError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputFileError(f"{path}: {what} is not UTF-8 text (byte {exc.start})") from None
 
 
 # ---------------------------------------------------------------------------------- waypoints
@@ -217,7 +331,8 @@ def _read_text(path: Path, what: str) -> str:
 def load_waypoints(path) -> np.ndarray:
     """Read a waypoints CSV; returns an array of shape (m, 3), m >= 2, in m."""
     path = Path(path)
-    return parse_waypoints(_read_text(path, "waypoints file"), source=str(path))
+    return parse_waypoints(_read_text(path, "waypoints file", files.MAX_WAYPOINTS_FILE_BYTES),
+                           source=str(path))
 
 
 def parse_waypoints(text: str, source: str = "waypoints") -> np.ndarray:
@@ -225,7 +340,7 @@ def parse_waypoints(text: str, source: str = "waypoints") -> np.ndarray:
     rows = []
     previous_line = None
     first = True
-    for lineno, row in _csv_rows(text):
+    for lineno, row in _csv_rows(text, source):
         cells = [c.strip() for c in row]
         numbers = [_maybe_float(c) for c in cells]
         if first and all(x is None for x in numbers):
@@ -262,9 +377,16 @@ def polyline_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
 
 
-def _csv_rows(text: str):
+def _csv_rows(text: str, source: str):
     reader = csv.reader(io.StringIO(text))
-    for row in reader:
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:  # a field above csv.field_size_limit(), a NUL byte, ...
+            raise InputFileError(f"{source}: line {reader.line_num}: not CSV: {exc} (a cell is "
+                                 "one number, x, y or z in m)") from None
         lineno = reader.line_num
         if not row or all(not c.strip() for c in row):
             continue

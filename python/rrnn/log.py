@@ -179,6 +179,7 @@ def read(path) -> Trace:
     path = pathlib.Path(path)
     where = repr(str(path))
     try:
+        files.check_input(path, "log", files.MAX_LOG_BYTES, LogError, where=where)
         data = path.read_bytes()
     except OSError as exc:
         raise LogError(f"cannot read log {where}: {exc.strerror or exc}") from None

@@ -73,6 +73,23 @@ class Robot:
         return list(self._core.joint_names)
 
     @property
+    def joint_types(self) -> list:
+        """Type of every moving joint, base to tip: "revolute", "continuous" or "prismatic"."""
+        return list(self._core.joint_types)
+
+    def joint_unit(self, joint: int, order: int = 0) -> str:
+        """Unit of order `order` (0: position, 1: velocity, ...) of joint `joint` (0-based):
+        rad, rad/s, rad/s^2, ... for a revolute or continuous joint, m, m/s, ... for a prismatic
+        one."""
+        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) \
+                or not 0 <= joint < self.n_joints:
+            raise RrnnError(f"joint index {joint!r} is not an integer 0..{self.n_joints - 1}")
+        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
+            raise RrnnError(f"order {order!r} is not an integer >= 0")
+        base = "m" if self.joint_types[joint] == "prismatic" else "rad"
+        return base if order == 0 else f"{base}/s" if order == 1 else f"{base}/s^{order}"
+
+    @property
     def link_names(self) -> list:
         return list(self._core.link_names)
 

@@ -2,7 +2,14 @@
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <string>
+#include <vector>
 
 #include "rrnn/error.hpp"
 #include "rrnn/robot_model.hpp"
@@ -100,3 +107,126 @@ TEST(RobotModel, BranchingNeedsATip) {
 }
 
 }  // namespace
+
+// ---- a URDF that is not a tree, and inputs that are not files: refused at once, naming them
+
+namespace tree {
+
+const char* kHead = R"(<robot name="t">
+  <link name="a"/><link name="b"/><link name="c"/><link name="tool0"/>
+  <joint name="ab" type="revolute"><parent link="a"/><child link="b"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="bc" type="revolute"><parent link="b"/><child link="c"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="c_tool0" type="fixed"><parent link="c"/><child link="tool0"/></joint>
+)";
+
+std::string with(const std::string& extra) { return kHead + extra + "</robot>"; }
+
+std::string joint(const std::string& name, const std::string& parent, const std::string& child) {
+  return "<joint name='" + name + "' type='fixed'><parent link='" + parent + "'/><child link='" +
+         child + "'/></joint>\n";
+}
+
+}  // namespace tree
+
+TEST(RobotModelTree, LinkWithTwoParentsIsRefusedNamingItAndBothJoints) {
+  const std::string xml = tree::with(tree::joint("a_c", "a", "c"));
+  for (const std::string tip : {"", "tool0", "c"}) {
+    const std::string msg = load_error(xml, "", tip);
+    EXPECT_THAT(msg, HasSubstr("fixture.urdf: link 'c' has 2 parents")) << tip;
+    EXPECT_THAT(msg, HasSubstr("joint 'a_c' from link 'a'")) << tip;
+    EXPECT_THAT(msg, HasSubstr("joint 'bc' from link 'b'")) << tip;
+    EXPECT_THAT(msg, HasSubstr("a URDF is a tree")) << tip;
+  }
+}
+
+TEST(RobotModelTree, ExtraJointFromTheTipBackUpTheChainIsRefusedAtOnce) {
+  // tool0 back to b: the walk up from tool0 used to circle c -> b -> tool0 -> c ... while its
+  // joint list grew without end (3.3 GB in 12 s through `rrnn info --tip tool0`).
+  for (const std::string back : {"b", "a", "c"}) {
+    const std::string xml = tree::with(tree::joint("tool0_back", "tool0", back));
+    const auto start = std::chrono::steady_clock::now();
+    const std::string msg = load_error(xml, "", "tool0");
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    EXPECT_LT(seconds, 1.0) << back;
+    if (back == "a") {
+      // The root given a parent: urdfdom itself finds no root.
+      EXPECT_THAT(msg, HasSubstr("not a valid URDF")) << msg;
+      continue;
+    }
+    EXPECT_THAT(msg, HasSubstr("link '" + back + "' has 2 parents")) << msg;
+    EXPECT_THAT(msg, HasSubstr("joint 'tool0_back' from link 'tool0'")) << msg;
+  }
+}
+
+TEST(RobotModelTree, RingOfLinksBesideTheTreeIsRefusedNamingItsLinks) {
+  // Every link of the ring has one parent, so neither urdfdom nor the two-parent check sees it.
+  const std::string xml =
+      std::string(tree::kHead) + "<link name='p'/><link name='q'/><link name='r'/>" +
+      tree::joint("pq", "p", "q") + tree::joint("qr", "q", "r") + tree::joint("rp", "r", "p") +
+      "</robot>";
+  for (const std::string tip : {"p", "tool0"}) {
+    const std::string msg = load_error(xml, "", tip);
+    EXPECT_THAT(msg, HasSubstr("is its own ancestor")) << msg;
+    EXPECT_THAT(msg, HasSubstr("'p'")) << msg;
+    EXPECT_THAT(msg, HasSubstr("'q'")) << msg;
+    EXPECT_THAT(msg, HasSubstr("'r'")) << msg;
+  }
+}
+
+TEST(RobotModelTree, JointFromALinkToItselfIsRefused) {
+  const std::string msg = load_error(tree::with(tree::joint("self", "c", "c")), "", "tool0");
+  EXPECT_THAT(msg, HasSubstr("fixture.urdf: "));
+  EXPECT_THAT(msg, HasSubstr("'c'"));
+  EXPECT_THAT(msg, ::testing::AnyOf(HasSubstr("to itself"), HasSubstr("2 parents"),
+                                    HasSubstr("own ancestor")));
+}
+
+TEST(RobotModelTree, TheShippedTreeAndBranchesStillLoad) {
+  EXPECT_EQ(rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf").n_joints(), 7);
+  // A branch (c has two children) is a tree: the tip picks the chain.
+  const std::string xml = tree::with("<link name='side'/>" + tree::joint("c_side", "c", "side"));
+  EXPECT_EQ(rrnn::RobotModel::from_urdf_string(xml, "", "tool0").n_joints(), 2);
+}
+
+TEST(RobotModel, JointTypesGiveTheUnits) {
+  const char* xml = R"(<robot name="p">
+  <link name="a"/><link name="b"/><link name="c"/><link name="d"/>
+  <joint name="ab" type="revolute"><parent link="a"/><child link="b"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+  <joint name="bc" type="prismatic"><parent link="b"/><child link="c"/>
+    <axis xyz="1 0 0"/><limit lower="0" upper="0.3" velocity="0.2" effort="1"/></joint>
+  <joint name="cd" type="continuous"><parent link="c"/><child link="d"/>
+    <axis xyz="0 1 0"/></joint>
+</robot>)";
+  const auto m = rrnn::RobotModel::from_urdf_string(xml);
+  EXPECT_EQ(m.joint_types(), (std::vector<std::string>{"revolute", "prismatic", "continuous"}));
+  EXPECT_EQ(m.position_upper()(1), 0.3);  // m
+}
+
+TEST(RobotModelFile, DevicesPipesDirectoriesAndHugeFilesAreRefusedBeforeReading) {
+  auto file_error = [](const std::string& path) -> std::string {
+    try {
+      rrnn::RobotModel::from_urdf_file(path);
+    } catch (const rrnn::Error& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_THAT(file_error("/dev/zero"), HasSubstr("/dev/zero: URDF file is not a regular file"));
+  EXPECT_THAT(file_error("/dev/null"), HasSubstr("not a regular file"));
+  const std::string dir = testing::TempDir() + "/rrnn_urdf_" + std::to_string(getpid());
+  ASSERT_EQ(std::system(("rm -rf '" + dir + "' && mkdir -p '" + dir + "'").c_str()), 0);
+  EXPECT_THAT(file_error(dir), HasSubstr("is a directory"));
+  // A FIFO without a writer: opening it would block for ever.
+  ASSERT_EQ(mkfifo((dir + "/pipe.urdf").c_str(), 0600), 0);
+  EXPECT_THAT(file_error(dir + "/pipe.urdf"), HasSubstr("not a regular file"));
+  // 64 MiB + 1 byte, sparse: refused from its size, nothing read.
+  ASSERT_EQ(truncate((dir + "/huge.urdf").c_str(), 0), -1);  // absent yet
+  ASSERT_EQ(std::system(("truncate -s 67108865 '" + dir + "/huge.urdf'").c_str()), 0);
+  EXPECT_THAT(file_error(dir + "/huge.urdf"),
+              HasSubstr("67108865 bytes, above the limit of 67108864 bytes (64 MiB)"));
+  std::system(("rm -rf '" + dir + "'").c_str());
+}

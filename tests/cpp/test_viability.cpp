@@ -8,6 +8,8 @@
 // prints its bounds, start and input mode so it can be replayed.
 #include <gtest/gtest.h>
 #include <malloc.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <Eigen/Core>
@@ -1038,6 +1040,55 @@ TEST(ViabilityCache, UnwritableDirectoryStillGivesTheTable) {
   rrnn::viability_forget_tables();
   rrnn::viability_table(b, {}, {}, &src);
   EXPECT_EQ(src, rrnn::TableSource::Built);  // nothing could be stored
+}
+
+TEST(ViabilityCache, UnusableDirectoryIsReportedOnceAndNeverThrows) {
+  // Two folders the cache cannot use: one below a regular file (ENOTDIR, which even root meets)
+  // and one inside a folder without permissions (EACCES; root ignores modes, so that part runs in
+  // a child process as the user nobody). Each child is a fresh process: its first problem is its
+  // one warning, and later calls, which still get their table, take nothing more.
+  const std::string base = fresh_dir("unusable");
+  ASSERT_EQ(std::system(("mkdir -p '" + base + "/locked'").c_str()), 0);
+  write_bytes(base + "/file", "x");
+  ASSERT_EQ(chmod(base.c_str(), 0755), 0);
+  ASSERT_EQ(chmod((base + "/locked").c_str(), 0), 0);
+  struct Case {
+    std::string dir;
+    bool as_nobody;
+  };
+  for (const Case& c : {Case{base + "/file/rrnn", false}, Case{base + "/locked/rrnn", true}}) {
+    const pid_t child = fork();
+    ASSERT_GE(child, 0);
+    if (child == 0) {
+      int code = 0;
+      if (c.as_nobody && geteuid() == 0 && (setgid(65534) != 0 || setuid(65534) != 0)) _exit(90);
+      setenv("RRNN_CACHE_DIR", c.dir.c_str(), 1);
+      rrnn::viability_forget_tables();
+      const ViabilityBounds b = circle_bounds(3, 1e-2);
+      try {
+        rrnn::TableSource src;
+        const auto t = rrnn::viability_table(b, {}, {}, &src);
+        if (!t || src != rrnn::TableSource::Built) code |= 1;
+        const std::string warning = rrnn::viability_cache_take_warning();
+        if (warning.find("viability cache '" + c.dir + "' is not usable") != 0) code |= 2;
+        if (warning.find("RRNN_CACHE_DIR") == std::string::npos) code |= 4;
+        rrnn::viability_forget_tables();
+        const auto again = rrnn::viability_table(b, {}, {}, &src);
+        if (!again || src != rrnn::TableSource::Built) code |= 8;
+        if (!rrnn::viability_cache_take_warning().empty()) code |= 16;  // at most one
+      } catch (...) {
+        code |= 32;
+      }
+      _exit(code);
+    }
+    int status = 0;
+    ASSERT_EQ(waitpid(child, &status, 0), child);
+    ASSERT_TRUE(WIFEXITED(status)) << c.dir;
+    EXPECT_EQ(WEXITSTATUS(status), 0)
+        << c.dir << ": 1 no table, 2/4 no warning naming the folder and RRNN_CACHE_DIR, 8 no "
+        << "table the second time, 16 a second warning, 32 an exception, 90 setuid failed";
+  }
+  chmod((base + "/locked").c_str(), 0755);
 }
 
 TEST(ViabilityCache, SizeBudgetFromTheEnvironment) {

@@ -27,6 +27,9 @@ class RobotModel {
   const std::string& source() const { return source_; }
   /// Names of the moving joints from base to tip (fixed joints are folded into the frames).
   const std::vector<std::string>& joint_names() const { return joint_names_; }
+  /// Type of every moving joint, base to tip: "revolute", "continuous" or "prismatic". Its
+  /// quantities are in rad, rad/s, ... (revolute, continuous) or m, m/s, ... (prismatic).
+  const std::vector<std::string>& joint_types() const { return joint_types_; }
   /// The base link followed by the child link of every joint (fixed included) up to the tip.
   const std::vector<std::string>& link_names() const { return link_names_; }
   /// Position limits in rad (revolute) or m (prismatic); ±infinity for continuous joints.
@@ -51,7 +54,7 @@ class RobotModel {
  private:
   RobotModel() = default;
   std::string name_, base_, tip_, source_, urdf_;
-  std::vector<std::string> joint_names_, link_names_;
+  std::vector<std::string> joint_names_, joint_types_, link_names_;
   Eigen::VectorXd position_lower_, position_upper_, velocity_limit_;
   KDL::Chain chain_;
   std::map<std::string, Eigen::VectorXd> reference_configurations_;

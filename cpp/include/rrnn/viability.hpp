@@ -281,8 +281,9 @@ const char* to_string(TableSource source);
 /// key (a map of weak pointers, thread-safe; the most recently used tables, up to 64 MiB, are
 /// also kept alive), else (b) one loaded from the cache directory whose key, checksum, bounds and
 /// options all match (a damaged or foreign file is a miss, never an error), else (c) built now,
-/// then written to the cache directory through a temporary file and a rename. A failed write
-/// (read-only or full disk) is ignored: the table is still returned. progress(fraction) is called
+/// then written to the cache directory through a temporary file and a rename. A cache directory
+/// that cannot be read or written (or a full disk) is never an error: the table is still
+/// returned, and viability_cache_take_warning() tells why it was not cached. progress(fraction) is called
 /// only while building; an exception thrown by it ends the build and propagates, and nothing is
 /// cached. Throws rrnn::Error for invalid bounds or options, as build() does.
 std::shared_ptr<const ViabilityTable> viability_table(
@@ -300,6 +301,10 @@ std::string viability_cache_file(std::uint64_t key);
 /// which a disk hit refreshes) until the rest fit, never the one just stored, and deletes
 /// temporary files a killed writer left behind more than an hour ago.
 std::uintmax_t viability_cache_max_bytes();
+/// The first problem this process met with the cache directory (unreadable, not creatable, not
+/// writable: viability_table() then goes on without the disk cache, building what it needs), once:
+/// later calls return "" (as do all when there was none), so a caller warns at most once.
+std::string viability_cache_take_warning();
 /// Forgets every table of this process (the weak map and the recently used ones); tables still
 /// referenced elsewhere stay alive there. For tests and for freeing memory.
 void viability_forget_tables();
