@@ -8,6 +8,8 @@ target_include_directories(rrnn PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:include>)
 target_compile_definitions(rrnn PRIVATE RRNN_VERSION="${PROJECT_VERSION}")
+# The public headers need C++17: a consumer linking rrnn::rrnn gets it without asking.
+target_compile_features(rrnn PUBLIC cxx_std_17)
 target_link_libraries(rrnn PUBLIC Eigen3::Eigen rrnn::orocos_kdl PRIVATE urdfdom::urdfdom_model)
 target_compile_options(rrnn PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-Wall -Wextra -Wpedantic>)
 set_target_properties(rrnn PROPERTIES EXPORT_NAME rrnn)

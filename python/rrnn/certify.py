@@ -226,8 +226,9 @@ def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0,
     return generate_indices(range(start, start + cases), seed, pool, governor)
 
 
-#: Largest case count of one run: plan() holds every case's index in memory (about 100 bytes
-#: each with its task), so 10^8 cases need about 10 GB before the first case runs.
+#: Largest case count of one run: plan() lists every case before the first one runs, measured
+#: at 60 MB (peak, tracemalloc) for 10^6 cases and 3.4 s for 10^5 (2 busy cores), so 10^8
+#: cases already need about 6 GB and about an hour of planning.
 MAX_CASES = 10 ** 8
 #: Largest pool (bound sets per N and h): each set costs one table build per worker meeting it.
 MAX_POOL_ARG = 10 ** 6
@@ -250,7 +251,7 @@ def _integer(value, name: str, low: int, high: int, why: str = "") -> int:
 
 def _count(cases) -> int:
     return _integer(cases, "cases", 1, MAX_CASES,
-                    " (the plan lists every case in memory, about 100 bytes each)")
+                    " (the plan lists every case in memory first, about 60 bytes each)")
 
 
 def _pool(pool) -> int:
