@@ -388,14 +388,15 @@ def _check_stat(info: os.stat_result, where: str, what: str, max_bytes: int, err
 
 
 def check_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> None:
-    """Refuses (raises `error`) an input file that is a directory, not a regular file or larger
-    than `max_bytes`, before the caller reads it whole; a file that does not exist or cannot be
-    examined is left to the caller's own read to report."""
+    """Refuses (raises `error`) an input file that is not a regular file (a device, a pipe) or
+    is larger than `max_bytes`, before the caller reads it whole; a file that does not exist,
+    cannot be examined or is a directory is left to the caller's own read to report."""
     try:
         info = os.stat(path)
     except OSError:
         return
-    _check_stat(info, shown(path) if where is None else where, what, max_bytes, error)
+    if not stat.S_ISDIR(info.st_mode):
+        _check_stat(info, shown(path) if where is None else where, what, max_bytes, error)
 
 
 def read_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> bytes:

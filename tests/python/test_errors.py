@@ -307,7 +307,7 @@ CASES = [
     ("Robot.from_urdf damaged", lambda e: rrnn.Robot.from_urdf(e.dir / "bad.urdf"),
      "bad.urdf: not a valid URDF"),
     ("Robot.from_urdf a directory", lambda e: rrnn.Robot.from_urdf(e.dir / "a_dir"),
-     "a_dir: not a valid URDF"),
+     "a_dir: URDF file is a directory"),
     ("Robot.from_urdf unknown tip",
      lambda e: rrnn.Robot.from_urdf(rrnn.robot.urdf_path(), tip="nolink"),
      "unknown tip link 'nolink'"),
