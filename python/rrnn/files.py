@@ -110,14 +110,21 @@ def _probe(directory: pathlib.Path, message: str) -> None:
     read-only file system, a kernel file system, root's mode-bit override) shows here, before
     any work is done rather than after it."""
     tmp = directory / f".rrnn-{secrets.token_hex(4)}.tmp"
+    ours = True
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        os.close(fd)
     except FileExistsError:
+        ours = False
         return
     except OSError as exc:
         raise RrnnError(f"{message}: {exc.strerror or exc}") from None
-    os.close(fd)
-    os.unlink(tmp)
+    finally:
+        # Removed even when a signal's exception (SIGTERM, Ctrl-C) lands right after the
+        # create: the probe left behind a temporary under the name a writer's temporaries use.
+        if ours:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
 def check_directory(directory, what: str = "output") -> pathlib.Path:
