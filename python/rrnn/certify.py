@@ -238,14 +238,25 @@ MAX_WORKERS = 256
 MAX_SEED = 2 ** 64 - 1
 
 
+def _power_text(n: int) -> str:
+    """n as written in a message: 10^8, 2^64 - 1 or plain digits."""
+    if n < 10 ** 6:
+        return str(n)
+    for base in (10, 2):
+        for offset in (0, 1):
+            e = round(math.log(n + offset, base))
+            if base ** e == n + offset:
+                return f"{base}^{e}" + (" - 1" if offset else "")
+    return str(n)
+
+
 def _integer(value, name: str, low: int, high: int, why: str = "") -> int:
     """`value` as an int in low..high, else RrnnError naming `name`, the value and the range."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
             or not low <= value <= high:
         shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:40] + "…"
-        raise RrnnError(f"{name} must be an integer {low}..{high:.6g}{why}, got {shown}"
-                        if high > 10 ** 6 else
-                        f"{name} must be an integer {low}..{high}{why}, got {shown}")
+        raise RrnnError(f"{name} must be an integer {low}..{_power_text(high)}{why}, "
+                        f"got {shown}")
     return int(value)
 
 
