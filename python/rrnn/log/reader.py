@@ -10,6 +10,7 @@ import pathlib
 
 import numpy as np
 
+from rrnn import files
 from rrnn import foxglove as fg
 from rrnn.log import checks
 from rrnn.log.format import (LOG_FORMAT, RUN_METADATA, SCENARIO_METADATA, URDF_ATTACHMENT,
@@ -43,6 +44,7 @@ def read(path) -> Trace:
     path = pathlib.Path(path)
     where = repr(str(path))
     try:
+        files.check_input(path, "log", files.MAX_LOG_BYTES, LogError, where=where)
         data = path.read_bytes()
     except OSError as exc:
         raise LogError(f"cannot read log {where}: {exc.strerror or exc}") from None
