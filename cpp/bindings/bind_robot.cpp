@@ -26,8 +26,9 @@ py::ssize_t check_q(const PyRobot& r, const Array& q) {
   const bool single = q.ndim() == 1 && q.shape(0) == n;
   const bool batch = q.ndim() == 2 && q.shape(1) == n;
   if (!single && !batch) {
-    throw Error("q must have shape (" + std::to_string(n) + ",) or (m, " +
-                          std::to_string(n) + "), got " + shape_of(q));
+    throw Error("q must have shape (" + std::to_string(n) + ",) or (m, " + std::to_string(n) +
+                    "), got " + shape_of(q),
+                "q");
   }
   require_finite(q, "q");
   return single ? -1 : q.shape(0);
@@ -63,7 +64,7 @@ py::array jacobian(PyRobot& r, const Array& q) {
 }
 
 py::array link_poses(PyRobot& r, const Array& q) {
-  if (check_q(r, q) >= 0) throw Error("link_poses takes one configuration of shape (n,)");
+  if (check_q(r, q) >= 0) throw Error("link_poses takes one configuration of shape (n,)", "q");
   std::vector<Eigen::Isometry3d> poses;
   r.kin->resize_link_poses(poses);
   r.kin->link_poses(Eigen::Map<const Eigen::VectorXd>(q.data(), q.shape(0)), poses);

@@ -27,8 +27,9 @@ template <class F>
 F convert_field(const py::handle& v, const std::string& owner, const char* name) {
   auto fail = [&](const char* expected) {
     throw Error(owner + "." + name + " must be " + expected + ", got " +
-                std::string(py::repr(v)) + " (" + std::string(py::str(v.get_type().attr("__name__"))) +
-                ")");
+                    std::string(py::repr(v)) + " (" +
+                    std::string(py::str(v.get_type().attr("__name__"))) + ")",
+                name);
   };
   if constexpr (std::is_same_v<F, bool>) {
     if (!py::isinstance<py::bool_>(v)) fail("True or False");

@@ -18,9 +18,9 @@ namespace {
 
 using detail::fmt;
 
-void require_positive(double value, const std::string& what) {
+void require_positive(double value, const std::string& what, const std::string& field) {
   if (!(std::isfinite(value) && value > 0)) {
-    throw Error(what + " must be finite and > 0, got " + fmt(value));
+    throw Error(what + " must be finite and > 0, got " + fmt(value), field);
   }
 }
 
@@ -71,16 +71,17 @@ GainReport joint_space_report(const Eigen::VectorXd& gains, double dt) {
 
 namespace {
 
-void require_angles(const RobotModel& model, const Eigen::VectorXd& q, const char* what) {
+void require_angles(const RobotModel& model, const Eigen::VectorXd& q, const char* what,
+                    const std::string& field) {
   const int n = model.n_joints();
   if (q.size() != n) {
     throw Error(std::string("initial state: ") + what + " has " + std::to_string(q.size()) +
-                " entries, the model has " + std::to_string(n) + " joints");
+                " entries, the model has " + std::to_string(n) + " joints", field);
   }
   for (int j = 0; j < n; ++j) {
     if (!std::isfinite(q(j))) {
       throw Error(std::string("initial state: ") + what + " of joint " + std::to_string(j + 1) +
-                  " (" + model.joint_names()[j] + ") is not finite");
+                  " (" + model.joint_names()[j] + ") is not finite", field);
     }
   }
 }
@@ -91,14 +92,14 @@ JointState Controller::initial_state(const Eigen::VectorXd& q0,
                                      const Eigen::VectorXd& start) const {
   // The base's own q0 state (not the virtual one): an override of both calls this.
   JointState s = Controller::initial_state(q0);
-  require_angles(model(), start, "start");
+  require_angles(model(), start, "start", "start_offset");
   s.derivatives.row(0) = start.transpose();
   return s;
 }
 
 JointState Controller::initial_state(const Eigen::VectorXd& q0) const {
   const int n = model().n_joints();
-  require_angles(model(), q0, "q0");
+  require_angles(model(), q0, "q0", "q0");
   JointState s;
   s.derivatives = Eigen::MatrixXd::Zero(orders() + 1, n);
   s.derivatives.row(0) = q0.transpose();
@@ -144,10 +145,10 @@ void require_gains(const RrnnConfig& c) {
   if (c.gains.size() != c.orders) {
     throw Error("cascade: " + std::to_string(c.orders) + " orders need " +
                 std::to_string(c.orders) + " gains k1..k" + std::to_string(c.orders) + ", got " +
-                std::to_string(c.gains.size()));
+                std::to_string(c.gains.size()), "gains");
   }
   for (int i = 0; i < c.gains.size(); ++i) {
-    require_positive(c.gains(i), "cascade: gain k" + std::to_string(i + 1) + " (1/s)");
+    require_positive(c.gains(i), "cascade: gain k" + std::to_string(i + 1) + " (1/s)", "gains");
   }
 }
 
@@ -162,13 +163,13 @@ ResolvedGains resolve_robust(const RobotModel& model, const RrnnConfig& c) {
       if (shares.size() != c.orders) {
         throw Error("cascade: reference_shares has " + std::to_string(shares.size()) +
                     " entries; " + std::to_string(c.orders) + " orders need s_1..s_" +
-                    std::to_string(c.orders));
+                    std::to_string(c.orders), "reference_shares");
       }
       c.limits.validate(model.n_joints(), c.orders, model.joint_names());
       r.pole = choose_pole(c.limits, shares, c.dt, c.start_error, c.pole_max);
       p = r.pole.p;
     }
-    require_positive(p, "cascade: pole p (1/s)");
+    require_positive(p, "cascade: pole p (1/s)", "pole");
     r.gains = pole_placement_gains(c.orders, p);
     r.designed = true;
   } else {
@@ -183,26 +184,26 @@ ResolvedGains resolve_robust(const RobotModel& model, const RrnnConfig& c) {
 
 ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& c) {
   if (c.orders < 1 || c.orders > 8) {
-    throw Error("cascade: orders N must be 1..8, got " + std::to_string(c.orders));
+    throw Error("cascade: orders N must be 1..8, got " + std::to_string(c.orders), "orders");
   }
-  require_positive(c.dt, "cascade: dt (s)");
+  require_positive(c.dt, "cascade: dt (s)", "dt");
   if (c.structure != "robust" && c.structure != "paper") {
-    throw Error("cascade: structure must be 'robust' or 'paper', got '" + c.structure + "'");
+    throw Error("cascade: structure must be 'robust' or 'paper', got '" + c.structure + "'", "structure");
   }
   if (c.structure == "robust") return resolve_robust(model, c);
-  require_positive(c.lambda_margin, "cascade: lambda_margin");
+  require_positive(c.lambda_margin, "cascade: lambda_margin", "lambda_margin");
   if (!(std::isfinite(c.lambda_max) && c.lambda_max >= 0)) {
     throw Error("cascade: lambda_max must be finite and >= 0 (0: at the home configuration), got " +
-                fmt(c.lambda_max));
+                fmt(c.lambda_max), "lambda_max");
   }
   ResolvedGains r;
   r.lambda_max = c.lambda_max > 0 ? c.lambda_max : task_lambda_max(model, model.home());
   if (!(r.lambda_max > 0)) {
     throw Error("cascade: λmax(J Jᵀ) is 0 at the home configuration (a singular pose); give "
-                "lambda_max or gains");
+                "lambda_max or gains", "lambda_max");
   }
   if (c.gains.size() == 0) {
-    require_positive(c.design_min_dt, "cascade: design_min_dt (s)");
+    require_positive(c.design_min_dt, "cascade: design_min_dt (s)", "design_min_dt");
     r.gains = design_gains(c.orders, std::max(c.dt, c.design_min_dt), c.design_ratio,
                            r.lambda_max);
     r.designed = true;
@@ -216,8 +217,8 @@ ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& c) {
 
 std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig& config) {
   const ResolvedGains resolved = resolve_gains(model, config);
-  require_positive(config.kappa, "cascade: kappa (1/s)");
-  if (config.feedforward) require_positive(config.damping, "cascade: damping (m)");
+  require_positive(config.kappa, "cascade: kappa (1/s)", "kappa");
+  if (config.feedforward) require_positive(config.damping, "cascade: damping (m)", "damping");
   config.limits.validate(model.n_joints(), config.orders, model.joint_names());
   if (!resolved.report.stable() && !config.allow_unstable) {
     const std::string why =
@@ -227,19 +228,19 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
                   " 1/s, discrete spectral radius " + fmt(resolved.report.spectral_radius);
     throw Error("cascade: gains k1..k" + std::to_string(config.orders) + " = " +
                 list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
-                " s (they run only if unstable gains are allowed): " + why);
+                " s (they run only if unstable gains are allowed): " + why, "gains");
   }
   if (config.strict && config.structure != "robust") {
     throw Error("cascade: strict mode (the viability filter) needs the robust structure; set "
-                "strict = false for the paper structure");
+                "strict = false for the paper structure", "strict");
   }
   if (config.structure == "robust") {
     if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
-      throw Error("cascade: ik_gain (1/s) must be finite and >= 0, got " + fmt(config.ik_gain));
+      throw Error("cascade: ik_gain (1/s) must be finite and >= 0, got " + fmt(config.ik_gain), "ik_gain");
     }
     if (!(std::isfinite(config.null_gain) && config.null_gain >= 0)) {
       throw Error("cascade: null_gain (1/s) must be finite and >= 0, got " +
-                  fmt(config.null_gain));
+                  fmt(config.null_gain), "null_gain");
     }
   }
   RrnnConfig c = config;
@@ -258,14 +259,14 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
 }
 
 PseudoinverseConfig Pseudoinverse::validated(const PseudoinverseConfig& c) {
-  require_positive(c.gain, "pinv: gain K (1/s)");
-  require_positive(c.dt, "pinv: dt (s)");
-  require_positive(c.sigma0, "pinv: sigma0 (m)");
-  require_positive(c.max_damping, "pinv: max_damping (m)");
+  require_positive(c.gain, "pinv: gain K (1/s)", "gain");
+  require_positive(c.dt, "pinv: dt (s)", "dt");
+  require_positive(c.sigma0, "pinv: sigma0 (m)", "sigma0");
+  require_positive(c.max_damping, "pinv: max_damping (m)", "max_damping");
   // The task error obeys e⁺ = (1 − K dt) e away from singularities: it diverges for K dt ≥ 2.
   if (!(c.gain * c.dt < 2.0)) {
     throw Error("pinv: gain K = " + fmt(c.gain) + " 1/s at dt = " + fmt(c.dt) + " s gives K·dt = " +
-                fmt(c.gain * c.dt) + "; the loop is unstable unless K·dt < 2");
+                fmt(c.gain * c.dt) + "; the loop is unstable unless K·dt < 2", "gain");
   }
   return c;
 }
@@ -277,13 +278,14 @@ std::unique_ptr<Controller> make_pseudoinverse(const RobotModel& model,
 
 ProjectionRnnConfig ProjectionRnn::validated(const RobotModel& model,
                                              const ProjectionRnnConfig& c) {
-  require_positive(c.gain, "rnn: gain k (1/s)");
-  require_positive(c.epsilon, "rnn: epsilon (s)");
-  require_positive(c.kappa, "rnn: kappa (1/s)");
-  require_positive(c.dt, "rnn: dt (s)");
-  if (c.feedforward) require_positive(c.feedforward_damping, "rnn: feedforward_damping (m)");
+  require_positive(c.gain, "rnn: gain k (1/s)", "gain");
+  require_positive(c.epsilon, "rnn: epsilon (s)", "epsilon");
+  require_positive(c.kappa, "rnn: kappa (1/s)", "kappa");
+  require_positive(c.dt, "rnn: dt (s)", "dt");
+  if (c.feedforward)
+    require_positive(c.feedforward_damping, "rnn: feedforward_damping (m)", "feedforward_damping");
   const int orders = c.limits.orders();
-  if (orders < 1) throw Error("rnn: limits must give orders 0 and 1 (angle and velocity)");
+  if (orders < 1) throw Error("rnn: limits must give orders 0 and 1 (angle and velocity)", "limits");
   c.limits.validate(model.n_joints(), orders, model.joint_names());
   return c;
 }

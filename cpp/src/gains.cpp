@@ -51,30 +51,30 @@ std::string fmt4(double v, bool sign = false) {
 void check_orders(int n, const std::string& who) {
   if (n < 1 || n > kMaxOrders)
     throw Error(who + ": orders " + std::to_string(n) + " is outside the supported range 1.." +
-                std::to_string(kMaxOrders));
+                std::to_string(kMaxOrders), "orders");
 }
 
 void check_gain_vector(const Eigen::VectorXd& gains, const std::string& who) {
   const int n = static_cast<int>(gains.size());
   if (n < 1 || n > kMaxOrders)
     throw Error(who + ": " + std::to_string(n) + " gains given (orders " + std::to_string(n) +
-                "), the supported orders are 1.." + std::to_string(kMaxOrders));
+                "), the supported orders are 1.." + std::to_string(kMaxOrders), "gains");
   for (int i = 0; i < n; ++i)
     if (!(std::isfinite(gains(i)) && gains(i) > 0))
       throw Error(who + ": gain k" + std::to_string(i + 1) + " (index " + std::to_string(i) +
-                  ") is " + fmt(gains(i)) + ", every gain must be finite and > 0");
+                  ") is " + fmt(gains(i)) + ", every gain must be finite and > 0", "gains");
 }
 
 void check_positive(double v, const std::string& who, const std::string& what,
-                    const std::string& unit) {
+                    const std::string& unit, const std::string& field) {
   if (!(std::isfinite(v) && v > 0))
-    throw Error(who + ": " + what + " " + fmt(v) + unit + " must be finite and > 0");
+    throw Error(who + ": " + what + " " + fmt(v) + unit + " must be finite and > 0", field);
 }
 
 void check_lambda(double lambda, const std::string& who) {
   if (!(std::isfinite(lambda) && lambda >= 0))
     throw Error(who + ": lambda " + fmt(lambda) +
-                " must be finite and >= 0 (an eigenvalue of J^T J)");
+                " must be finite and >= 0 (an eigenvalue of J^T J)", "lambda");
 }
 
 double factorial(int n) {
@@ -168,15 +168,15 @@ double rescale(const Eigen::VectorXd& poly, Eigen::VectorXd& out) {
 }
 
 void check_poly(const Eigen::VectorXd& poly, const std::string& who) {
-  if (poly.size() == 0) throw Error(who + ": empty polynomial (need the leading coefficient)");
+  if (poly.size() == 0) throw Error(who + ": empty polynomial (need the leading coefficient)", "poly");
   for (Eigen::Index j = 0; j < poly.size(); ++j)
     if (!std::isfinite(poly(j)))
       throw Error(who + ": coefficient " + std::to_string(j) + " (of s^" +
                   std::to_string(poly.size() - 1 - j) + ") is " + fmt(poly(j)) +
-                  ", must be finite");
+                  ", must be finite", "poly");
   if (poly(0) == 0)
     throw Error(who + ": leading coefficient (of s^" + std::to_string(poly.size() - 1) +
-                ") is 0; drop leading zeros so the degree is defined");
+                ") is 0; drop leading zeros so the degree is defined", "poly");
 }
 
 Eigen::VectorXcd roots_of(const Eigen::VectorXd& poly) {
@@ -261,7 +261,7 @@ Eigen::VectorXd char_poly(const Eigen::VectorXd& gains, double lambda, const std
   c(n) *= lambda;
   if (!c.allFinite())
     throw Error(who + ": the gain product kN...k1 lambda overflows a double (" + fmt(c(n)) +
-                ")");
+                ")", "gains");
   return c;
 }
 
@@ -270,11 +270,11 @@ Eigen::VectorXd char_poly(const Eigen::VectorXd& gains, double lambda, const std
 Eigen::VectorXd design_gains(int orders, double dt_s, double ratio, double lambda_max) {
   const std::string who = "design_gains";
   check_orders(orders, who);
-  check_positive(dt_s, who, "dt_s", " s");
+  check_positive(dt_s, who, "dt_s", " s", "dt");
   if (!(std::isfinite(ratio) && ratio > 1))
     throw Error(who + ": ratio " + fmt(ratio) +
-                " must be finite and > 1 (each level slower than the one above)");
-  check_positive(lambda_max, who, "lambda_max", "");
+                " must be finite and > 1 (each level slower than the one above)", "ratio");
+  check_positive(lambda_max, who, "lambda_max", "", "lambda_max");
 
   Eigen::VectorXd k(orders);
   // k_N dt = 1: the top level settles within about one step under zero-order hold.
@@ -295,7 +295,7 @@ Eigen::MatrixXd continuous_closed_loop(const Eigen::VectorXd& gains, double lamb
 Eigen::MatrixXd discrete_closed_loop(const Eigen::VectorXd& gains, double dt_s, double lambda) {
   const std::string who = "discrete_closed_loop";
   check_gain_vector(gains, who);
-  check_positive(dt_s, who, "dt_s", " s");
+  check_positive(dt_s, who, "dt_s", " s", "dt");
   check_lambda(lambda, who);
   return discrete_matrix(gains, dt_s, lambda);
 }
@@ -314,9 +314,9 @@ int routh_hurwitz_rhp_roots(const Eigen::VectorXd& poly) {
 GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_max, int grid) {
   const std::string who = "check_gains";
   check_gain_vector(gains, who);
-  check_positive(dt_s, who, "dt_s", " s");
-  check_positive(lambda_max, who, "lambda_max", "");
-  if (grid < 1) throw Error(who + ": grid " + std::to_string(grid) + " must be >= 1");
+  check_positive(dt_s, who, "dt_s", " s", "dt");
+  check_positive(lambda_max, who, "lambda_max", "", "lambda_max");
+  if (grid < 1) throw Error(who + ": grid " + std::to_string(grid) + " must be >= 1", "grid");
 
   const int n = static_cast<int>(gains.size());
   GainReport r;
@@ -388,7 +388,7 @@ std::string GainReport::to_string() const {
 Eigen::VectorXd pole_placement_gains(int orders, double p) {
   const std::string who = "pole_placement_gains";
   check_orders(orders, who);
-  check_positive(p, who, "pole p", " 1/s");
+  check_positive(p, who, "pole p", " 1/s", "pole");
   Eigen::VectorXd k(orders);
   for (int j = 1; j <= orders; ++j) k(j - 1) = static_cast<double>(j) / (orders - j + 1) * p;
   return k;
@@ -475,20 +475,20 @@ PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& sha
   if (shares.size() != bounds.size())
     throw Error(who + ": " + std::to_string(shares.size()) + " shares s_k given for " +
                 std::to_string(n) + " bounds b_k; need one share per order 1.." +
-                std::to_string(n));
+                std::to_string(n), "reference_shares");
   for (int k = 1; k <= n; ++k) {
     const double b = bounds(k - 1), s = shares(k - 1);
     const std::string order = "order " + std::to_string(k) + " (" + order_name(k) + ")";
     if (!(b > 0))
       throw Error(who + ": bound b_" + std::to_string(k) + " of " + order + " is " + fmt(b) + " " +
-                  order_unit(k) + ", must be > 0 (+inf for no bound)");
+                  order_unit(k) + ", must be > 0 (+inf for no bound)", "limits");
     if (!(s >= 0))
       throw Error(who + ": share s_" + std::to_string(k) + " of " + order + " is " + fmt(s) +
-                  ", must be >= 0 (max|theta_d^(k)| / b_k; +inf for a zero bound)");
+                  ", must be >= 0 (max|theta_d^(k)| / b_k; +inf for a zero bound)", "reference_shares");
   }
-  check_positive(dt_s, who, "dt", " s");
-  check_positive(e0_rad, who, "start error e0", " rad");
-  check_positive(p_max, who, "p_max", " 1/s");
+  check_positive(dt_s, who, "dt", " s", "dt");
+  check_positive(e0_rad, who, "start error e0", " rad", "e0");
+  check_positive(p_max, who, "p_max", " 1/s", "p_max");
 
   PoleChoice c;
   c.orders = n;
@@ -534,14 +534,14 @@ PoleChoice choose_pole(const Limits& limits, const Eigen::VectorXd& shares, doub
   check_orders(n, "choose_pole (shares s_1..s_N)");
   if (limits.orders() < n)
     throw Error("choose_pole: limits have orders 0.." + std::to_string(limits.orders()) +
-                ", the shares need bounds of orders 1.." + std::to_string(n));
+                ", the shares need bounds of orders 1.." + std::to_string(n), "limits");
   Eigen::VectorXd bounds(n);
   for (int k = 1; k <= n; ++k) {
     const std::size_t u = static_cast<std::size_t>(k);
     if (limits.lower[u].size() == 0 || limits.lower[u].size() != limits.upper[u].size())
       throw Error("choose_pole: limits of order " + std::to_string(k) + " have " +
                   std::to_string(limits.lower[u].size()) + " lower and " +
-                  std::to_string(limits.upper[u].size()) + " upper entries");
+                  std::to_string(limits.upper[u].size()) + " upper entries", "limits");
     bounds(k - 1) = (-limits.lower[u]).cwiseMin(limits.upper[u]).minCoeff();
   }
   return choose_pole(bounds, shares, dt_s, e0_rad, p_max);

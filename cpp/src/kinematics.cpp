@@ -224,7 +224,7 @@ const double* Kinematics::check(const Eigen::Ref<const Eigen::VectorXd>& q) cons
   if (q.size() != n_joints()) {
     throw Error("kinematics: joint vector q has " + std::to_string(q.size()) +
                 " entries, the model '" + model_->name() + "' has " + std::to_string(n_joints()) +
-                " joints");
+                " joints", "q");
   }
   return q.data();
 }
@@ -252,7 +252,7 @@ void Kinematics::link_poses(const Eigen::Ref<const Eigen::VectorXd>& q,
   const double* qd = check(q);
   if (poses.size() != geometry_.links.size()) {
     throw Error("kinematics: link_poses needs " + std::to_string(geometry_.links.size()) +
-                " poses (call resize_link_poses), got " + std::to_string(poses.size()));
+                " poses (call resize_link_poses), got " + std::to_string(poses.size()), "q");
   }
   // The convention of chain_geometry.hpp, literally: not the hot path, so clarity over speed.
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();

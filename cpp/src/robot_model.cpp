@@ -49,14 +49,14 @@ std::map<std::string, Eigen::VectorXd> parse_reference_configurations(const std:
       const double v = std::strtod(token.c_str(), &end);
       if (end == token.c_str() || *end != '\0' || !std::isfinite(v)) {
         throw Error(source + ": reference configuration '" + name + "': '" + token +
-                    "' is not a finite number");
+                    "' is not a finite number", "urdf");
       }
       q.push_back(v);
     }
     if (static_cast<int>(q.size()) != n_joints) {
       throw Error(source + ": reference configuration '" + name + "' has " +
                   std::to_string(q.size()) + " values, the chain has " + std::to_string(n_joints) +
-                  " moving joints");
+                  " moving joints", "urdf");
     }
     out[name] = Eigen::Map<Eigen::VectorXd>(q.data(), n_joints);
   }
@@ -85,7 +85,7 @@ urdf::ModelInterfaceSharedPtr parse(const std::string& xml, const std::string& s
   console_bridge::setLogLevel(previous_level);
   if (!model) {
     throw Error(source + ": not a valid URDF (malformed XML or missing required elements)" +
-                (handler.messages.empty() ? std::string() : ": " + handler.messages));
+                (handler.messages.empty() ? std::string() : ": " + handler.messages), "urdf");
   }
   return model;
 }
@@ -129,7 +129,7 @@ void collect_leaves(const urdf::LinkConstSharedPtr& link, std::vector<urdf::Link
 RobotModel RobotModel::from_urdf_file(const std::string& path, const std::string& base,
                                       const std::string& tip) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) throw Error(path + ": cannot open URDF file (missing or unreadable)");
+  if (!in) throw Error(path + ": cannot open URDF file (missing or unreadable)", "urdf");
   std::ostringstream ss;
   ss << in.rdbuf();
   return from_urdf_string(ss.str(), base, tip, path);
@@ -141,7 +141,7 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
 
   urdf::LinkConstSharedPtr base_link =
       base.empty() ? urdf_model->getRoot() : urdf_model->getLink(base);
-  if (!base_link) throw Error(source + ": unknown base link '" + base + "'");
+  if (!base_link) throw Error(source + ": unknown base link '" + base + "'", "base");
 
   urdf::LinkConstSharedPtr tip_link;
   if (tip.empty()) {
@@ -149,12 +149,12 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
     collect_leaves(base_link, leaves);
     if (leaves.size() != 1) {
       throw Error(source + ": the tree branches below base link '" + base_link->name +
-                  "' into leaves " + link_list(leaves) + "; name the tip link");
+                  "' into leaves " + link_list(leaves) + "; name the tip link", "urdf");
     }
     tip_link = leaves.front();
   } else {
     tip_link = urdf_model->getLink(tip);
-    if (!tip_link) throw Error(source + ": unknown tip link '" + tip + "'");
+    if (!tip_link) throw Error(source + ": unknown tip link '" + tip + "'", "tip");
   }
 
   // Walk up from the tip: in a tree the path to the base is unique, so no branch can sit on it.
@@ -163,7 +163,7 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
     urdf::LinkConstSharedPtr parent = l->getParent();
     if (!parent || !l->parent_joint) {
       throw Error(source + ": base link '" + base_link->name + "' and tip link '" + tip_link->name +
-                  "' are not connected (the tip is not below the base)");
+                  "' are not connected (the tip is not below the base)", "tip");
     }
     joints.push_back(l->parent_joint);
     l = parent;
@@ -191,7 +191,7 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
       case urdf::Joint::CONTINUOUS:
       case urdf::Joint::PRISMATIC: {
         if (j->axis.x == 0 && j->axis.y == 0 && j->axis.z == 0) {
-          throw Error(source + ": joint '" + j->name + "' has a zero axis");
+          throw Error(source + ": joint '" + j->name + "' has a zero axis", "urdf");
         }
         const bool prismatic = j->type == urdf::Joint::PRISMATIC;
         kdl_joint = KDL::Joint(j->name, origin.p, axis,
@@ -202,14 +202,14 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
             upper = j->limits->upper;
             if (!(lower <= upper)) {
               throw Error(source + ": joint '" + j->name + "' has lower limit " +
-                          std::to_string(lower) + " above upper limit " + std::to_string(upper));
+                          std::to_string(lower) + " above upper limit " + std::to_string(upper), "urdf");
             }
           }
           // URDF has no way to say "unlimited"; a zero velocity would freeze the joint, so it is
           // read as "not given". A negative one is a typo, not a wish.
           if (!(j->limits->velocity >= 0)) {
             throw Error(source + ": joint '" + j->name + "' has velocity limit " +
-                        std::to_string(j->limits->velocity) + " rad/s (or m/s); it must be >= 0");
+                        std::to_string(j->limits->velocity) + " rad/s (or m/s); it must be >= 0", "urdf");
           }
           if (j->limits->velocity > 0) velocity = j->limits->velocity;
         }
@@ -221,14 +221,14 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
       }
       default:
         throw Error(source + ": joint '" + j->name + "' is of type " + joint_type_name(j->type) +
-                    ", which is not supported (only revolute, continuous, prismatic and fixed)");
+                    ", which is not supported (only revolute, continuous, prismatic and fixed)", "urdf");
     }
     m.chain_.addSegment(KDL::Segment(j->child_link_name, kdl_joint, origin));
     m.link_names_.push_back(j->child_link_name);
   }
   if (m.joint_names_.empty()) {
     throw Error(source + ": no moving joint between base link '" + m.base_ + "' and tip link '" +
-                m.tip_ + "'");
+                m.tip_ + "'", "tip");
   }
   m.position_lower_ = Eigen::Map<Eigen::VectorXd>(lo.data(), lo.size());
   m.position_upper_ = Eigen::Map<Eigen::VectorXd>(hi.data(), hi.size());

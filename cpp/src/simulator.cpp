@@ -79,7 +79,7 @@ long fd_steps(double fd_spacing, double dt) {
   const long steps = std::isfinite(ratio) ? std::lround(ratio) : 0;
   if (!(fd_spacing > 0) || steps < 1 || std::abs(steps * dt - fd_spacing) > 1e-9 * fd_spacing) {
     throw Error("simulate: finite-difference spacing H = " + fmt(fd_spacing) +
-                " s must be a positive multiple of dt = " + fmt(dt) + " s");
+                " s must be a positive multiple of dt = " + fmt(dt) + " s", "fd_spacing");
   }
   return steps;
 }
@@ -95,23 +95,23 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   // 0 means "the path's duration"; anything else must be a real, positive time.
   if (o.duration != 0.0 && !(std::isfinite(o.duration) && o.duration > 0)) {
     throw Error("simulate: duration must be > 0 s (or 0 for the path's duration), got " +
-                fmt(o.duration));
+                fmt(o.duration), "duration");
   }
   // A re-timed reference reaches the path's end later: the run covers the same part of the path.
   const double duration =
       (o.duration > 0 ? o.duration : path.duration()) + (governor ? governor->end_lag() : 0.0);
   if (o.record_every < 1) {
     throw Error("simulate: record_every (samples kept per control step) must be >= 1, got " +
-                std::to_string(o.record_every));
+                std::to_string(o.record_every), "record_every");
   }
   if (!(std::isfinite(o.tolerance) && o.tolerance >= 0)) {
-    throw Error("simulate: tolerance must be finite and >= 0, got " + fmt(o.tolerance));
+    throw Error("simulate: tolerance must be finite and >= 0, got " + fmt(o.tolerance), "tolerance");
   }
   const int N = o.limits.orders();
   if (N < std::max(1, nc)) {
     throw Error("simulate: limits give orders 0.." + std::to_string(N) + "; the metrics need " +
                 "orders 0.." + std::to_string(std::max(1, nc)) + " (at least angle and velocity, " +
-                "and every order the controller " + controller.name() + " commands)");
+                "and every order the controller " + controller.name() + " commands)", "limits");
   }
   o.limits.validate(n, N, model.joint_names());
   const long fd_every = fd_steps(o.fd_spacing, dt);
@@ -119,7 +119,7 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   if (o.start_offset.size() != 0 &&
       (o.start_offset.size() != n || !o.start_offset.allFinite())) {
     throw Error("simulate: start_offset must have one finite angle per joint (" +
-                std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()));
+                std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()), "start_offset");
   }
   JointState state;
   if (o.start_offset.size() == 0) {
@@ -132,20 +132,20 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
     } catch (const Error& e) {
       const std::string inner = e.what();
       const std::size_t skip = inner.rfind("rrnn: ", 0) == 0 ? 6 : 0;
-      throw Error("simulate: the start q0 + start_offset: " + inner.substr(skip));
+      throw Error("simulate: the start q0 + start_offset: " + inner.substr(skip), "start_offset");
     }
   }
   // Where the arm starts (q0 plus the start offset): the order-0 finite difference adds its
   // displacement to this, not to q0, or an offset start reads as off by the offset.
   const Eigen::VectorXd theta_start = state.derivatives.row(0).transpose();
   if (!(std::isfinite(o.noise_sigma) && o.noise_sigma >= 0)) {
-    throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma));
+    throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma), "noise_sigma");
   }
   if (!(std::isfinite(o.settle_error) && o.settle_error > 0)) {
-    throw Error("simulate: settle_error (m) must be finite and > 0, got " + fmt(o.settle_error));
+    throw Error("simulate: settle_error (m) must be finite and > 0, got " + fmt(o.settle_error), "settle_error");
   }
   if (!std::isfinite(o.reference_step_time) || !o.reference_step.allFinite()) {
-    throw Error("simulate: the reference step (time in s, size in m) must be finite");
+    throw Error("simulate: the reference step (time in s, size in m) must be finite", "reference_step");
   }
   std::mt19937_64 noise_rng(o.noise_seed);
   std::normal_distribution<double> noise(0.0, 1.0);
@@ -157,12 +157,12 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   const double step_count = duration / dt;
   if (!(step_count < kMaxSteps)) {
     throw Error("simulate: duration " + fmt(duration) + " s at dt = " + fmt(dt) + " s is " +
-                fmt(step_count) + " steps; at most " + fmt(kMaxSteps) + " are supported");
+                fmt(step_count) + " steps; at most " + fmt(kMaxSteps) + " are supported", "duration");
   }
   const long steps = std::lround(step_count);
   if (steps < 1) {
     throw Error("simulate: duration " + fmt(duration) + " s is shorter than one step (dt = " +
-                fmt(dt) + " s)");
+                fmt(dt) + " s)", "duration");
   }
 
   const long samples = (steps + o.record_every - 1) / o.record_every;
@@ -170,7 +170,7 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   if (trace_bytes > kMaxTraceBytes) {
     throw Error("simulate: the trace would hold " + std::to_string(samples) + " samples (" +
                 fmt(trace_bytes / 1e9) + " GB, at most " + fmt(kMaxTraceBytes / 1e9) +
-                " GB); record fewer samples (record_every) or a shorter run");
+                " GB); record fewer samples (record_every) or a shorter run", "duration");
   }
   Trace tr;
   tr.dt = dt;

@@ -1,5 +1,10 @@
 """The package's one error base: everything rrnn raises for bad input derives from RrnnError
-(a ValueError), whether it comes from C++ (rrnn::Error) or from Python."""
+(a ValueError), whether it comes from C++ (rrnn::Error) or from Python.
+
+``RrnnError.field`` names the config field or argument at fault ("dt", "limits", "gains", "q0",
+…; None when no single one is): ``raise RrnnError(message, field="dt")``. The CLI maps it to its
+option, so a message never has to be parsed to know what it is about.
+"""
 
 from rrnn._core import RrnnError
 

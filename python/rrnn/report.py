@@ -269,9 +269,12 @@ def strict_line(m: dict) -> str:
     return text
 
 
-def summary_text(trace) -> str:
-    """A short table: max / RMS tool-point error (mm) and, per order k, max |θ^(k)| against its
-    bound, for the states and for finite differences at H; violations marked."""
+def summary_text(trace, verbose: bool = False) -> str:
+    """What a run did, first what a robotics engineer reads first: the headline, the tool-point
+    error, the bounds table (max |θ^(k)| against its bound per order k, for the states and for
+    finite differences at H, violations marked) and the verdict. `verbose` adds the controller's
+    configuration, the gains, the pole and the tracking details (--json and the log hold them
+    too)."""
     m = trace.metrics
     s = trace.scenario
     H = fd_spacing(trace)
@@ -281,7 +284,20 @@ def summary_text(trace) -> str:
                f"{m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
     else:
         head = f"{trace_label(trace)}, {m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
-    lines = [head, f"controller: {m['controller']}"]
+    lines = [head,
+             f"tool-point error: max {_mm(m.get('max_error_m'))} mm, "
+             f"RMS {_mm(m.get('rms_error_m'))} mm, "
+             f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}"]
+    lines += _bounds_table(trace, m, H)
+    lines.append(strict_line(m))
+    if verbose:
+        lines += _details(trace, m, s)
+    return "\n".join(lines)
+
+
+def _details(trace, m: dict, s) -> list:
+    """The --verbose lines: configuration, gains, seed, pole, relay share."""
+    lines = [f"controller: {m['controller']}"]
     if m.get("gains"):
         check = m.get("gain_check") or {}
         verdict = "stable" if check.get("stable") else "UNSTABLE (run with allow unstable)"
@@ -299,12 +315,15 @@ def summary_text(trace) -> str:
     elif m.get("structure"):
         lines.append(f"structure {m['structure']}")
     relay = m.get("relay_fraction")
-    lines.append(f"tool-point error: max {_mm(m.get('max_error_m'))} mm, "
-                 f"RMS {_mm(m.get('rms_error_m'))} mm, "
-                 f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}; "
-                 f"relay {_fmt(None if relay is None else relay * 100, '.3g')} % of the last "
-                 "30 % of steps")
-    lines.append(strict_line(m))
+    lines.append(f"top-order command at its bound in "
+                 f"{_fmt(None if relay is None else relay * 100, '.3g')} % of the last 30 % of "
+                 "steps (near 100 %: a relay limit cycle; 0 when tracking)")
+    return lines
+
+
+def _bounds_table(trace, m: dict, H: float) -> list:
+    """Per order: bound, max |state| and max |FD| against it, and the verdict line."""
+    lines = []
     fd_head = f"max |FD| (H={H * 1e3:g} ms)"
     rows = [("k", "variable", "unit", "bound", "max |state|", "/bound", fd_head, "/bound", "")]
     names = list(trace.robot.joint_names) if trace.robot is not None else []
@@ -342,4 +361,4 @@ def summary_text(trace) -> str:
                      + " (/bound > 1)")
     else:
         lines.append(f"all bounds met (states, and finite differences at H = {H * 1e3:g} ms)")
-    return "\n".join(lines)
+    return lines

@@ -127,7 +127,7 @@ class Scenario:
     def __post_init__(self):
         if self.tip is not None and not self.urdf:
             raise RrnnError(f"tip link {self.tip!r} needs a urdf (the shipped iiwa 14's tip is "
-                            "fixed)")
+                            "fixed)", field="tip")
         if self.robot is None:
             self.robot = (Robot.from_urdf(self.urdf, tip=self.tip) if self.urdf
                           else Robot.iiwa14())
@@ -163,7 +163,7 @@ class Scenario:
         }
         if name not in recipes:
             raise RrnnError(f"unknown scenario preset {name!r}; choose one of "
-                            + ", ".join(cls.presets()))
+                            + ", ".join(cls.presets()), field="path")
         _known_fields(overrides)
         return cls(name=name, **dict(recipes[name], **overrides))
 
@@ -177,11 +177,11 @@ class Scenario:
     def start(self) -> np.ndarray:
         """q0 (rad): the given start, or the robot model's home."""
         n = self.robot.n_joints
-        q0 = self.robot.home if self.q0 is None else _floats(self.q0, "q0 (rad)")
+        q0 = self.robot.home if self.q0 is None else _floats(self.q0, "q0 (rad)", "q0")
         if q0.shape != (n,):
-            raise RrnnError(f"q0 must have {n} entries (one per joint, rad), got shape {q0.shape}")
+            raise RrnnError(f"q0 must have {n} entries (one per joint, rad), got shape {q0.shape}", field="q0")
         if not np.all(np.isfinite(q0)):
-            raise RrnnError(f"q0 (rad) must be finite, got {q0.tolist()}")
+            raise RrnnError(f"q0 (rad) must be finite, got {q0.tolist()}", field="q0")
         return q0
 
     def start_position(self) -> np.ndarray:
@@ -198,14 +198,14 @@ class Scenario:
             try:
                 arr = np.asarray(b, dtype=float)
             except (TypeError, ValueError):
-                raise RrnnError(f"bounds of order {k} must be numbers, got {b!r}") from None
+                raise RrnnError(f"bounds of order {k} must be numbers, got {b!r}", field="bounds") from None
             if arr.ndim == 0 or arr.shape == (n,):
                 lower[k], upper[k] = -arr, arr
             elif arr.shape == (2, n):
                 lower[k], upper[k] = arr[0], arr[1]
             else:
                 raise RrnnError(f"bounds of order {k} must be a scalar, shape ({n},) or (2, {n}); "
-                                f"got shape {arr.shape}")
+                                f"got shape {arr.shape}", field="bounds")
         limits = _core.Limits(lower, upper)
         limits.validate(n, orders, self.robot.joint_names)
         return limits
@@ -216,7 +216,7 @@ class Scenario:
         r0 = self.start_position()
         u = np.array([0.0, 1.0, 0.0])
         if self.timing not in TIMINGS:
-            raise RrnnError(f"unknown timing {self.timing!r}; choose one of {', '.join(TIMINGS)}")
+            raise RrnnError(f"unknown timing {self.timing!r}; choose one of {', '.join(TIMINGS)}", field="timing")
         if self.path == "circle":
             return _core.Path.circle(r0, self.size, self.duration, self.timing)
         if self.path == "square":
@@ -225,14 +225,14 @@ class Scenario:
             return _core.Path.line(r0, r0 + self.size * u, self.duration, self.timing)
         if self.path == "waypoints":
             if self.waypoints is None:
-                raise RrnnError("path 'waypoints' needs waypoints (offsets from the start, m)")
+                raise RrnnError("path 'waypoints' needs waypoints (offsets from the start, m)", field="waypoints")
             pts = np.asarray(self.waypoints, dtype=float)
             if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
-                raise RrnnError(f"waypoints must be finite numbers of shape (m, 3), got {pts!r}")
+                raise RrnnError(f"waypoints must be finite numbers of shape (m, 3), got {pts!r}", field="waypoints")
             if len(pts) == 0 or np.any(pts[0] != 0):
                 pts = np.vstack([np.zeros(3), pts])
             return _core.Path.waypoints(r0 + pts, self.duration, self.timing)
-        raise RrnnError(f"unknown path {self.path!r}; choose one of {', '.join(PATHS)}")
+        raise RrnnError(f"unknown path {self.path!r}; choose one of {', '.join(PATHS)}", field="path")
 
     def controller_config(self):
         """The method's config with this scenario's orders, dt, bounds and gains filled in."""
@@ -273,21 +273,21 @@ class Scenario:
                 p = _core.paper
                 if self.orders != len(p.circle_gains):
                     raise RrnnError(f"the paper gives gains for {len(p.circle_gains)} orders "
-                                    f"only, not N = {self.orders}; use tuned gains or give k1..kN")
+                                    f"only, not N = {self.orders}; use tuned gains or give k1..kN", field="gains")
                 return list(p.square_gains if self.path == "square" else p.circle_gains)
-            raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}")
-        k = [float(x) for x in _floats(self.gains, "gains k1..kN (1/s)").ravel()]
+            raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}", field="gains")
+        k = [float(x) for x in _floats(self.gains, "gains k1..kN (1/s)", "gains").ravel()]
         if len(k) != self.orders:
             raise RrnnError(f"{self.orders} orders need {self.orders} gains k1..k{self.orders}, "
-                            f"got {len(k)}")
+                            f"got {len(k)}", field="gains")
         return k
 
     def build(self, profile: bool = True) -> Setup:
         """The objects `rrnn.simulate` takes. `profile`: size the robust cascade's pole from the
         share of each bound the reference uses (a run of the joint reference along the whole
         path); False leaves the shares empty (a quick check of every other field)."""
-        _positive(self.dt, "dt (s)")
-        _positive(self.duration, "duration (s)")
+        _positive(self.dt, "dt (s)", "dt")
+        _positive(self.duration, "duration (s)", "duration")
         q0 = self.start()
         options = _core.SimulationOptions(**self.options)
         if "record_every" not in self.options:
@@ -298,7 +298,7 @@ class Scenario:
         options.start_offset = self._start_offset()
         if not (isinstance(self.noise, (int, float)) and not isinstance(self.noise, bool)
                 and math.isfinite(self.noise) and self.noise >= 0):
-            raise RrnnError(f"noise (rad) must be a finite number >= 0, got {self.noise!r}")
+            raise RrnnError(f"noise (rad) must be a finite number >= 0, got {self.noise!r}", field="noise")
         options.noise_sigma = float(self.noise)
         options.noise_seed = 0 if self.seed is None else int(self.seed) % 2**64
         if self.reference_step is not None:
@@ -308,7 +308,7 @@ class Scenario:
                 options.reference_step = [float(x) for x in size]
             except (TypeError, ValueError):
                 raise RrnnError("reference_step must be (t in s, (dx, dy, dz) in m), got "
-                                f"{self.reference_step!r}") from None
+                                f"{self.reference_step!r}", field="reference_step") from None
         path = self.make_path()
         config = self.controller_config()
         self._check_plausible(q0, path, options.limits, options.start_offset,
@@ -341,10 +341,10 @@ class Scenario:
             unknown = set(settings) - set(GOVERNOR_SETTINGS)
             if unknown:
                 raise RrnnError(f"governor settings {sorted(unknown)} are unknown; the settings "
-                                f"are {', '.join(GOVERNOR_SETTINGS)}")
+                                f"are {', '.join(GOVERNOR_SETTINGS)}", field="governor")
         else:
             raise RrnnError(f"governor must be None, True, False or a dict of settings, got "
-                            f"{wanted!r}")
+                            f"{wanted!r}", field="governor")
         strict_rrnn = isinstance(config, _core.Rrnn) and config.structure == "robust" \
             and config.strict
         if wanted is False or (wanted is None and not strict_rrnn) or not plan:
@@ -356,7 +356,7 @@ class Scenario:
             return _core.Governor(self.robot._core, path, q0, limits, orders, self.dt,
                                   ik_gain=ik_gain, **settings)
         except TypeError as exc:
-            raise RrnnError(f"governor settings {settings!r}: {exc}") from None
+            raise RrnnError(f"governor settings {settings!r}: {exc}", field="governor") from None
 
     def _check_plausible(self, q0: np.ndarray, path, limits, start_offset=(),
                          noise_sigma: float = 0.0) -> None:
@@ -372,25 +372,25 @@ class Scenario:
                 if not a <= q <= b:
                     raise RrnnError(f"q0 of joint {j + 1} ({robot.joint_names[j]}) is {q:.6g} "
                                     f"rad, outside the model's joint limits [{a:.6g}, {b:.6g}] "
-                                    "rad")
+                                    "rad", field="q0")
         offset = np.asarray(start_offset, dtype=float)
         if offset.size and not np.all((lo <= q0 + offset) & (q0 + offset <= hi)):
             for j, (q, a, b) in enumerate(zip(q0 + offset, lo, hi)):
                 if not a <= q <= b:
                     raise RrnnError(f"start_offset of joint {j + 1} ({robot.joint_names[j]}): "
                                     f"the arm would start at {q:.6g} rad, outside the model's "
-                                    f"joint limits [{a:.6g}, {b:.6g}] rad")
+                                    f"joint limits [{a:.6g}, {b:.6g}] rad", field="start_offset")
         if noise_sigma >= MAX_NOISE_RAD:
             raise RrnnError(f"noise (rad) is {noise_sigma:.6g}: a measurement noise of "
-                            f"{MAX_NOISE_RAD:g} rad or more is not a measurement")
+                            f"{MAX_NOISE_RAD:g} rad or more is not a measurement", field="noise")
         if limits.orders >= 1:
             zero = np.flatnonzero((limits.lower[1] == 0) & (limits.upper[1] == 0))
             if len(zero) == robot.n_joints:
-                raise RrnnError("every joint's velocity bound is 0 rad/s: no motion is possible")
+                raise RrnnError("every joint's velocity bound is 0 rad/s: no motion is possible", field="bounds")
         sigma = np.linalg.svd(robot.jacobian(q0)[:3], compute_uv=False)
         if sigma[-1] < SINGULAR_SIGMA_M:
             raise RrnnError(f"the start q0 is singular: the position Jacobian's smallest singular "
-                            f"value is {sigma[-1]:.3g} m (below {SINGULAR_SIGMA_M:g} m)")
+                            f"value is {sigma[-1]:.3g} m (below {SINGULAR_SIGMA_M:g} m)", field="q0")
         poses = np.array([p[:3, 3] for p in robot.link_poses(q0).values()])
         reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
         base = poses[0]
@@ -398,7 +398,7 @@ class Scenario:
             path.positions(np.linspace(0.0, path.duration, REACH_CHECK_SAMPLES)) - base, axis=1)))
         if far > reach:
             raise RrnnError(f"the path reaches {far:.4g} m from the base, beyond the arm's reach "
-                            f"of {reach:.4g} m (the sum of its link lengths)")
+                            f"of {reach:.4g} m (the sum of its link lengths)", field="size")
 
     def _check_rnn_gain(self, config, q0) -> None:
         """The projection RNN's sampled task loop, e⁺ ≈ (I − dt·k·J Jᵀ) e, is stable only for
@@ -412,7 +412,7 @@ class Scenario:
             raise RrnnError(f"rnn: gain k = {config.gain:g} 1/s at dt = {config.dt:g} s with "
                             f"λmax(J Jᵀ) = {lam:.4g} m² at q0 gives k·λmax·dt = {product:.4g}; "
                             f"the sampled task loop is unstable unless it is < 2 (k < "
-                            f"{2.0 / (lam * config.dt):.4g} 1/s)")
+                            f"{2.0 / (lam * config.dt):.4g} 1/s)", field="gain")
 
     def _start_offset(self) -> list:
         n = self.robot.n_joints
@@ -420,14 +420,14 @@ class Scenario:
         items = self.start_offset.items() if isinstance(self.start_offset, dict) else None
         if items is None:
             raise RrnnError(f"start_offset must be {{joint (1..{n}): rad}}, got "
-                            f"{self.start_offset!r}")
+                            f"{self.start_offset!r}", field="start_offset")
         for joint, rad in items:
             j = int(joint) if str(joint).isdigit() else -1
             if not 1 <= j <= n:
-                raise RrnnError(f"start_offset: joint {joint!r} is not in 1..{n}")
-            value = float(_floats(rad, f"start_offset of joint {j} (rad)"))
+                raise RrnnError(f"start_offset: joint {joint!r} is not in 1..{n}", field="start_offset")
+            value = float(_floats(rad, f"start_offset of joint {j} (rad)", "start_offset"))
             if not math.isfinite(value):
-                raise RrnnError(f"start_offset of joint {j} (rad) must be finite, got {rad!r}")
+                raise RrnnError(f"start_offset of joint {j} (rad) must be finite, got {rad!r}", field="start_offset")
             offset[j - 1] = value
         return offset if any(offset) else []
 
@@ -471,17 +471,17 @@ def _known_fields(values: dict) -> None:
                         + ", ".join(f.name for f in dataclasses.fields(Scenario)))
 
 
-def _floats(value, what: str) -> np.ndarray:
+def _floats(value, what: str, field: Optional[str] = None) -> np.ndarray:
     try:
         return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise RrnnError(f"{what} must be numbers, got {value!r}") from None
+        raise RrnnError(f"{what} must be numbers, got {value!r}", field=field) from None
 
 
-def _positive(value, what: str) -> None:
+def _positive(value, what: str, field: Optional[str] = None) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
             or not (math.isfinite(value) and value > 0):
-        raise RrnnError(f"{what} must be a finite number > 0, got {value!r}")
+        raise RrnnError(f"{what} must be a finite number > 0, got {value!r}", field=field)
 
 
 def _plain(v):

@@ -200,10 +200,11 @@ TEST(Limits, ValidateZeroJoints) {
 }
 
 TEST(Limits, OrderNamesAndUnits) {
-  const char* names[] = {"angle", "velocity", "acceleration", "jerk", "snap", "crackle", "pop"};
+  // Past crackle the names of the log's joint-state fields (d6, d7, …).
+  const char* names[] = {"angle", "velocity", "acceleration", "jerk", "snap", "crackle", "d6"};
   for (int k = 0; k < 7; ++k) EXPECT_STREQ(rrnn::order_name(k), names[k]);
-  EXPECT_STREQ(rrnn::order_name(7), "order 7");
-  EXPECT_STREQ(rrnn::order_name(12), "order 12");
+  EXPECT_STREQ(rrnn::order_name(7), "d7");
+  EXPECT_STREQ(rrnn::order_name(12), "d12");
   EXPECT_EQ(rrnn::order_name(9), rrnn::order_name(9));  // static storage, stable pointer
   EXPECT_STREQ(rrnn::order_name(-1), "invalid order");
   EXPECT_EQ(rrnn::order_unit(0), "rad");
@@ -232,3 +233,24 @@ TEST(Limits, ToStringIsExactAndReadable) {
 }
 
 }  // namespace
+
+TEST(Error, CarriesTheFieldAtFault) {
+  const rrnn::Error plain("no field");
+  EXPECT_STREQ(plain.what(), "rrnn: no field");
+  EXPECT_EQ(plain.field(), "");
+  const rrnn::Error named("dt must be > 0", "dt");
+  EXPECT_STREQ(named.what(), "rrnn: dt must be > 0");
+  EXPECT_EQ(named.field(), "dt");
+}
+
+TEST(Error, ValidationNamesTheLimitsField) {
+  Limits l(2, 1);
+  l.lower[1](0) = 1.0;
+  l.upper[1](0) = 0.5;
+  try {
+    l.validate(2, 1);
+    FAIL() << "lower > upper accepted";
+  } catch (const rrnn::Error& e) {
+    EXPECT_EQ(e.field(), "limits");
+  }
+}

@@ -15,7 +15,8 @@ from click.testing import CliRunner
 
 import rrnn
 from rrnn import certify as cert
-from rrnn.cli_certify import EXIT_VIOLATION, certify
+from rrnn.cli.certify import certify
+from rrnn.cli.shell import EXIT_VIOLATION
 
 
 def _strip(summary):
@@ -322,7 +323,7 @@ def test_without_dask_only_scheduler_fails_in_one_line_naming_the_extra(monkeypa
     assert r.exit_code == 2
     assert "rrnn[dask]" in r.output and len(r.output.strip().splitlines()) == 1
     code = ("import sys; sys.modules['distributed'] = sys.modules['dask'] = None\n"
-            "import rrnn, rrnn.certify, rrnn.cli_certify\n"
+            "import rrnn, rrnn.certify, rrnn.cli.certify\n"
             "s = rrnn.certify.certify(8, 1, workers=1)\n"
             "assert s['cases'] == 8 and s['violations'] == 0, s\n")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -37,6 +37,13 @@ def invoke(args, cwd=None):
         os.chdir(old)
 
 
+def ran(out) -> int:
+    """simulate's exit code for the run logged at `out`: 0 every bound held, 1 some bound
+    (states or finite differences) violated."""
+    m = log.read(out).metrics
+    return 0 if m["within_bounds_states"] and m["within_bounds_finite_differences"] else 1
+
+
 def assert_png(path, min_kb=20):
     data = Path(path).read_bytes()
     assert data[:8] == PNG, path
@@ -106,7 +113,8 @@ def test_json_of_a_baseline_and_the_seed_is_recorded(tmp_path):
     out = tmp_path / "p.mcap"
     result = invoke(["simulate", *QUICK, "--method", "pinv", "--json", "--seed", "7", "--out",
                      str(out)])
-    assert result.exit_code == 0, result.stderr
+    # The pseudoinverse knows no bounds: it violates some, so the run ends with exit code 1.
+    assert result.exit_code == ran(out) == 1, result.stderr
     got = json.loads(result.stdout)
     assert got["method"] == "pinv" and got["seed"] == 7 and got["gains"] is None
     assert got["per_order"][2]["states"] == {"available": False}
@@ -125,8 +133,9 @@ def test_quiet_prints_nothing(tmp_path):
 
 def test_default_output_name_in_the_current_directory(tmp_path):
     result = invoke(["simulate", *QUICK, "--method", "rnn", "--orders", "3", "-q"], cwd=tmp_path)
-    assert result.exit_code == 0, result.stderr
-    assert [p.name for p in tmp_path.iterdir()] == ["line-rnn-N3.mcap"]
+    # The name carries what sets the run apart from the plain line run: its size and duration.
+    assert [p.name for p in tmp_path.iterdir()] == ["line-rnn-N3-0.02m-2s.mcap"]
+    assert result.exit_code == ran(tmp_path / "line-rnn-N3-0.02m-2s.mcap"), result.stderr
 
 
 def test_default_names_of_runs_that_differ_in_gains_differ(tmp_path):
@@ -134,10 +143,10 @@ def test_default_names_of_runs_that_differ_in_gains_differ(tmp_path):
         args = ["simulate", *QUICK, "-q"] + (["--gains", gains, "--allow-unstable"] if gains
                                              else [])
         result = invoke(args, cwd=tmp_path)
-        assert result.exit_code == 0, result.stderr
+        assert result.exit_code in (0, 1), result.stderr
     names = sorted(p.name for p in tmp_path.iterdir())
     assert len(names) == 4, names
-    assert "line-rrnn-N5.mcap" in names and "line-rrnn-N5-paper.mcap" in names
+    assert "line-rrnn-N5-0.02m-2s.mcap" in names and "line-rrnn-N5-paper-0.02m-2s.mcap" in names
     assert sum(n.startswith("line-rrnn-N5-gains-") for n in names) == 2
 
 
@@ -145,7 +154,7 @@ def test_figures_and_log_rate(tmp_path):
     out = tmp_path / "run.mcap"
     result = invoke(["simulate", *QUICK, "--method", "pinv", "--figures", str(tmp_path),
                      "--log-rate", "100", "--out", str(out)])
-    assert result.exit_code == 0, result.stderr
+    assert result.exit_code == ran(out), result.stderr
     assert_png(tmp_path / "tracking-line-pinv-N5.png")
     assert_png(tmp_path / "joints-line-pinv-N5.png")
     trace = log.read(out)
@@ -179,17 +188,17 @@ def test_explicit_gains(tmp_path):
 
 def test_unstable_gains_run_with_allow_unstable(tmp_path):
     result = invoke(["simulate", "--path", "square", "--gains", "paper", "--allow-unstable",
-                     "--duration", "1", "--out", str(tmp_path / "u.mcap")])
-    assert result.exit_code == 0, result.stderr
+                     "--duration", "1", "--verbose", "--out", str(tmp_path / "u.mcap")])
+    assert result.exit_code == ran(tmp_path / "u.mcap") == 1, result.stderr
     assert "paper gains (UNSTABLE)" in result.stdout
-    assert "check_gains: UNSTABLE" in result.stdout
+    assert "check_gains: UNSTABLE" in result.stdout  # a --verbose line
 
 
 def test_summary_marks_violations(tmp_path):
     # The pseudoinverse with a constant-speed time law jumps in velocity at the start.
     result = invoke(["simulate", *QUICK, "--timing", "const", "--method", "pinv",
                      "--out", str(tmp_path / "v.mcap")])
-    assert result.exit_code == 0, result.stderr
+    assert result.exit_code == 1, result.stderr  # ran, and a bound was violated
     lines = result.stdout.splitlines()
     accel = next(line for line in lines if line.startswith("2  acceleration"))
     assert "<-- VIOLATED (FD:" in accel
@@ -200,10 +209,10 @@ def test_summary_says_why_strict_mode_is_off_by_default(tmp_path):
     # The preset bounds orders 0..5 only, so N = 7 runs without the filter unless asked: the
     # summary names the unbounded orders; with every order bounded it stays on.
     result = invoke(["simulate", *QUICK, "-N", "7", "--out", str(tmp_path / "a.mcap")])
-    assert result.exit_code == 0, result.stderr
+    assert result.exit_code == ran(tmp_path / "a.mcap"), result.stderr
     assert "strict mode off (orders 6, 7 unbounded: the filter needs a bound" in result.stdout
     result = invoke(["simulate", *QUICK, "--no-strict", "--out", str(tmp_path / "b.mcap")])
-    assert result.exit_code == 0, result.stderr
+    assert result.exit_code == ran(tmp_path / "b.mcap"), result.stderr
     assert "strict mode off\n" in result.stdout and "unbounded" not in result.stdout
     result = invoke(["simulate", *QUICK, "--out", str(tmp_path / "c.mcap")])
     assert result.exit_code == 0, result.stderr
@@ -573,12 +582,12 @@ def test_sigterm_during_the_log_write_leaves_no_file(tmp_path):
 
 def test_unbounded_orders_have_no_ratio_and_violations_never_read_as_one(tmp_path):
     result = invoke(["simulate", *QUICK, "--orders", "6", "--out", str(tmp_path / "a.mcap")])
-    assert result.exit_code == 0, result.output
+    assert result.exit_code == ran(tmp_path / "a.mcap"), result.output
     row6 = [line for line in result.output.splitlines() if line.startswith("6 ")][0]
     assert "n/a" in row6 and "0.00" not in row6
     paper = invoke(["simulate", "--path", "circle", "--gains", "paper", "--allow-unstable",
                     "--log-rate", "10", "--out", str(tmp_path / "b.mcap")])
-    assert paper.exit_code == 0, paper.output
+    assert paper.exit_code == 1, paper.output  # the paper's gains diverge
     rows = [line for line in paper.output.splitlines() if "<-- VIOLATED" in line]
     assert rows
     for line in rows:
@@ -710,4 +719,4 @@ def test_out_ending_in_a_separator_writes_into_that_directory(tmp_path):
     (tmp_path / "logs").mkdir()
     result = invoke(["simulate", *QUICK, "--out", "logs" + os.sep], cwd=tmp_path)
     assert result.exit_code == 0, result.output
-    assert [p.name for p in (tmp_path / "logs").iterdir()] == ["line-rrnn-N5.mcap"]
+    assert [p.name for p in (tmp_path / "logs").iterdir()] == ["line-rrnn-N5-0.02m-2s.mcap"]

@@ -13,7 +13,8 @@ from rrnn.cli import main
 
 PACKAGE = pathlib.Path(rrnn.__file__).parent
 #: The modules that build configs and options; the places where copies of defaults had drifted.
-BUILDERS = ("scenarios.py", "simulate.py", "cli.py", "cli_input.py")
+BUILDERS = ("scenarios.py", "simulate.py",
+            *sorted(str(p.relative_to(PACKAGE)) for p in (PACKAGE / "cli").glob("*.py")))
 
 
 def cpp_defaults() -> dict:

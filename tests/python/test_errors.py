@@ -574,17 +574,26 @@ def test_cli_bad_input_through_the_installed_entry_point(cwd, args, needle):
     _check_cli(cwd, args, needle, _invoke_subprocess)
 
 
-#: The option a library error is shown after ("rrnn simulate: error: <option>: <message>") is
-#: the option whose value is at fault.
+#: The option a library error is shown after ("rrnn simulate: error: <option> <value>: <message>")
+#: is the option whose value is at fault, found from the error's field (RrnnError.field).
 OPTION_CASES = [
-    (["simulate", "--urdf", "bad.urdf"], "--urdf"),
+    (["simulate", "--urdf", "bad.urdf"], "--urdf bad.urdf"),
+    (["simulate", "--urdf", "missing.urdf"], "--urdf missing.urdf"),
+    (["simulate", "--urdf", IIWA, "--tip", "nolink"], "--tip nolink"),
     (["simulate", "--limits", "bad_value.yaml"], "--limits bad_value.yaml"),
     (["simulate", "--waypoints", "nan.csv"], "--waypoints nan.csv"),
     (["simulate", "--gains", "nan,1,1,1,1"], "--gains nan,1,1,1,1"),
     (["simulate", "--gains", "paper"], "--gains paper"),
     (["simulate", "--q0", "a,b"], "--q0 'a,b'"),
-    (["simulate", "--q0", "0,0,0"], "--q0"),
-    (["simulate", "--q0", "nan,0,0,0,0,0,0"], "--q0"),
+    (["simulate", "--q0", "0,0,0"], "--q0 0,0,0"),
+    (["simulate", "--q0", "nan,0,0,0,0,0,0"], "--q0 nan,0,0,0,0,0,0"),
+    (["simulate", "--q0", "0,0,0,0,0,0,9"], "--q0 0,0,0,0,0,0,9"),  # outside the joint limits
+    (["simulate", "--limits", "lohi.yaml"], "--limits lohi.yaml"),
+    (["simulate", "--gains", "1,2,3"], "--gains 1,2,3"),
+    (["simulate", "--gains", "paper", "--orders", "3"], "--gains paper"),
+    (["simulate", *QUICK, "--start-offset", "9=0.1"], "--start-offset"),
+    (["simulate", *QUICK, "--noise", "2"], "--noise 2.0"),
+    (["simulate", "--dt", "0.003", "--fd-spacing", "0.01"], "--fd-spacing 0.01"),
     (["simulate", "--dt", "inf"], "--dt"),
     (["simulate", "--duration", "nan"], "--duration"),
     (["simulate", "--size", "nan"], "--size"),
@@ -600,3 +609,54 @@ def test_cli_error_is_shown_after_the_option_at_fault(cwd, args, option):
     # Library errors follow the option; values Click itself refuses say "Invalid value for".
     assert stderr.startswith((f"rrnn {args[0]}: error: {option}: ",
                               f"rrnn {args[0]}: error: Invalid value for '{option}'")), stderr
+
+
+# ------------------------------------------------------------------ errors carry their field
+FIELD_CASES = [
+    ("C++ Limits.validate", lambda e: rrnn.Limits([[-1.0] * 7], [[-2.0] * 7]).validate(7, 0),
+     "limits"),
+    ("C++ simulator fd_steps", lambda e: _core.fd_steps(0.0015, 0.001), "fd_spacing"),
+    ("C++ URDF missing", lambda e: rrnn.Robot.from_urdf(e.dir / "none.urdf"), "urdf"),
+    ("C++ URDF tip", lambda e: rrnn.Robot.from_urdf(IIWA, tip="nolink"), "tip"),
+    ("C++ cascade dt", lambda e: _make(e, rrnn.Rrnn(dt=-1.0, limits=e.limits)), "dt"),
+    ("C++ cascade orders", lambda e: _make(e, rrnn.Rrnn(orders=9, limits=e.limits)), "orders"),
+    ("C++ cascade gains", lambda e: _make(e, rrnn.Rrnn(gains=[1.0, 2.0], limits=e.limits)),
+     "gains"),
+    ("C++ design_gains dt", lambda e: rrnn.design_gains(3, -1.0), "dt"),
+    ("C++ kinematics q", lambda e: e.robot.forward_kinematics(np.zeros(3)), "q"),
+    ("Python scenario q0", lambda e: _sim(q0=[0.0] * 3), "q0"),
+    ("Python scenario gains", lambda e: _sim(gains=[1.0, 2.0]), "gains"),
+    ("Python scenario timing", lambda e: _sim(timing="fast"), "timing"),
+    ("Python scenario start_offset", lambda e: _sim(start_offset={9: 0.1}), "start_offset"),
+    ("Python scenario noise", lambda e: _sim(noise=-1.0), "noise"),
+    ("Python scenario dt", lambda e: _sim(dt=0.0), "dt"),
+]
+
+
+@pytest.mark.parametrize("call, field", [pytest.param(c, f, id=i) for i, c, f in FIELD_CASES])
+def test_an_error_names_its_field(env, call, field):
+    with pytest.raises(rrnn.RrnnError) as err:
+        call(env)
+    assert err.value.field == field, (err.value, err.value.field)
+
+
+def test_an_error_without_a_field_has_none_and_the_field_survives_pickling():
+    import pickle
+
+    assert rrnn.RrnnError("no field").field is None
+    err = rrnn.RrnnError("dt must be > 0", field="dt")
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is rrnn.RrnnError and back.field == "dt" and str(back) == str(err)
+    sub = pickle.loads(pickle.dumps(rrnn.InputFileError("x.yaml: bad", field="limits")))
+    assert type(sub) is rrnn.InputFileError and sub.field == "limits"
+
+
+def test_every_field_the_cli_maps_names_an_option_of_simulate():
+    import dataclasses
+
+    from rrnn.cli.build import FIELD_OPTIONS
+    from rrnn.cli.simulate import SimulateOptions
+
+    names = {f.name for f in dataclasses.fields(SimulateOptions)}
+    for field, options in FIELD_OPTIONS.items():
+        assert options and set(options) <= names, (field, options)

@@ -24,7 +24,8 @@ from rrnn import files, log
 EXE = str(Path(sys.executable).with_name("rrnn"))
 QUICK = ["--path", "line", "--size", "0.02", "--duration", "2"]
 LONG = "n" * 300  # above NAME_MAX (255 bytes) on every Linux file system
-DEFAULT_LOG = "line-rrnn-N5.mcap"
+#: The default log of a QUICK run: the line's name, then the size and duration it changes.
+DEFAULT_LOG = "line-rrnn-N5-0.02m-2s.mcap"
 FIXTURE_DIR = Path(__file__).resolve().parents[1] / "fixtures"
 #: compare on a short, coarse run: every method, every figure, in a few seconds.
 FAST_COMPARE = ["compare", "--duration", "0.2", "--dt", "0.01"]
@@ -272,6 +273,57 @@ CASES = [
      "(--log-rate) 1001 Hz is above the run's sample rate of 1000 Hz"),
     (["simulate", *QUICK, "--log-rate", "300", "--out", "x.mcap"], "pipe",
      "(--log-rate) 300 Hz is not 1000 Hz divided by a whole number k"),
+    # --- a single-valued option given twice (Click would keep the last, silently)
+    (["simulate", *QUICK, "--orders", "5", "--orders", "3"], "pipe",
+     "--orders given more than once"),
+    (["simulate", *QUICK, "-N", "5", "--orders", "3"], "pipe", "--orders given more than once"),
+    (["simulate", *QUICK, "--strict", "--no-strict"], "pipe", "--strict given more than once"),
+    (["simulate", *QUICK, "--out", "a.mcap", "--out=b.mcap"], "pipe",
+     "--out given more than once"),
+    (["simulate", "--path", "line", *QUICK], "pipe", "--path given more than once"),
+    (["simulate", *QUICK, "-q", "--quiet"], "pipe", "--quiet given more than once"),
+    (["info", "--urdf", "a.urdf", "--urdf", "b.urdf"], "pipe", "--urdf given more than once"),
+    (["plot", "good.mcap", "--out", "figs", "--out", "figs"], "pipe",
+     "--out given more than once"),
+    (["compare", "--dt", "0.01", "--dt", "0.02"], "pipe", "--dt given more than once"),
+    (["certify", "--seed", "1", "--seed", "2"], "pipe", "--seed given more than once"),
+    # --- a repeatable option: each joint at most once
+    (["simulate", *QUICK, "--start-offset", "1=0.01", "--start-offset", "1=0.02"], "pipe",
+     "joint 1 is given twice (0.01 rad and 0.02 rad)"),
+    (["simulate", *QUICK, "--start-offset", "2=0.01", "--start-offset", "3=0",
+      "--start-offset", "02=0.01"], "pipe", "joint 2 is given twice"),
+    # --- a reference step the run never reaches (recorded, never applied)
+    (["simulate", *QUICK, "--reference-step", "5,0,0,0.01"], "pipe",
+     "the step time 5 s is outside the run, [0, 2) s"),
+    (["simulate", *QUICK, "--reference-step", "2,0,0,0.01"], "pipe", "outside the run"),
+    (["simulate", *QUICK, "--reference-step", "-0.5,0,0,0.01"], "pipe", "outside the run"),
+    (["simulate", *QUICK, "--reference-step", "1e308,0,0,0"], "pipe", "outside the run"),
+    (["simulate", *QUICK, "--reference-step", "nan,0,0,0"], "pipe", "outside the run"),
+    # --- numbers that would overflow later, and options out of their range
+    (["simulate", "--duration", "1e308"], "pipe",
+     "'--duration': '1e308' is above the largest accepted value"),
+    (["simulate", "--duration", "1e10"], "pipe", "above the largest accepted value, 3.2e+07 s"),
+    (["simulate", "--dt", "1e308"], "pipe", "'--dt': '1e308' is above the largest accepted"),
+    (["simulate", "--dt", "4e7"], "pipe", "above the largest accepted value, 3.2e+07 s"),
+    (["simulate", "--seed", "-1"], "pipe", "'--seed': -1 is not in the range"),
+    (["simulate", "--seed", str(2**64)], "pipe", "'--seed'"),
+    (["simulate", "--port", "70000"], "pipe", "'--port': 70000 is not in the range"),
+    (["simulate", "--speed", "1e308"], "pipe", "'--speed': '1e308' is above the largest"),
+    (["simulate", *QUICK, "--noise", "inf"], "pipe",
+     "--noise inf: noise (rad) must be a finite number >= 0"),
+    (["simulate", *QUICK, "--noise", "nan"], "pipe", "--noise nan"),
+    (["certify", "--workers", "100000000000000000000"], "pipe",
+     "'--workers': 100000000000000000000 is not in the range 1<=x<=1024"),
+    (["certify", "--workers", "0"], "pipe", "'--workers': 0 is not in the range"),
+    (["certify", "--seed", "-1"], "pipe", "'--seed': -1 is not in the range"),
+    (["certify", "--cases", "1000000000000"], "pipe", "'--cases': 1000000000000 is not in"),
+    (["certify", "--cases", "0"], "pipe", "'--cases': 0 is not in the range"),
+    (["certify", "--pool", "0"], "pipe", "'--pool': 0 is not in the range"),
+    (["certify", "--scheduler", "not an address"], "pipe",
+     "'not an address' is not a scheduler address [PROTOCOL://]HOST:PORT"),
+    (["certify", "--scheduler", "tcp://host:99999"], "pipe", "is not a scheduler address"),
+    (["certify", "--scheduler", "tcp://:8786"], "pipe", "is not a scheduler address"),
+    (["certify", "--scheduler", "http://host:8786"], "pipe", "is not a scheduler address"),
 ]
 
 
@@ -285,7 +337,7 @@ def _params():
 
 
 def test_the_table_is_large():
-    assert len(CASES) >= 40
+    assert len(CASES) >= 90
 
 
 @pytest.mark.parametrize("args, stdout, needle", _params())
@@ -349,14 +401,14 @@ def test_a_warning_of_a_successful_run_is_one_line_without_a_source_path():
         warnings.warn("overflow encountered in dot", RuntimeWarning)
         return None
 
-    import rrnn.cli as cli
+    import rrnn.cli.info as info
 
-    original = cli._need_stdout
-    cli._need_stdout = lambda what: warn_then_succeed()
+    original = info.need_stdout
+    info.need_stdout = lambda what: warn_then_succeed()
     try:
         result = CliRunner().invoke(main, ["info"], prog_name="rrnn")
     finally:
-        cli._need_stdout = original
+        info.need_stdout = original
     assert result.exit_code == 0, result.output
     assert result.stderr == "rrnn info: warning: RuntimeWarning: overflow encountered in dot\n"
 
@@ -429,3 +481,59 @@ def test_a_signal_during_compares_writing_leaves_nothing_new(tmp_path, signum, c
     assert proc.returncode == code, err
     assert "Traceback" not in err
     assert _snapshot(tmp_path) == before
+
+
+# ------------------------------------------------------------------------------ exit codes
+@pytest.mark.parametrize("args, code", [
+    ([*QUICK], 0),
+    ([*QUICK, "--json"], 0),
+    ([*QUICK, "--method", "pinv", "--timing", "const"], 1),  # a velocity jump at the start
+    ([*QUICK, "--method", "pinv", "--timing", "const", "--json"], 1),
+    ([*QUICK, "--method", "pinv", "--timing", "const", "-q"], 1),
+    ([*QUICK, "-N", "7"], 1),  # orders 6, 7 unbounded: no filter, order 4 overshoots
+], ids=lambda v: " ".join(v) if isinstance(v, list) else str(v))
+def test_simulate_exits_1_when_a_bound_was_violated_and_0_when_every_bound_held(tmp_path,
+                                                                                args, code):
+    got, out, err = _run(["simulate", *args, "--out", "run.mcap"], cwd=tmp_path)
+    m = log.read(tmp_path / "run.mcap").metrics
+    held = m["within_bounds_states"] and m["within_bounds_finite_differences"]
+    assert got == code == (0 if held else 1), err
+    if "-q" not in args and "--json" not in args:
+        assert ("BOUNDS VIOLATED" in out) == (code == 1), out
+
+
+def test_every_commands_help_states_its_exit_codes():
+    for command in ("simulate", "compare", "info", "plot", "certify"):
+        code, out, _ = _run([command, "--help"])
+        text = " ".join(out.split())
+        assert code == 0 and "Exit codes: 0 done" in text, (command, text)
+        assert "2 refused" in text and "130 / 143 ended by SIGINT / SIGTERM" in text, command
+    _, out, _ = _run(["simulate", "--help"])
+    assert "1 the run finished and some bound was violated" in " ".join(out.split())
+
+
+#: Start-up, from the first line of rrnn.cli on: its imports, the parsing, the scenario and
+#: its strict tables, the run. The bare interpreter and `import rrnn` come before any code of
+#: the command line can run.
+STARTUP = ("import sys, rrnn; sys.stderr.write('ready\\n'); sys.stderr.flush(); "
+           "from rrnn.cli import main; main(sys.argv[1:])")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("delay", [0.03, 0.06, 0.1, 0.2, 0.4, 0.8])
+def test_a_signal_at_any_moment_of_start_up_ends_with_128_plus_signum(tmp_path, signum, delay):
+    proc = subprocess.Popen([sys.executable, "-c", STARTUP, "simulate", "--path", "circle",
+                             "--duration", "2000", "-q", "--out", "run.mcap"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stderr.readline() == "ready\n"
+        time.sleep(delay)
+        proc.send_signal(signum)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 128 + signum, err
+    assert err == "rrnn: interrupted\n", err
+    assert list(tmp_path.iterdir()) == []

@@ -449,8 +449,10 @@ def test_values_that_are_not_numbers_print_as_not_available():
     broken = dataclasses.replace(tr, metrics=m)
     line = _tool_line(broken)
     assert line == ("tool-point error: max n/a mm, RMS n/a mm, final n/a mm, never settled "
-                    "below 0.1 mm (the final error is not a number); relay n/a % of the last "
-                    "30 % of steps")
+                    "below 0.1 mm (the final error is not a number)")
+    relay = next(r for r in report.summary_text(broken, verbose=True).splitlines()
+                 if r.startswith("top-order command at its bound"))
+    assert relay.startswith("top-order command at its bound in n/a % of the last 30 % of steps")
     row0 = next(r for r in report.summary_text(broken).splitlines() if r.startswith("0 "))
     assert row0.split()[-2:] == ["n/a", "n/a"]  # FD max |θ| and so its ratio unknown
     md = report.metrics_table_markdown(broken)

@@ -51,7 +51,8 @@ inline void velocity_box(double theta, double lo0, double hi0, double lo1, doubl
   hi = std::max(std::min(hi1, kappa * (hi0 - theta)), lo1);
 }
 
-/// "angle", "velocity", "acceleration", "jerk", "snap", "crackle", "pop", then "order 7", ...
+/// "angle", "velocity", "acceleration", "jerk", "snap", "crackle", then "d6", "d7", ... (the
+/// names of the log's joint-state fields).
 /// The pointer is to static storage (valid for the whole program); k < 0 gives
 /// "invalid order", k above 127 gives "order >127".
 const char* order_name(int k);

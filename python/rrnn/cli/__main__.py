@@ -1,0 +1,3 @@
+from rrnn.cli import main
+
+main()
