@@ -29,6 +29,8 @@ class RrnnError(ValueError):
     "rrnn: ". `field` names the config field or argument at fault ("dt", "limits", "gains",
     "q0", ...), or is None when no single one is."""
 
+    field = None
+
     def __init__(self, *args, field=None):
         super().__init__(*args)
         self.field = field

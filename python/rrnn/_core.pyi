@@ -20,7 +20,11 @@ __version__: str  # rrnn's version, from CMakeLists.txt
 
 class RrnnError(ValueError):
     """The one exception type of the core (a ValueError); messages start with "rrnn: " when they
-    come from the C++ library."""
+    come from the C++ library. `field` names the config field or argument at fault ("dt",
+    "limits", "gains", "q0", …), None when no single one is."""
+
+    field: Optional[str]
+    def __init__(self, *args: object, field: Optional[str] = None) -> None: ...
 
 # ---------------------------------------------------------------------------- results, limits
 

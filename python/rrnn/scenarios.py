@@ -179,7 +179,8 @@ class Scenario:
         n = self.robot.n_joints
         q0 = self.robot.home if self.q0 is None else _floats(self.q0, "q0 (rad)", "q0")
         if q0.shape != (n,):
-            raise RrnnError(f"q0 must have {n} entries (one per joint, rad), got shape {q0.shape}", field="q0")
+            raise RrnnError(f"q0 must have {n} entries (one per joint, rad), got shape {q0.shape}",
+                            field="q0")
         if not np.all(np.isfinite(q0)):
             raise RrnnError(f"q0 (rad) must be finite, got {q0.tolist()}", field="q0")
         return q0
@@ -198,7 +199,8 @@ class Scenario:
             try:
                 arr = np.asarray(b, dtype=float)
             except (TypeError, ValueError):
-                raise RrnnError(f"bounds of order {k} must be numbers, got {b!r}", field="bounds") from None
+                raise RrnnError(f"bounds of order {k} must be numbers, got {b!r}",
+                                field="bounds") from None
             if arr.ndim == 0 or arr.shape == (n,):
                 lower[k], upper[k] = -arr, arr
             elif arr.shape == (2, n):
@@ -216,7 +218,8 @@ class Scenario:
         r0 = self.start_position()
         u = np.array([0.0, 1.0, 0.0])
         if self.timing not in TIMINGS:
-            raise RrnnError(f"unknown timing {self.timing!r}; choose one of {', '.join(TIMINGS)}", field="timing")
+            raise RrnnError(f"unknown timing {self.timing!r}; choose one of {', '.join(TIMINGS)}",
+                            field="timing")
         if self.path == "circle":
             return _core.Path.circle(r0, self.size, self.duration, self.timing)
         if self.path == "square":
@@ -225,14 +228,17 @@ class Scenario:
             return _core.Path.line(r0, r0 + self.size * u, self.duration, self.timing)
         if self.path == "waypoints":
             if self.waypoints is None:
-                raise RrnnError("path 'waypoints' needs waypoints (offsets from the start, m)", field="waypoints")
+                raise RrnnError("path 'waypoints' needs waypoints (offsets from the start, m)",
+                                field="waypoints")
             pts = np.asarray(self.waypoints, dtype=float)
             if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
-                raise RrnnError(f"waypoints must be finite numbers of shape (m, 3), got {pts!r}", field="waypoints")
+                raise RrnnError(f"waypoints must be finite numbers of shape (m, 3), got {pts!r}",
+                                field="waypoints")
             if len(pts) == 0 or np.any(pts[0] != 0):
                 pts = np.vstack([np.zeros(3), pts])
             return _core.Path.waypoints(r0 + pts, self.duration, self.timing)
-        raise RrnnError(f"unknown path {self.path!r}; choose one of {', '.join(PATHS)}", field="path")
+        raise RrnnError(f"unknown path {self.path!r}; choose one of {', '.join(PATHS)}",
+                        field="path")
 
     def controller_config(self):
         """The method's config with this scenario's orders, dt, bounds and gains filled in."""
@@ -273,9 +279,11 @@ class Scenario:
                 p = _core.paper
                 if self.orders != len(p.circle_gains):
                     raise RrnnError(f"the paper gives gains for {len(p.circle_gains)} orders "
-                                    f"only, not N = {self.orders}; use tuned gains or give k1..kN", field="gains")
+                                    f"only, not N = {self.orders}; use tuned gains or give k1..kN",
+                                    field="gains")
                 return list(p.square_gains if self.path == "square" else p.circle_gains)
-            raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}", field="gains")
+            raise RrnnError(f"gains must be 'tuned', 'paper' or k1..kN (1/s), got {self.gains!r}",
+                            field="gains")
         k = [float(x) for x in _floats(self.gains, "gains k1..kN (1/s)", "gains").ravel()]
         if len(k) != self.orders:
             raise RrnnError(f"{self.orders} orders need {self.orders} gains k1..k{self.orders}, "
@@ -298,7 +306,8 @@ class Scenario:
         options.start_offset = self._start_offset()
         if not (isinstance(self.noise, (int, float)) and not isinstance(self.noise, bool)
                 and math.isfinite(self.noise) and self.noise >= 0):
-            raise RrnnError(f"noise (rad) must be a finite number >= 0, got {self.noise!r}", field="noise")
+            raise RrnnError(f"noise (rad) must be a finite number >= 0, got {self.noise!r}",
+                            field="noise")
         options.noise_sigma = float(self.noise)
         options.noise_seed = 0 if self.seed is None else int(self.seed) % 2**64
         if self.reference_step is not None:
@@ -386,11 +395,13 @@ class Scenario:
         if limits.orders >= 1:
             zero = np.flatnonzero((limits.lower[1] == 0) & (limits.upper[1] == 0))
             if len(zero) == robot.n_joints:
-                raise RrnnError("every joint's velocity bound is 0 rad/s: no motion is possible", field="bounds")
+                raise RrnnError("every joint's velocity bound is 0 rad/s: no motion is possible",
+                                field="bounds")
         sigma = np.linalg.svd(robot.jacobian(q0)[:3], compute_uv=False)
         if sigma[-1] < SINGULAR_SIGMA_M:
             raise RrnnError(f"the start q0 is singular: the position Jacobian's smallest singular "
-                            f"value is {sigma[-1]:.3g} m (below {SINGULAR_SIGMA_M:g} m)", field="q0")
+                            f"value is {sigma[-1]:.3g} m (below {SINGULAR_SIGMA_M:g} m)",
+                            field="q0")
         poses = np.array([p[:3, 3] for p in robot.link_poses(q0).values()])
         reach = float(np.sum(np.linalg.norm(np.diff(poses, axis=0), axis=1)))
         base = poses[0]
@@ -424,10 +435,12 @@ class Scenario:
         for joint, rad in items:
             j = int(joint) if str(joint).isdigit() else -1
             if not 1 <= j <= n:
-                raise RrnnError(f"start_offset: joint {joint!r} is not in 1..{n}", field="start_offset")
+                raise RrnnError(f"start_offset: joint {joint!r} is not in 1..{n}",
+                                field="start_offset")
             value = float(_floats(rad, f"start_offset of joint {j} (rad)", "start_offset"))
             if not math.isfinite(value):
-                raise RrnnError(f"start_offset of joint {j} (rad) must be finite, got {rad!r}", field="start_offset")
+                raise RrnnError(f"start_offset of joint {j} (rad) must be finite, got {rad!r}",
+                                field="start_offset")
             offset[j - 1] = value
         return offset if any(offset) else []
 

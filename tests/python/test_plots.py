@@ -417,7 +417,7 @@ def test_settle_time_is_when_the_error_stays_below_to_the_end():
     last_above = np.flatnonzero(tr.error >= 1e-4)[-1]
     assert 0 < last_above < len(tr.t) - 1
     settled = tr.t[last_above] + tr.dt
-    assert f"below 0.1 mm from t = {settled:.4g} s to the end;" in _tool_line(tr)
+    assert _tool_line(tr).endswith(f", below 0.1 mm from t = {settled:.4g} s to the end")
     assert np.all(tr.error[tr.t >= settled] < 1e-4)
 
 
@@ -439,7 +439,7 @@ def test_values_that_are_not_numbers_print_as_not_available():
 
     s = Scenario.preset("line", size=0.02, duration=0.2, method="pinv")
     tr = rrnn.simulate(s)
-    assert "below 0.1 mm throughout;" in _tool_line(tr)  # never above it: settle time 0
+    assert _tool_line(tr).endswith(", below 0.1 mm throughout")  # never above it: settle time 0
     # A diverged run's metrics hold null (JSON's stand-in for NaN) where a value is not a
     # number, e.g. an error norm or every finite difference of an order.
     m = json.loads(json.dumps(tr.metrics))

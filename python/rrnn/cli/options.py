@@ -136,7 +136,9 @@ def command(options_cls, name: Optional[str] = None):
             ctx = click.get_current_context()
             given = frozenset(k for k in values if ctx.get_parameter_source(k)
                               in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT))
-            return fn(options_cls(given=given, **values))
+            code = fn(options_cls(given=given, **values))
+            if code:  # an exit code, also when the command is run on its own (not via `rrnn`)
+                ctx.exit(code)
 
         return Command(name or fn.__name__, callback=callback, params=params,
                        help=inspect.cleandoc(fn.__doc__ or ""), context_settings=CONTEXT)

@@ -76,15 +76,15 @@ def _leave_at_once(signum, frame):
 
 
 def _unwind(signum, frame):
-    """Inside a command: SIGTERM unwinds like Ctrl-C, through the writers' clean-up, so a killed
-    run leaves no temporary or partial file behind."""
+    """Inside a command: SIGINT and SIGTERM unwind through the writers' clean-up, so a killed
+    run leaves no temporary or partial file behind (SystemExit, not KeyboardInterrupt, which
+    Click would answer with a stray empty line on stderr)."""
     raise SystemExit(128 + signum)
 
 
-def install_command_handlers() -> None:
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, _unwind)
+def install_command_handlers() -> dict:
+    """The handlers while a command runs; returns the previous ones."""
+    return _on_signals(_unwind)
 
 
 def _on_signals(handler) -> dict:
@@ -214,12 +214,16 @@ class Group(click.Group):
     """Runs in non-standalone mode and reports every Click error as one line on stderr."""
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
-        install_command_handlers()
+        previous = install_command_handlers()
         guard_standard_descriptors()
         given = sys.argv[1:] if args is None else list(args)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            code = self._run(given, prog_name, complete_var, **extra)
+        try:
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                code = self._run(given, prog_name, complete_var, **extra)
+        finally:
+            for s, h in previous.items():
+                signal.signal(s, h)
         if code == EXIT_OK:
             report_warnings(caught, self._where(given))
         if standalone_mode:
@@ -258,7 +262,7 @@ class Group(click.Group):
             click.echo("rrnn: interrupted", err=True)
             return 130
         except SystemExit as exc:
-            if exc.code != 128 + signal.SIGTERM:
+            if exc.code not in (128 + signal.SIGINT, 128 + signal.SIGTERM):
                 raise
             click.echo("rrnn: interrupted", err=True)  # after the writers' clean-up
             return exc.code
