@@ -86,6 +86,8 @@ def _fields(opts) -> dict:
     for key in ("timing", "dt", "duration", "size", "governor"):
         if getattr(opts, key) is not None:
             fields[key] = getattr(opts, key)
+    if getattr(opts, "blend", None) is not None:
+        fields["blend"] = opts.blend * 1e-3  # the option is in mm, the scenario in m
     if opts.gains is not None:
         key = opts.gains.strip().lower()
         fields["gains"] = key if key in ("tuned", "paper") else \

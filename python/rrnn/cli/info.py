@@ -23,8 +23,8 @@ class InfoOptions(o.Options):
 
 @o.command(InfoOptions)
 def info(opts: InfoOptions) -> None:
-    """Print the robot (joints, limits in rad and rad/s, tip at its home pose in m) and the
-    default scenario of `rrnn simulate`."""
+    """Print the robot (joints, limits in rad and rad/s or m and m/s by joint type, tip at its
+    home pose in m) and the default scenario of `rrnn simulate`."""
     need_stdout("print the robot")
     if opts.tip is not None and opts.urdf is None:
         fail("--tip needs --urdf")
@@ -33,9 +33,11 @@ def info(opts: InfoOptions) -> None:
     pos, vel = robot.position_limits, robot.velocity_limits
     click.echo(f"robot {robot.name}: {robot.n_joints} joint(s), base {robot.base_link}, "
                f"tip {robot.tip_link}")
-    click.echo(f"{'joint':<16}{'lower (rad)':>12}{'upper (rad)':>12}{'|vel| (rad/s)':>15}")
+    # Units by joint type: a prismatic joint's limits are in m and m/s.
+    click.echo(f"{'joint':<16}{'lower':>12}{'upper':>12}{'|vel|':>12}  unit")
     for j, name in enumerate(robot.joint_names):
-        click.echo(f"{name:<16}{pos[0, j]:>12.4f}{pos[1, j]:>12.4f}{vel[1, j]:>15.4f}")
+        click.echo(f"{name:<16}{pos[0, j]:>12.4f}{pos[1, j]:>12.4f}{vel[1, j]:>12.4f}  "
+                   f"{robot.joint_unit(j, 0)}, {robot.joint_unit(j, 1)}")
     q0 = robot.home
     tip_point = robot.forward_kinematics(q0)[:3, 3]
     tip_point[abs(tip_point) < 1e-12] = 0.0  # round-off of the kinematics is not worth printing

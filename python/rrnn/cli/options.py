@@ -24,16 +24,17 @@ class PositiveNumber(click.ParamType):
 
     name = "number"
 
-    def __init__(self, maximum: Optional[float] = None, unit: str = ""):
-        self.maximum, self.unit = maximum, unit
+    def __init__(self, maximum: Optional[float] = None, unit: str = "", zero: bool = False):
+        self.maximum, self.unit, self.zero = maximum, unit, zero
 
     def convert(self, value, param, ctx):
         try:
             number = float(value)
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number", param, ctx)
-        if not (math.isfinite(number) and number > 0):
-            self.fail(f"{value!r} is not a finite number > 0", param, ctx)
+        if not (math.isfinite(number) and (number > 0 or (self.zero and number == 0))):
+            self.fail(f"{value!r} is not a finite number {'>=' if self.zero else '>'} 0", param,
+                      ctx)
         if self.maximum is not None and number > self.maximum:
             self.fail(f"{value!r} is above the largest accepted value, {self.maximum:g}"
                       f"{self.unit}", param, ctx)

@@ -84,6 +84,12 @@ class SimulateOptions(o.Options):
         "CSV of points x,y,z in m, offsets from the start tool point (optional header row, at "
         "least 2 points); implies --path waypoints.",
         type=click.Path(dir_okay=False, path_type=Path), metavar="FILE")
+    blend: Optional[float] = o.option(
+        "Corner tolerance of a waypoints path in mm: each corner is rounded within it and passed "
+        "without stopping, except one turning by more than 45° between sides longer than 10 "
+        "tolerances; 0 stops exactly at every waypoint (default "
+        f"{rrnn.scenarios.DEFAULT_BLEND_M * 1e3:g} mm for a waypoints path).",
+        type=o.PositiveNumber(1e3, " mm", zero=True), metavar="MM")
     urdf: Optional[str] = o.urdf_option()
     tip: Optional[str] = o.tip_option()
     q0: Optional[str] = o.option("Start configuration in rad (default: the model's home pose).",
@@ -151,6 +157,8 @@ def default_log_name(opts: SimulateOptions, scenario: Scenario) -> str:
         parts.append(_stem(opts.urdf) + (f"-{_stem(opts.tip)}" if opts.tip else ""))
     if opts.waypoints is not None:
         parts.append(_stem(opts.waypoints))
+    if opts.blend is not None:
+        parts.append(f"blend{opts.blend:g}mm")
     if opts.limits is not None:
         parts.append("limits-" + _stem(opts.limits))
     # The other choices that change the run or its log, readable where a number says it.

@@ -196,7 +196,9 @@ def check_scenario(scenario: Scenario, run: dict, lower, upper, t, ee_desired, m
     scale = float(np.max(np.abs(ee_desired))) if len(ee_desired) else 1.0
     tol = 1e-9 if exact else 1e-9 + 4 * float(np.finfo(np.float32).eps) * max(1.0, scale)
     if retimed:
-        # The governor changes the pace, not the geometry.
+        # The governor changes the pace, not the geometry; distance_to measures from the given
+        # polyline, which rounded corners leave by at most their measured deviation.
+        tol += path.blend_deviation
         checks = [(i, path.distance_to(ee_desired[i]), "from the path") for i in picks]
     else:
         checks = [(i, float(np.linalg.norm(np.asarray(path.sample(float(t[i]))[0])
