@@ -87,7 +87,7 @@ def _fields(opts) -> dict:
         if getattr(opts, key) is not None:
             fields[key] = getattr(opts, key)
     if getattr(opts, "blend", None) is not None:
-        fields["blend"] = opts.blend * 1e-3  # the option is in mm, the scenario in m
+        fields["blend"] = opts.blend / 1e3  # the option is in mm, the scenario in m
     if opts.gains is not None:
         key = opts.gains.strip().lower()
         fields["gains"] = key if key in ("tuned", "paper") else \
