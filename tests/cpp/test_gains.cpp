@@ -39,7 +39,7 @@ VectorXd square_gains() {
   k << 100, 1e5, 1.5e5, 2e5, 2.5e5;
   return k;
 }
-// sigma_max(J_pos)^2 at the notes' start configuration (sigma = 0.85, 0.83, 0.27).
+// sigma_max(J_pos)^2 at the start configuration of docs/method.md §5 (sigma = 0.85, 0.83, 0.27).
 constexpr double kLambdaMax = 0.7225;
 
 std::string thrown(const std::function<void()>& f) {
@@ -101,7 +101,7 @@ TEST(DesignGains, GeometricSetEndingAtOneOverDt) {
   EXPECT_DOUBLE_EQ(k(1), 125);
   EXPECT_DOUBLE_EQ(k(0), 125 / (2 * kLambdaMax));  // 86.5: k1 lambda_max = k2 / ratio
 
-  // METHOD-NOTES' ratio-1.5 set, k ~ (273, 296, 444, 667, 1000).
+  // The ratio-1.5 set of docs/method.md §6.3, k ~ (273, 296, 444, 667, 1000).
   const VectorXd k15 = rrnn::design_gains(5, 1e-3, 1.5, kLambdaMax);
   EXPECT_NEAR(k15(0), 273.4, 0.1);
   EXPECT_NEAR(k15(1), 296.3, 0.1);
@@ -323,7 +323,7 @@ TEST(PaperGains, CircleIsUnstable) {
   EXPECT_FALSE(r.stable());
   EXPECT_EQ(r.orders, 5);
   EXPECT_NEAR(r.max_real_part, 3376, 0.02 * 3376);      // measured +3378.2 1/s at lambda 0.72
-  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // METHOD-NOTES' +3376 is the inner loop
+  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // docs/method.md §6.2: +3376 is the inner loop
   EXPECT_DOUBLE_EQ(r.worst_lambda, 0.72);
   EXPECT_EQ(r.routh_sign_changes, 2);
   EXPECT_GT(r.spectral_radius, 1);
@@ -347,7 +347,7 @@ TEST(PaperGains, SquareIsUnstable) {
   EXPECT_NEAR(r.max_real_part, 9218, 0.02 * 9218);  // measured +9218.3 1/s
   EXPECT_EQ(r.routh_sign_changes, 2);
 
-  // Reading the paper's k3..k6 as k2..k5 (METHOD-NOTES: +28 005 1/s).
+  // Reading the paper's k3..k6 as k2..k5 (docs/method.md §6.2: inner loop +28 005 1/s).
   VectorXd shifted(5);
   shifted << 100, 1.5e5, 2e5, 2.5e5, 3e5;
   EXPECT_NEAR(rrnn::check_gains(shifted, 1e-3, 0.72).max_real_part, 28005, 0.02 * 28005);
@@ -582,7 +582,7 @@ TEST(PolePlacement, ValidatesArguments) {
 }
 
 TEST(PoleResponsePeaks, FiveOrdersMatchTheDesignNote) {
-  // ROBUST-DESIGN.md section 2 quotes c = (0.195, 0.090, 0.077, 0.132, 1.000) to 3 decimals.
+  // docs/method.md §11 (item 3) quotes c = (0.195, 0.090, 0.077, 0.132, 1) to 3 decimals.
   const VectorXd c = rrnn::pole_response_peaks(5);
   ASSERT_EQ(c.size(), 5);
   const double quoted[5] = {0.195, 0.090, 0.077, 0.132, 1.000};
@@ -628,7 +628,8 @@ TEST(PoleResponsePeaks, MatchASimulatedCascade) {
   }
 }
 
-// The shares and bounds of ROBUST-DESIGN.md section 2 (orders 1..5).
+// The paper's bounds and the reference's shares of them, to 2 decimals (orders 1..5; docs/method.md
+// §11, item 3, has 3).
 VectorXd vec5(double a, double b, double c, double d, double e) {
   VectorXd v(5);
   v << a, b, c, d, e;

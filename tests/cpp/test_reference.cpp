@@ -372,7 +372,7 @@ struct Preset {
   std::string name;
   Path path;
   Eigen::VectorXd bounds;       // b_1..b_5 (rad/s^k), the paper's
-  Eigen::VectorXd note_shares;  // ROBUST-DESIGN.md section 2, measured by finite differences
+  Eigen::VectorXd note_shares;  // s_k to 2 decimals, measured independently by finite differences
 };
 
 std::vector<Preset> presets() {
@@ -388,8 +388,8 @@ std::vector<Preset> presets() {
 TEST(IkReference, PresetsAreTrackedToANanometreAndUseTheDesignNoteShares) {
   // (b) IK error <= 1e-9 m over the whole run (motion and 1 s of rest after), N = 5, dt = 1 ms,
   // checked with the Kinematics workspace, not the series' own tip.
-  // (c) s_k = max_t max_j |theta_d^(k)| / b_k. The design note measured them by finite
-  // differences of an RK4 reference at H = 10 ms and quotes 2 decimals; exact derivatives must
+  // (c) s_k = max_t max_j |theta_d^(k)| / b_k. An independent measurement took them by finite
+  // differences of an RK4 reference at H = 10 ms, to 2 decimals (docs/method.md §11 lists them); exact derivatives must
   // agree to that rounding plus the O(H^2) bias of its differences (a relative 1e-3 at most for
   // these smooth paths): 0.006 absolute.
   for (const Preset& preset : presets()) {

@@ -75,7 +75,7 @@ Eigen::VectorXd characteristic_polynomial(const Eigen::VectorXd& gains, double l
 int routh_hurwitz_rhp_roots(const Eigen::VectorXd& poly);
 
 // ---------------------------------------------------------------------------------------------
-// Pole placement for the joint-space cascade (ROBUST-DESIGN.md section 2).
+// Pole placement for the joint-space cascade (docs/method.md §11, item 3).
 //
 // With a joint-space first stage w1 = theta_d' - k1 (theta - theta_d), the linear zone of one
 // joint's error e = theta - theta_d obeys
@@ -126,7 +126,7 @@ struct PoleChoice {
   std::string to_string() const;  ///< which constraint bound p, with the numbers
 };
 
-/// p = min(p_max, p_lin(e0), 0.1 / dt) (ROBUST-DESIGN.md section 2), where p_lin is the largest p
+/// p = min(p_max, p_lin(e0), 0.1 / dt) (docs/method.md §11, item 3), where p_lin is the largest p
 /// with c_k p^k e0 <= (1 - s_k) b_k for every order k = 1..N (c_k from pole_response_peaks).
 /// bounds: b_1..b_N (rad/s^k), for each order the smallest over the joints; +inf means no bound.
 /// shares: s_1..s_N, the fraction of each bound the reference itself uses. e0 (rad): start error;

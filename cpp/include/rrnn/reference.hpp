@@ -53,7 +53,8 @@ struct IkReferenceConfig {
 ///
 /// It runs one step ahead: advance() from t also expands the series at t + h, so that the top
 /// stage of a cascade can use the step mean u_d = (theta_d^(N-1)(t + h) - theta_d^(N-1)(t)) / h
-/// (ROBUST-DESIGN.md section 3), and the next advance() reuses that expansion.
+/// (its bias with theta_d^(N)(t) instead: docs/method.md §11, item 1), and the next advance()
+/// reuses that expansion.
 ///
 /// Every buffer is sized in the constructor; advance() does not allocate and does not throw.
 /// One object per thread; the model must outlive it.

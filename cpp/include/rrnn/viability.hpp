@@ -81,8 +81,8 @@ struct ViabilityOptions {
   int block_rows = 8;
   /// Also hold every order within its bound between the samples, not only at them: order k
   /// (k <= N − 2) is tightened by h²/8 times the bound of order k + 2 (orders N − 1 and N are
-  /// exact between samples). False: the design note's sample-exact sets, whose inter-sample
-  /// excess is at most that amount.
+  /// exact between samples). False: sets exact at the samples only, whose inter-sample excess
+  /// is at most that amount (docs/viability.md §2, item 3).
   bool between_samples = true;
   /// Longest allowed horizon (steps) of one output-admissible set; beyond it build() throws.
   long max_horizon = 4000000;
