@@ -323,7 +323,7 @@ TEST(PaperGains, CircleIsUnstable) {
   EXPECT_FALSE(r.stable());
   EXPECT_EQ(r.orders, 5);
   EXPECT_NEAR(r.max_real_part, 3376, 0.02 * 3376);      // measured +3378.2 1/s at lambda 0.72
-  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // docs/method.md §6.2: +3376 is the inner loop
+  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // +3376: the inner loop (method.md §6.2)
   EXPECT_DOUBLE_EQ(r.worst_lambda, 0.72);
   EXPECT_EQ(r.routh_sign_changes, 2);
   EXPECT_GT(r.spectral_radius, 1);

@@ -389,9 +389,9 @@ TEST(IkReference, PresetsAreTrackedToANanometreAndUseTheDesignNoteShares) {
   // (b) IK error <= 1e-9 m over the whole run (motion and 1 s of rest after), N = 5, dt = 1 ms,
   // checked with the Kinematics workspace, not the series' own tip.
   // (c) s_k = max_t max_j |theta_d^(k)| / b_k. An independent measurement took them by finite
-  // differences of an RK4 reference at H = 10 ms, to 2 decimals (docs/method.md §11 lists them); exact derivatives must
-  // agree to that rounding plus the O(H^2) bias of its differences (a relative 1e-3 at most for
-  // these smooth paths): 0.006 absolute.
+  // differences of an RK4 reference at H = 10 ms, to 2 decimals (docs/method.md §11 lists them);
+  // exact derivatives must agree to that rounding plus the O(H^2) bias of its differences (a
+  // relative 1e-3 at most for these smooth paths): 0.006 absolute.
   for (const Preset& preset : presets()) {
     SCOPED_TRACE(preset.name);
     const PresetRun run = run_preset(preset.path, 5);
