@@ -509,9 +509,10 @@ def test_module_documented_paths_are_plottable(schemas):
         _check_path(path, schemas, 7)
 
 
-def test_readme_paths_are_plottable(schemas):
-    paths = _documented_paths(README.read_text())
-    assert any("." in p for p in paths), "README shows no plot path"
+@pytest.mark.parametrize("doc", [README, README.parent / "docs" / "cli.md"], ids=lambda p: p.name)
+def test_readme_paths_are_plottable(schemas, doc):
+    paths = _documented_paths(doc.read_text())
+    assert any("." in p for p in paths), f"{doc.name} shows no plot path"
     for path in paths:
         _check_path(path, schemas, 7)
 
