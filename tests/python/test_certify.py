@@ -330,6 +330,7 @@ def test_without_dask_only_scheduler_fails_in_one_line_naming_the_extra(monkeypa
 
 
 # ----------------------------------------------------------------- CI certification
+@pytest.mark.slow
 def test_ci_certifies_10000_cases_with_no_violation():
     """The CI certification (issue 9): 10 000 seeded cases on 2 local workers, every order of
     every joint inside its bound at every sample. A few minutes on 2 cores."""

@@ -284,6 +284,7 @@ def test_simulate_a_six_joint_arm_from_its_urdf(tmp_path):
 # ----------------------------------------------------------------------------- compare
 
 
+@pytest.mark.slow
 def test_compare_writes_the_figures_and_the_table(tmp_path):
     result = invoke(["compare", "--path", "circle", "--duration", "3", "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
@@ -549,6 +550,7 @@ def test_progress_bar_follows_the_simulators_step_counter():
     assert "s elapsed" not in text  # a bar, not the spinner
 
 
+@pytest.mark.slow
 def test_sigterm_during_the_log_write_leaves_no_file(tmp_path):
     """SIGTERM unwinds through the atomic writer like Ctrl-C: no temporary, no partial log."""
     import signal

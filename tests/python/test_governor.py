@@ -262,6 +262,7 @@ def simulate_json(tmp_path, *extra):
     return json.loads(result.stdout)
 
 
+@pytest.mark.slow
 def test_cli_json_has_the_governor_keys_and_the_switches_change_them(tmp_path):
     default = simulate_json(tmp_path)
     for key in ("contour_error_m", "end_lag_s", "filter_active_steps"):
@@ -285,6 +286,7 @@ def test_cli_json_has_the_governor_keys_and_the_switches_change_them(tmp_path):
     assert forced["end_lag_s"] == default["end_lag_s"]
 
 
+@pytest.mark.slow
 def test_cli_compare_lists_a_not_strict_row(tmp_path):
     invoke(["compare", "--path", "square", "--timing", "const", "--duration", "4", "-q",
             "--out", str(tmp_path)])

@@ -774,6 +774,7 @@ def _expect_clean_failure(path, where):
     return message
 
 
+@pytest.mark.slow
 def test_flipped_bytes_fail_cleanly_or_change_nothing(short_log, tmp_path):
     path, original = short_log
     data = path.read_bytes()

@@ -97,6 +97,14 @@ def test_ci_runs_exactly_the_readme_set_up_commands():
     assert ci_commands == commands
 
 
+def test_the_test_command_runs_the_slow_tests_too():
+    # `-m "not slow"` is for iterating; CI runs scripts/test.sh without arguments.
+    test_sh = (ROOT / "scripts" / "test.sh").read_text()
+    assert 'python -m pytest "$@"' in test_sh
+    assert "not slow" not in (ROOT / ".ci" / "run").read_text()
+    assert "not slow" not in test_sh.split('python -m pytest "$@"')[1]
+
+
 def test_the_readme_is_a_page_a_newcomer_finishes():
     lines = README.splitlines()
     assert len(lines) <= 200, f"README.md has {len(lines)} lines"
