@@ -19,6 +19,9 @@ fi
 # CCACHE_BASEDIR lets another clone of the repository hit the same cache.
 if command -v ccache >/dev/null; then
   export CMAKE_CXX_COMPILER_LAUNCHER=ccache CCACHE_BASEDIR="$PWD"
+  # One compiler name for every build: ccache keys on it, and the wheel's build (g++) and a
+  # plain CMake tree (c++, the same compiler) would otherwise miss each other's objects.
+  export CXX="${CXX:-g++}"
 fi
 
 PYTHON=${PYTHON:-python3}

@@ -11,6 +11,9 @@ jobs=$(nproc 2>/dev/null || echo 2)
 # Every C++ build below goes through ccache where it is installed (see scripts/setup.sh).
 if command -v ccache >/dev/null; then
   export CMAKE_CXX_COMPILER_LAUNCHER=ccache CCACHE_BASEDIR="$PWD"
+  # One compiler name for every build: ccache keys on it, and the wheel's build (g++) and a
+  # plain CMake tree (c++, the same compiler) would otherwise miss each other's objects.
+  export CXX="${CXX:-g++}"
 fi
 SECONDS=0
 lap() { echo "test.sh: $1 (${SECONDS} s)"; }
