@@ -120,11 +120,6 @@ def test_every_readme_command_runs_in_readme_order(walk):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="default log names do not carry the timing law: `--timing const` overwrites "
-    "square-rrnn-N5.mcap, the main job's log (issue 20 item 4)",
-)
 def test_no_readme_command_overwrites_what_an_earlier_one_wrote(walk):
     _, steps = walk
     for step in steps:
