@@ -31,9 +31,13 @@ def _run(mode: str, tasks: list):
     t0 = time.perf_counter()
     if mode == "dask":
         import distributed
-        with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                      dashboard_address=":0") as cluster, \
-                distributed.Client(cluster) as client:
+
+        with (
+            distributed.LocalCluster(
+                n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0"
+            ) as cluster,
+            distributed.Client(cluster) as client,
+        ):
             client.run(lambda: None)  # workers up before the clock starts
             t0 = time.perf_counter()
             results = cert.run_dask(tasks, client)
@@ -58,30 +62,51 @@ def main() -> int:
         summaries[mode] = {k: v for k, v in s.items() if k not in cert.TIMING_KEYS}
         for key, b in s["table_builds"].items():
             n, mean, worst = builds.get(key, (0, 0.0, 0.0))
-            builds[key] = (n + b["builds"], (mean * n + b["mean_s"] * b["builds"])
-                           / (n + b["builds"]), max(worst, b["max_s"]))
-        rows.append({"mode": mode, "cases": s["cases"], "elapsed_s": elapsed,
-                     "cases_per_s": s["cases"] / elapsed, "violations": s["violations"],
-                     "table_build_share": s["table_build_s"] / max(s["run_s"], 1e-12)})
+            builds[key] = (
+                n + b["builds"],
+                (mean * n + b["mean_s"] * b["builds"]) / (n + b["builds"]),
+                max(worst, b["max_s"]),
+            )
+        rows.append(
+            {
+                "mode": mode,
+                "cases": s["cases"],
+                "elapsed_s": elapsed,
+                "cases_per_s": s["cases"] / elapsed,
+                "violations": s["violations"],
+                "table_build_share": s["table_build_s"] / max(s["run_s"], 1e-12),
+            }
+        )
     base = next((r["cases_per_s"] for r in rows if r["mode"] == "1"), rows[0]["cases_per_s"])
     baseline = "1 worker" if any(r["mode"] == "1" for r in rows) else rows[0]["mode"]
     same = len({json.dumps(v, sort_keys=True) for v in summaries.values()}) == 1
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
-    print(f"rrnn certify throughput: {args.cases} cases, seed {args.seed}, pool "
-          f"{cert.pool_size(args.cases)} bound sets per (N, h); {platform.processor() or '?'}, "
-          f"{os.cpu_count()} CPUs" + (f", load {load[0]:.1f}" if load else ""))
+    print(
+        f"rrnn certify throughput: {args.cases} cases, seed {args.seed}, pool "
+        f"{cert.pool_size(args.cases)} bound sets per (N, h); {platform.processor() or '?'}, "
+        f"{os.cpu_count()} CPUs" + (f", load {load[0]:.1f}" if load else "")
+    )
     print(f"every mode gave the same summary: {same}")
-    print("| mode | cases/s | ratio to " + baseline + " | elapsed (s) | table builds / case work "
-          "| violations |")
+    print(
+        "| mode | cases/s | ratio to " + baseline + " | elapsed (s) | table builds / case work "
+        "| violations |"
+    )
     print("|---|---:|---:|---:|---:|---:|")
     for r in rows:
-        name = {"1": "1 local worker (in process)", "2": "2 local workers",
-                "dask": "Dask LocalCluster, 2 workers"}.get(r["mode"], r["mode"])
-        print(f"| {name} | {r['cases_per_s']:.1f} | {r['cases_per_s'] / base:.2f} | "
-              f"{r['elapsed_s']:.1f} | {r['table_build_share'] * 100:.1f} % | "
-              f"{r['violations']} |")
-    print("\nviability table build per controller (7 joints, one table), s: mean / max "
-          "(builds, all modes)")
+        name = {
+            "1": "1 local worker (in process)",
+            "2": "2 local workers",
+            "dask": "Dask LocalCluster, 2 workers",
+        }.get(r["mode"], r["mode"])
+        print(
+            f"| {name} | {r['cases_per_s']:.1f} | {r['cases_per_s'] / base:.2f} | "
+            f"{r['elapsed_s']:.1f} | {r['table_build_share'] * 100:.1f} % | "
+            f"{r['violations']} |"
+        )
+    print(
+        "\nviability table build per controller (7 joints, one table), s: mean / max "
+        "(builds, all modes)"
+    )
     print("| N | " + " | ".join(f"h = {h * 1e3:g} ms" for h in cert.STEPS_S) + " |")
     print("|---|" + "---:|" * len(cert.STEPS_S))
     for n in cert.ORDERS:

@@ -66,6 +66,7 @@ def _timed(fn):
 
 def _py_mcap_write(streams, path):
     from mcap.writer import CompressionType, Writer
+
     from rrnn import foxglove as fg
 
     which, index, times = fg.merged_order(streams)
@@ -77,8 +78,9 @@ def _py_mcap_write(streams, path):
         for s in streams:
             key = (s.schema.name, s.schema.data)
             if key not in schemas:
-                schemas[key] = writer.register_schema(s.schema.name, s.schema.encoding,
-                                                      s.schema.data)
+                schemas[key] = writer.register_schema(
+                    s.schema.name, s.schema.encoding, s.schema.data
+                )
             ids.append(writer.register_channel(s.topic, "protobuf", schemas[key]))
         payloads = [s.payloads for s in streams]
         for w, i, ns in zip(which.tolist(), index.tolist(), times.tolist()):
@@ -92,14 +94,21 @@ def _json_encode(trace):
     for i in range(len(trace.t)):
         t = float(trace.t[i])
         stamp = {"sec": int(t), "nsec": int(round((t - int(t)) * 1e9))}
-        joint = {"timestamp": stamp, "t": t, "position": trace.q[i].tolist(),
-                 "derivatives": trace.derivatives[:, i, :].tolist(),
-                 "top_derivative": trace.derivatives[-1, i, :].tolist()}
+        joint = {
+            "timestamp": stamp,
+            "t": t,
+            "position": trace.q[i].tolist(),
+            "derivatives": trace.derivatives[:, i, :].tolist(),
+            "top_derivative": trace.derivatives[-1, i, :].tolist(),
+        }
         e, d = trace.ee[i], trace.ee_desired[i]
-        tool = {"timestamp": stamp, "t": t,
-                "actual": {"x": float(e[0]), "y": float(e[1]), "z": float(e[2])},
-                "desired": {"x": float(d[0]), "y": float(d[1]), "z": float(d[2])},
-                "error_norm": float(trace.error[i])}
+        tool = {
+            "timestamp": stamp,
+            "t": t,
+            "actual": {"x": float(e[0]), "y": float(e[1]), "z": float(e[2])},
+            "desired": {"x": float(d[0]), "y": float(d[1]), "z": float(d[2])},
+            "error_norm": float(trace.error[i]),
+        }
         total += len(json.dumps(joint, separators=(",", ":")))
         total += len(json.dumps(tool, separators=(",", ":")))
     return total
@@ -153,12 +162,13 @@ def main() -> None:
 
     work = pathlib.Path(tempfile.mkdtemp(prefix="rrnn-logbench-"))
     scenario = rrnn.Scenario.preset("square", method="rrnn", orders=5)
-    python = VENV_BIN / "python" if (VENV_BIN / "python").exists() else pathlib.Path(
-        sys.executable)
+    python = VENV_BIN / "python" if (VENV_BIN / "python").exists() else pathlib.Path(sys.executable)
     cli = VENV_BIN / "rrnn"
-    script = ("import rrnn; from rrnn import log; "
-              "t = rrnn.simulate(rrnn.Scenario.preset('square', orders=5)); "
-              f"log.write(t, {str(work / 'script.mcap')!r})")
+    script = (
+        "import rrnn; from rrnn import log; "
+        "t = rrnn.simulate(rrnn.Scenario.preset('square', orders=5)); "
+        f"log.write(t, {str(work / 'script.mcap')!r})"
+    )
     rows = {}
 
     def record(name, seconds):
@@ -171,27 +181,49 @@ def main() -> None:
         record("simulate", seconds)
         run = trace
         record("write", _timed(lambda run=run: log.write(run, target))[0])
-        record("write (float64)", _timed(lambda run=run: log.write(run, work / "f64.mcap",
-                                                                   precision="float64"))[0])
-        record("write (lz4)", _timed(lambda run=run: log.write(run, work / "lz4.mcap",
-                                                               compression="lz4"))[0])
-        record("write (float32)", _timed(lambda run=run: log.write(run, work / "f32.mcap",
-                                                                   precision="float32"))[0])
+        record(
+            "write (float64)",
+            _timed(lambda run=run: log.write(run, work / "f64.mcap", precision="float64"))[0],
+        )
+        record(
+            "write (lz4)",
+            _timed(lambda run=run: log.write(run, work / "lz4.mcap", compression="lz4"))[0],
+        )
+        record(
+            "write (float32)",
+            _timed(lambda run=run: log.write(run, work / "f32.mcap", precision="float32"))[0],
+        )
         streams = fg.streams(run)
-        record("py-mcap writer",
-               _timed(lambda streams=streams: _py_mcap_write(streams, work / "py.mcap"))[0])
+        record(
+            "py-mcap writer",
+            _timed(lambda streams=streams: _py_mcap_write(streams, work / "py.mcap"))[0],
+        )
         if not args.no_json:
             record("json encode", _timed(lambda run=run: _json_encode(run))[0])
         record("read", _timed(lambda: log.read(target))[0])
         record("own MCAP parse", _timed(lambda: _own_parse(target))[0])
         record("mcap reader", _timed(lambda: _mcap_read(target))[0])
         if not args.no_cli:
-            record("CLI simulate", _run([cli, "simulate", "--path", "square", "--orders", "5",
-                                         "--quiet", "--out", work / "cli.mcap"], work))
+            record(
+                "CLI simulate",
+                _run(
+                    [
+                        cli,
+                        "simulate",
+                        "--path",
+                        "square",
+                        "--orders",
+                        "5",
+                        "--quiet",
+                        "--out",
+                        work / "cli.mcap",
+                    ],
+                    work,
+                ),
+            )
             record("script", _run([python, "-c", script], work))
             (work / "figs").mkdir(exist_ok=True)
-            record("CLI plot", _run([cli, "plot", work / "cli.mcap", "--out", work / "figs"],
-                                    work))
+            record("CLI plot", _run([cli, "plot", work / "cli.mcap", "--out", work / "figs"], work))
             record("python -c 'import rrnn'", _run([python, "-c", "import rrnn"], work))
 
     median = {k: float(np.median(v)) for k, v in rows.items()}
@@ -206,33 +238,53 @@ def main() -> None:
         out.write(f"| {name} | {seconds:.3f} | {seconds / base:.2f} |\n")
     sim_write = median["simulate"] + median["write"]
     out.write("\n| target | measured | met |\n|---|---:|---|\n")
-    out.write(f"| simulate + write < {TARGET_END_TO_END_S} s (in process) | {sim_write:.3f} s | "
-              f"{'yes' if sim_write < TARGET_END_TO_END_S else 'no'} |\n")
+    out.write(
+        f"| simulate + write < {TARGET_END_TO_END_S} s (in process) | {sim_write:.3f} s | "
+        f"{'yes' if sim_write < TARGET_END_TO_END_S else 'no'} |\n"
+    )
     if "script" in median:
-        out.write(f"| same in a fresh process, imports included | {median['script']:.3f} s | "
-                  f"{'yes' if median['script'] < TARGET_END_TO_END_S else 'no'} |\n")
-        out.write(f"| `rrnn simulate` end to end < {TARGET_END_TO_END_S} s | "
-                  f"{median['CLI simulate']:.3f} s | "
-                  f"{'yes' if median['CLI simulate'] < TARGET_END_TO_END_S else 'no'} |\n")
-    out.write(f"| log <= {TARGET_SIZE_MB} MB | {size_mb:.2f} MB | "
-              f"{'yes' if size_mb <= TARGET_SIZE_MB else 'no'} |\n")
+        out.write(
+            f"| same in a fresh process, imports included | {median['script']:.3f} s | "
+            f"{'yes' if median['script'] < TARGET_END_TO_END_S else 'no'} |\n"
+        )
+        out.write(
+            f"| `rrnn simulate` end to end < {TARGET_END_TO_END_S} s | "
+            f"{median['CLI simulate']:.3f} s | "
+            f"{'yes' if median['CLI simulate'] < TARGET_END_TO_END_S else 'no'} |\n"
+        )
+    out.write(
+        f"| log <= {TARGET_SIZE_MB} MB | {size_mb:.2f} MB | "
+        f"{'yes' if size_mb <= TARGET_SIZE_MB else 'no'} |\n"
+    )
     f64_mb = (work / "f64.mcap").stat().st_size / 1e6
-    out.write(f"| log <= {TARGET_SIZE_MB} MB, precision float64 | {f64_mb:.2f} MB | "
-              f"{'yes' if f64_mb <= TARGET_SIZE_MB else 'no'} |\n")
+    out.write(
+        f"| log <= {TARGET_SIZE_MB} MB, precision float64 | {f64_mb:.2f} MB | "
+        f"{'yes' if f64_mb <= TARGET_SIZE_MB else 'no'} |\n"
+    )
     f32_mb = (work / "f32.mcap").stat().st_size / 1e6
-    out.write(f"| log <= {TARGET_SIZE_MB} MB, precision float32 | {f32_mb:.2f} MB | "
-              f"{'yes' if f32_mb <= TARGET_SIZE_MB else 'no'} |\n")
-    out.write(f"| read < {TARGET_READ_S} s | {median['read']:.3f} s | "
-              f"{'yes' if median['read'] < TARGET_READ_S else 'no'} |\n")
+    out.write(
+        f"| log <= {TARGET_SIZE_MB} MB, precision float32 | {f32_mb:.2f} MB | "
+        f"{'yes' if f32_mb <= TARGET_SIZE_MB else 'no'} |\n"
+    )
+    out.write(
+        f"| read < {TARGET_READ_S} s | {median['read']:.3f} s | "
+        f"{'yes' if median['read'] < TARGET_READ_S else 'no'} |\n"
+    )
     extra = median["mcap reader"] - median["own MCAP parse"]
-    out.write(f"| read through `mcap` costs <= {MCAP_READER_BUDGET_S} s more | {extra:.3f} s more "
-              f"| {'yes' if extra <= MCAP_READER_BUDGET_S else 'no: the own reader stays'} |\n")
+    out.write(
+        f"| read through `mcap` costs <= {MCAP_READER_BUDGET_S} s more | {extra:.3f} s more "
+        f"| {'yes' if extra <= MCAP_READER_BUDGET_S else 'no: the own reader stays'} |\n"
+    )
     if "CLI plot" in median:
-        out.write(f"| `rrnn plot` end to end <= {TARGET_PLOT_S} s | {median['CLI plot']:.3f} s | "
-                  f"{'yes' if median['CLI plot'] <= TARGET_PLOT_S else 'no'} |\n")
+        out.write(
+            f"| `rrnn plot` end to end <= {TARGET_PLOT_S} s | {median['CLI plot']:.3f} s | "
+            f"{'yes' if median['CLI plot'] <= TARGET_PLOT_S else 'no'} |\n"
+        )
     raw = len(trace.t) * trace.derivatives.shape[0] * trace.q.shape[1] * 8 / 1e6
-    out.write(f"\nfloat64 joint state of every order alone: {raw:.1f} MB before compression; "
-              f"lz4 file {(work / 'lz4.mcap').stat().st_size / 1e6:.2f} MB\n")
+    out.write(
+        f"\nfloat64 joint state of every order alone: {raw:.1f} MB before compression; "
+        f"lz4 file {(work / 'lz4.mcap').stat().st_size / 1e6:.2f} MB\n"
+    )
     sys.stdout.write(out.getvalue())
     for p in work.rglob("*"):
         if p.is_file():

@@ -33,8 +33,14 @@ def arc(n: int, radius: float = 0.065, angle: float = 2.0) -> np.ndarray:
 
 
 def run_arc(n: int, blend):
-    sc = rrnn.Scenario(name=f"arc{n}", path="waypoints", waypoints=arc(n), duration=6.7,
-                       bounds=tuple(_core.paper.circle_bounds), blend=blend)
+    sc = rrnn.Scenario(
+        name=f"arc{n}",
+        path="waypoints",
+        waypoints=arc(n),
+        duration=6.7,
+        bounds=tuple(_core.paper.circle_bounds),
+        blend=blend,
+    )
     label = f"arc n={n:<4} blend={'default' if blend is None else f'{blend * 1e3:g} mm':<8}"
     t0 = time.perf_counter()
     try:
@@ -46,9 +52,11 @@ def run_arc(n: int, blend):
     m = rrnn.simulate(sc).metrics
     run_s = time.perf_counter() - t1
     worst = max(o["states"]["max_ratio"] for o in m["per_order"])
-    return (f"{label} end lag {m['end_lag_s']:8.3f} s ({m['end_lag_s'] / sc.duration:6.1%} of 6.7 s)"
-            f"  contour {m['contour_error_m'] * 1e3:.3g} mm  filter {m['filter_active_steps']}"
-            f"  max ratio {worst:.3f}  plan {plan_s:.2f} s  run {run_s:.2f} s")
+    return (
+        f"{label} end lag {m['end_lag_s']:8.3f} s ({m['end_lag_s'] / sc.duration:6.1%} of 6.7 s)"
+        f"  contour {m['contour_error_m'] * 1e3:.3g} mm  filter {m['filter_active_steps']}"
+        f"  max ratio {worst:.3f}  plan {plan_s:.2f} s  run {run_s:.2f} s"
+    )
 
 
 def refusals():
@@ -56,12 +64,15 @@ def refusals():
     tight = tuple([1.21] + b[1:])
     cases = {
         "circle, |θ| <= 1.21 rad": dict(path="circle", bounds=tight),
-        "line across the base": dict(path="waypoints", waypoints=np.array([[-0.69, 0, 0]]),
-                                     duration=10.0),
-        "line to the workspace's edge": dict(path="waypoints",
-                                             waypoints=np.array([[0.5, 0, 0]]), duration=10.0),
-        "prismatic4.urdf line, sin2, 10 ms": dict(path="line", urdf="tests/fixtures/prismatic4.urdf",
-                                                  timing="sin2", dt=0.01),
+        "line across the base": dict(
+            path="waypoints", waypoints=np.array([[-0.69, 0, 0]]), duration=10.0
+        ),
+        "line to the workspace's edge": dict(
+            path="waypoints", waypoints=np.array([[0.5, 0, 0]]), duration=10.0
+        ),
+        "prismatic4.urdf line, sin2, 10 ms": dict(
+            path="line", urdf="tests/fixtures/prismatic4.urdf", timing="sin2", dt=0.01
+        ),
     }
     for name, fields in cases.items():
         t0 = time.perf_counter()

@@ -94,13 +94,18 @@ for line in sys.stdin:
 
 def find_binaries(args: list[str]) -> list[Path]:
     if not args:
-        found = [p for p in (REPO / "build").rglob("bench_controllers")
-                 if p.is_file() and os.access(p, os.X_OK)]
+        found = [
+            p
+            for p in (REPO / "build").rglob("bench_controllers")
+            if p.is_file() and os.access(p, os.X_OK)
+        ]
         if not found:
-            sys.exit("step_cost.py: no bench_controllers under build/; build it with\n"
-                     "  cmake -S . -B build/bench -G Ninja -DRRNN_BUILD_BENCHMARKS=ON "
-                     "-DCMAKE_BUILD_TYPE=Release && cmake --build build/bench "
-                     "--target bench_controllers\nor pass the binary's path")
+            sys.exit(
+                "step_cost.py: no bench_controllers under build/; build it with\n"
+                "  cmake -S . -B build/bench -G Ninja -DRRNN_BUILD_BENCHMARKS=ON "
+                "-DCMAKE_BUILD_TYPE=Release && cmake --build build/bench "
+                "--target bench_controllers\nor pass the binary's path"
+            )
         return [max(found, key=lambda p: p.stat().st_mtime)]
     out = []
     for a in args:
@@ -116,15 +121,26 @@ def find_binaries(args: list[str]) -> list[Path]:
     return out
 
 
-def run_binary(path: Path, repetitions: int, interleave: bool, min_time: str | None,
-               bench_filter: str | None = None, quiet: bool = False) -> dict:
+def run_binary(
+    path: Path,
+    repetitions: int,
+    interleave: bool,
+    min_time: str | None,
+    bench_filter: str | None = None,
+    quiet: bool = False,
+) -> dict:
     """The binary's Google Benchmark JSON. It is read from --benchmark_out, not stdout: binaries
     with their own console reporter (bench_kinematics, bench_reference print a ratio table)
     ignore --benchmark_format but still honour --benchmark_out."""
     with tempfile.TemporaryDirectory(prefix="step_cost-") as tmp:
         out = Path(tmp) / "benchmark.json"
-        cmd = [str(path), f"--benchmark_out={out}", "--benchmark_out_format=json",
-               "--benchmark_format=json", f"--benchmark_repetitions={repetitions}"]
+        cmd = [
+            str(path),
+            f"--benchmark_out={out}",
+            "--benchmark_out_format=json",
+            "--benchmark_format=json",
+            f"--benchmark_repetitions={repetitions}",
+        ]
         if bench_filter:
             cmd.append(f"--benchmark_filter={bench_filter}")
         if interleave:
@@ -150,8 +166,10 @@ def collect(report: dict, clock: str) -> tuple[dict, list[str]]:
     counters: dict[str, dict] = {}
     order: list[str] = []
     # Registration order (random interleaving shuffles the output).
-    runs = sorted(report.get("benchmarks", []),
-                  key=lambda b: (b.get("family_index", 0), b.get("per_family_instance_index", 0)))
+    runs = sorted(
+        report.get("benchmarks", []),
+        key=lambda b: (b.get("family_index", 0), b.get("per_family_instance_index", 0)),
+    )
     for b in runs:
         if b.get("run_type", "iteration") != "iteration":
             continue  # recompute the median from the repetitions ourselves
@@ -173,8 +191,12 @@ def collect(report: dict, clock: str) -> tuple[dict, list[str]]:
             stats[name] = {"error": errors.get(name, "no samples")}
             continue
         med = float(np.median(x))
-        stats[name] = {"median_ns": med, "spread": float((x.max() - x.min()) / med), "n": x.size,
-                       **counters.get(name, {})}
+        stats[name] = {
+            "median_ns": med,
+            "spread": float((x.max() - x.min()) / med),
+            "n": x.size,
+            **counters.get(name, {}),
+        }
     return stats, order
 
 
@@ -203,9 +225,11 @@ def ratio(a: dict | None, b: dict | None) -> str:
 
 def step_table(stats: dict, order: list[str]) -> list[str]:
     base = stats.get(BASELINE_STEP)
-    rows = ["| step benchmark | median (noisy, reference only) | spread | ÷ pinv step | "
-            "÷ 1 ms period | one circle: max error | max abs(θ) ÷ 2 rad |",
-            "|---|---:|---:|---:|---:|---:|---:|"]
+    rows = [
+        "| step benchmark | median (noisy, reference only) | spread | ÷ pinv step | "
+        "÷ 1 ms period | one circle: max error | max abs(θ) ÷ 2 rad |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
     diverged = []
     for name in order:
         if name.startswith("BM_Simulate"):
@@ -222,23 +246,31 @@ def step_table(stats: dict, order: list[str]) -> list[str]:
             if s["angle_box_ratio"] > 1:
                 box = f"**{box} (diverged)**"
                 diverged.append(name)
-        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
-                    f"{ratio(s, base)} | {num(s['median_ns'] / PERIOD_NS)} | {err} "
-                    f"| {box} |")
+        rows.append(
+            f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
+            f"{ratio(s, base)} | {num(s['median_ns'] / PERIOD_NS)} | {err} "
+            f"| {box} |"
+        )
     if diverged:
-        rows += ["", "**Diverged** (θ left its ±2 rad box on the untimed check circle): "
-                 + ", ".join(f"`{n}`" for n in diverged) + ". Their step cost is not the "
-                 "controller's normal cost (huge angles take libm's slow sin/cos argument "
-                 "reduction inside KDL); compare the sane variant instead."]
+        rows += [
+            "",
+            "**Diverged** (θ left its ±2 rad box on the untimed check circle): "
+            + ", ".join(f"`{n}`" for n in diverged)
+            + ". Their step cost is not the "
+            "controller's normal cost (huge angles take libm's slow sin/cos argument "
+            "reduction inside KDL); compare the sane variant instead.",
+        ]
     return rows
 
 
 def simulate_table(stats: dict, order: list[str], py: dict | None, clock: str) -> list[str]:
     base = stats.get(BASELINE_SIMULATE)
     cxx = stats.get(CXX_SIMULATE_RRNN)
-    rows = ["| whole circle (30 000 steps) | median (noisy) | spread | ÷ C++ pinv simulate | "
-            "per step ÷ its step benchmark | ÷ C++ rrnn simulate |",
-            "|---|---:|---:|---:|---:|---:|"]
+    rows = [
+        "| whole circle (30 000 steps) | median (noisy) | spread | ÷ C++ pinv simulate | "
+        "per step ÷ its step benchmark | ÷ C++ rrnn simulate |",
+        "|---|---:|---:|---:|---:|---:|",
+    ]
     for name in order:
         if not name.startswith("BM_Simulate"):
             continue
@@ -247,23 +279,33 @@ def simulate_table(stats: dict, order: list[str], py: dict | None, clock: str) -
             rows.append(f"| {name} | error: {s['error']} | | | | |")
             continue
         step = stats.get(SIMULATE_TO_STEP.get(name, ""))
-        per_step = (NA if not step or "median_ns" not in step
-                    else num(s["median_ns"] / CIRCLE_STEPS / step["median_ns"]))
-        rows.append(f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
-                    f"{ratio(s, base)} | {per_step} | {ratio(s, cxx)} |")
+        per_step = (
+            NA
+            if not step or "median_ns" not in step
+            else num(s["median_ns"] / CIRCLE_STEPS / step["median_ns"])
+        )
+        rows.append(
+            f"| {name} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
+            f"{ratio(s, base)} | {per_step} | {ratio(s, cxx)} |"
+        )
     if py:
         cxx_pair = np.asarray(py["cxx_ns"])
-        for key, label in (("sim_ns", 'Python `rrnn.simulate(Scenario.preset("circle", '
-                                      'method="rrnn", orders=5))`'),
-                           ("core_ns", "Python `_core.simulate(controller, path, options)` "
-                                       "(bare binding call)")):
+        for key, label in (
+            (
+                "sim_ns",
+                'Python `rrnn.simulate(Scenario.preset("circle", method="rrnn", orders=5))`',
+            ),
+            ("core_ns", "Python `_core.simulate(controller, path, options)` (bare binding call)"),
+        ):
             if not py[key]:
                 continue
             x = np.asarray(py[key])
             med = float(np.median(x))
             paired = float(np.median(x / cxx_pair))
-            rows.append(f"| {label} | {fmt_time(med)} | {percent((x.max() - x.min()) / med)} "
-                        f"| {NA} | {NA} | {num(paired)} (paired) |")
+            rows.append(
+                f"| {label} | {fmt_time(med)} | {percent((x.max() - x.min()) / med)} "
+                f"| {NA} | {NA} | {num(paired)} (paired) |"
+            )
     return rows
 
 
@@ -286,8 +328,10 @@ def other_table(name: str, stats: dict, order: list[str]) -> list[str]:
         if "error" in s:
             rows.append(f"| {n} | error: {s['error']} | | |")
         else:
-            rows.append(f"| {n} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
-                        f"{ratio(s, stats[base_of(n)])} |")
+            rows.append(
+                f"| {n} | {fmt_time(s['median_ns'])} | {percent(s['spread'])} | "
+                f"{ratio(s, stats[base_of(n)])} |"
+            )
     return rows
 
 
@@ -305,14 +349,23 @@ def paired_python(binary: Path, python: str, rounds: int, clock: str) -> dict | 
     """Alternates one C++ BM_Simulate_Rrnn measurement (its own process) with one Python
     rrnn.simulate and one bare _core.simulate call, `rounds` times; the ratio of each round is
     taken, then the median, so load changes during the run hit both sides alike."""
-    print(f"pairing {python} rrnn.simulate with {binary.name} {CXX_SIMULATE_RRNN}, "
-          f"{rounds} rounds", file=sys.stderr, flush=True)
-    child = subprocess.Popen([python, "-c", PYTHON_PROBE], stdin=subprocess.PIPE,
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    print(
+        f"pairing {python} rrnn.simulate with {binary.name} {CXX_SIMULATE_RRNN}, {rounds} rounds",
+        file=sys.stderr,
+        flush=True,
+    )
+    child = subprocess.Popen(
+        [python, "-c", PYTHON_PROBE],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     first = child.stdout.readline()
     if not first:
-        print(f"step_cost.py: Python probe failed ({python}):\n{child.stderr.read()}",
-              file=sys.stderr)
+        print(
+            f"step_cost.py: Python probe failed ({python}):\n{child.stderr.read()}", file=sys.stderr
+        )
         child.wait()
         return None
     info = json.loads(first)
@@ -337,42 +390,65 @@ def paired_python(binary: Path, python: str, rounds: int, clock: str) -> dict | 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("binaries", nargs="*", help="benchmark binaries or directories holding "
-                    "bench_* (default: newest bench_controllers under build/)")
+    ap = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "binaries",
+        nargs="*",
+        help="benchmark binaries or directories holding "
+        "bench_* (default: newest bench_controllers under build/)",
+    )
     ap.add_argument("--repetitions", type=int, default=5, help="default 5; medians are taken")
-    ap.add_argument("--clock", choices=("cpu", "real"), default="cpu",
-                    help="cpu time (default: less sensitive to being descheduled on a shared "
-                    "machine) or wall time, for C++ and Python alike")
+    ap.add_argument(
+        "--clock",
+        choices=("cpu", "real"),
+        default="cpu",
+        help="cpu time (default: less sensitive to being descheduled on a shared "
+        "machine) or wall time, for C++ and Python alike",
+    )
     ap.add_argument("--min-time", help="passed as --benchmark_min_time")
-    ap.add_argument("--no-interleave", action="store_true",
-                    help="do not pass --benchmark_enable_random_interleaving=true")
-    ap.add_argument("--python", default=DEFAULT_PYTHON if Path(DEFAULT_PYTHON).exists()
-                    else sys.executable, help="interpreter with rrnn installed "
-                    f"(default {DEFAULT_PYTHON} if present)")
-    ap.add_argument("--python-runs", type=int, default=5,
-                    help="rounds of C++ simulate / Python simulate pairs (default 5)")
+    ap.add_argument(
+        "--no-interleave",
+        action="store_true",
+        help="do not pass --benchmark_enable_random_interleaving=true",
+    )
+    ap.add_argument(
+        "--python",
+        default=DEFAULT_PYTHON if Path(DEFAULT_PYTHON).exists() else sys.executable,
+        help=f"interpreter with rrnn installed (default {DEFAULT_PYTHON} if present)",
+    )
+    ap.add_argument(
+        "--python-runs",
+        type=int,
+        default=5,
+        help="rounds of C++ simulate / Python simulate pairs (default 5)",
+    )
     ap.add_argument("--no-python", action="store_true", help="skip the Python simulate timing")
     ap.add_argument("--json", help="also write the raw benchmark JSON and Python timings here")
     a = ap.parse_args()
 
     binaries = find_binaries(a.binaries)
-    reports = {str(b): run_binary(b, a.repetitions, not a.no_interleave, a.min_time)
-               for b in binaries}
+    reports = {
+        str(b): run_binary(b, a.repetitions, not a.no_interleave, a.min_time) for b in binaries
+    }
     main_binary = next((b for b in binaries if b.name == "bench_controllers"), binaries[0])
     py = None if a.no_python else paired_python(main_binary, a.python, a.python_runs, a.clock)
 
     first = next(iter(reports.values()))
     ctx = first.get("context", {})
-    out = [f"# Step cost, {datetime.date.today().isoformat()}", "",
-           f"Host: {os.cpu_count()} CPUs (`nproc` {len(os.sched_getaffinity(0))}), "
-           f"{cpu_model()}, {ctx.get('mhz_per_cpu', '?')} MHz; load average at start "
-           f"{', '.join(num(x) for x in ctx.get('load_avg', [])) or '?'}. "
-           f"Clock: {a.clock} time; median of {a.repetitions} repetitions"
-           f"{', randomly interleaved' if not a.no_interleave else ''}. "
-           "Spread = (max − min) / median over the repetitions. "
-           "One noisy shared machine: read the ratios, not the times.", ""]
+    out = [
+        f"# Step cost, {datetime.date.today().isoformat()}",
+        "",
+        f"Host: {os.cpu_count()} CPUs (`nproc` {len(os.sched_getaffinity(0))}), "
+        f"{cpu_model()}, {ctx.get('mhz_per_cpu', '?')} MHz; load average at start "
+        f"{', '.join(num(x) for x in ctx.get('load_avg', [])) or '?'}. "
+        f"Clock: {a.clock} time; median of {a.repetitions} repetitions"
+        f"{', randomly interleaved' if not a.no_interleave else ''}. "
+        "Spread = (max − min) / median over the repetitions. "
+        "One noisy shared machine: read the ratios, not the times.",
+        "",
+    ]
     for path, rep in reports.items():
         stats, order = collect(rep, a.clock)
         out.append(f"`{path}`")
@@ -388,10 +464,12 @@ def main() -> None:
             out.append("")
     if py:
         info = py["info"]
-        out.append(f"Python rows: Python {info['python']}, module `{info['module']}`, one warm-up "
-                   f"then {a.python_runs} rounds, each one C++ `{CXX_SIMULATE_RRNN}` run (own "
-                   "process, 1 repetition) followed by one call of each Python row; "
-                   "\"(paired)\" = median over rounds of Python ÷ that round's C++.")
+        out.append(
+            f"Python rows: Python {info['python']}, module `{info['module']}`, one warm-up "
+            f"then {a.python_runs} rounds, each one C++ `{CXX_SIMULATE_RRNN}` run (own "
+            "process, 1 repetition) followed by one call of each Python row; "
+            '"(paired)" = median over rounds of Python ÷ that round\'s C++.'
+        )
         if "core_error" in info:
             out.append(f"(bare `_core.simulate` not timed: {info['core_error']})")
     print("\n".join(out))

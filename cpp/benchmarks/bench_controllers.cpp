@@ -5,8 +5,8 @@
 //
 // Every step benchmark drives the controller in closed loop along the "circle" task (radius
 // 0.15 m in the base y-z plane through the tool point at the home pose, 30 s, smooth timing,
-// 1 kHz), so the reference moves between iterations and the joint state is the one a real run would have
-// (saturations included). The reference samples are precomputed, so a step's time is the
+// 1 kHz), so the reference moves between iterations and the joint state is the one a real run would
+// have (saturations included). The reference samples are precomputed, so a step's time is the
 // controller's alone; the path is repeated (the circle ends where it starts, at rest).
 #include <benchmark/benchmark.h>
 #include <time.h>
@@ -35,11 +35,11 @@
 
 namespace {
 
-constexpr double kDt = 1e-3;          // s, 1 kHz
-constexpr double kDuration = 30.0;    // s
-constexpr double kRadius = 0.15;      // m
-constexpr double kRatio = 2.0;        // design_gains ratio (the "tuned" gains)
-constexpr double kLambdaMax = 0.72;   // λmax(J Jᵀ) at the home pose, ≈ 0.724 m²/rad²
+constexpr double kDt = 1e-3;         // s, 1 kHz
+constexpr double kDuration = 30.0;   // s
+constexpr double kRadius = 0.15;     // m
+constexpr double kRatio = 2.0;       // design_gains ratio (the "tuned" gains)
+constexpr double kLambdaMax = 0.72;  // λmax(J Jᵀ) at the home pose, ≈ 0.724 m²/rad²
 
 const rrnn::RobotModel& model() {
   static const rrnn::RobotModel m = rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR "/iiwa14.urdf");
@@ -89,7 +89,7 @@ rrnn::Limits limits(int orders, double high = 1.0) {
 std::unique_ptr<rrnn::Controller> make_rrnn(int orders, bool feedforward, double high = 1.0) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, kDt, kRatio, kLambdaMax);
   c.limits = limits(orders, high);
@@ -223,10 +223,7 @@ void BM_Step_Rrnn_High(benchmark::State& state) {
   run_steps(state, *c,
             "rrnn/" + std::to_string(n) + "/" + std::to_string(ff) + "/" + std::to_string(high));
 }
-BENCHMARK(BM_Step_Rrnn_High)
-    ->Name("BM_Step_Rrnn")
-    ->ArgNames({"N", "ff", "high"})
-    ->Args({8, 0, 10});
+BENCHMARK(BM_Step_Rrnn_High)->Name("BM_Step_Rrnn")->ArgNames({"N", "ff", "high"})->Args({8, 0, 10});
 
 /// KDL FK + Jacobian (ChainFkSolverPos_recursive + ChainJntToJacSolver), the baseline, in
 /// this binary: the same 1024 seeded random configurations inside the joint limits as

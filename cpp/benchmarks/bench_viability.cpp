@@ -25,13 +25,13 @@
 #include <array>
 #include <chrono>
 #include <climits>
+#include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
-#include <cmath>
 #include <ctime>
 #include <memory>
-#include <cstdio>
 #include <random>
 #include <string>
 #include <vector>
@@ -187,11 +187,11 @@ BENCHMARK(BM_FilterWorstStep7)->Iterations(120000);
 // here by finding the worst inputs first and then timing each of them many times: the median of
 // its replays is the input's cost, its 99th percentile what the machine adds.
 
-constexpr int kKeep = 32;           // cases kept per criterion (most work, slowest by the clock)
-constexpr int kDriveSteps = 120000; // per drive
-constexpr int kWarmReplays = 2000;  // per case
-constexpr int kColdReplays = 200;   // per case; each needs an eviction (~1-3 ms)
-constexpr int kLlcReplays = 31;     // per case, for the few cases replayed after an LLC-sized sweep
+constexpr int kKeep = 32;            // cases kept per criterion (most work, slowest by the clock)
+constexpr int kDriveSteps = 120000;  // per drive
+constexpr int kWarmReplays = 2000;   // per case
+constexpr int kColdReplays = 200;    // per case; each needs an eviction (~1-3 ms)
+constexpr int kLlcReplays = 31;  // per case, for the few cases replayed after an LLC-sized sweep
 constexpr int kLlcCases = 8;
 
 // One 7-joint step as the drive met it. The filters are copied whole, not only x and the
@@ -319,10 +319,12 @@ const Recorded& recorded() {
     {
       Arm arm(0.25);
       long hits = 0, most = 0, brakes = 0;
-      record_drive("bang-bang", arm, [](long i, int j, double) { return drive(i, j); }, by_work,
-                   by_clock, hits, most, out.heaviest);
+      record_drive(
+          "bang-bang", arm, [](long i, int j, double) { return drive(i, j); }, by_work, by_clock,
+          hits, most, out.heaviest);
       for (const auto& f : arm.filters) brakes += f.counts().brake + f.counts().infeasible;
-      std::fprintf(stderr, "drive bang-bang: %ld brakes, %ld of them out of budget, most visits %ld\n",
+      std::fprintf(stderr,
+                   "drive bang-bang: %ld brakes, %ld of them out of budget, most visits %ld\n",
                    brakes, hits, most);
       out.drive_brakes += brakes, out.drive_budget_hits += hits;
       out.drive_max_joint = std::max(out.drive_max_joint, most);
@@ -333,16 +335,20 @@ const Recorded& recorded() {
       for (int j = 0; j < kJoints; ++j) {
         arm.x[j].setZero();
         arm.x[j](0) = (j % 2 ? -1 : 1) * (1.995 - 0.0025 * j);
-        if (!arm.filters[j].reset(arm.x[j].data())) std::abort();  // a start outside S is a bug here
+        if (!arm.filters[j].reset(arm.x[j].data()))
+          std::abort();  // a start outside S is a bug here
       }
       RandomDrive random;
       long hits = 0, most = 0, brakes = 0;
-      record_drive("random near the angle bound", arm,
-                   [&](long i, int j, double theta) { return random(i, j, theta); }, by_work,
-                   by_clock, hits, most, out.heaviest);
+      record_drive(
+          "random near the angle bound", arm,
+          [&](long i, int j, double theta) { return random(i, j, theta); }, by_work, by_clock, hits,
+          most, out.heaviest);
       for (const auto& f : arm.filters) brakes += f.counts().brake + f.counts().infeasible;
-      std::fprintf(stderr, "drive random near the angle bound: %ld brakes, %ld of them out of "
-                   "budget, most visits %ld\n", brakes, hits, most);
+      std::fprintf(stderr,
+                   "drive random near the angle bound: %ld brakes, %ld of them out of "
+                   "budget, most visits %ld\n",
+                   brakes, hits, most);
       out.drive_brakes += brakes, out.drive_budget_hits += hits;
       out.drive_max_joint = std::max(out.drive_max_joint, most);
     }
@@ -392,8 +398,8 @@ struct Sweep {
   char* p = nullptr;
   std::size_t n = 0;
   explicit Sweep(std::size_t bytes) : n(bytes) {
-    p = static_cast<char*>(mmap(nullptr, n, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS,
-                                -1, 0));
+    p = static_cast<char*>(
+        mmap(nullptr, n, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0));
     if (p == MAP_FAILED) p = nullptr, n = 0;
     for (std::size_t i = 0; i < n; i += 4096) p[i] = char(i);  // resident before any timing
   }
@@ -590,8 +596,9 @@ void BM_FilterWorstCase7(benchmark::State& state) {
     if (big.n > 0) {
       std::vector<std::size_t> idx(n);
       for (std::size_t i = 0; i < n; ++i) idx[i] = i;
-      std::sort(idx.begin(), idx.end(),
-                [&](std::size_t a, std::size_t b) { return cold[a].median_us > cold[b].median_us; });
+      std::sort(idx.begin(), idx.end(), [&](std::size_t a, std::size_t b) {
+        return cold[a].median_us > cold[b].median_us;
+      });
       for (int k = 0; k < kLlcCases && k < int(n); ++k) {
         const std::size_t i = idx[k];
         llc_cold[i] = replay(rec.cases[i], kLlcReplays, f, t, [&] {
@@ -605,8 +612,8 @@ void BM_FilterWorstCase7(benchmark::State& state) {
     faults = thread_faults() - faults0;
     munlockall();
     state.SetIterationTime(1e-6 * std::max_element(warm.begin(), warm.end(), [](auto& a, auto& b) {
-                             return a.median_us < b.median_us;
-                           })->median_us);
+                                    return a.median_us < b.median_us;
+                                  })->median_us);
   }
   auto worst = [](const std::vector<Replayed>& v, double Replayed::*m) {
     double w = 0;
@@ -669,9 +676,9 @@ BENCHMARK(BM_FilterWorstCase7)->Iterations(1)->UseManualTime()->Unit(benchmark::
 // a joint state that does, with the budget lifted: (a) every joint of the stored cases, (b) random
 // states on the boundary of the viable set (a random direction, bisected against contains(); the
 // union of convex sets around the origin is star-shaped about it) with a nominal pushing outwards
-// at 2 b_N, and states just inside an angle bound, (c) a hill climb from the heaviest found. The 7-joint step with every joint in that
-// state, at the default budget, is then timed like the cases above. (a) includes the drives'
-// calls that ran out of the budget, replayed without it.
+// at 2 b_N, and states just inside an angle bound, (c) a hill climb from the heaviest found. The
+// 7-joint step with every joint in that state, at the default budget, is then timed like the cases
+// above. (a) includes the drives' calls that ran out of the budget, replayed without it.
 struct BudgetSearch {
   rrnn::ViabilityFilter pre{table()};  // the filter before the heaviest call found
   Vec x = Vec::Zero();

@@ -61,8 +61,8 @@ void bind_cascade(py::module_& m) {
       .finish();
   m.def(
       "profile_reference",
-      [](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
-         const Limits& limits, int orders, double dt, double ik_gain) {
+      [](const py::object& robot, const Path& path, const Eigen::VectorXd& q0, const Limits& limits,
+         int orders, double dt, double ik_gain) {
         IkReferenceConfig c;
         c.orders = orders;
         c.dt = dt;

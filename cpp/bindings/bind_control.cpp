@@ -13,7 +13,6 @@
 #include "rrnn/limits.hpp"
 #include "rrnn/paper.hpp"
 #include "rrnn/path.hpp"
-#include "rrnn/governor.hpp"
 #include "rrnn/simulator.hpp"
 #include "rrnn/task_lambda.hpp"
 #include "structs.hpp"
@@ -114,8 +113,9 @@ std::string step_failure(const PyController& p, const TaskReference& ref, const 
   }
   if (!ref.position.allFinite()) return "step: the reference position (m) is not finite";
   if (!ref.velocity.allFinite()) return "step: the reference velocity (m/s) is not finite";
-  return std::string("step: ") + to_string(r) + ": the new state would not be finite (unstable "
-                     "gains or an unreachable reference?); the state is unchanged";
+  return std::string("step: ") + to_string(r) +
+         ": the new state would not be finite (unstable "
+         "gains or an unreachable reference?); the state is unchanged";
 }
 
 py::dict stats_dict(const OrderStats& s) {
@@ -162,8 +162,8 @@ void bind_control(py::module_& m) {
       .def_property_readonly("n_joints", &Limits::n_joints)
       .def("validate", &Limits::validate, py::arg("n_joints"), py::arg("orders"),
            py::arg("joint_names") = std::vector<std::string>{})
-      .def("__eq__",
-           [](const Limits& a, const Limits& b) { return a.lower == b.lower && a.upper == b.upper; })
+      .def("__eq__", [](const Limits& a,
+                        const Limits& b) { return a.lower == b.lower && a.upper == b.upper; })
       .def("__repr__", [](const Limits& L) {
         const py::object lower = py::cast(stack(L.lower, L.n_joints()));
         const py::object upper = py::cast(stack(L.upper, L.n_joints()));
@@ -198,15 +198,16 @@ void bind_control(py::module_& m) {
   m.attr("CONTROLLERS") = py::dict();
   py::class_<PyController>(m, "Controller", "A controller built by <Config>.make(robot).")
       .def_property_readonly("orders", [](const PyController& p) { return p.controller->orders(); })
-      .def_property_readonly("name",
-                             [](const PyController& p) { return std::string(p.controller->name()); })
+      .def_property_readonly(
+          "name", [](const PyController& p) { return std::string(p.controller->name()); })
       .def_property_readonly("dt", [](const PyController& p) { return p.controller->dt(); })
       .def_property_readonly("info", [](const PyController& p) { return p.info; })
-      .def("initial_state",
-           [](const PyController& p, const Eigen::VectorXd& q0) {
-             return p.controller->initial_state(q0);
-           },
-           py::arg("q0"), "At rest at q0 (rad).")
+      .def(
+          "initial_state",
+          [](const PyController& p, const Eigen::VectorXd& q0) {
+            return p.controller->initial_state(q0);
+          },
+          py::arg("q0"), "At rest at q0 (rad).")
       .def(
           "step",
           [](PyController& p, const TaskReference& ref, JointState& s) -> const StepOutput& {
@@ -238,11 +239,12 @@ void bind_control(py::module_& m) {
         return task_lambda_max(*shared_model_of(robot), q);
       },
       py::arg("robot"), py::arg("q"), "lambda_max(J J^T) of the position Jacobian at q.");
-  m.def("timing_derivative",
-        [](const std::string& timing, double tau, int k) {
-          return timing_derivative(timing_from_string(timing), tau, k);
-        },
-        py::arg("timing"), py::arg("tau"), py::arg("k"));
+  m.def(
+      "timing_derivative",
+      [](const std::string& timing, double tau, int k) {
+        return timing_derivative(timing_from_string(timing), tau, k);
+      },
+      py::arg("timing"), py::arg("tau"), py::arg("k"));
 
   py::module_ paper = m.def_submodule("paper", "The numbers of the paper's section 5.1.");
   paper.attr("circle_bounds") = paper::circle_bounds();
@@ -297,37 +299,40 @@ void bind_control(py::module_& m) {
           },
           py::arg("points"), py::arg("duration"), py::arg("timing") = "smooth",
           py::arg("blend") = 0.0)
-      .def("sample",
-           [](const Path& p, double t) {
-             Eigen::Vector3d r, v;
-             p.sample(t, r, v);
-             return py::make_tuple(r, v);
-           },
-           py::arg("t"))
-      .def("positions",
-           [](const Path& p, const Eigen::Ref<const Eigen::VectorXd>& times) {
-             // One call for a whole grid of times: a Python loop of sample() and a norm per
-             // time cost ~2 us per time (Scenario's 512-sample reach check: 1.1 ms per run),
-             // the sampling itself ~35 ns.
-             Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> out(times.size(), 3);
-             Eigen::Vector3d r, v;
-             for (Eigen::Index i = 0; i < times.size(); ++i) {
-               p.sample(times[i], r, v);
-               out.row(i) = r.transpose();
-             }
-             return out;
-           },
-           py::arg("times"),
-           "r_d (m) at each of `times` (s): shape (len(times), 3), row i bit for bit "
-           "sample(times[i])[0].")
-      .def("reference",
-           [](const Path& p, double t, double dt, int order) {
-             TaskReference ref;
-             sample_reference(p, t, dt, order, ref);
-             return ref;
-           },
-           py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
-           "The TaskReference at t (s): r_d^(0..order) at t and at t + dt (s).")
+      .def(
+          "sample",
+          [](const Path& p, double t) {
+            Eigen::Vector3d r, v;
+            p.sample(t, r, v);
+            return py::make_tuple(r, v);
+          },
+          py::arg("t"))
+      .def(
+          "positions",
+          [](const Path& p, const Eigen::Ref<const Eigen::VectorXd>& times) {
+            // One call for a whole grid of times: a Python loop of sample() and a norm per
+            // time cost ~2 us per time (Scenario's 512-sample reach check: 1.1 ms per run),
+            // the sampling itself ~35 ns.
+            Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor> out(times.size(), 3);
+            Eigen::Vector3d r, v;
+            for (Eigen::Index i = 0; i < times.size(); ++i) {
+              p.sample(times[i], r, v);
+              out.row(i) = r.transpose();
+            }
+            return out;
+          },
+          py::arg("times"),
+          "r_d (m) at each of `times` (s): shape (len(times), 3), row i bit for bit "
+          "sample(times[i])[0].")
+      .def(
+          "reference",
+          [](const Path& p, double t, double dt, int order) {
+            TaskReference ref;
+            sample_reference(p, t, dt, order, ref);
+            return ref;
+          },
+          py::arg("t"), py::arg("dt") = 0.0, py::arg("order") = kMaxReferenceOrder,
+          "The TaskReference at t (s): r_d^(0..order) at t and at t + dt (s).")
       .def_property_readonly("duration", &Path::duration)
       .def_property_readonly_static(
           "default_blend", [](const py::object&) { return Path::kDefaultBlend; },
@@ -341,9 +346,12 @@ void bind_control(py::module_& m) {
                              "measured when built (<= blend)")
       .def_property_readonly("rest_times", &Path::rest_times,
                              "s: times at rest (0, corners or waypoints, the end)")
-      .def("distance_to", [](const Path& p, const Eigen::VectorXd& point) {
-             return p.distance_to(vec3(point, "point"));
-           }, py::arg("point"), "Distance (m) from a point (3,) m to the geometric path")
+      .def(
+          "distance_to",
+          [](const Path& p, const Eigen::VectorXd& point) {
+            return p.distance_to(vec3(point, "point"));
+          },
+          py::arg("point"), "Distance (m) from a point (3,) m to the geometric path")
       .def_property_readonly("kind", [](const Path& p) { return std::string(to_string(p.kind())); })
       .def_property_readonly("timing",
                              [](const Path& p) { return std::string(to_string(p.timing())); })
@@ -441,8 +449,10 @@ void bind_control(py::module_& m) {
 
   // Wrong argument types raise RrnnError too (after the overloads above are all defined).
   py::object limits = m.attr("Limits"), controller = m.attr("Controller"), path = m.attr("Path");
-  guard_arguments(limits, "__init__", "lower and upper bounds of shape (orders + 1, n_joints), "
-                  "rad/s^k", Callable::Method);
+  guard_arguments(limits, "__init__",
+                  "lower and upper bounds of shape (orders + 1, n_joints), "
+                  "rad/s^k",
+                  Callable::Method);
   guard_arguments(limits, "symmetric", "n_joints and one bound per order (rad/s^k)",
                   Callable::Static);
   guard_arguments(controller, "initial_state", "q0, one angle per joint (rad)", Callable::Method);
@@ -454,11 +464,9 @@ void bind_control(py::module_& m) {
                   Callable::Static);
   guard_arguments(path, "line", "start and end (3,) m, duration (s), timing name",
                   Callable::Static);
-  guard_arguments(path, "waypoints",
-                  "points (m, 3) in m, duration (s), timing name, blend (m)",
+  guard_arguments(path, "waypoints", "points (m, 3) in m, duration (s), timing name, blend (m)",
                   Callable::Static);
-  guard_arguments(m, "simulate", "a Controller, a Path and SimulationOptions",
-                  Callable::Function);
+  guard_arguments(m, "simulate", "a Controller, a Path and SimulationOptions", Callable::Function);
 }
 
 }  // namespace rrnn::py_bind

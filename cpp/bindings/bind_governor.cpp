@@ -35,8 +35,8 @@ void bind_governor(py::module_& m) {
              py::gil_scoped_release release;  // planning profiles the whole path
              return new Governor(*model, path, q0, limits, orders, dt, c);
            }),
-           py::arg("robot"), py::arg("path"), py::arg("q0"), py::arg("limits"),
-           py::arg("orders"), py::arg("dt"), py::arg("share") = GovernorConfig{}.share,
+           py::arg("robot"), py::arg("path"), py::arg("q0"), py::arg("limits"), py::arg("orders"),
+           py::arg("dt"), py::arg("share") = GovernorConfig{}.share,
            py::arg("min_box") = GovernorConfig{}.min_box,
            py::arg("check_samples") = GovernorConfig{}.check_samples,
            py::arg("ik_gain") = GovernorConfig{}.ik_gain,

@@ -85,7 +85,6 @@ Eigen::MatrixXd two_rows(const Eigen::VectorXd& lo, const Eigen::VectorXd& hi) {
 
 }  // namespace
 
-
 std::shared_ptr<const RobotModel> shared_model_of(const py::object& robot) {
   return robot.cast<PyRobot&>().model;
 }
@@ -108,25 +107,27 @@ void bind_robot(py::module_& m) {
       .def_property_readonly("n_joints", [](const PyRobot& r) { return r.model->n_joints(); })
       .def_property_readonly("joint_names", [](const PyRobot& r) { return r.model->joint_names(); })
       .def_property_readonly("link_names", [](const PyRobot& r) { return r.model->link_names(); })
-      .def_property_readonly("joint_types",
-                             [](const PyRobot& r) { return r.model->joint_types(); })
+      .def_property_readonly("joint_types", [](const PyRobot& r) { return r.model->joint_types(); })
       .def_property_readonly("base_link", [](const PyRobot& r) { return r.model->base_link(); })
       .def_property_readonly("tip_link", [](const PyRobot& r) { return r.model->tip_link(); })
       .def_property_readonly("source", [](const PyRobot& r) { return r.model->source(); })
       .def_property_readonly("urdf", [](const PyRobot& r) { return r.model->urdf(); })
-      .def_property_readonly("home", [](const PyRobot& r) { return r.model->home(); },
-                             "(n,) the model's home configuration (rad)")
+      .def_property_readonly(
+          "home", [](const PyRobot& r) { return r.model->home(); },
+          "(n,) the model's home configuration (rad)")
       .def_property_readonly(
           "reference_configurations",
           [](const PyRobot& r) { return r.model->reference_configurations(); },
           "named configurations shipped with the model (rad)")
       .def_property_readonly("position_limits",
                              [](const PyRobot& r) {
-                               return two_rows(r.model->position_lower(), r.model->position_upper());
+                               return two_rows(r.model->position_lower(),
+                                               r.model->position_upper());
                              })
       .def_property_readonly("velocity_limits",
                              [](const PyRobot& r) {
-                               return two_rows(-r.model->velocity_limit(), r.model->velocity_limit());
+                               return two_rows(-r.model->velocity_limit(),
+                                               r.model->velocity_limit());
                              })
       .def("forward_kinematics", &forward, py::arg("q"))
       .def("jacobian", &jacobian, py::arg("q"))

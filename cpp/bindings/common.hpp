@@ -24,8 +24,8 @@ inline void require_finite(const Array& a, const char* name) {
   const double* p = a.data();
   for (py::ssize_t i = 0; i < a.size(); ++i) {
     if (!std::isfinite(p[i])) {
-      throw rrnn::Error(std::string(name) + " must be finite: entry " + std::to_string(i) +
-                            " is " + std::to_string(p[i]),
+      throw rrnn::Error(std::string(name) + " must be finite: entry " + std::to_string(i) + " is " +
+                            std::to_string(p[i]),
                         name);
     }
   }

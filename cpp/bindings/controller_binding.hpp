@@ -15,8 +15,8 @@ namespace rrnn::py_bind {
 struct PyController {
   std::shared_ptr<const RobotModel> model;  // outlives the controller
   std::unique_ptr<Controller> controller;
-  StepOutput output;                        // the stepping API's preallocated output
-  py::dict info;                            // controller-specific facts for reports (gains, …)
+  StepOutput output;  // the stepping API's preallocated output
+  py::dict info;      // controller-specific facts for reports (gains, …)
 };
 
 /// check_gains' report as a JSON-ready dict.

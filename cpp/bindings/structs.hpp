@@ -26,9 +26,8 @@ std::string py_literal(const py::handle& value);
 template <class F>
 F convert_field(const py::handle& v, const std::string& owner, const char* name) {
   auto fail = [&](const char* expected) {
-    throw Error(owner + "." + name + " must be " + expected + ", got " +
-                    std::string(py::repr(v)) + " (" +
-                    std::string(py::str(v.get_type().attr("__name__"))) + ")",
+    throw Error(owner + "." + name + " must be " + expected + ", got " + std::string(py::repr(v)) +
+                    " (" + std::string(py::str(v.get_type().attr("__name__"))) + ")",
                 name);
   };
   if constexpr (std::is_same_v<F, bool>) {
@@ -36,12 +35,14 @@ F convert_field(const py::handle& v, const std::string& owner, const char* name)
     return v.cast<bool>();
   } else if constexpr (std::is_integral_v<F>) {
     // numpy integers have __index__ too; a bool has it as well, but True is not an order count.
-    const bool is_bool = py::isinstance<py::bool_>(v) || py::hasattr(v, "dtype") &&
-                                                             py::str(v.attr("dtype")).cast<std::string>() == "bool";
+    const bool is_bool =
+        py::isinstance<py::bool_>(v) ||
+        py::hasattr(v, "dtype") && py::str(v.attr("dtype")).cast<std::string>() == "bool";
     if (is_bool || !py::hasattr(v, "__index__")) fail("an integer");
     return v.attr("__index__")().cast<F>();
   } else if constexpr (std::is_floating_point_v<F>) {
-    if (py::isinstance<py::bool_>(v) || py::isinstance<py::str>(v) || !py::hasattr(v, "__float__")) {
+    if (py::isinstance<py::bool_>(v) || py::isinstance<py::str>(v) ||
+        !py::hasattr(v, "__float__")) {
       fail("a number");
     }
     return v.attr("__float__")().cast<F>();
@@ -170,7 +171,8 @@ void guard_arguments(Scope& scope, const char* name, const std::string& expected
             throw;
           }
         },
-        py::name(name), py::is_method(scope), py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
+        py::name(name), py::is_method(scope),
+        py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
   } else {
     py::cpp_function f(
         [original, translate](py::args args, py::kwargs kw) -> py::object {
@@ -181,7 +183,8 @@ void guard_arguments(Scope& scope, const char* name, const std::string& expected
             throw;
           }
         },
-        py::name(name), py::scope(scope), py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
+        py::name(name), py::scope(scope),
+        py::doc(doc.is_none() ? "" : py::str(doc).cast<std::string>().c_str()));
     scope.attr(name) = kind == Callable::Static ? py::object(py::staticmethod(f)) : py::object(f);
   }
 }

@@ -1,12 +1,11 @@
 // Track the paper's circle with a 5-order RRNN at 1 kHz, driving the real-time API step by step
 // as a robot controller would (the Python twin is 01_track_circle.py).
+#include <iostream>
 #include <rrnn/cascade.hpp>
 #include <rrnn/kinematics.hpp>
 #include <rrnn/paper.hpp>
 #include <rrnn/path.hpp>
 #include <rrnn/simulator.hpp>
-
-#include <iostream>
 
 int main(int argc, char** argv) {
   const std::string urdf = argc > 1 ? argv[1] : RRNN_URDF_DIR "/iiwa14.urdf";
@@ -34,7 +33,6 @@ int main(int argc, char** argv) {
     if (rrnn::is_error(controller->step(ref, state, out))) return 1;
     max_error = std::max(max_error, out.task_error.norm());
   }
-  std::cout << controller->to_string() << "\nmax tool-point error: " << max_error * 1e3
-            << " mm\n";
+  std::cout << controller->to_string() << "\nmax tool-point error: " << max_error * 1e3 << " mm\n";
   return max_error < 1e-5 ? 0 : 1;
 }

@@ -10,8 +10,11 @@ q0 = robot.home  # rad, shipped with the URDF
 r0 = robot.forward_kinematics(q0)[:3, 3]  # m: the tool point at the start
 
 bounds = list(rrnn.paper.circle_bounds)  # §5.1, rad/s^k for k = 0..5
-config = rrnn.Rrnn(orders=5, dt=1e-3,  # s; gains designed and proven stable at construction
-                   limits=rrnn.Limits.symmetric(robot.n_joints, bounds))
+config = rrnn.Rrnn(
+    orders=5,
+    dt=1e-3,  # s; gains designed and proven stable at construction
+    limits=rrnn.Limits.symmetric(robot.n_joints, bounds),
+)
 controller = rrnn.make_controller(robot, config)
 path = rrnn.Path.circle(r0, 0.15, 30.0, "smooth")  # R = 0.15 m, 30 s
 

@@ -1,3 +1,4 @@
+#include <Eigen/Eigenvalues>
 #include <cmath>
 #include <limits>
 #include <sstream>
@@ -10,8 +11,6 @@
 #include "rrnn/error.hpp"
 #include "rrnn/robust_cascade.hpp"
 #include "rrnn/task_lambda.hpp"
-
-#include <Eigen/Eigenvalues>
 
 namespace rrnn {
 namespace {
@@ -76,12 +75,14 @@ void require_angles(const RobotModel& model, const Eigen::VectorXd& q, const cha
   const int n = model.n_joints();
   if (q.size() != n) {
     throw Error(std::string("initial state: ") + what + " has " + std::to_string(q.size()) +
-                " entries, the model has " + std::to_string(n) + " joints", field);
+                    " entries, the model has " + std::to_string(n) + " joints",
+                field);
   }
   for (int j = 0; j < n; ++j) {
     if (!std::isfinite(q(j))) {
       throw Error(std::string("initial state: ") + what + " of joint " + std::to_string(j + 1) +
-                  " (" + model.joint_names()[j] + ") is not finite", field);
+                      " (" + model.joint_names()[j] + ") is not finite",
+                  field);
     }
   }
 }
@@ -116,15 +117,14 @@ StepOutput Controller::make_output() const {
 std::string RrnnConfig::to_string() const {
   std::ostringstream o;
   o << "orders=" << orders << ", structure=" << structure << ", gains=" << list(gains)
-    << ", dt=" << fmt(dt)
-    << " s, kappa=" << fmt(kappa) << " 1/s, feedforward=" << yes(feedforward)
+    << ", dt=" << fmt(dt) << " s, kappa=" << fmt(kappa) << " 1/s, feedforward=" << yes(feedforward)
     << ", damping=" << fmt(damping) << " m, design_ratio=" << fmt(design_ratio)
     << ", design_min_dt=" << fmt(design_min_dt) << " s, lambda_max=" << fmt(lambda_max)
     << ", lambda_margin=" << fmt(lambda_margin) << ", allow_unstable=" << yes(allow_unstable)
     << ", pole=" << fmt(pole) << " 1/s, pole_max=" << fmt(pole_max)
-    << " 1/s, start_error=" << fmt(start_error) << " rad, reference_shares="
-    << list(reference_shares) << ", ik_gain=" << fmt(ik_gain) << " 1/s, null_gain="
-    << fmt(null_gain) << " 1/s, strict=" << yes(strict);
+    << " 1/s, start_error=" << fmt(start_error)
+    << " rad, reference_shares=" << list(reference_shares) << ", ik_gain=" << fmt(ik_gain)
+    << " 1/s, null_gain=" << fmt(null_gain) << " 1/s, strict=" << yes(strict);
   return o.str();
 }
 
@@ -144,8 +144,9 @@ namespace {
 void require_gains(const RrnnConfig& c) {
   if (c.gains.size() != c.orders) {
     throw Error("cascade: " + std::to_string(c.orders) + " orders need " +
-                std::to_string(c.orders) + " gains k1..k" + std::to_string(c.orders) + ", got " +
-                std::to_string(c.gains.size()), "gains");
+                    std::to_string(c.orders) + " gains k1..k" + std::to_string(c.orders) +
+                    ", got " + std::to_string(c.gains.size()),
+                "gains");
   }
   for (int i = 0; i < c.gains.size(); ++i) {
     require_positive(c.gains(i), "cascade: gain k" + std::to_string(i + 1) + " (1/s)", "gains");
@@ -157,13 +158,13 @@ ResolvedGains resolve_robust(const RobotModel& model, const RrnnConfig& c) {
   if (c.gains.size() == 0) {
     double p = c.pole;
     if (p == 0.0) {
-      const Eigen::VectorXd shares = c.reference_shares.size() == 0
-                                         ? Eigen::VectorXd::Zero(c.orders)
-                                         : c.reference_shares;
+      const Eigen::VectorXd shares =
+          c.reference_shares.size() == 0 ? Eigen::VectorXd::Zero(c.orders) : c.reference_shares;
       if (shares.size() != c.orders) {
         throw Error("cascade: reference_shares has " + std::to_string(shares.size()) +
-                    " entries; " + std::to_string(c.orders) + " orders need s_1..s_" +
-                    std::to_string(c.orders), "reference_shares");
+                        " entries; " + std::to_string(c.orders) + " orders need s_1..s_" +
+                        std::to_string(c.orders),
+                    "reference_shares");
       }
       c.limits.validate(model.n_joints(), c.orders, model.joint_names());
       r.pole = choose_pole(c.limits, shares, c.dt, c.start_error, c.pole_max);
@@ -188,24 +189,27 @@ ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& c) {
   }
   require_positive(c.dt, "cascade: dt (s)", "dt");
   if (c.structure != "robust" && c.structure != "paper") {
-    throw Error("cascade: structure must be 'robust' or 'paper', got '" + c.structure + "'", "structure");
+    throw Error("cascade: structure must be 'robust' or 'paper', got '" + c.structure + "'",
+                "structure");
   }
   if (c.structure == "robust") return resolve_robust(model, c);
   require_positive(c.lambda_margin, "cascade: lambda_margin", "lambda_margin");
   if (!(std::isfinite(c.lambda_max) && c.lambda_max >= 0)) {
     throw Error("cascade: lambda_max must be finite and >= 0 (0: at the home configuration), got " +
-                fmt(c.lambda_max), "lambda_max");
+                    fmt(c.lambda_max),
+                "lambda_max");
   }
   ResolvedGains r;
   r.lambda_max = c.lambda_max > 0 ? c.lambda_max : task_lambda_max(model, model.home());
   if (!(r.lambda_max > 0)) {
-    throw Error("cascade: λmax(J Jᵀ) is 0 at the home configuration (a singular pose); give "
-                "lambda_max or gains", "lambda_max");
+    throw Error(
+        "cascade: λmax(J Jᵀ) is 0 at the home configuration (a singular pose); give "
+        "lambda_max or gains",
+        "lambda_max");
   }
   if (c.gains.size() == 0) {
     require_positive(c.design_min_dt, "cascade: design_min_dt (s)", "design_min_dt");
-    r.gains = design_gains(c.orders, std::max(c.dt, c.design_min_dt), c.design_ratio,
-                           r.lambda_max);
+    r.gains = design_gains(c.orders, std::max(c.dt, c.design_min_dt), c.design_ratio, r.lambda_max);
     r.designed = true;
   } else {
     require_gains(c);
@@ -227,34 +231,46 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
             : "joint-space loop: largest real part " + fmt(resolved.report.max_real_part) +
                   " 1/s, discrete spectral radius " + fmt(resolved.report.spectral_radius);
     throw Error("cascade: gains k1..k" + std::to_string(config.orders) + " = " +
-                list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
-                " s (they run only if unstable gains are allowed): " + why, "gains");
+                    list(resolved.gains) + " are proven unstable at dt = " + fmt(config.dt) +
+                    " s (they run only if unstable gains are allowed): " + why,
+                "gains");
   }
   if (config.strict && config.structure != "robust") {
-    throw Error("cascade: strict mode (the viability filter) needs the robust structure; set "
-                "strict = false for the paper structure", "strict");
+    throw Error(
+        "cascade: strict mode (the viability filter) needs the robust structure; set "
+        "strict = false for the paper structure",
+        "strict");
   }
   if (config.structure == "robust") {
     if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
-      throw Error("cascade: ik_gain (1/s) must be finite and >= 0, got " + fmt(config.ik_gain), "ik_gain");
+      throw Error("cascade: ik_gain (1/s) must be finite and >= 0, got " + fmt(config.ik_gain),
+                  "ik_gain");
     }
     if (!(std::isfinite(config.null_gain) && config.null_gain >= 0)) {
-      throw Error("cascade: null_gain (1/s) must be finite and >= 0, got " +
-                  fmt(config.null_gain), "null_gain");
+      throw Error("cascade: null_gain (1/s) must be finite and >= 0, got " + fmt(config.null_gain),
+                  "null_gain");
     }
   }
   RrnnConfig c = config;
   c.gains = resolved.gains;
   c.lambda_max = resolved.lambda_max;
   switch (c.orders) {
-    case 1: return cascade<1>(model, c);
-    case 2: return cascade<2>(model, c);
-    case 3: return cascade<3>(model, c);
-    case 4: return cascade<4>(model, c);
-    case 5: return cascade<5>(model, c);
-    case 6: return cascade<6>(model, c);
-    case 7: return cascade<7>(model, c);
-    default: return cascade<8>(model, c);
+    case 1:
+      return cascade<1>(model, c);
+    case 2:
+      return cascade<2>(model, c);
+    case 3:
+      return cascade<3>(model, c);
+    case 4:
+      return cascade<4>(model, c);
+    case 5:
+      return cascade<5>(model, c);
+    case 6:
+      return cascade<6>(model, c);
+    case 7:
+      return cascade<7>(model, c);
+    default:
+      return cascade<8>(model, c);
   }
 }
 
@@ -266,7 +282,8 @@ PseudoinverseConfig Pseudoinverse::validated(const PseudoinverseConfig& c) {
   // The task error obeys e⁺ = (1 − K dt) e away from singularities: it diverges for K dt ≥ 2.
   if (!(c.gain * c.dt < 2.0)) {
     throw Error("pinv: gain K = " + fmt(c.gain) + " 1/s at dt = " + fmt(c.dt) + " s gives K·dt = " +
-                fmt(c.gain * c.dt) + "; the loop is unstable unless K·dt < 2", "gain");
+                    fmt(c.gain * c.dt) + "; the loop is unstable unless K·dt < 2",
+                "gain");
   }
   return c;
 }
@@ -285,7 +302,8 @@ ProjectionRnnConfig ProjectionRnn::validated(const RobotModel& model,
   if (c.feedforward)
     require_positive(c.feedforward_damping, "rnn: feedforward_damping (m)", "feedforward_damping");
   const int orders = c.limits.orders();
-  if (orders < 1) throw Error("rnn: limits must give orders 0 and 1 (angle and velocity)", "limits");
+  if (orders < 1)
+    throw Error("rnn: limits must give orders 0 and 1 (angle and velocity)", "limits");
   c.limits.validate(model.n_joints(), orders, model.joint_names());
   return c;
 }

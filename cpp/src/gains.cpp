@@ -12,12 +12,9 @@
 #pragma GCC diagnostic pop
 #endif
 
-#include "rrnn/gains.hpp"
-
-#include <complex>
-
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
@@ -25,6 +22,7 @@
 
 #include "format.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/gains.hpp"
 #include "rrnn/limits.hpp"
 
 namespace rrnn {
@@ -51,18 +49,21 @@ std::string fmt4(double v, bool sign = false) {
 void check_orders(int n, const std::string& who) {
   if (n < 1 || n > kMaxOrders)
     throw Error(who + ": orders " + std::to_string(n) + " is outside the supported range 1.." +
-                std::to_string(kMaxOrders), "orders");
+                    std::to_string(kMaxOrders),
+                "orders");
 }
 
 void check_gain_vector(const Eigen::VectorXd& gains, const std::string& who) {
   const int n = static_cast<int>(gains.size());
   if (n < 1 || n > kMaxOrders)
     throw Error(who + ": " + std::to_string(n) + " gains given (orders " + std::to_string(n) +
-                "), the supported orders are 1.." + std::to_string(kMaxOrders), "gains");
+                    "), the supported orders are 1.." + std::to_string(kMaxOrders),
+                "gains");
   for (int i = 0; i < n; ++i)
     if (!(std::isfinite(gains(i)) && gains(i) > 0))
       throw Error(who + ": gain k" + std::to_string(i + 1) + " (index " + std::to_string(i) +
-                  ") is " + fmt(gains(i)) + ", every gain must be finite and > 0", "gains");
+                      ") is " + fmt(gains(i)) + ", every gain must be finite and > 0",
+                  "gains");
 }
 
 void check_positive(double v, const std::string& who, const std::string& what,
@@ -73,8 +74,9 @@ void check_positive(double v, const std::string& who, const std::string& what,
 
 void check_lambda(double lambda, const std::string& who) {
   if (!(std::isfinite(lambda) && lambda >= 0))
-    throw Error(who + ": lambda " + fmt(lambda) +
-                " must be finite and >= 0 (an eigenvalue of J^T J)", "lambda");
+    throw Error(
+        who + ": lambda " + fmt(lambda) + " must be finite and >= 0 (an eigenvalue of J^T J)",
+        "lambda");
 }
 
 double factorial(int n) {
@@ -168,15 +170,18 @@ double rescale(const Eigen::VectorXd& poly, Eigen::VectorXd& out) {
 }
 
 void check_poly(const Eigen::VectorXd& poly, const std::string& who) {
-  if (poly.size() == 0) throw Error(who + ": empty polynomial (need the leading coefficient)", "poly");
+  if (poly.size() == 0)
+    throw Error(who + ": empty polynomial (need the leading coefficient)", "poly");
   for (Eigen::Index j = 0; j < poly.size(); ++j)
     if (!std::isfinite(poly(j)))
       throw Error(who + ": coefficient " + std::to_string(j) + " (of s^" +
-                  std::to_string(poly.size() - 1 - j) + ") is " + fmt(poly(j)) +
-                  ", must be finite", "poly");
+                      std::to_string(poly.size() - 1 - j) + ") is " + fmt(poly(j)) +
+                      ", must be finite",
+                  "poly");
   if (poly(0) == 0)
     throw Error(who + ": leading coefficient (of s^" + std::to_string(poly.size() - 1) +
-                ") is 0; drop leading zeros so the degree is defined", "poly");
+                    ") is 0; drop leading zeros so the degree is defined",
+                "poly");
 }
 
 Eigen::VectorXcd roots_of(const Eigen::VectorXd& poly) {
@@ -260,8 +265,8 @@ Eigen::VectorXd char_poly(const Eigen::VectorXd& gains, double lambda, const std
   }
   c(n) *= lambda;
   if (!c.allFinite())
-    throw Error(who + ": the gain product kN...k1 lambda overflows a double (" + fmt(c(n)) +
-                ")", "gains");
+    throw Error(who + ": the gain product kN...k1 lambda overflows a double (" + fmt(c(n)) + ")",
+                "gains");
   return c;
 }
 
@@ -273,7 +278,8 @@ Eigen::VectorXd design_gains(int orders, double dt_s, double ratio, double lambd
   check_positive(dt_s, who, "dt_s", " s", "dt");
   if (!(std::isfinite(ratio) && ratio > 1))
     throw Error(who + ": ratio " + fmt(ratio) +
-                " must be finite and > 1 (each level slower than the one above)", "ratio");
+                    " must be finite and > 1 (each level slower than the one above)",
+                "ratio");
   check_positive(lambda_max, who, "lambda_max", "", "lambda_max");
 
   Eigen::VectorXd k(orders);
@@ -355,10 +361,9 @@ GainReport check_gains(const Eigen::VectorXd& gains, double dt_s, double lambda_
     const Routh rh = routh(poly, who);
     r.continuous_stable = r.continuous_stable && rh.strict;
     r.routh_sign_changes = std::max(r.routh_sign_changes, rh.rhp_roots);
-    r.spectral_radius =
-        std::max(r.spectral_radius,
-                 spectral_radius_of(discrete_matrix_minus_identity(gains_dt, 1.0, lambda),
-                                    roots.cwiseAbs().maxCoeff() * dt_s));
+    r.spectral_radius = std::max(
+        r.spectral_radius, spectral_radius_of(discrete_matrix_minus_identity(gains_dt, 1.0, lambda),
+                                              roots.cwiseAbs().maxCoeff() * dt_s));
   }
   r.discrete_stable = r.spectral_radius < 1 && r.inner_spectral_radius < 1;
   return r;
@@ -370,14 +375,15 @@ std::string GainReport::to_string() const {
   s += stable() ? "stable."
                 : std::string("UNSTABLE (") +
                       (continuous_stable ? "discrete loop"
-                                         : discrete_stable ? "continuous loop" : "both loops") +
+                       : discrete_stable ? "continuous loop"
+                                         : "both loops") +
                       ").";
   s += " Continuous loop: largest real part " + fmt4(max_real_part, true) +
        " 1/s at lambda = " + fmt4(worst_lambda) + ", Routh counts " +
        (routh_sign_changes ? std::to_string(routh_sign_changes) : std::string("no")) +
        " right-half-plane root" + (routh_sign_changes == 1 ? "" : "s") + ";";
-  s += orders > 1 ? " inner loop (orders 1.." + std::to_string(orders - 1) +
-                        ", lambda = 0) " + fmt4(inner_max_real_part, true) + " 1/s."
+  s += orders > 1 ? " inner loop (orders 1.." + std::to_string(orders - 1) + ", lambda = 0) " +
+                        fmt4(inner_max_real_part, true) + " 1/s."
                   : " no inner loop (1 order).";
   s += " Discrete loop (zero-order hold): spectral radius " + fmt4(spectral_radius) +
        (orders > 1 ? ", inner loop " + fmt4(inner_spectral_radius) : std::string()) +
@@ -474,17 +480,20 @@ PoleChoice choose_pole(const Eigen::VectorXd& bounds, const Eigen::VectorXd& sha
   check_orders(n, who + " (bounds b_1..b_N)");
   if (shares.size() != bounds.size())
     throw Error(who + ": " + std::to_string(shares.size()) + " shares s_k given for " +
-                std::to_string(n) + " bounds b_k; need one share per order 1.." +
-                std::to_string(n), "reference_shares");
+                    std::to_string(n) + " bounds b_k; need one share per order 1.." +
+                    std::to_string(n),
+                "reference_shares");
   for (int k = 1; k <= n; ++k) {
     const double b = bounds(k - 1), s = shares(k - 1);
     const std::string order = "order " + std::to_string(k) + " (" + order_name(k) + ")";
     if (!(b > 0))
       throw Error(who + ": bound b_" + std::to_string(k) + " of " + order + " is " + fmt(b) + " " +
-                  order_unit(k) + ", must be > 0 (+inf for no bound)", "limits");
+                      order_unit(k) + ", must be > 0 (+inf for no bound)",
+                  "limits");
     if (!(s >= 0))
       throw Error(who + ": share s_" + std::to_string(k) + " of " + order + " is " + fmt(s) +
-                  ", must be >= 0 (max|theta_d^(k)| / b_k; +inf for a zero bound)", "reference_shares");
+                      ", must be >= 0 (max|theta_d^(k)| / b_k; +inf for a zero bound)",
+                  "reference_shares");
   }
   check_positive(dt_s, who, "dt", " s", "dt");
   check_positive(e0_rad, who, "start error e0", " rad", "e0");
@@ -534,14 +543,16 @@ PoleChoice choose_pole(const Limits& limits, const Eigen::VectorXd& shares, doub
   check_orders(n, "choose_pole (shares s_1..s_N)");
   if (limits.orders() < n)
     throw Error("choose_pole: limits have orders 0.." + std::to_string(limits.orders()) +
-                ", the shares need bounds of orders 1.." + std::to_string(n), "limits");
+                    ", the shares need bounds of orders 1.." + std::to_string(n),
+                "limits");
   Eigen::VectorXd bounds(n);
   for (int k = 1; k <= n; ++k) {
     const std::size_t u = static_cast<std::size_t>(k);
     if (limits.lower[u].size() == 0 || limits.lower[u].size() != limits.upper[u].size())
       throw Error("choose_pole: limits of order " + std::to_string(k) + " have " +
-                  std::to_string(limits.lower[u].size()) + " lower and " +
-                  std::to_string(limits.upper[u].size()) + " upper entries", "limits");
+                      std::to_string(limits.lower[u].size()) + " lower and " +
+                      std::to_string(limits.upper[u].size()) + " upper entries",
+                  "limits");
     bounds(k - 1) = (-limits.lower[u]).cwiseMin(limits.upper[u]).minCoeff();
   }
   return choose_pole(bounds, shares, dt_s, e0_rad, p_max);

@@ -1,17 +1,16 @@
 #include "rrnn/governor.hpp"
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
+#include <kdl/chain.hpp>
 #include <limits>
 #include <random>
 #include <sstream>
 
-#include <Eigen/Eigenvalues>
-#include <kdl/chain.hpp>
-
 #include "format.hpp"
-#include "rrnn/kinematics.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/kinematics.hpp"
 #include "rrnn/reference.hpp"
 #include "rrnn/simulator.hpp"
 #include "rrnn/taylor.hpp"
@@ -21,7 +20,7 @@ namespace rrnn {
 namespace {
 
 using detail::fmt;
-constexpr int kMaxK = kMaxPathOrder;  // highest derivative of s(t) handled
+constexpr int kMaxK = kMaxPathOrder;   // highest derivative of s(t) handled
 constexpr int kGovernorMaxOrders = 8;  // as the cascade (RrnnConfig::orders)
 
 /// G_p(x) = Σ_S sign_S (x − shift_S)_+^p / p! for p = 0..P into g[0..P]: with ṡ = v/ΠT · G_N,
@@ -140,8 +139,8 @@ std::string GovernorConfig::to_string() const {
   out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
       << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain)
       << " 1/s, viable=" << (viable ? "true" : "false") << ", max_speed=" << fmt(max_speed)
-      << ", min_singular_value=" << fmt(min_singular_value) << " m, max_ik_error="
-      << fmt(max_ik_error) << " m, max_plan_ratio=" << fmt(max_plan_ratio)
+      << ", min_singular_value=" << fmt(min_singular_value)
+      << " m, max_ik_error=" << fmt(max_ik_error) << " m, max_plan_ratio=" << fmt(max_plan_ratio)
       << ", max_plan_extra=" << fmt(max_plan_extra) << " s)";
   return out.str();
 }
@@ -180,8 +179,8 @@ class RampDesigner {
 
   /// Checks a ramp 0 → v (up = true: starting at s_anchor; else landing at s_anchor).
   /// `samples`: points checked (0: config.check_samples).
-  double check(const std::vector<double>& widths, double v, double s_anchor, bool up,
-               double* ratio, bool viable = false, int samples = 0) {
+  double check(const std::vector<double>& widths, double v, double s_anchor, bool up, double* ratio,
+               bool viable = false, int samples = 0) {
     return check(widths, up_spec(v, s_anchor, up), ratio, viable, samples);
   }
 
@@ -268,8 +267,9 @@ class RampDesigner {
     if (free == 0) return stretched(widths_for({}, 0));
     // Shapes: geometric ratios and a seeded random set (deterministic plans).
     std::vector<std::vector<double>> shapes;
-    const std::vector<double> ratios = quick ? std::vector<double>{0.5, 1.0, 2.0}
-                                             : std::vector<double>{0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8};
+    const std::vector<double> ratios =
+        quick ? std::vector<double>{0.5, 1.0, 2.0}
+              : std::vector<double>{0.35, 0.5, 0.7, 1.0, 1.4, 2.0, 2.8};
     for (double r : ratios) {
       std::vector<double> shape(free);
       for (int i = 0; i < free; ++i) shape[i] = std::pow(r, i);
@@ -469,8 +469,7 @@ Governor::Governor(const RobotModel& model, const Path& path, const Eigen::Vecto
                 fmt(config.min_singular_value));
   }
   if (!(std::isfinite(config.max_ik_error) && config.max_ik_error > 0)) {
-    throw Error("governor: max_ik_error must be finite and > 0 m, got " +
-                fmt(config.max_ik_error));
+    throw Error("governor: max_ik_error must be finite and > 0 m, got " + fmt(config.max_ik_error));
   }
   if (!(std::isfinite(config.max_plan_ratio) && config.max_plan_ratio >= 1)) {
     throw Error("governor: max_plan_ratio must be finite and >= 1, got " +
@@ -494,8 +493,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   prof.bound.resize(N, n);
   for (int k = 1; k <= N; ++k) {
     for (int j = 0; j < n; ++j) {
-      prof.bound(k - 1, j) =
-          config_.share * std::min(-limits.lower[k](j), limits.upper[k](j));
+      prof.bound(k - 1, j) = config_.share * std::min(-limits.lower[k](j), limits.upper[k](j));
     }
   }
   // The joint reference along the path at its own timing, as the controller's would be.
@@ -549,9 +547,9 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     if (i % 10 == 0) {
       kinematics.position_jacobian(d.row(0).transpose(), tip, jacobian);
       const Eigen::Matrix3d gram = jacobian * jacobian.transpose();
-      const double sigma_min =
-          std::sqrt(std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(
-                                      gram, Eigen::EigenvaluesOnly).eigenvalues()(0)));
+      const double sigma_min = std::sqrt(
+          std::max(0.0, Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(gram, Eigen::EigenvaluesOnly)
+                            .eigenvalues()(0)));
       if (!(sigma_min >= config_.min_singular_value)) {
         refuse(t, "the position Jacobian's smallest singular value falls to " + fmt(sigma_min) +
                       " m/rad (at least " + fmt(config_.min_singular_value) +
@@ -579,8 +577,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   }
   if (config_.viable) {
     for (int j = 0; j < n; ++j) {
-      prof.tables.push_back(
-          viability_table(ViabilityBounds::from_limits(limits, j, dt_, N)));
+      prof.tables.push_back(viability_table(ViabilityBounds::from_limits(limits, j, dt_, N)));
     }
   }
   // A reference whose angle alone leaves the viable sets (it crosses, or nearly touches, an
@@ -596,8 +593,9 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
                               names[static_cast<std::size_t>(j)] + ")'s reference reaches " +
                               fmt(x[0]) + " " + position_unit(model, j) +
                               ", outside the strict filter's viable set even at rest (angle "
-                              "bound " + fmt(limits.lower[0](j)) + " .. " +
-                              fmt(limits.upper[0](j)) + " " + position_unit(model, j) + ")");
+                              "bound " +
+                              fmt(limits.lower[0](j)) + " .. " + fmt(limits.upper[0](j)) + " " +
+                              position_unit(model, j) + ")");
         }
       }
     }
@@ -633,10 +631,10 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     piece.s_end = rests[p + 1];
     const double L = piece.s_end - piece.s_begin;
     // Profile samples of this piece: a sample at a rest point belongs to the piece it starts.
-    const long first = std::clamp(static_cast<long>(std::ceil(piece.s_begin / dt_ - 1e-9)), 0L,
-                                  prof.samples - 1);
-    const long last = std::clamp(static_cast<long>(std::ceil(piece.s_end / dt_ - 1e-9)) - 1,
-                                 first, prof.samples - 1);
+    const long first =
+        std::clamp(static_cast<long>(std::ceil(piece.s_begin / dt_ - 1e-9)), 0L, prof.samples - 1);
+    const long last = std::clamp(static_cast<long>(std::ceil(piece.s_end / dt_ - 1e-9)) - 1, first,
+                                 prof.samples - 1);
     // Cruise: v^k |θ_p^(k)| ≤ share b_k over the piece.
     double v_max = std::numeric_limits<double>::infinity();
     for (long i = first; i <= last; ++i) {
@@ -659,8 +657,7 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
       return true;
     };
     RampDesigner designer(prof, config_, first, last);
-    auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down,
-                   bool quick) {
+    auto fit = [&](double speed, std::vector<double>& up, std::vector<double>& down, bool quick) {
       up = designer.design(speed, piece.s_begin, true, quick);
       down = designer.design(speed, piece.s_end, false, quick);
       if (up.empty() || down.empty()) return false;
@@ -766,8 +763,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     for (long i = first; i <= last; ++i) {
       for (int k = 1; k <= N; ++k) {
         for (int j = 0; j < n; ++j) {
-          ratio[k - 1] = std::max(ratio[k - 1], std::abs(prof.row(i, k)[j]) * std::pow(v, k) /
-                                                    prof.bound(k - 1, j));
+          ratio[k - 1] = std::max(
+              ratio[k - 1], std::abs(prof.row(i, k)[j]) * std::pow(v, k) / prof.bound(k - 1, j));
         }
       }
     }
@@ -832,13 +829,16 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
     }
     Eigen::Vector3d r, v;
     path_.sample(from, r, v);
-    throw Error("governor: the plan would take " + fmt(end_time_) + " s, more than " +
-                fmt(config_.max_plan_ratio) + " x the path's " + fmt(T) + " s (and " +
-                fmt(config_.max_plan_extra) + " s beyond it): the path cannot be followed within the bounds at a useful speed; slowest "
-                "from path time " + fmt(from) + " to " + fmt(to) + " s (tool at (" + fmt(r.x()) +
-                ", " + fmt(r.y()) + ", " + fmt(r.z()) + ") m), at " + fmt(slowest) +
-                " x its own speed (give the path more time, or check it for a near-singular or "
-                "near-bound stretch)");
+    throw Error(
+        "governor: the plan would take " + fmt(end_time_) + " s, more than " +
+        fmt(config_.max_plan_ratio) + " x the path's " + fmt(T) + " s (and " +
+        fmt(config_.max_plan_extra) +
+        " s beyond it): the path cannot be followed within the bounds at a useful speed; slowest "
+        "from path time " +
+        fmt(from) + " to " + fmt(to) + " s (tool at (" + fmt(r.x()) + ", " + fmt(r.y()) + ", " +
+        fmt(r.z()) + ") m), at " + fmt(slowest) +
+        " x its own speed (give the path more time, or check it for a near-singular or "
+        "near-bound stretch)");
   }
 }
 

@@ -45,7 +45,7 @@ struct ZJoint {
 // has no call and no branch, so the angles' evaluations overlap and vectorise, where one libm
 // call per joint cost a third of a control step. Anything else (huge, inf, NaN) goes to libm.
 void sin_cos(const double* x, int n, double* s, double* c) noexcept {
-  constexpr double kToInt = 6755399441055744.0;   // 1.5 · 2^52: adding it rounds to an integer
+  constexpr double kToInt = 6755399441055744.0;  // 1.5 · 2^52: adding it rounds to an integer
   constexpr double kInvPio2 = 6.36619772367581382433e-01;  // 2/π
   constexpr double kPio2Hi = 1.57079632673412561417e+00;   // first 33 bits of π/2
   constexpr double kPio2Lo = 6.07710050650619224932e-11;   // π/2 − kPio2Hi
@@ -163,7 +163,8 @@ class FixedChainKernel final : public ChainKernel {
       double T[9];  // R A
       for (int col = 0; col < 3; ++col) {
         for (int r = 0; r < 3; ++r) {
-          T[3 * col + r] = R[r] * A[3 * col] + R[3 + r] * A[3 * col + 1] + R[6 + r] * A[3 * col + 2];
+          T[3 * col + r] =
+              R[r] * A[3 * col] + R[3 + r] * A[3 * col + 1] + R[6 + r] * A[3 * col + 2];
         }
       }
       if (jt.prismatic) {
@@ -223,8 +224,9 @@ int Kinematics::kernel_joints() const { return kernel_->joints(); }
 const double* Kinematics::check(const Eigen::Ref<const Eigen::VectorXd>& q) const {
   if (q.size() != n_joints()) {
     throw Error("kinematics: joint vector q has " + std::to_string(q.size()) +
-                " entries, the model '" + model_->name() + "' has " + std::to_string(n_joints()) +
-                " joints", "q");
+                    " entries, the model '" + model_->name() + "' has " +
+                    std::to_string(n_joints()) + " joints",
+                "q");
   }
   return q.data();
 }
@@ -252,7 +254,8 @@ void Kinematics::link_poses(const Eigen::Ref<const Eigen::VectorXd>& q,
   const double* qd = check(q);
   if (poses.size() != geometry_.links.size()) {
     throw Error("kinematics: link_poses needs " + std::to_string(geometry_.links.size()) +
-                " poses (call resize_link_poses), got " + std::to_string(poses.size()), "q");
+                    " poses (call resize_link_poses), got " + std::to_string(poses.size()),
+                "q");
   }
   // The convention of chain_geometry.hpp, literally: not the hot path, so clarity over speed.
   Eigen::Matrix3d R = Eigen::Matrix3d::Identity();

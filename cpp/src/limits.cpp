@@ -19,9 +19,7 @@ constexpr int kNamedOrders = 128;  // order_name() needs static storage for ever
 
 using detail::fmt;
 
-std::string order_label(int k) {
-  return "order " + std::to_string(k) + " (" + order_name(k) + ")";
-}
+std::string order_label(int k) { return "order " + std::to_string(k) + " (" + order_name(k) + ")"; }
 
 std::string joint_label(int j, const std::vector<std::string>& names) {
   std::string s = "joint " + std::to_string(j + 1);
@@ -59,8 +57,10 @@ std::string order_unit(int k) {
 }
 
 Limits::Limits(int n_joints, int orders) {
-  if (n_joints < 0) throw Error("limits: n_joints " + std::to_string(n_joints) + " must be >= 0", "limits");
-  if (orders < 0) throw Error("limits: orders " + std::to_string(orders) + " must be >= 0", "limits");
+  if (n_joints < 0)
+    throw Error("limits: n_joints " + std::to_string(n_joints) + " must be >= 0", "limits");
+  if (orders < 0)
+    throw Error("limits: orders " + std::to_string(orders) + " must be >= 0", "limits");
   const double inf = std::numeric_limits<double>::infinity();
   lower.assign(static_cast<std::size_t>(orders) + 1, Eigen::VectorXd::Constant(n_joints, -inf));
   upper.assign(static_cast<std::size_t>(orders) + 1, Eigen::VectorXd::Constant(n_joints, inf));
@@ -68,7 +68,8 @@ Limits::Limits(int n_joints, int orders) {
 
 Limits Limits::symmetric(int n_joints, const std::vector<double>& bound_per_order) {
   if (bound_per_order.empty())
-    throw Error("limits: symmetric() needs at least one bound (order 0, the angle), got none", "limits");
+    throw Error("limits: symmetric() needs at least one bound (order 0, the angle), got none",
+                "limits");
   const int orders = static_cast<int>(bound_per_order.size()) - 1;
   Limits l(n_joints, orders);
   for (int k = 0; k <= orders; ++k) {
@@ -76,7 +77,8 @@ Limits Limits::symmetric(int n_joints, const std::vector<double>& bound_per_orde
     // A negative b would give lower > upper; NaN would silently disable every comparison.
     if (std::isnan(b) || b < 0)
       throw Error("limits: " + order_label(k) + ": symmetric bound " + fmt(b) + " " +
-                  order_unit(k) + " must be >= 0 (use inf for no limit)", "limits");
+                      order_unit(k) + " must be >= 0 (use inf for no limit)",
+                  "limits");
     l.lower[static_cast<std::size_t>(k)].setConstant(-b);
     l.upper[static_cast<std::size_t>(k)].setConstant(b);
   }
@@ -88,30 +90,37 @@ int Limits::orders() const { return static_cast<int>(lower.size()) - 1; }
 int Limits::n_joints() const { return lower.empty() ? 0 : static_cast<int>(lower[0].size()); }
 
 void Limits::validate(int n_joints, int orders, const std::vector<std::string>& joint_names) const {
-  if (n_joints < 0) throw Error("limits: n_joints " + std::to_string(n_joints) + " must be >= 0", "limits");
-  if (orders < 0) throw Error("limits: orders " + std::to_string(orders) + " must be >= 0", "limits");
+  if (n_joints < 0)
+    throw Error("limits: n_joints " + std::to_string(n_joints) + " must be >= 0", "limits");
+  if (orders < 0)
+    throw Error("limits: orders " + std::to_string(orders) + " must be >= 0", "limits");
   if (!joint_names.empty() && static_cast<int>(joint_names.size()) != n_joints)
     throw Error("limits: expected " + std::to_string(n_joints) + " joint names, got " +
-                std::to_string(joint_names.size()), "limits");
+                    std::to_string(joint_names.size()),
+                "limits");
 
   const std::size_t want = static_cast<std::size_t>(orders) + 1;
   const std::string range = "(orders 0.." + std::to_string(orders) + ")";
   if (lower.size() != want)
     throw Error("limits: expected " + std::to_string(want) + " lower-bound vectors " + range +
-                ", got " + std::to_string(lower.size()), "limits");
+                    ", got " + std::to_string(lower.size()),
+                "limits");
   if (upper.size() != want)
     throw Error("limits: expected " + std::to_string(want) + " upper-bound vectors " + range +
-                ", got " + std::to_string(upper.size()), "limits");
+                    ", got " + std::to_string(upper.size()),
+                "limits");
 
   for (int k = 0; k <= orders; ++k) {
     const Eigen::VectorXd& lo = lower[static_cast<std::size_t>(k)];
     const Eigen::VectorXd& up = upper[static_cast<std::size_t>(k)];
     if (lo.size() != n_joints)
       throw Error("limits: " + order_label(k) + ": expected " + std::to_string(n_joints) +
-                  " lower bounds (one per joint), got " + std::to_string(lo.size()), "limits");
+                      " lower bounds (one per joint), got " + std::to_string(lo.size()),
+                  "limits");
     if (up.size() != n_joints)
       throw Error("limits: " + order_label(k) + ": expected " + std::to_string(n_joints) +
-                  " upper bounds (one per joint), got " + std::to_string(up.size()), "limits");
+                      " upper bounds (one per joint), got " + std::to_string(up.size()),
+                  "limits");
   }
 
   for (int k = 0; k <= orders; ++k) {
@@ -125,20 +134,23 @@ void Limits::validate(int n_joints, int orders, const std::vector<std::string>& 
       if (std::isnan(u)) throw Error(where + ": upper bound is NaN", "limits");
       // Infinity may only widen a box to "no limit"; these two would make it empty.
       if (l == std::numeric_limits<double>::infinity())
-        throw Error(where + ": lower bound is +inf" + unit +
-                    " (only -inf means no lower limit)", "limits");
+        throw Error(where + ": lower bound is +inf" + unit + " (only -inf means no lower limit)",
+                    "limits");
       if (u == -std::numeric_limits<double>::infinity())
-        throw Error(where + ": upper bound is -inf" + unit +
-                    " (only +inf means no upper limit)", "limits");
+        throw Error(where + ": upper bound is -inf" + unit + " (only +inf means no upper limit)",
+                    "limits");
       if (l > u)
-        throw Error(where + ": lower bound " + fmt(l) + unit + " is above the upper bound " +
-                    fmt(u) + unit, "limits");
+        throw Error(
+            where + ": lower bound " + fmt(l) + unit + " is above the upper bound " + fmt(u) + unit,
+            "limits");
       if (k >= 1 && l > 0)
         throw Error(where + ": lower bound " + fmt(l) + unit +
-                    " is above 0; a box without 0 cannot be held at rest", "limits");
+                        " is above 0; a box without 0 cannot be held at rest",
+                    "limits");
       if (k >= 1 && u < 0)
         throw Error(where + ": upper bound " + fmt(u) + unit +
-                    " is below 0; a box without 0 cannot be held at rest", "limits");
+                        " is below 0; a box without 0 cannot be held at rest",
+                    "limits");
     }
   }
 }

@@ -1,5 +1,6 @@
 #include "rrnn/path.hpp"
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -11,8 +12,6 @@
 #include "format.hpp"
 #include "rrnn/error.hpp"
 #include "rrnn/taylor.hpp"
-
-#include <Eigen/Geometry>
 
 namespace rrnn {
 namespace {
@@ -40,8 +39,7 @@ void check_positive(const char* where, const char* name, double value, const cha
     throw Error(std::string(where) + ": " + name + " must be finite, got " + fmt(value));
   }
   if (!(value > 0.0)) {
-    throw Error(std::string(where) + ": " + name + " must be > 0 " + unit + ", got " +
-                fmt(value));
+    throw Error(std::string(where) + ": " + name + " must be > 0 " + unit + ", got " + fmt(value));
   }
 }
 
@@ -52,8 +50,8 @@ void check_basis(const char* where, const Eigen::Vector3d& u, const Eigen::Vecto
     const double norm = w.norm();
     if (!(std::abs(norm - 1.0) <= kBasisTolerance)) {
       throw Error(std::string(where) + ": " + name + " must be a unit vector (| |" + name +
-                  "| - 1 | <= " + fmt(kBasisTolerance) + "), got |" + name + "| = " +
-                  fmt(norm) + " for " + name + " = " + fmt(w));
+                  "| - 1 | <= " + fmt(kBasisTolerance) + "), got |" + name + "| = " + fmt(norm) +
+                  " for " + name + " = " + fmt(w));
     }
   };
   check_unit("u", u);
@@ -166,7 +164,7 @@ void derivatives_in_range(Timing timing, double tau, int order, double* d) noexc
       // same exact end values as law().
       const bool reflect = tau > 0.5;
       const double x = kPi * (reflect ? 1.0 - tau : tau);
-      const double sin_pt = std::sin(x);                          // sin(pi tau)
+      const double sin_pt = std::sin(x);                           // sin(pi tau)
       const double cos_pt = reflect ? -std::cos(x) : std::cos(x);  // cos(pi tau)
       for (int k = 2; k <= order; ++k) {
         const double pk = 0.5 * std::pow(kPi, k);
@@ -213,19 +211,26 @@ Timing timing_from_string(const std::string& name) {
 
 const char* to_string(Timing timing) {
   switch (timing) {
-    case Timing::Smooth: return "smooth";
-    case Timing::Sin2: return "sin2";
-    case Timing::Const: return "const";
+    case Timing::Smooth:
+      return "smooth";
+    case Timing::Sin2:
+      return "sin2";
+    case Timing::Const:
+      return "const";
   }
   return "unknown";
 }
 
 const char* to_string(PathKind kind) {
   switch (kind) {
-    case PathKind::Circle: return "circle";
-    case PathKind::Square: return "square";
-    case PathKind::Line: return "line";
-    case PathKind::Waypoints: return "waypoints";
+    case PathKind::Circle:
+      return "circle";
+    case PathKind::Square:
+      return "square";
+    case PathKind::Line:
+      return "line";
+    case PathKind::Waypoints:
+      return "waypoints";
   }
   return "unknown";
 }
@@ -236,7 +241,7 @@ double timing_derivative(Timing timing, double tau, int k) {
                 ", got " + std::to_string(k));
   }
   if (!std::isfinite(tau)) throw Error("timing derivative: tau must be finite, got " + fmt(tau));
-  if (tau < 0.0) return 0.0;  // s = 0 held before the start
+  if (tau < 0.0) return 0.0;                 // s = 0 held before the start
   if (tau > 1.0) return k == 0 ? 1.0 : 0.0;  // s = 1 held after the end
   double d[kMaxPathOrder + 1];
   derivatives_in_range(timing, tau, std::max(k, 1), d);
@@ -246,8 +251,8 @@ double timing_derivative(Timing timing, double tau, int k) {
 Path::Path(PathKind kind, Timing timing, double duration_s)
     : kind_(kind), timing_(timing), duration_(duration_s), start_(), end_() {}
 
-Path Path::circle(const Eigen::Vector3d& start, double radius_m, double duration_s,
-                  Timing timing, const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
+Path Path::circle(const Eigen::Vector3d& start, double radius_m, double duration_s, Timing timing,
+                  const Eigen::Vector3d& u, const Eigen::Vector3d& v) {
   constexpr const char* kWhere = "path circle";
   check_finite(kWhere, "start", start);
   check_positive(kWhere, "radius", radius_m, "m");
@@ -309,8 +314,8 @@ Path Path::line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double
   return path;
 }
 
-Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
-                     Timing timing, double blend_m) {
+Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s, Timing timing,
+                     double blend_m) {
   constexpr const char* kWhere = "path waypoints";
   if (points.size() < 2) {
     throw Error(std::string(kWhere) + ": need at least 2 points, got " +
@@ -321,8 +326,10 @@ Path Path::waypoints(const std::vector<Eigen::Vector3d>& points, double duration
   }
   check_positive(kWhere, "duration", duration_s, "s");
   if (!(std::isfinite(blend_m) && blend_m >= 0.0)) {
-    throw Error(std::string(kWhere) + ": blend (the corner tolerance) must be finite and >= 0 m, "
-                "got " + fmt(blend_m) + " m");
+    throw Error(std::string(kWhere) +
+                ": blend (the corner tolerance) must be finite and >= 0 m, "
+                "got " +
+                fmt(blend_m) + " m");
   }
   const std::size_t n = points.size() - 1;
   std::vector<double> cumulative(n + 1, 0.0);  // arc length up to point i, m
@@ -379,9 +386,8 @@ std::vector<std::size_t> simplify(const std::vector<Eigen::Vector3d>& points, st
     std::size_t at = i;
     for (std::size_t k = i + 1; k < j; ++k) {
       // A closed polyline's chord has zero length: the distance is then to its end point.
-      const double s = length2 > 0.0
-                           ? std::clamp((points[k] - points[i]).dot(chord) / length2, 0.0, 1.0)
-                           : 0.0;
+      const double s =
+          length2 > 0.0 ? std::clamp((points[k] - points[i]).dot(chord) / length2, 0.0, 1.0) : 0.0;
       const double d = (points[k] - (points[i] + s * chord)).norm();
       if (d > worst) {
         worst = d;
@@ -500,12 +506,16 @@ double Path::piece_deviation(const Piece& piece, std::size_t first_corner) const
     // The given polyline around the thinned segment λ lies on: an upper bound on the distance
     // to all of it.
     const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
-    std::size_t a = after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
+    std::size_t a = after == geo_lambda_.begin()
+                        ? 0
+                        : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
     a = std::clamp(a, piece.first, piece.last - 1);
     const double from = source_lambda_[geo_source_[a]] - reach;
     const double to = source_lambda_[geo_source_[a + 1]] + reach;
     const auto lo = std::upper_bound(source_lambda_.begin(), source_lambda_.end(), from);
-    std::size_t k = lo == source_lambda_.begin() ? 0 : static_cast<std::size_t>(lo - source_lambda_.begin()) - 1;
+    std::size_t k = lo == source_lambda_.begin()
+                        ? 0
+                        : static_cast<std::size_t>(lo - source_lambda_.begin()) - 1;
     double best = std::numeric_limits<double>::infinity();
     for (; k < segments_.size() && source_lambda_[k] <= to; ++k) {
       const Segment& seg = segments_[k];
@@ -534,14 +544,15 @@ double Path::piece_deviation(const Piece& piece, std::size_t first_corner) const
 void Path::blended_geometry(const Piece& piece, double lambda, int order,
                             Eigen::Vector3d* g) const noexcept {
   const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
-  std::size_t a = after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
+  std::size_t a =
+      after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
   a = std::clamp(a, piece.first, piece.last - 1);
   g[0] = geo_points_[a] + geo_direction_[a] * (lambda - geo_lambda_[a]);
   if (order >= 1) g[1] = geo_direction_[a];
   for (int l = 2; l <= order; ++l) g[l].setZero();
-  const auto first = std::lower_bound(
-      corners_.begin(), corners_.end(), lambda - 0.5 * max_width_,
-      [](const Corner& c, double value) { return c.lambda < value; });
+  const auto first =
+      std::lower_bound(corners_.begin(), corners_.end(), lambda - 0.5 * max_width_,
+                       [](const Corner& c, double value) { return c.lambda < value; });
   double d[kMaxPathOrder + 1];
   for (auto c = first; c != corners_.end() && c->lambda <= lambda + 0.5 * max_width_; ++c) {
     const double x = (lambda - c->lambda) / c->width;
@@ -564,9 +575,9 @@ void Path::blended_geometry(const Piece& piece, double lambda, int order,
 
 void Path::sample_blended(double t, int order,
                           Eigen::Ref<Eigen::Matrix<double, 3, Eigen::Dynamic>> out) const noexcept {
-  const auto after = std::upper_bound(
-      pieces_.begin(), pieces_.end(), t,
-      [](double time, const Piece& piece) { return time < piece.t_begin; });
+  const auto after =
+      std::upper_bound(pieces_.begin(), pieces_.end(), t,
+                       [](double time, const Piece& piece) { return time < piece.t_begin; });
   const Piece& piece = *(after - 1);
   const double tau = std::min(1.0, (t - piece.t_begin) * piece.inv_duration);
   double d[kMaxPathOrder + 2];
@@ -629,9 +640,9 @@ void Path::sample(double t, Eigen::Vector3d& position, Eigen::Vector3d& velocity
     return;
   }
   // Last segment whose t_begin <= t; t >= 0 = segments_[0].t_begin, so it exists.
-  const auto after = std::upper_bound(
-      segments_.begin(), segments_.end(), t,
-      [](double time, const Segment& segment) { return time < segment.t_begin; });
+  const auto after =
+      std::upper_bound(segments_.begin(), segments_.end(), t,
+                       [](double time, const Segment& segment) { return time < segment.t_begin; });
   const Segment& seg = *(after - 1);
   const double tau = std::min(1.0, (t - seg.t_begin) * seg.inv_duration);
   law(timing_, tau, s, ds);

@@ -37,8 +37,8 @@ class CapturingHandler : public console_bridge::OutputHandler {
 
 /// `<!-- rrnn:NAME v1 v2 ... -->` comments: named configurations of the moving joints.
 std::map<std::string, Eigen::VectorXd> parse_reference_configurations(const std::string& xml,
-                                                               const std::string& source,
-                                                               int n_joints) {
+                                                                      const std::string& source,
+                                                                      int n_joints) {
   std::map<std::string, Eigen::VectorXd> out;
   static const std::regex comment(R"(<!--\s*rrnn:([A-Za-z0-9_]+)\s+([^<>]*?)\s*-->)");
   for (auto it = std::sregex_iterator(xml.begin(), xml.end(), comment);
@@ -52,14 +52,16 @@ std::map<std::string, Eigen::VectorXd> parse_reference_configurations(const std:
       const double v = std::strtod(token.c_str(), &end);
       if (end == token.c_str() || *end != '\0' || !std::isfinite(v)) {
         throw Error(source + ": reference configuration '" + name + "': '" + token +
-                    "' is not a finite number", "urdf");
+                        "' is not a finite number",
+                    "urdf");
       }
       q.push_back(v);
     }
     if (static_cast<int>(q.size()) != n_joints) {
       throw Error(source + ": reference configuration '" + name + "' has " +
-                  std::to_string(q.size()) + " values, the chain has " + std::to_string(n_joints) +
-                  " moving joints", "urdf");
+                      std::to_string(q.size()) + " values, the chain has " +
+                      std::to_string(n_joints) + " moving joints",
+                  "urdf");
     }
     out[name] = Eigen::Map<Eigen::VectorXd>(q.data(), n_joints);
   }
@@ -88,7 +90,8 @@ urdf::ModelInterfaceSharedPtr parse(const std::string& xml, const std::string& s
   console_bridge::setLogLevel(previous_level);
   if (!model) {
     throw Error(source + ": not a valid URDF (malformed XML or missing required elements)" +
-                (handler.messages.empty() ? std::string() : ": " + handler.messages), "urdf");
+                    (handler.messages.empty() ? std::string() : ": " + handler.messages),
+                "urdf");
   }
   return model;
 }
@@ -103,13 +106,20 @@ KDL::Frame to_kdl(const urdf::Pose& p) {
 
 const char* joint_type_name(int type) {
   switch (type) {
-    case urdf::Joint::REVOLUTE: return "revolute";
-    case urdf::Joint::CONTINUOUS: return "continuous";
-    case urdf::Joint::PRISMATIC: return "prismatic";
-    case urdf::Joint::FLOATING: return "floating";
-    case urdf::Joint::PLANAR: return "planar";
-    case urdf::Joint::FIXED: return "fixed";
-    default: return "unknown";
+    case urdf::Joint::REVOLUTE:
+      return "revolute";
+    case urdf::Joint::CONTINUOUS:
+      return "continuous";
+    case urdf::Joint::PRISMATIC:
+      return "prismatic";
+    case urdf::Joint::FLOATING:
+      return "floating";
+    case urdf::Joint::PLANAR:
+      return "planar";
+    case urdf::Joint::FIXED:
+      return "fixed";
+    default:
+      return "unknown";
   }
 }
 
@@ -136,11 +146,12 @@ void require_tree(const urdf::ModelInterface& model, const std::string& source) 
     if (joints.size() < 2) continue;
     std::string list;
     for (const auto& j : joints) {
-      list += (list.empty() ? "" : ", ") + ("joint '" + j->name + "' from link '" +
-                                            j->parent_link_name + "'");
+      list += (list.empty() ? "" : ", ") +
+              ("joint '" + j->name + "' from link '" + j->parent_link_name + "'");
     }
     throw Error(source + ": link '" + link + "' has " + std::to_string(joints.size()) +
-                " parents (" + list + "); a URDF is a tree, every link but the root has one "
+                " parents (" + list +
+                "); a URDF is a tree, every link but the root has one "
                 "parent joint");
   }
   // One parent each: following parents from any link either reaches a link without one or
@@ -183,9 +194,11 @@ RobotModel RobotModel::from_urdf_file(const std::string& path, const std::string
   // read into memory until it is full.
   std::error_code ec;
   const auto status = std::filesystem::status(path, ec);
-  if (!ec && std::filesystem::is_directory(status)) throw Error(path + ": URDF file is a directory");
+  if (!ec && std::filesystem::is_directory(status))
+    throw Error(path + ": URDF file is a directory");
   if (!ec && !std::filesystem::is_regular_file(status)) {
-    throw Error(path + ": URDF file is not a regular file (a device, pipe or socket, whose size "
+    throw Error(path +
+                ": URDF file is not a regular file (a device, pipe or socket, whose size "
                 "is unknown and may be endless); give a file");
   }
   if (!ec) {
@@ -224,7 +237,8 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
     collect_leaves(base_link, leaves);
     if (leaves.size() != 1) {
       throw Error(source + ": the tree branches below base link '" + base_link->name +
-                  "' into leaves " + link_list(leaves) + "; name the tip link", "urdf");
+                      "' into leaves " + link_list(leaves) + "; name the tip link",
+                  "urdf");
     }
     tip_link = leaves.front();
   } else {
@@ -238,7 +252,8 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
     urdf::LinkConstSharedPtr parent = l->getParent();
     if (!parent || !l->parent_joint) {
       throw Error(source + ": base link '" + base_link->name + "' and tip link '" + tip_link->name +
-                  "' are not connected (the tip is not below the base)", "tip");
+                      "' are not connected (the tip is not below the base)",
+                  "tip");
     }
     joints.push_back(l->parent_joint);
     l = parent;
@@ -277,14 +292,17 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
             upper = j->limits->upper;
             if (!(lower <= upper)) {
               throw Error(source + ": joint '" + j->name + "' has lower limit " +
-                          std::to_string(lower) + " above upper limit " + std::to_string(upper), "urdf");
+                              std::to_string(lower) + " above upper limit " + std::to_string(upper),
+                          "urdf");
             }
           }
           // URDF has no way to say "unlimited"; a zero velocity would freeze the joint, so it is
           // read as "not given". A negative one is a typo, not a wish.
           if (!(j->limits->velocity >= 0)) {
             throw Error(source + ": joint '" + j->name + "' has velocity limit " +
-                        std::to_string(j->limits->velocity) + " rad/s (or m/s); it must be >= 0", "urdf");
+                            std::to_string(j->limits->velocity) +
+                            " rad/s (or m/s); it must be >= 0",
+                        "urdf");
           }
           if (j->limits->velocity > 0) velocity = j->limits->velocity;
         }
@@ -297,14 +315,16 @@ RobotModel RobotModel::from_urdf_string(const std::string& xml, const std::strin
       }
       default:
         throw Error(source + ": joint '" + j->name + "' is of type " + joint_type_name(j->type) +
-                    ", which is not supported (only revolute, continuous, prismatic and fixed)", "urdf");
+                        ", which is not supported (only revolute, continuous, prismatic and fixed)",
+                    "urdf");
     }
     m.chain_.addSegment(KDL::Segment(j->child_link_name, kdl_joint, origin));
     m.link_names_.push_back(j->child_link_name);
   }
   if (m.joint_names_.empty()) {
     throw Error(source + ": no moving joint between base link '" + m.base_ + "' and tip link '" +
-                m.tip_ + "'", "tip");
+                    m.tip_ + "'",
+                "tip");
   }
   m.position_lower_ = Eigen::Map<Eigen::VectorXd>(lo.data(), lo.size());
   m.position_upper_ = Eigen::Map<Eigen::VectorXd>(hi.data(), hi.size());

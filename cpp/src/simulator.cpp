@@ -1,23 +1,22 @@
 #include "rrnn/simulator.hpp"
 
-#include "rrnn/governor.hpp"
-
-#include <cmath>
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <random>
 #include <sstream>
 
 #include "format.hpp"
 #include "rrnn/error.hpp"
+#include "rrnn/governor.hpp"
 
 namespace rrnn {
 namespace {
 
 using detail::fmt;
 
-constexpr double kMaxSteps = 2e9;        // below the range of the int step counters
-constexpr double kMaxTraceBytes = 8e9;   // a third of the 24 GiB machines this runs on
+constexpr double kMaxSteps = 2e9;       // below the range of the int step counters
+constexpr double kMaxTraceBytes = 8e9;  // a third of the 24 GiB machines this runs on
 
 /// Online max / ratio / violation counting for one order.
 struct StatsAccumulator {
@@ -79,7 +78,8 @@ long fd_steps(double fd_spacing, double dt) {
   const long steps = std::isfinite(ratio) ? std::lround(ratio) : 0;
   if (!(fd_spacing > 0) || steps < 1 || std::abs(steps * dt - fd_spacing) > 1e-9 * fd_spacing) {
     throw Error("simulate: finite-difference spacing H = " + fmt(fd_spacing) +
-                " s must be a positive multiple of dt = " + fmt(dt) + " s", "fd_spacing");
+                    " s must be a positive multiple of dt = " + fmt(dt) + " s",
+                "fd_spacing");
   }
   return steps;
 }
@@ -94,32 +94,37 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   const double dt = controller.dt();
   // 0 means "the path's duration"; anything else must be a real, positive time.
   if (o.duration != 0.0 && !(std::isfinite(o.duration) && o.duration > 0)) {
-    throw Error("simulate: duration must be > 0 s (or 0 for the path's duration), got " +
-                fmt(o.duration), "duration");
+    throw Error(
+        "simulate: duration must be > 0 s (or 0 for the path's duration), got " + fmt(o.duration),
+        "duration");
   }
   // A re-timed reference reaches the path's end later: the run covers the same part of the path.
   const double duration =
       (o.duration > 0 ? o.duration : path.duration()) + (governor ? governor->end_lag() : 0.0);
   if (o.record_every < 1) {
     throw Error("simulate: record_every (samples kept per control step) must be >= 1, got " +
-                std::to_string(o.record_every), "record_every");
+                    std::to_string(o.record_every),
+                "record_every");
   }
   if (!(std::isfinite(o.tolerance) && o.tolerance >= 0)) {
-    throw Error("simulate: tolerance must be finite and >= 0, got " + fmt(o.tolerance), "tolerance");
+    throw Error("simulate: tolerance must be finite and >= 0, got " + fmt(o.tolerance),
+                "tolerance");
   }
   const int N = o.limits.orders();
   if (N < std::max(1, nc)) {
     throw Error("simulate: limits give orders 0.." + std::to_string(N) + "; the metrics need " +
-                "orders 0.." + std::to_string(std::max(1, nc)) + " (at least angle and velocity, " +
-                "and every order the controller " + controller.name() + " commands)", "limits");
+                    "orders 0.." + std::to_string(std::max(1, nc)) +
+                    " (at least angle and velocity, " + "and every order the controller " +
+                    controller.name() + " commands)",
+                "limits");
   }
   o.limits.validate(n, N, model.joint_names());
   const long fd_every = fd_steps(o.fd_spacing, dt);
   const double H = fd_every * dt;
-  if (o.start_offset.size() != 0 &&
-      (o.start_offset.size() != n || !o.start_offset.allFinite())) {
+  if (o.start_offset.size() != 0 && (o.start_offset.size() != n || !o.start_offset.allFinite())) {
     throw Error("simulate: start_offset must have one finite angle per joint (" +
-                std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()), "start_offset");
+                    std::to_string(n) + ", rad), got " + std::to_string(o.start_offset.size()),
+                "start_offset");
   }
   JointState state;
   if (o.start_offset.size() == 0) {
@@ -139,13 +144,16 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   // displacement to this, not to q0, or an offset start reads as off by the offset.
   const Eigen::VectorXd theta_start = state.derivatives.row(0).transpose();
   if (!(std::isfinite(o.noise_sigma) && o.noise_sigma >= 0)) {
-    throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma), "noise_sigma");
+    throw Error("simulate: noise_sigma (rad) must be finite and >= 0, got " + fmt(o.noise_sigma),
+                "noise_sigma");
   }
   if (!(std::isfinite(o.settle_error) && o.settle_error > 0)) {
-    throw Error("simulate: settle_error (m) must be finite and > 0, got " + fmt(o.settle_error), "settle_error");
+    throw Error("simulate: settle_error (m) must be finite and > 0, got " + fmt(o.settle_error),
+                "settle_error");
   }
   if (!std::isfinite(o.reference_step_time) || !o.reference_step.allFinite()) {
-    throw Error("simulate: the reference step (time in s, size in m) must be finite", "reference_step");
+    throw Error("simulate: the reference step (time in s, size in m) must be finite",
+                "reference_step");
   }
   std::mt19937_64 noise_rng(o.noise_seed);
   std::normal_distribution<double> noise(0.0, 1.0);
@@ -157,20 +165,23 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
   const double step_count = duration / dt;
   if (!(step_count < kMaxSteps)) {
     throw Error("simulate: duration " + fmt(duration) + " s at dt = " + fmt(dt) + " s is " +
-                fmt(step_count) + " steps; at most " + fmt(kMaxSteps) + " are supported", "duration");
+                    fmt(step_count) + " steps; at most " + fmt(kMaxSteps) + " are supported",
+                "duration");
   }
   const long steps = std::lround(step_count);
   if (steps < 1) {
-    throw Error("simulate: duration " + fmt(duration) + " s is shorter than one step (dt = " +
-                fmt(dt) + " s)", "duration");
+    throw Error("simulate: duration " + fmt(duration) +
+                    " s is shorter than one step (dt = " + fmt(dt) + " s)",
+                "duration");
   }
 
   const long samples = (steps + o.record_every - 1) / o.record_every;
   const double trace_bytes = 8.0 * samples * (1.0 + n * (nc + 2.0) + 7.0);
   if (trace_bytes > kMaxTraceBytes) {
     throw Error("simulate: the trace would hold " + std::to_string(samples) + " samples (" +
-                fmt(trace_bytes / 1e9) + " GB, at most " + fmt(kMaxTraceBytes / 1e9) +
-                " GB); record fewer samples (record_every) or a shorter run", "duration");
+                    fmt(trace_bytes / 1e9) + " GB, at most " + fmt(kMaxTraceBytes / 1e9) +
+                    " GB); record fewer samples (record_every) or a shorter run",
+                "duration");
   }
   Trace tr;
   tr.dt = dt;
@@ -253,10 +264,11 @@ Trace run(Controller& controller, const Path& path, const Governor* governor,
     const Result res = controller.step(ref, state, out);
     if (is_error(res)) {
       tr.result = res;
-      tr.message = std::string("controller ") + controller.name() + " stopped at t = " + fmt(t) +
-                   " s: " + to_string(res) +
-                   (res == Result::ErrorNonFinite ? " (a state left the finite range: unstable gains?)"
-                                                  : "");
+      tr.message =
+          std::string("controller ") + controller.name() + " stopped at t = " + fmt(t) +
+          " s: " + to_string(res) +
+          (res == Result::ErrorNonFinite ? " (a state left the finite range: unstable gains?)"
+                                         : "");
       break;
     }
     const double err = out.task_error.norm();
@@ -354,8 +366,7 @@ Trace simulate(Controller& controller, const Path& path, const SimulationOptions
   return run(controller, path, nullptr, options);
 }
 
-Trace simulate(Controller& controller, const Governor& governor,
-               const SimulationOptions& options) {
+Trace simulate(Controller& controller, const Governor& governor, const SimulationOptions& options) {
   return run(controller, governor.path(), &governor, options);
 }
 

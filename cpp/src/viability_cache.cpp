@@ -134,9 +134,7 @@ std::shared_ptr<const ViabilityTable> load_from_disk(const std::string& dir,
   }
 }
 
-bool starts_with(const std::string& s, const char* prefix) {
-  return s.rfind(prefix, 0) == 0;
-}
+bool starts_with(const std::string& s, const char* prefix) { return s.rfind(prefix, 0) == 0; }
 
 // Keeps the directory's table files within viability_cache_max_bytes(): a certification run
 // meets thousands of bound sets (1 280 at 10^6 cases, 1.7 GB), and a table at h = 10 us is

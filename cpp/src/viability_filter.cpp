@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <array>
 #include <climits>
-#include <cstring>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <vector>
 
@@ -346,8 +346,8 @@ bool ViabilityFilter::clamp_in_set(int set, double lo, double hi, double un, boo
 // some row was violated; false with a candidate equal to the nominal means the nominal is in
 // the set (the first pass is then exactly the point test).
 template <bool Flat, int N>
-bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool trusted,
-                              double& best, bool& touched) noexcept {
+bool ViabilityFilter::clamp_n(int set, double lo, double hi, double un, bool trusted, double& best,
+                              bool& touched) noexcept {
   const Set& S = table_->sets_[set];
   touched = false;
   if (lo > hi) return false;

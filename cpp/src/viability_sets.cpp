@@ -9,9 +9,9 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
-#include <new>
 #include <fstream>
 #include <functional>
+#include <new>
 #include <sstream>
 
 #if defined(__linux__)
@@ -378,10 +378,9 @@ ViabilityBounds ViabilityBounds::from_limits(const Limits& limits, int joint, do
   if (have < 1)
     throw Error("viability: limits need orders 0..N with N >= 1, got N = " + std::to_string(have));
   if (orders > have)
-    throw Error("viability: orders " + std::to_string(orders) + " requested, the limits bound only " +
-                "orders 0.." + std::to_string(have));
-  if (orders == 0)
-    throw Error("viability: orders must be 1..8, got 0");
+    throw Error("viability: orders " + std::to_string(orders) +
+                " requested, the limits bound only " + "orders 0.." + std::to_string(have));
+  if (orders == 0) throw Error("viability: orders must be 1..8, got 0");
   const int n = orders < 0 ? have : orders;
   if (joint < 0 || joint >= limits.n_joints())
     throw Error("viability: joint " + std::to_string(joint + 1) + " is not in the limits (" +
@@ -831,8 +830,8 @@ std::size_t ViabilityTable::bytes() const {
   std::size_t b = sizeof(*this);
   for (const auto& s : sets_) {
     b += sizeof(Set) +
-         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.box.size() +
-                           s.walk.size() + s.walk_rows.size() + s.gain.size()) +
+         sizeof(double) * (s.w.size() + s.lo.size() + s.hi.size() + s.box.size() + s.walk.size() +
+                           s.walk_rows.size() + s.gain.size()) +
          sizeof(std::int32_t) * s.step.size() + s.order.size() + sizeof(Node) * s.nodes.size();
   }
   return b;

@@ -11,7 +11,8 @@ every field and `repr` pastes back as Python. tests/python/test_stubs.py checks 
 against the module.
 """
 
-from typing import Any, Callable, ClassVar, Dict, List, Optional, Sequence, Tuple, Type, Union, overload
+from collections.abc import Callable, Sequence
+from typing import Any, ClassVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -23,19 +24,19 @@ class RrnnError(ValueError):
     come from the C++ library. `field` names the config field or argument at fault ("dt",
     "limits", "gains", "q0", …), None when no single one is."""
 
-    field: Optional[str]
-    def __init__(self, *args: object, field: Optional[str] = None) -> None: ...
+    field: str | None
+    def __init__(self, *args: object, field: str | None = None) -> None: ...
 
 # ---------------------------------------------------------------------------- results, limits
 
 class Result:
     """What a control step or a simulation reported (C++ rrnn::Result)."""
 
-    Working: ClassVar["Result"]
-    Finished: ClassVar["Result"]
-    Cancelled: ClassVar["Result"]
-    ErrorInvalidInput: ClassVar["Result"]
-    ErrorNonFinite: ClassVar["Result"]
+    Working: ClassVar[Result]
+    Finished: ClassVar[Result]
+    Cancelled: ClassVar[Result]
+    ErrorInvalidInput: ClassVar[Result]
+    ErrorNonFinite: ClassVar[Result]
     def __init__(self, value: int) -> None: ...
     def __int__(self) -> int: ...
     def __index__(self) -> int: ...
@@ -52,7 +53,7 @@ class Limits:
     @overload
     def __init__(self) -> None: ...  # empty: no orders (orders == -1)
     @staticmethod
-    def symmetric(n_joints: int, bounds: Sequence[float]) -> "Limits": ...  # ±bounds[k] (rad/s^k)
+    def symmetric(n_joints: int, bounds: Sequence[float]) -> Limits: ...  # ±bounds[k] (rad/s^k)
     @property
     def lower(self) -> np.ndarray: ...  # (N + 1, n) lower bounds, rad/s^k
     @property
@@ -69,42 +70,61 @@ class Limits:
 class TaskReference:
     """Tool-point reference: position (m) and velocity (m/s)."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     position: np.ndarray  # (3,) m
     velocity: np.ndarray  # (3,) m/s
     now: np.ndarray  # (3, 10): r_d^(k) at t, column k (m/s^k)
     next: np.ndarray  # (3, 10): r_d^(k) at t + dt (the robust cascade runs one step ahead)
     order: int  # highest filled column of now and next
-    def __init__(self, *, position: ArrayLike = ..., velocity: ArrayLike = ...,
-                 now: ArrayLike = ..., next: ArrayLike = ..., order: int = ...) -> None: ...
-    def replace(self, **changes: Any) -> "TaskReference": ...
+    def __init__(
+        self,
+        *,
+        position: ArrayLike = ...,
+        velocity: ArrayLike = ...,
+        now: ArrayLike = ...,
+        next: ArrayLike = ...,
+        order: int = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> TaskReference: ...
 
 class JointState:
     """What a controller integrates: row k of derivatives = θ^(k). Advanced in place by
     Controller.step."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     derivatives: np.ndarray  # (N + 1, n) rad/s^k; row 0 = θ (rad)
     compensation: np.ndarray  # (n,) rad, Kahan residual of θ
     measured: np.ndarray  # (n,) measured θ (rad) fed back instead of row 0; empty: row 0
-    def __init__(self, *, derivatives: ArrayLike = ..., compensation: ArrayLike = ...,
-                 measured: ArrayLike = ...) -> None: ...
-    def replace(self, **changes: Any) -> "JointState": ...
+    def __init__(
+        self,
+        *,
+        derivatives: ArrayLike = ...,
+        compensation: ArrayLike = ...,
+        measured: ArrayLike = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> JointState: ...
 
 class StepOutput:
     """What one step reported."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     increment: np.ndarray  # (n,) θ(t + dt) − θ(t), rad
     tip_position: np.ndarray  # (3,) m, at the step's start
     task_error: np.ndarray  # (3,) r − r_d, m
     bound_active: bool  # some clamp acted
     filter_active: bool  # the strict viability filter changed some joint's top derivative
     filter_infeasible: bool  # some joint had no admissible u (outside every viable set)
-    def __init__(self, *, increment: ArrayLike = ..., tip_position: ArrayLike = ...,
-                 task_error: ArrayLike = ..., bound_active: bool = ...,
-                 filter_active: bool = ..., filter_infeasible: bool = ...) -> None: ...
-    def replace(self, **changes: Any) -> "StepOutput": ...
+    def __init__(
+        self,
+        *,
+        increment: ArrayLike = ...,
+        tip_position: ArrayLike = ...,
+        task_error: ArrayLike = ...,
+        bound_active: bool = ...,
+        filter_active: bool = ...,
+        filter_infeasible: bool = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> StepOutput: ...
 
 # ---------------------------------------------------------------------------- controllers
 
@@ -118,7 +138,7 @@ class Controller:
     @property
     def dt(self) -> float: ...  # control step, s
     @property
-    def info(self) -> Dict[str, Any]: ...
+    def info(self) -> dict[str, Any]: ...
     # cascade: "gains" (k1..kN, 1/s), "gains_designed" (bool), "lambda_max" (λmax(J Jᵀ) used for
     # the design, m²), "gain_check" (check_gains' dict); baselines: {}
     def initial_state(self, q0: ArrayLike) -> JointState: ...  # at rest at q0 (n,), rad
@@ -129,7 +149,7 @@ class Controller:
 class Rrnn:
     """The recursive RNN cascade (paper eq. 5-8): N orders, every default from C++."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     method: ClassVar[str]  # "rrnn", its key in CONTROLLERS
     orders: int  # N, the number of orders (1..8)
     structure: str  # "robust" (default) or "paper"
@@ -152,37 +172,54 @@ class Rrnn:
     null_gain: float  # robust: joint centring gain (1/s); 0: off
     null_target: np.ndarray  # robust: centring target (rad); empty: middle of the limits
     strict: bool  # robust: viability filter on u (every order held at every sample)
-    def __init__(self, *, orders: int = ..., structure: str = ..., gains: ArrayLike = ...,
-                 limits: Limits = ..., dt: float = ..., kappa: float = ...,
-                 feedforward: bool = ..., damping: float = ..., design_ratio: float = ...,
-                 design_min_dt: float = ..., lambda_max: float = ...,
-                 lambda_margin: float = ..., allow_unstable: bool = ..., pole: float = ...,
-                 pole_max: float = ..., start_error: float = ...,
-                 reference_shares: ArrayLike = ..., ik_gain: float = ...,
-                 null_gain: float = ..., null_target: ArrayLike = ...,
-                 strict: bool = ...) -> None: ...
-    def replace(self, **changes: Any) -> "Rrnn": ...
-    def make(self, robot: "Robot") -> Controller: ...
+    def __init__(
+        self,
+        *,
+        orders: int = ...,
+        structure: str = ...,
+        gains: ArrayLike = ...,
+        limits: Limits = ...,
+        dt: float = ...,
+        kappa: float = ...,
+        feedforward: bool = ...,
+        damping: float = ...,
+        design_ratio: float = ...,
+        design_min_dt: float = ...,
+        lambda_max: float = ...,
+        lambda_margin: float = ...,
+        allow_unstable: bool = ...,
+        pole: float = ...,
+        pole_max: float = ...,
+        start_error: float = ...,
+        reference_shares: ArrayLike = ...,
+        ik_gain: float = ...,
+        null_gain: float = ...,
+        null_target: ArrayLike = ...,
+        strict: bool = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> Rrnn: ...
+    def make(self, robot: Robot) -> Controller: ...
     # RrnnError for bad input and for gains check_gains proves unstable (unless allow_unstable)
 
 class Pseudoinverse:
     """Baseline: damped Jacobian pseudoinverse, no joint limits."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     method: ClassVar[str]  # "pinv"
     gain: float  # K (1/s)
     dt: float  # control step (s)
     sigma0: float  # singular value where damping starts (m)
     max_damping: float  # largest damping (m)
-    def __init__(self, *, gain: float = ..., dt: float = ..., sigma0: float = ...,
-                 max_damping: float = ...) -> None: ...
-    def replace(self, **changes: Any) -> "Pseudoinverse": ...
-    def make(self, robot: "Robot") -> Controller: ...
+    def __init__(
+        self, *, gain: float = ..., dt: float = ..., sigma0: float = ..., max_damping: float = ...
+    ) -> None: ...
+    def replace(self, **changes: Any) -> Pseudoinverse: ...
+    def make(self, robot: Robot) -> Controller: ...
 
 class ProjectionRnn:
     """Baseline: the conventional projection RNN (paper eq. 2-3), angle and velocity bounds."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     method: ClassVar[str]  # "rnn"
     gain: float  # k (1/s)
     epsilon: float  # time constant ε (s)
@@ -191,14 +228,22 @@ class ProjectionRnn:
     limits: Limits  # bounds; orders 0 (rad) and 1 (rad/s) are used
     feedforward: bool  # add J⁺ ṙ_d in the projection
     feedforward_damping: float  # singular-value threshold of that J⁺ (m)
-    def __init__(self, *, gain: float = ..., epsilon: float = ..., kappa: float = ...,
-                 dt: float = ..., limits: Limits = ..., feedforward: bool = ...,
-                 feedforward_damping: float = ...) -> None: ...
-    def replace(self, **changes: Any) -> "ProjectionRnn": ...
-    def make(self, robot: "Robot") -> Controller: ...
+    def __init__(
+        self,
+        *,
+        gain: float = ...,
+        epsilon: float = ...,
+        kappa: float = ...,
+        dt: float = ...,
+        limits: Limits = ...,
+        feedforward: bool = ...,
+        feedforward_damping: float = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> ProjectionRnn: ...
+    def make(self, robot: Robot) -> Controller: ...
 
 #: method name ("rrnn", "pinv", "rnn") -> its config class
-CONTROLLERS: Dict[str, Type[Union[Rrnn, Pseudoinverse, ProjectionRnn]]]
+CONTROLLERS: dict[str, type[Rrnn | Pseudoinverse | ProjectionRnn]]
 
 # ------------------------------------------------------------------------------- robot
 
@@ -206,19 +251,19 @@ class Robot:
     """Kinematic chain loaded from a URDF (base → tip), with its own workspace."""
 
     @staticmethod
-    def from_urdf(path: str, base: str = "", tip: str = "") -> "Robot": ...  # "": root / leaf
+    def from_urdf(path: str, base: str = "", tip: str = "") -> Robot: ...  # "": root / leaf
     @staticmethod
-    def from_urdf_string(xml: str, base: str = "", tip: str = "") -> "Robot": ...
+    def from_urdf_string(xml: str, base: str = "", tip: str = "") -> Robot: ...
     @property
     def name(self) -> str: ...
     @property
     def n_joints(self) -> int: ...
     @property
-    def joint_names(self) -> List[str]: ...
+    def joint_names(self) -> list[str]: ...
     @property
-    def joint_types(self) -> List[str]: ...  # "revolute", "continuous", "prismatic"
+    def joint_types(self) -> list[str]: ...  # "revolute", "continuous", "prismatic"
     @property
-    def link_names(self) -> List[str]: ...
+    def link_names(self) -> list[str]: ...
     @property
     def base_link(self) -> str: ...
     @property
@@ -230,7 +275,7 @@ class Robot:
     @property
     def home(self) -> np.ndarray: ...  # (n,) the model's home configuration, rad
     @property
-    def reference_configurations(self) -> Dict[str, np.ndarray]: ...  # name -> (n,) rad
+    def reference_configurations(self) -> dict[str, np.ndarray]: ...  # name -> (n,) rad
     @property
     def position_limits(self) -> np.ndarray: ...  # (2, n) lower row, upper row; rad
     @property
@@ -248,22 +293,38 @@ class Path:
     (degree-11 smoothstep), "sin2" or "const". u, v: the plane's in-plane unit axes."""
 
     @staticmethod
-    def circle(start: ArrayLike, radius: float, duration: float, timing: str = "smooth",
-               u: ArrayLike = ..., v: ArrayLike = ...) -> "Path": ...
+    def circle(
+        start: ArrayLike,
+        radius: float,
+        duration: float,
+        timing: str = "smooth",
+        u: ArrayLike = ...,
+        v: ArrayLike = ...,
+    ) -> Path: ...
     # start (3,) m on the circle, radius m, duration s; u, v default base y, base z
     @staticmethod
-    def square(start: ArrayLike, side: float, duration: float, timing: str = "smooth",
-               u: ArrayLike = ..., v: ArrayLike = ...) -> "Path": ...  # side m
+    def square(
+        start: ArrayLike,
+        side: float,
+        duration: float,
+        timing: str = "smooth",
+        u: ArrayLike = ...,
+        v: ArrayLike = ...,
+    ) -> Path: ...  # side m
     @staticmethod
-    def line(start: ArrayLike, end: ArrayLike, duration: float,
-             timing: str = "smooth") -> "Path": ...  # start, end (3,) m
+    def line(
+        start: ArrayLike, end: ArrayLike, duration: float, timing: str = "smooth"
+    ) -> Path: ...  # start, end (3,) m
     default_blend: float  # m: the corner tolerance of a waypoints path where none is chosen
     @staticmethod
-    def waypoints(points: ArrayLike, duration: float, timing: str = "smooth",
-                  blend: float = 0.0) -> "Path": ...
+    def waypoints(
+        points: ArrayLike, duration: float, timing: str = "smooth", blend: float = 0.0
+    ) -> Path: ...
     # points (m, 3) m, visited in order over `duration` s; blend m: the corner tolerance (0: stop
     # exactly at every point; > 0: corners rounded within it, passed without stopping)
-    def sample(self, t: float) -> Tuple[np.ndarray, np.ndarray]: ...  # t s -> r_d (3,) m, ṙ_d (3,) m/s
+    def sample(
+        self, t: float
+    ) -> tuple[np.ndarray, np.ndarray]: ...  # t s -> r_d (3,) m, ṙ_d (3,) m/s
     def positions(self, times: ArrayLike) -> np.ndarray: ...
     # times (n,) s -> r_d (n, 3) m, row i bit for bit sample(times[i])[0]
     def reference(self, t: float, dt: float = ..., order: int = ...) -> TaskReference: ...
@@ -283,19 +344,32 @@ class Path:
     @property
     def vertices(self) -> np.ndarray: ...  # (m, 3) m: corners / waypoints
     @property
-    def rest_times(self) -> List[float]: ...  # s: 0, each corner or waypoint, the end
+    def rest_times(self) -> list[float]: ...  # s: 0, each corner or waypoint, the end
     def distance_to(self, point: ArrayLike) -> float: ...  # (3,) m -> m to the geometric path
 
 class Governor:
     """A path re-timed so that its joint reference needs at most `share` of every bound,
     stopping exactly at each rest point (docs/method.md §12)."""
 
-    def __init__(self, robot: Any, path: Path, q0: ArrayLike, limits: Limits, orders: int,
-                 dt: float, share: float = ..., min_box: float = ...,
-                 check_samples: int = ..., ik_gain: float = ..., viable: bool = ...,
-                 max_speed: float = ..., min_singular_value: float = ...,
-                 max_ik_error: float = ..., max_plan_ratio: float = ...,
-                 max_plan_extra: float = ...) -> None: ...
+    def __init__(
+        self,
+        robot: Any,
+        path: Path,
+        q0: ArrayLike,
+        limits: Limits,
+        orders: int,
+        dt: float,
+        share: float = ...,
+        min_box: float = ...,
+        check_samples: int = ...,
+        ik_gain: float = ...,
+        viable: bool = ...,
+        max_speed: float = ...,
+        min_singular_value: float = ...,
+        max_ik_error: float = ...,
+        max_plan_ratio: float = ...,
+        max_plan_extra: float = ...,
+    ) -> None: ...
     # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s;
     # viable: keep the reference inside the strict filter's viable sets; max_speed: ṡ at most
     # (≥ 1), a cruise faster than the path's own timing only to make up the ramps' lag;
@@ -313,7 +387,7 @@ class Governor:
     @property
     def planned_shares(self) -> np.ndarray: ...  # (N,) max |θ_d^(k)| / b_k planned, k = 1..N
     @property
-    def pieces(self) -> List[Dict[str, Any]]: ...
+    def pieces(self) -> list[dict[str, Any]]: ...
     # per rest-to-rest piece: s_begin, s_end (s of path time), t_begin, t_end (s), speed (ṡ),
     # up, down (box widths of the ramps, s)
     def progress(self, t: float, order: int = 1) -> np.ndarray: ...  # s(t), s^(k)(t), k ≤ order
@@ -325,7 +399,7 @@ class Governor:
 class SimulationOptions:
     """How simulate() runs and measures."""
 
-    fields: ClassVar[Tuple[str, ...]]
+    fields: ClassVar[tuple[str, ...]]
     duration: float  # s; 0: the path's duration
     record_every: int  # keep every k-th control step in the trace
     fd_spacing: float  # H (s) of the finite-difference metrics, a multiple of dt
@@ -338,12 +412,23 @@ class SimulationOptions:
     reference_step_time: float  # s: from then on r_d moves by reference_step; < 0: never
     reference_step: np.ndarray  # (3,) m
     settle_error: float  # m: error below which the run counts as settled
-    def __init__(self, *, duration: float = ..., record_every: int = ..., fd_spacing: float = ...,
-                 tolerance: float = ..., limits: Limits = ..., q0: ArrayLike = ...,
-                 start_offset: ArrayLike = ..., noise_sigma: float = ..., noise_seed: int = ...,
-                 reference_step_time: float = ..., reference_step: ArrayLike = ...,
-                 settle_error: float = ...) -> None: ...
-    def replace(self, **changes: Any) -> "SimulationOptions": ...
+    def __init__(
+        self,
+        *,
+        duration: float = ...,
+        record_every: int = ...,
+        fd_spacing: float = ...,
+        tolerance: float = ...,
+        limits: Limits = ...,
+        q0: ArrayLike = ...,
+        start_offset: ArrayLike = ...,
+        noise_sigma: float = ...,
+        noise_seed: int = ...,
+        reference_step_time: float = ...,
+        reference_step: ArrayLike = ...,
+        settle_error: float = ...,
+    ) -> None: ...
+    def replace(self, **changes: Any) -> SimulationOptions: ...
 
 class Progress:
     """Control steps done by a running simulate() (readable from another thread)."""
@@ -376,7 +461,7 @@ class RawTrace:
     @property
     def q(self) -> np.ndarray: ...  # (T, n) rad
     @property
-    def derivatives(self) -> List[np.ndarray]: ...  # K + 1 arrays (T, n): θ^(k), rad/s^k
+    def derivatives(self) -> list[np.ndarray]: ...  # K + 1 arrays (T, n): θ^(k), rad/s^k
     @property
     def ee(self) -> np.ndarray: ...  # (T, 3) tool point, m
     @property
@@ -390,43 +475,62 @@ class RawTrace:
     @property
     def filter_infeasible_steps(self) -> int: ...  # steps without an admissible u (expected 0)
     @property
-    def metrics(self) -> Dict[str, Any]: ...
-    # "max_error", "rms_error", "contour_error" (m), "fd_spacing", "end_lag" (s); "states", "finite_differences": per order
-    # k a dict with "available" and, if so, per joint "max_abs" (rad/s^k), "ratio",
-    # "violations" (samples), "violation_time" (s), "resolution" (rad/s^k)
+    def metrics(self) -> dict[str, Any]: ...
+    # "max_error", "rms_error", "contour_error" (m), "fd_spacing", "end_lag" (s); "states",
+    # "finite_differences": per order k a dict with "available" and, if so, per joint
+    # "max_abs" (rad/s^k), "ratio", "violations" (samples), "violation_time" (s),
+    # "resolution" (rad/s^k)
 
-def simulate(controller: Controller, path: Path, options: SimulationOptions,
-             progress: Optional[Progress] = None, cancel: Optional[Cancel] = None,
-             governor: Optional[Governor] = None) -> RawTrace: ...
+def simulate(
+    controller: Controller,
+    path: Path,
+    options: SimulationOptions,
+    progress: Progress | None = None,
+    cancel: Cancel | None = None,
+    governor: Governor | None = None,
+) -> RawTrace: ...
+
 # the fixed-step loop in C++, GIL released
 
 # -------------------------------------------------------------------------------- gains
 
 def order_name(k: int) -> str: ...  # "angle", "velocity", "acceleration", "jerk", …
 def order_unit(k: int) -> str: ...  # "rad", "rad/s", "rad/s^2", …
-def design_gains(orders: int, dt: float, ratio: float = 2.0,
-                 lambda_max: float = 1.0) -> np.ndarray: ...
+def design_gains(
+    orders: int, dt: float, ratio: float = 2.0, lambda_max: float = 1.0
+) -> np.ndarray: ...
+
 # k1..kN (1/s), time-scale separated: kN = 1/dt, k_i = k_(i+1)/ratio for i = 2..N−1,
 # k1 = k2/(ratio·lambda_max) (lambda_max: λmax(J Jᵀ), m²); RrnnError unless N in 1..8
-def check_gains(gains: ArrayLike, dt: float, lambda_max: float, grid: int = 64) -> Dict[str, Any]: ...
+def check_gains(
+    gains: ArrayLike, dt: float, lambda_max: float, grid: int = 64
+) -> dict[str, Any]: ...
+
 # gains (1/s), dt (s), λ ∈ (0, lambda_max] (m²) on `grid` points. Keys: orders, stable,
 # continuous_stable, discrete_stable, max_real_part (1/s), inner_max_real_part (1/s),
 # spectral_radius, inner_spectral_radius, worst_lambda, routh_sign_changes, dt (s),
 # lambda_max, summary (text)
 def characteristic_polynomial(gains: ArrayLike, lambda_: float) -> np.ndarray: ...
+
 # D_N(s) of the loop linearised at λ = lambda_ (m²): N + 1 coefficients, highest power first
 def fd_steps(fd_spacing: float, dt: float) -> int: ...
-def profile_reference(robot: Robot, path: Path, q0: ArrayLike, limits: Limits, orders: int,
-                      dt: float, ik_gain: float) -> Dict[str, Any]: ...
+def profile_reference(
+    robot: Robot, path: Path, q0: ArrayLike, limits: Limits, orders: int, dt: float, ik_gain: float
+) -> dict[str, Any]: ...
+
 # peaks of θ_d^(k) along path from q0 ("peak", (N+1, n)), "shares" s_k of limits, "steps",
 # "max_task_error_m"
 # H / dt for a finite-difference spacing H (s) that is a whole multiple of dt (s); RrnnError else
 def task_lambda_max(robot: Robot, q: ArrayLike) -> float: ...
+
 # λmax(J Jᵀ) of the position Jacobian at q (n,) rad; m²
 def timing_derivative(timing: str, tau: float, k: int) -> float: ...
+
 # d^k s / dτ^k of the timing law s(τ), τ ∈ [0, 1]
-def prepare_viability_tables(limits: Limits, orders: int, dt: float,
-                             progress: Optional[Callable[[float], Any]] = None) -> Dict[str, Any]: ...
+def prepare_viability_tables(
+    limits: Limits, orders: int, dt: float, progress: Callable[[float], Any] | None = None
+) -> dict[str, Any]: ...
+
 # the strict filter's table per distinct joint bound set (orders 1..orders, step dt s), from the
 # process, the disk cache or built; progress(fraction) while building. Keys: tables, joint_table,
 # keys, seconds, build_seconds, bytes, rows, hits {memory, disk, built}, cache_dir (None: off)
@@ -435,10 +539,10 @@ class paper:
     """The submodule rrnn._core.paper: the numbers of the paper's section 5.1. (Declared as a
     class so that its attributes type-check.)"""
 
-    circle_bounds: ClassVar[List[float]]  # orders 0..5, rad/s^k
-    square_bounds: ClassVar[List[float]]  # orders 0..5, rad/s^k
-    circle_gains: ClassVar[List[float]]  # k1..k5, 1/s
-    square_gains: ClassVar[List[float]]  # k1..k5, 1/s
+    circle_bounds: ClassVar[list[float]]  # orders 0..5, rad/s^k
+    square_bounds: ClassVar[list[float]]  # orders 0..5, rad/s^k
+    circle_gains: ClassVar[list[float]]  # k1..k5, 1/s
+    square_gains: ClassVar[list[float]]  # k1..k5, 1/s
     circle_radius_m: ClassVar[float]  # m
     circle_duration_s: ClassVar[float]  # s
     square_side_m: ClassVar[float]  # m

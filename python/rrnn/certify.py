@@ -25,7 +25,7 @@ import math
 import os
 import threading
 import time
-from typing import Callable, Iterable, Optional
+from collections.abc import Callable, Iterable
 
 import numpy as np
 
@@ -68,7 +68,7 @@ VELOCITY_BOUND_RANGE = (0.1, 10.0)
 #: reaches half of b_k (about τ_(k+1)·τ_(k+2) <= h²/4); τ >= h keeps that share <= 1/8.
 #: TAU_MAX_STEPS >= 10^3 · TAU_MIN_STEPS for every N, so the floor never narrows the 3 decades.
 TAU_DECADES = 3.0
-TAU_MAX_S = 10 ** 1.5
+TAU_MAX_S = 10**1.5
 TAU_MIN_STEPS = 1
 TAU_MAX_STEPS = {1: 3000, 2: 3000, 3: 3000, 4: 1000, 5: 1000, 6: 1000, 7: 1000, 8: 1000}
 #: Bound sets per (N, h) when the pool size is not given: about one per CASES_PER_BOUND_SET
@@ -110,8 +110,10 @@ def bound_set(seed: int, orders: int, dt: float, index: int) -> list:
     seed, index = _seed(seed), _index(index, "bound set index")
     orders, dt = _orders_dt(orders, dt)
     rng = np.random.default_rng([seed, 1, orders, STEPS_S.index(dt), index])
-    b = [float(rng.uniform(*ANGLE_BOUND_RANGE_RAD)),
-         float(10 ** rng.uniform(*np.log10(VELOCITY_BOUND_RANGE)))]
+    b = [
+        float(rng.uniform(*ANGLE_BOUND_RANGE_RAD)),
+        float(10 ** rng.uniform(*np.log10(VELOCITY_BOUND_RANGE))),
+    ]
     lo, hi = tau_range_log10_s(orders, dt)
     for _ in range(2, orders + 1):
         tau = 10 ** rng.uniform(lo, hi)
@@ -151,15 +153,24 @@ def _waypoints(rng, size: float) -> np.ndarray:
     return np.array(points)
 
 
-def _draw(rng, i: int, seed: int, robot: Robot, orders: int, dt: float, timing: str, kind: str,
-          bounds: list, shrink: float) -> tuple:
+def _draw(
+    rng,
+    i: int,
+    seed: int,
+    robot: Robot,
+    orders: int,
+    dt: float,
+    timing: str,
+    kind: str,
+    bounds: list,
+    shrink: float,
+) -> tuple:
     """One draw of a case's start, perturbations, path and duration: (Scenario, estimated
     feasible duration in s). `shrink` scales the path (< 1 on a redraw after a path out of
     reach)."""
     home = robot.home
     limit = (1 - START_MARGIN) * bounds[0]
-    q0 = np.clip(home + rng.uniform(-START_SPREAD_RAD, START_SPREAD_RAD, home.size),
-                 -limit, limit)
+    q0 = np.clip(home + rng.uniform(-START_SPREAD_RAD, START_SPREAD_RAD, home.size), -limit, limit)
     offset = {}
     if rng.random() < 0.5:
         for joint in rng.choice(home.size, size=int(rng.integers(1, 4)), replace=False):
@@ -174,18 +185,32 @@ def _draw(rng, i: int, seed: int, robot: Robot, orders: int, dt: float, timing: 
     shortest = max(MIN_DURATION_S, 10 * dt)
     # A path too long for a short motion at this factor is shrunk (down to the smallest size)
     # rather than stretched, so the case stays cheap.
-    while size > SIZE_RANGE_M[0] and \
-            factor * feasible_duration(kind, size, bounds, waypoints) > MAX_DURATION_S:
+    while (
+        size > SIZE_RANGE_M[0]
+        and factor * feasible_duration(kind, size, bounds, waypoints) > MAX_DURATION_S
+    ):
         step = max(0.5, SIZE_RANGE_M[0] / size)
         size *= step
         waypoints = None if waypoints is None else waypoints * step
     estimate = feasible_duration(kind, size, bounds, waypoints)
     duration = float(np.clip(factor * estimate, shortest, MAX_DURATION_S))
     scenario = Scenario(
-        name=f"certify-{seed}-{i}", path=kind, size=size, waypoints=waypoints,
-        timing=timing, duration=duration, bounds=tuple(bounds), orders=orders, dt=dt,
-        q0=q0, controller={"strict": True, "reference_shares": [0.0] * orders},
-        start_offset=offset, noise=noise, seed=i, robot=robot)
+        name=f"certify-{seed}-{i}",
+        path=kind,
+        size=size,
+        waypoints=waypoints,
+        timing=timing,
+        duration=duration,
+        bounds=tuple(bounds),
+        orders=orders,
+        dt=dt,
+        q0=q0,
+        controller={"strict": True, "reference_shares": [0.0] * orders},
+        start_offset=offset,
+        noise=noise,
+        seed=i,
+        robot=robot,
+    )
     return scenario, estimate
 
 
@@ -203,7 +228,7 @@ def _case_rng(seed: int, i: int):
     return np.random.default_rng([seed, 2, i])
 
 
-def case_key(seed: int, i: int, pool: int, order: Optional[np.ndarray] = None) -> tuple:
+def case_key(seed: int, i: int, pool: int, order: np.ndarray | None = None) -> tuple:
     """(N, h, bound set index) of case i, without drawing the rest of it."""
     if order is None:
         seed, i, pool = _seed(seed), _index(i), _pool(pool)
@@ -211,8 +236,9 @@ def case_key(seed: int, i: int, pool: int, order: Optional[np.ndarray] = None) -
     return orders, dt, int(_case_rng(seed, i).integers(pool))
 
 
-def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0,
-             governor: bool = False) -> list:
+def generate(
+    cases: int, seed: int, pool: int | None = None, start: int = 0, governor: bool = False
+) -> list:
     """Cases start .. start + cases − 1 of the run (`cases` in all unless `start` is given):
     a list of dicts {"index", "bound_set", "feasible_estimate", "scenario"} with "scenario" a
     `Scenario.to_dict()`. Deterministic in (seed, index, pool); `pool` defaults to
@@ -229,40 +255,47 @@ def generate(cases: int, seed: int, pool: Optional[int] = None, start: int = 0,
 #: Largest case count of one run: plan() lists every case before the first one runs, measured
 #: at 60 MB (peak, tracemalloc) for 10^6 cases and 3.4 s for 10^5 (2 busy cores), so 10^8
 #: cases already need about 6 GB and about an hour of planning.
-MAX_CASES = 10 ** 8
+MAX_CASES = 10**8
 #: Largest pool (bound sets per N and h): each set costs one table build per worker meeting it.
-MAX_POOL_ARG = 10 ** 6
+MAX_POOL_ARG = 10**6
 #: Largest number of local worker processes: each is a Python process with its own tables.
 MAX_WORKERS = 256
 #: Seeds are those numpy's SeedSequence takes: integers 0 .. 2^64 - 1.
-MAX_SEED = 2 ** 64 - 1
+MAX_SEED = 2**64 - 1
 
 
 def _power_text(n: int) -> str:
     """n as written in a message: 10^8, 2^64 - 1 or plain digits."""
-    if n < 10 ** 6:
+    if n < 10**6:
         return str(n)
     for base in (10, 2):
         for offset in (0, 1):
             e = round(math.log(n + offset, base))
-            if base ** e == n + offset:
+            if base**e == n + offset:
                 return f"{base}^{e}" + (" - 1" if offset else "")
     return str(n)
 
 
 def _integer(value, name: str, low: int, high: int, why: str = "") -> int:
     """`value` as an int in low..high, else RrnnError naming `name`, the value and the range."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
-            or not low <= value <= high:
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, np.integer))
+        or not low <= value <= high
+    ):
         shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:40] + "…"
-        raise RrnnError(f"{name} must be an integer {low}..{_power_text(high)}{why}, "
-                        f"got {shown}")
+        raise RrnnError(f"{name} must be an integer {low}..{_power_text(high)}{why}, got {shown}")
     return int(value)
 
 
 def _count(cases) -> int:
-    return _integer(cases, "cases", 1, MAX_CASES,
-                    " (the plan lists every case in memory first, about 60 bytes each)")
+    return _integer(
+        cases,
+        "cases",
+        1,
+        MAX_CASES,
+        " (the plan lists every case in memory first, about 60 bytes each)",
+    )
 
 
 def _pool(pool) -> int:
@@ -274,19 +307,26 @@ def _seed(seed) -> int:
 
 
 def _workers(workers) -> int:
-    return _integer(workers, "workers", 1, MAX_WORKERS,
-                    " (local processes, each holding its own viability tables)")
+    return _integer(
+        workers,
+        "workers",
+        1,
+        MAX_WORKERS,
+        " (local processes, each holding its own viability tables)",
+    )
 
 
 def _index(i, name: str = "case index") -> int:
-    return _integer(i, name, 0, 2 ** 63 - 1)
+    return _integer(i, name, 0, 2**63 - 1)
 
 
 def _orders_dt(orders, dt) -> tuple:
     orders = _integer(orders, "orders", 1, MAX_ORDERS)
     if dt not in STEPS_S:
-        raise RrnnError(f"dt {dt!r} s is not one of the steps certification draws from "
-                        f"({', '.join(f'{h:g}' for h in STEPS_S)} s)")
+        raise RrnnError(
+            f"dt {dt!r} s is not one of the steps certification draws from "
+            f"({', '.join(f'{h:g}' for h in STEPS_S)} s)"
+        )
     return orders, dt
 
 
@@ -302,16 +342,16 @@ def _flag(value, name: str) -> bool:
     return bool(value)
 
 
-def generate_indices(indices: Iterable[int], seed: int, pool: int,
-                     governor: bool = False) -> list:
+def generate_indices(indices: Iterable[int], seed: int, pool: int, governor: bool = False) -> list:
     """The cases of the given indices (see generate), drawn where they run: a worker needs only
     (seed, pool, indices), so nothing but indices travels to it."""
     seed, pool, governor = _seed(seed), _pool(pool), _flag(governor, "governor")
     try:
         indices = [_index(i) for i in indices]
     except TypeError:
-        raise RrnnError(f"indices must be an iterable of case indices, got "
-                        f"{type(indices).__name__}") from None
+        raise RrnnError(
+            f"indices must be an iterable of case indices, got {type(indices).__name__}"
+        ) from None
     order = _order(seed)
     robot = _robot({})
     poses = np.array([p[:3, 3] for p in robot.link_poses(robot.home).values()])
@@ -328,18 +368,26 @@ def generate_indices(indices: Iterable[int], seed: int, pool: int,
             pools[orders, dt, j] = bound_set(seed, orders, dt, j)
         bounds = pools[orders, dt, j]
         for attempt in range(REDRAWS):
-            scenario, estimate = _draw(rng, i, seed, robot, orders, dt, timing, kind, bounds,
-                                       shrink=REDRAW_SHRINK ** attempt)
+            scenario, estimate = _draw(
+                rng, i, seed, robot, orders, dt, timing, kind, bounds, shrink=REDRAW_SHRINK**attempt
+            )
             if _within_reach(scenario, base, reach):
                 break
         else:
-            raise RrnnError(f"certify: case {i} found no start from which its path stays within "
-                            f"{REACH_SHARE:g} of the arm's reach ({REDRAWS} draws)")
+            raise RrnnError(
+                f"certify: case {i} found no start from which its path stays within "
+                f"{REACH_SHARE:g} of the arm's reach ({REDRAWS} draws)"
+            )
         if not governor and _HAS_GOVERNOR:
             scenario = scenario.replace(governor=False)
-        out.append({"index": int(i), "bound_set": [orders, dt, j],
-                    "feasible_estimate": bool(scenario.duration >= estimate),
-                    "scenario": scenario.to_dict()})
+        out.append(
+            {
+                "index": int(i),
+                "bound_set": [orders, dt, j],
+                "feasible_estimate": bool(scenario.duration >= estimate),
+                "scenario": scenario.to_dict(),
+            }
+        )
     return out
 
 
@@ -396,11 +444,21 @@ def run_case(case: dict, reuse: bool = True) -> dict:
     "max_error_m", "build_s" (table build when the controller was made here, else 0), "run_s",
     and "scenario" (the JSON dict that reproduces it)."""
     d = case["scenario"]
-    result = {"index": case.get("index"), "ok": False, "problems": [], "orders": d["orders"],
-              "dt": d["dt"],
-              "max_ratio": [None] * (d["orders"] + 1), "filter_active_steps": 0, "steps": 0,
-              "max_error_m": None, "build_s": 0.0, "run_s": 0.0,
-              "feasible_estimate": case.get("feasible_estimate"), "scenario": d}
+    result = {
+        "index": case.get("index"),
+        "ok": False,
+        "problems": [],
+        "orders": d["orders"],
+        "dt": d["dt"],
+        "max_ratio": [None] * (d["orders"] + 1),
+        "filter_active_steps": 0,
+        "steps": 0,
+        "max_error_m": None,
+        "build_s": 0.0,
+        "run_s": 0.0,
+        "feasible_estimate": case.get("feasible_estimate"),
+        "scenario": d,
+    }
     t0 = time.perf_counter()
     try:
         scenario = Scenario.from_dict(d, robot=_robot(d))
@@ -415,8 +473,11 @@ def run_case(case: dict, reuse: bool = True) -> dict:
         t1 = time.perf_counter()
         if fresh:
             result["build_s"] = t1 - t0
-        raw = _core.simulate(built, path, options) if governor is None else \
-            _core.simulate(built, path, options, None, None, governor)
+        raw = (
+            _core.simulate(built, path, options)
+            if governor is None
+            else _core.simulate(built, path, options, None, None, governor)
+        )
     except (RrnnError, ValueError) as e:
         result["problems"].append(f"error: {e}")
         result["run_s"] = time.perf_counter() - t0
@@ -446,10 +507,14 @@ def _check(raw, limits, result: dict) -> list:
         bounded = (np.isfinite(lower) | np.isfinite(upper))[measured]
         ratio = np.array([states[k]["ratio"] for k in measured], dtype=float)
         max_abs = np.array([states[k]["max_abs"] for k in measured], dtype=float)
-        over = bounded & ((np.array([states[k]["violations"] for k in measured]) > 0)
-                          | ~(ratio <= 1 + TOLERANCE))
-        finite, any_bounded, any_over = (np.isfinite(max_abs).all(axis=1).tolist(),
-                                         bounded.any(axis=1).tolist(), over.any(axis=1).tolist())
+        over = bounded & (
+            (np.array([states[k]["violations"] for k in measured]) > 0) | ~(ratio <= 1 + TOLERANCE)
+        )
+        finite, any_bounded, any_over = (
+            np.isfinite(max_abs).all(axis=1).tolist(),
+            bounded.any(axis=1).tolist(),
+            over.any(axis=1).tolist(),
+        )
         top = np.where(bounded, ratio, -np.inf).max(axis=1)
     row = {k: i for i, k in enumerate(measured)}
     for k, s in enumerate(states):
@@ -461,15 +526,19 @@ def _check(raw, limits, result: dict) -> list:
             problems.append(f"order {k} ({_core.order_name(k)}): a non-finite value (NaN/Inf)")
         if any_bounded[i]:
             result["max_ratio"][k] = float(top[i])
-        for j in (np.flatnonzero(over[i]) if any_over[i] else ()):
+        for j in np.flatnonzero(over[i]) if any_over[i] else ():
             bound = max(-lower[k][j], upper[k][j])
-            problems.append(f"joint {j + 1} order {k} ({_core.order_name(k)}): max |x| "
-                            f"{max_abs[i, j]:.17g} {_core.order_unit(k)} exceeds its bound "
-                            f"{bound:.17g} by ratio {ratio[i, j]:.17g} on {s['violations'][j]} "
-                            f"samples (tolerance {TOLERANCE:g} relative)")
-    for name, value in (("max tracking error (m)", m["max_error"]),
-                        ("final tracking error (m)", m["final_error"]),
-                        ("contour error (m)", m.get("contour_error"))):
+            problems.append(
+                f"joint {j + 1} order {k} ({_core.order_name(k)}): max |x| "
+                f"{max_abs[i, j]:.17g} {_core.order_unit(k)} exceeds its bound "
+                f"{bound:.17g} by ratio {ratio[i, j]:.17g} on {s['violations'][j]} "
+                f"samples (tolerance {TOLERANCE:g} relative)"
+            )
+    for name, value in (
+        ("max tracking error (m)", m["max_error"]),
+        ("final tracking error (m)", m["final_error"]),
+        ("contour error (m)", m.get("contour_error")),
+    ):
         if value is not None and not math.isfinite(value):
             problems.append(f"{name} is not finite: {value}")
     for what in ("q", "error"):
@@ -480,13 +549,13 @@ def _check(raw, limits, result: dict) -> list:
     # The filter without an admissible u: counted once the trace reports it (issue 9).
     infeasible = getattr(raw, "filter_infeasible_steps", None)
     if infeasible is not None and int(infeasible) != 0:
-        problems.append(f"the filter found no admissible u (Infeasible) on {int(infeasible)} "
-                        "steps")
+        problems.append(f"the filter found no admissible u (Infeasible) on {int(infeasible)} steps")
     return problems
 
 
-def plan(cases: int, seed: int, pool: Optional[int] = None, size: int = BATCH_CASES,
-         governor: bool = False) -> list:
+def plan(
+    cases: int, seed: int, pool: int | None = None, size: int = BATCH_CASES, governor: bool = False
+) -> list:
     """The run's tasks: {"seed", "pool", "indices"} with up to `size` cases of one bound set
     each (so a task builds at most one table set), the largest groups first."""
     cases, seed, governor = _count(cases), _seed(seed), _flag(governor, "governor")
@@ -496,29 +565,46 @@ def plan(cases: int, seed: int, pool: Optional[int] = None, size: int = BATCH_CA
     groups = collections.defaultdict(list)
     for i in range(cases):
         groups[case_key(seed, i, pool, order)].append(i)
-    chunks = sorted(([g[k:k + size] for k in range(0, len(g), size)] for g in groups.values()),
-                    key=len, reverse=True)
-    return [{"seed": seed, "pool": pool, "indices": c, "governor": bool(governor)}
-            for c in itertools.chain.from_iterable(chunks)]
+    chunks = sorted(
+        ([g[k : k + size] for k in range(0, len(g), size)] for g in groups.values()),
+        key=len,
+        reverse=True,
+    )
+    return [
+        {"seed": seed, "pool": pool, "indices": c, "governor": bool(governor)}
+        for c in itertools.chain.from_iterable(chunks)
+    ]
 
 
 def run_task(task: dict) -> dict:
     """One task of the process pool or of Dask: draw its cases, run them, and return their
     partial summary (see accumulate)."""
     if not isinstance(task, dict) or not {"indices", "seed", "pool"} <= set(task):
-        raise RrnnError("a task must be a dict with the keys 'seed', 'pool' and 'indices' "
-                        "(as plan() gives)")
-    cases = generate_indices(task["indices"], task["seed"], task["pool"],
-                             task.get("governor", False))
+        raise RrnnError(
+            "a task must be a dict with the keys 'seed', 'pool' and 'indices' (as plan() gives)"
+        )
+    cases = generate_indices(
+        task["indices"], task["seed"], task["pool"], task.get("governor", False)
+    )
     return accumulate(run_case(c) for c in cases)
 
 
 def _empty() -> dict:
-    return {"cases": 0, "worst": [None] * (MAX_ORDERS + 1), "below": [None] * (MAX_ORDERS + 1),
-            "filter_active_cases": 0, "filter_active_steps": 0, "steps": 0,
-            "feasible_estimate_cases": 0, "table_build_s": 0.0, "run_s": 0.0,
-            "max_tracking_error_m": 0.0, "cases_per_orders": {}, "failures": [],
-            "table_builds": {}}
+    return {
+        "cases": 0,
+        "worst": [None] * (MAX_ORDERS + 1),
+        "below": [None] * (MAX_ORDERS + 1),
+        "filter_active_cases": 0,
+        "filter_active_steps": 0,
+        "steps": 0,
+        "feasible_estimate_cases": 0,
+        "table_build_s": 0.0,
+        "run_s": 0.0,
+        "max_tracking_error_m": 0.0,
+        "cases_per_orders": {},
+        "failures": [],
+        "table_builds": {},
+    }
 
 
 def _worse(a, b):
@@ -557,21 +643,30 @@ def accumulate(results: Iterable[dict]) -> dict:
         if r["max_error_m"] is not None and math.isfinite(r["max_error_m"]):
             p["max_tracking_error_m"] = max(p["max_tracking_error_m"], r["max_error_m"])
         if not r["ok"]:
-            p["failures"].append({"index": r["index"], "problems": r["problems"],
-                                  "scenario": r["scenario"]})
+            p["failures"].append(
+                {"index": r["index"], "problems": r["problems"], "scenario": r["scenario"]}
+            )
     return p
 
 
 def merge(a: dict, b: dict) -> dict:
     """Two partial summaries as one."""
     out = _empty()
-    for key in ("cases", "filter_active_cases", "filter_active_steps", "steps",
-                "feasible_estimate_cases", "table_build_s", "run_s"):
+    for key in (
+        "cases",
+        "filter_active_cases",
+        "filter_active_steps",
+        "steps",
+        "feasible_estimate_cases",
+        "table_build_s",
+        "run_s",
+    ):
         out[key] = a[key] + b[key]
     out["max_tracking_error_m"] = max(a["max_tracking_error_m"], b["max_tracking_error_m"])
     out["worst"] = [_worse(x, y) for x, y in zip(a["worst"], b["worst"])]
-    out["below"] = [y if x is None else x if y is None else max(x, y)
-                    for x, y in zip(a["below"], b["below"])]
+    out["below"] = [
+        y if x is None else x if y is None else max(x, y) for x, y in zip(a["below"], b["below"])
+    ]
     out["cases_per_orders"] = dict(a["cases_per_orders"])
     for k, n in b["cases_per_orders"].items():
         out["cases_per_orders"][k] = out["cases_per_orders"].get(k, 0) + n
@@ -583,8 +678,14 @@ def merge(a: dict, b: dict) -> dict:
     return out
 
 
-def summarize(partials: Iterable[dict], cases: int, seed: int, elapsed_s: float,
-              workers: Optional[int] = None, scheduler: Optional[str] = None) -> dict:
+def summarize(
+    partials: Iterable[dict],
+    cases: int,
+    seed: int,
+    elapsed_s: float,
+    workers: int | None = None,
+    scheduler: str | None = None,
+) -> dict:
     """The run's summary (JSON-ready) from its partial summaries: counts, violations, worst
     ratio per order, filter activity, table build share and a reproduction for every failing
     case (sorted by case index)."""
@@ -598,41 +699,62 @@ def summarize(partials: Iterable[dict], cases: int, seed: int, elapsed_s: float,
         "seed": seed,
         "violations": len(failures),
         # Of those, cases that did not run to the end (a RrnnError building or stepping them).
-        "errors": sum(any(x.startswith(("error:", "the run stopped")) for x in f["problems"])
-                      for f in failures),
+        "errors": sum(
+            any(x.startswith(("error:", "the run stopped")) for x in f["problems"])
+            for f in failures
+        ),
         "tolerance": TOLERANCE,
         "worst_ratio_per_order": [
-            {"order": k, "name": _core.order_name(k), "max_ratio": w[0], "case": w[1],
-             "max_ratio_below_top": p["below"][k]}
-            for k, w in enumerate(p["worst"]) if w is not None],
+            {
+                "order": k,
+                "name": _core.order_name(k),
+                "max_ratio": w[0],
+                "case": w[1],
+                "max_ratio_below_top": p["below"][k],
+            }
+            for k, w in enumerate(p["worst"])
+            if w is not None
+        ],
         "filter_active_cases": p["filter_active_cases"],
         "filter_active_steps": p["filter_active_steps"],
         "steps": p["steps"],
         "feasible_estimate_cases": p["feasible_estimate_cases"],
-        "cases_per_orders": {k: p["cases_per_orders"][k]
-                             for k in sorted(p["cases_per_orders"], key=int)},
+        "cases_per_orders": {
+            k: p["cases_per_orders"][k] for k in sorted(p["cases_per_orders"], key=int)
+        },
         "max_tracking_error_m": p["max_tracking_error_m"],
         "table_build_s": p["table_build_s"],
         # Per (N, h): controllers built (each builds its tables), mean and max build time (s).
-        "table_builds": {k: {"builds": n, "mean_s": total / n, "max_s": worst}
-                         for k, (n, total, worst) in sorted(p["table_builds"].items())},
+        "table_builds": {
+            k: {"builds": n, "mean_s": total / n, "max_s": worst}
+            for k, (n, total, worst) in sorted(p["table_builds"].items())
+        },
         "run_s": p["run_s"],
         "elapsed_s": elapsed_s,
         "cases_per_s": p["cases"] / elapsed_s if elapsed_s > 0 else None,
         "workers": workers,
         "scheduler": scheduler,
-        "failures": [dict(f, reproduce="rrnn.simulate(rrnn.Scenario.from_dict(json.loads("
-                                       "SCENARIO)))") for f in failures],
+        "failures": [
+            dict(f, reproduce="rrnn.simulate(rrnn.Scenario.from_dict(json.loads(SCENARIO)))")
+            for f in failures
+        ],
     }
 
 
 #: Keys of the summary that depend on the machine, not on the cases (left out when two runs'
 #: summaries are compared).
-TIMING_KEYS = ("table_build_s", "table_builds", "run_s", "elapsed_s", "cases_per_s", "workers",
-               "scheduler")
+TIMING_KEYS = (
+    "table_build_s",
+    "table_builds",
+    "run_s",
+    "elapsed_s",
+    "cases_per_s",
+    "workers",
+    "scheduler",
+)
 
 
-def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None]] = None) -> list:
+def run_local(tasks: list, workers: int, on_batch: Callable[[int], None] | None = None) -> list:
     """Every task's partial summary, on `workers` processes (1: in this process). `on_batch(n)`
     is called with the number of cases each finished task held (for a progress bar).
 
@@ -648,12 +770,16 @@ def run_local(tasks: list, workers: int, on_batch: Optional[Callable[[int], None
         return out
     import concurrent.futures
     import multiprocessing
+
     # spawn: the parent may hold threads (a progress bar), which fork would copy half-way.
     context = multiprocessing.get_context("spawn")
     out = []
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context,
-                                                initializer=_end_with_parent,
-                                                initargs=(os.getpid(),)) as ex:
+    with concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=context,
+        initializer=_end_with_parent,
+        initargs=(os.getpid(),),
+    ) as ex:
         futures = {ex.submit(run_task, t): len(t["indices"]) for t in tasks}
         for f in concurrent.futures.as_completed(futures):
             out.append(f.result())
@@ -672,8 +798,10 @@ def _end_with_parent(parent_pid: int) -> None:
     runs only when the parent can run it; after a SIGKILL a worker would finish its task (and
     the queued ones) first, 10-60 s."""
     import signal
+
     try:
         import ctypes
+
         libc = ctypes.CDLL(None, use_errno=True)
         armed = libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0
     except (OSError, AttributeError):  # not Linux
@@ -689,11 +817,14 @@ def _end_with_parent(parent_pid: int) -> None:
             time.sleep(PARENT_POLL_S)
             if os.getppid() != parent_pid:
                 os._exit(1)
+
     threading.Thread(target=watch, name="rrnn-parent-watch", daemon=True).start()
 
 
-DASK_MISSING = ("rrnn certify --scheduler needs Dask: install the optional extra "
-                "`pip install rrnn[dask]` (dask[distributed])")
+DASK_MISSING = (
+    "rrnn certify --scheduler needs Dask: install the optional extra "
+    "`pip install rrnn[dask]` (dask[distributed])"
+)
 
 
 def _distributed():
@@ -704,7 +835,7 @@ def _distributed():
     return distributed
 
 
-def run_dask(tasks: list, scheduler, on_batch: Optional[Callable[[int], None]] = None) -> list:
+def run_dask(tasks: list, scheduler, on_batch: Callable[[int], None] | None = None) -> list:
     """Every task's partial summary on a Dask distributed cluster: `scheduler` is an address
     ("tcp://host:8786") or a `distributed.Client`. The workers need rrnn installed (same
     version)."""
@@ -712,8 +843,10 @@ def run_dask(tasks: list, scheduler, on_batch: Optional[Callable[[int], None]] =
     on_batch = _callback(on_batch, "on_batch")
     own = not isinstance(scheduler, distributed.Client)
     if own and not isinstance(scheduler, str):
-        raise RrnnError(f"scheduler must be an address such as 'tcp://host:8786' or a "
-                        f"distributed.Client, got {type(scheduler).__name__}")
+        raise RrnnError(
+            f"scheduler must be an address such as 'tcp://host:8786' or a "
+            f"distributed.Client, got {type(scheduler).__name__}"
+        )
     if own:
         client = _connect(distributed, scheduler)
     else:
@@ -742,9 +875,15 @@ def _connect(distributed, address: str):
         raise RrnnError(f"cannot connect to the Dask scheduler {address!r}: {reason}") from None
 
 
-def certify(cases: int, seed: int, workers: Optional[int] = None, scheduler=None,
-            pool: Optional[int] = None, on_batch: Optional[Callable[[int], None]] = None,
-            governor: bool = False) -> dict:
+def certify(
+    cases: int,
+    seed: int,
+    workers: int | None = None,
+    scheduler=None,
+    pool: int | None = None,
+    on_batch: Callable[[int], None] | None = None,
+    governor: bool = False,
+) -> dict:
     """Generate `cases` cases from `seed`, run them (locally on `workers` processes, default the
     CPU count, or on the Dask cluster at `scheduler`) and return the summary."""
     # Every argument is checked before any work (a plan of many cases takes seconds).
@@ -754,11 +893,14 @@ def certify(cases: int, seed: int, workers: Optional[int] = None, scheduler=None
     if scheduler is not None:
         distributed = _distributed()  # the missing extra is reported before any work
         if workers is not None:
-            raise RrnnError("workers and scheduler exclude each other: the Dask cluster's "
-                            "workers run the cases")
+            raise RrnnError(
+                "workers and scheduler exclude each other: the Dask cluster's workers run the cases"
+            )
         if not isinstance(scheduler, (str, distributed.Client)):
-            raise RrnnError(f"scheduler must be an address such as 'tcp://host:8786' or a "
-                            f"distributed.Client, got {type(scheduler).__name__}")
+            raise RrnnError(
+                f"scheduler must be an address such as 'tcp://host:8786' or a "
+                f"distributed.Client, got {type(scheduler).__name__}"
+            )
     else:
         workers = min(os.cpu_count() or 1, MAX_WORKERS) if workers is None else _workers(workers)
     tasks = plan(cases, seed, pool, governor=governor)
@@ -785,6 +927,7 @@ def reproduce(scenario: dict):
     """Re-run a failing case's scenario the way a user would (a fresh controller, through
     rrnn.simulate) and return its Trace."""
     from rrnn.simulate import simulate
+
     return simulate(Scenario.from_dict(scenario))
 
 

@@ -58,8 +58,10 @@ def _name_too_long(target: pathlib.Path, directory: pathlib.Path, what: str):
         limit = 255
     size = len(os.fsencode(target.name))
     if size > limit:
-        return RrnnError(f"cannot write {what} {shown(target)}: its name is {size} bytes long, "
-                         f"above the file system's limit of {limit} bytes (NAME_MAX)")
+        return RrnnError(
+            f"cannot write {what} {shown(target)}: its name is {size} bytes long, "
+            f"above the file system's limit of {limit} bytes (NAME_MAX)"
+        )
     return None
 
 
@@ -82,14 +84,19 @@ def check_target(target, what: str = "file") -> pathlib.Path:
         link = f" (the target of the symbolic link {shown(given)})" if target != given else ""
         directory = target.parent
         if directory.exists() and not directory.is_dir():
-            raise RrnnError(f"cannot write {what} {shown(target)}{link}: {shown(directory)} is "
-                            "not a directory")
+            raise RrnnError(
+                f"cannot write {what} {shown(target)}{link}: {shown(directory)} is not a directory"
+            )
         if not directory.is_dir():
-            raise RrnnError(f"cannot write {what} {shown(target)}{link}: directory "
-                            f"{shown(directory)} does not exist")
+            raise RrnnError(
+                f"cannot write {what} {shown(target)}{link}: directory "
+                f"{shown(directory)} does not exist"
+            )
         if not os.access(directory, os.W_OK | os.X_OK):
-            raise RrnnError(f"cannot write {what} {shown(target)}{link}: directory "
-                            f"{shown(directory)} is not writable")
+            raise RrnnError(
+                f"cannot write {what} {shown(target)}{link}: directory "
+                f"{shown(directory)} is not writable"
+            )
         too_long = _name_too_long(target, directory, what)
         if too_long is not None:
             raise too_long
@@ -98,8 +105,10 @@ def check_target(target, what: str = "file") -> pathlib.Path:
             raise RrnnError(f"cannot write {what} {shown(target)}{link}: it is a directory")
         if os.path.lexists(target) and not target.is_file():
             # Renaming into place would replace a device such as /dev/null or a pipe with a file.
-            raise RrnnError(f"cannot write {what} {shown(target)}{link}: it exists and is not a "
-                            "regular file (a device, pipe or socket); give a file name")
+            raise RrnnError(
+                f"cannot write {what} {shown(target)}{link}: it exists and is not a "
+                "regular file (a device, pipe or socket); give a file name"
+            )
     except OSError as exc:  # e.g. a directory component longer than NAME_MAX, a symlink loop
         raise RrnnError(f"cannot write {what} {shown(given)}: {exc.strerror or exc}") from None
     return target
@@ -132,8 +141,9 @@ def check_directory(directory, what: str = "output") -> pathlib.Path:
     directory = pathlib.Path(directory)
     try:
         if not directory.is_dir():
-            raise RrnnError(f"{what} directory {shown(directory)} does not exist or is not a "
-                            "directory")
+            raise RrnnError(
+                f"{what} directory {shown(directory)} does not exist or is not a directory"
+            )
         if not os.access(directory, os.W_OK | os.X_OK):
             raise RrnnError(f"{what} directory {shown(directory)} is not writable")
         _probe(directory, f"{what} directory {shown(directory)} is not writable")
@@ -169,9 +179,11 @@ def remove_stale_temps(directory) -> list:
         if not TEMP_NAME.fullmatch(entry.name):
             continue
         try:
-            if (entry.is_file(follow_symlinks=False)
-                    and now - entry.stat(follow_symlinks=False).st_mtime > STALE_TEMP_AGE_S
-                    and not _locked_by_a_live_writer(entry.path)):
+            if (
+                entry.is_file(follow_symlinks=False)
+                and now - entry.stat(follow_symlinks=False).st_mtime > STALE_TEMP_AGE_S
+                and not _locked_by_a_live_writer(entry.path)
+            ):
                 os.unlink(entry.path)
                 removed.append(entry.name)
         except OSError:
@@ -201,7 +213,7 @@ class _Transaction:
 
     def __init__(self):
         self.staged = {}  # target -> (temporary path, locked fd)
-        self.names = []   # every temporary name this transaction created or may have created
+        self.names = []  # every temporary name this transaction created or may have created
 
     def stage(self, target: pathlib.Path, tmp: pathlib.Path, fd: int) -> None:
         previous = self.staged.pop(target, None)
@@ -340,8 +352,16 @@ def atomic_output(target, what: str = "file"):
             os.replace(tmp, target)
     except OSError as exc:
         _cleanup(names, fd)
-        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM,
-                         errno.EIO, errno.ENAMETOOLONG, errno.EFBIG):
+        if exc.errno in (
+            errno.ENOSPC,
+            errno.EDQUOT,
+            errno.EROFS,
+            errno.EACCES,
+            errno.EPERM,
+            errno.EIO,
+            errno.ENAMETOOLONG,
+            errno.EFBIG,
+        ):
             raise RrnnError(f"cannot write {what} {shown(target)}: {exc.strerror}") from None
         raise
     except BaseException:
@@ -387,11 +407,15 @@ def _check_stat(info: os.stat_result, where: str, what: str, max_bytes: int, err
     if stat.S_ISDIR(info.st_mode):
         raise error(f"{where}: {what} is a directory")
     if not stat.S_ISREG(info.st_mode):
-        raise error(f"{where}: {what} is not a regular file (a device, pipe or socket, whose "
-                    "size is unknown and may be endless); give a file")
+        raise error(
+            f"{where}: {what} is not a regular file (a device, pipe or socket, whose "
+            "size is unknown and may be endless); give a file"
+        )
     if info.st_size > max_bytes:
-        raise error(f"{where}: {what} is {_size_text(info.st_size)} ({info.st_size} bytes), "
-                    f"above the limit of {_size_text(max_bytes)} ({max_bytes} bytes) for a {what}")
+        raise error(
+            f"{where}: {what} is {_size_text(info.st_size)} ({info.st_size} bytes), "
+            f"above the limit of {_size_text(max_bytes)} ({max_bytes} bytes) for a {what}"
+        )
 
 
 def check_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> None:
@@ -431,8 +455,10 @@ def read_input(path, what: str, max_bytes: int, error=RrnnError, where=None) -> 
             chunks.append(chunk)
             total += len(chunk)
         if total > max_bytes:
-            raise error(f"{where}: {what} grew above the limit of {_size_text(max_bytes)} "
-                        f"({max_bytes} bytes) while it was read")
+            raise error(
+                f"{where}: {what} grew above the limit of {_size_text(max_bytes)} "
+                f"({max_bytes} bytes) while it was read"
+            )
         return b"".join(chunks)
     except OSError as exc:
         raise error(f"{where}: cannot read {what}: {exc.strerror or exc}") from None

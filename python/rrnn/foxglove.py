@@ -53,7 +53,6 @@ import functools
 import json
 import math
 from dataclasses import dataclass
-from typing import Optional
 
 import numpy as np
 
@@ -61,8 +60,7 @@ from rrnn import _core
 from rrnn.jsonutil import json_safe as _json_safe
 
 #: Field name of derivative order k in /joint_state and (with _lower / _upper) in /bounds.
-ORDER_FIELDS = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "d6", "d7",
-                "d8")
+ORDER_FIELDS = ("position", "velocity", "acceleration", "jerk", "snap", "crackle", "d6", "d7", "d8")
 #: /tf is written at most this often (Hz): film rate, at which the iiwa's tool point moves at
 #: most ~2 mm between frames on the paper's paths; 50 Hz cost 0.26 MB more of the 40 s square's
 #: log (10.24 against 9.98 MB) and 100 Hz 1 MB more.
@@ -74,8 +72,12 @@ BOUNDS_PERIOD_S = 1.0
 #: with 1000 points is smooth, and a growing path stays small.
 MAX_PATH_POINTS = 1000
 
-JOINT_STATE, TOOL_POINT, BOUNDS, METRICS = ("rrnn.JointState", "rrnn.ToolPoint", "rrnn.Bounds",
-                                            "rrnn.Metrics")
+JOINT_STATE, TOOL_POINT, BOUNDS, METRICS = (
+    "rrnn.JointState",
+    "rrnn.ToolPoint",
+    "rrnn.Bounds",
+    "rrnn.Metrics",
+)
 
 _NS = 1_000_000_000
 
@@ -152,8 +154,10 @@ def to_float32(values) -> np.ndarray:
     big = (magnitude >= _FLOAT32_OVERFLOW) & np.isfinite(x)
     if big.any():
         where = np.unravel_index(np.flatnonzero(big)[0], x.shape)
-        raise ValueError(f"value {float(x[where])!r} at index {tuple(int(i) for i in where)} is "
-                         f"beyond float32's range (|value| <= {_FLOAT32_MAX:.6g})")
+        raise ValueError(
+            f"value {float(x[where])!r} at index {tuple(int(i) for i in where)} is "
+            f"beyond float32's range (|value| <= {_FLOAT32_MAX:.6g})"
+        )
     # Toward zero is truncation: with the 29 significand bits float32 lacks cleared, a normal
     # float32 magnitude is exact in float32 and converts without rounding (one pass, no
     # fix-up of the half that rounding to nearest moves away from zero). NaN keeps its bits.
@@ -174,7 +178,7 @@ def to_float32(values) -> np.ndarray:
 PROTO_FILE = "rrnn/rrnn.proto"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def file_descriptor(precision: str = "float64"):
     """The FileDescriptorProto (google.protobuf.descriptor_pb2) of every rrnn.* message, their
     reals typed as `precision` gives (see PRECISIONS and rrnn/proto/rrnn.proto). proto3, so the
@@ -190,26 +194,49 @@ def file_descriptor(precision: str = "float64"):
         m = file.message_type.add(name=name)
         for field, number, type_, *repeated in fields:
             # json_name = name: Foxglove shows the snake_case name.
-            f = m.field.add(name=field, number=number, json_name=field, type=type_,
-                            label=F.LABEL_REPEATED if repeated else F.LABEL_OPTIONAL)
+            f = m.field.add(
+                name=field,
+                number=number,
+                json_name=field,
+                type=type_,
+                label=F.LABEL_REPEATED if repeated else F.LABEL_OPTIONAL,
+            )
             if type_ == F.TYPE_MESSAGE:
                 f.type_name = ".rrnn.Vector3"
 
     message("Vector3", [(a, i + 1, types["point"]) for i, a in enumerate("xyz")])
-    message("JointState", [("t", 1, F.TYPE_DOUBLE)] + [
-        (name, k + 2, types["position" if k == 0 else "derivatives"], "repeated")
-        for k, name in enumerate(ORDER_FIELDS)])
-    message("ToolPoint", [("t", 1, F.TYPE_DOUBLE), ("actual", 2, F.TYPE_MESSAGE),
-                          ("desired", 3, F.TYPE_MESSAGE), ("error_norm", 5, types["error"])])
-    message("Bounds", [("joint_names", 1, F.TYPE_STRING, "repeated")] + [
-        (name, i + 2, F.TYPE_DOUBLE, "repeated")
-        for i, name in enumerate(_bounds_fields(len(ORDER_FIELDS) - 1))])
-    message("Metrics", [("metrics_json", 1, F.TYPE_STRING),
-                        ("gains", 2, F.TYPE_DOUBLE, "repeated")])
+    message(
+        "JointState",
+        [("t", 1, F.TYPE_DOUBLE)]
+        + [
+            (name, k + 2, types["position" if k == 0 else "derivatives"], "repeated")
+            for k, name in enumerate(ORDER_FIELDS)
+        ],
+    )
+    message(
+        "ToolPoint",
+        [
+            ("t", 1, F.TYPE_DOUBLE),
+            ("actual", 2, F.TYPE_MESSAGE),
+            ("desired", 3, F.TYPE_MESSAGE),
+            ("error_norm", 5, types["error"]),
+        ],
+    )
+    message(
+        "Bounds",
+        [("joint_names", 1, F.TYPE_STRING, "repeated")]
+        + [
+            (name, i + 2, F.TYPE_DOUBLE, "repeated")
+            for i, name in enumerate(_bounds_fields(len(ORDER_FIELDS) - 1))
+        ],
+    )
+    message(
+        "Metrics", [("metrics_json", 1, F.TYPE_STRING), ("gains", 2, F.TYPE_DOUBLE, "repeated")]
+    )
     return file
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def descriptor_set(precision: str = "float64") -> bytes:
     """The FileDescriptorSet of every rrnn.* schema (schema encoding "protobuf") at
     `precision`, serialized: what a log stores as each rrnn.* channel's schema."""
@@ -218,7 +245,7 @@ def descriptor_set(precision: str = "float64") -> bytes:
     return pb.FileDescriptorSet(file=[file_descriptor(precision)]).SerializeToString()
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_class(name: str, precision: str = "float64"):
     """The protobuf runtime's message class of rrnn.* message `name` (e.g. "rrnn.Bounds")."""
     from google.protobuf import descriptor_pool, message_factory
@@ -261,9 +288,9 @@ class Layout:
 
     def __init__(self, items: list, real: str = "<f8"):
         self.real = real
-        self.columns: list = []      # (column name, numpy dtype)
-        self.constants: dict = {}    # column name -> its bytes
-        self.values: list = []       # value column names, in order
+        self.columns: list = []  # (column name, numpy dtype)
+        self.constants: dict = {}  # column name -> its bytes
+        self.values: list = []  # value column names, in order
         self._add(items, "")
         self.dtype = np.dtype(self.columns)  # packed: no alignment padding
         self.size = self.dtype.itemsize
@@ -309,27 +336,31 @@ class Layout:
                 try:
                     data = to_float32(data)
                 except ValueError as exc:
-                    raise Float32RangeError(f"field {column!r} (index: message, value): {exc}; "
-                                            "precision 'float64' stores it") from None
+                    raise Float32RangeError(
+                        f"field {column!r} (index: message, value): {exc}; "
+                        "precision 'float64' stores it"
+                    ) from None
             table[column] = data
         buffer = table.tobytes()
         size = self.size
-        return [buffer[i:i + size] for i in range(0, count * size, size)]
+        return [buffer[i : i + size] for i in range(0, count * size, size)]
 
     def decode(self, payloads: list[bytes]) -> np.ndarray:
         """The structured array of `payloads`; raises ValueError naming the first message that
         does not have this layout."""
-        self.check_sizes(np.fromiter((len(p) for p in payloads), dtype=np.int64,
-                                     count=len(payloads)))
-        return self.decode_rows(np.frombuffer(b"".join(payloads), np.uint8).reshape(-1,
-                                                                                    self.size))
+        self.check_sizes(
+            np.fromiter((len(p) for p in payloads), dtype=np.int64, count=len(payloads))
+        )
+        return self.decode_rows(np.frombuffer(b"".join(payloads), np.uint8).reshape(-1, self.size))
 
     def check_sizes(self, sizes: np.ndarray) -> None:
         """Raise ValueError naming the first message whose size (bytes) is not this layout's."""
         wrong = np.flatnonzero(np.asarray(sizes) != self.size)
         if wrong.size:
-            raise ValueError(f"message {wrong[0]} has {sizes[wrong[0]]} bytes, not the "
-                             f"{self.size} of this layout")
+            raise ValueError(
+                f"message {wrong[0]} has {sizes[wrong[0]]} bytes, not the "
+                f"{self.size} of this layout"
+            )
 
     def decode_rows(self, rows: np.ndarray) -> np.ndarray:
         """The structured array of messages given as a (messages, size) uint8 array; raises
@@ -338,8 +369,10 @@ class Layout:
         for column, data in self.constants.items():
             bad = np.flatnonzero((table[column] != data).any(axis=1))
             if bad.size:
-                raise ValueError(f"message {bad[0]} has other field keys than this layout "
-                                 f"(at field {column[:-1]!r})")
+                raise ValueError(
+                    f"message {bad[0]} has other field keys than this layout "
+                    f"(at field {column[:-1]!r})"
+                )
         return table
 
 
@@ -349,27 +382,44 @@ _VECTOR3 = [("x", 1, None), ("y", 2, None), ("z", 3, None)]
 def joint_state_layout(top: int, n_joints: int, precision: str = "float64") -> Layout:
     """rrnn.JointState with orders 0..top of n_joints joints."""
     types = PRECISIONS[precision]
-    return Layout([("t", 1, None, "<f8")]
-                  + [(ORDER_FIELDS[k], k + 2, n_joints,
-                      types["position" if k == 0 else "derivatives"]) for k in range(top + 1)])
+    return Layout(
+        [("t", 1, None, "<f8")]
+        + [
+            (ORDER_FIELDS[k], k + 2, n_joints, types["position" if k == 0 else "derivatives"])
+            for k in range(top + 1)
+        ]
+    )
 
 
 def tool_layout(precision: str = "float64") -> Layout:
     types = PRECISIONS[precision]
-    return Layout([("t", 1, None, "<f8"), ("actual", 2, _VECTOR3), ("desired", 3, _VECTOR3),
-                   ("error_norm", 5, None, types["error"])], types["point"])
+    return Layout(
+        [
+            ("t", 1, None, "<f8"),
+            ("actual", 2, _VECTOR3),
+            ("desired", 3, _VECTOR3),
+            ("error_norm", 5, None, types["error"]),
+        ],
+        types["point"],
+    )
 
 
-def encode_joint_states(t: np.ndarray, derivatives: np.ndarray,
-                        precision: str = "float64") -> list[bytes]:
+def encode_joint_states(
+    t: np.ndarray, derivatives: np.ndarray, precision: str = "float64"
+) -> list[bytes]:
     """t (T,) s, derivatives (K + 1, T, n) rad/s^k → T rrnn.JointState messages."""
     layout = joint_state_layout(derivatives.shape[0] - 1, derivatives.shape[2], precision)
     values = {"t": t, **{ORDER_FIELDS[k]: derivatives[k] for k in range(derivatives.shape[0])}}
     return layout.encode(len(t), values)
 
 
-def encode_tool_points(t: np.ndarray, ee: np.ndarray, ee_desired: np.ndarray,
-                       error: np.ndarray, precision: str = "float64") -> list[bytes]:
+def encode_tool_points(
+    t: np.ndarray,
+    ee: np.ndarray,
+    ee_desired: np.ndarray,
+    error: np.ndarray,
+    precision: str = "float64",
+) -> list[bytes]:
     """t (T,) s, ee, ee_desired (T, 3) m, error (T,) m → T rrnn.ToolPoint messages."""
     values = {"t": t, "error_norm": error}
     for name, points in (("actual", ee), ("desired", ee_desired)):
@@ -407,8 +457,9 @@ def decode_bounds(data: bytes, top: int, n_joints: int):
             name = f"{ORDER_FIELDS[k]}_{side}"
             row = getattr(message, name)
             if len(row) != n_joints:
-                raise ValueError(f"field {name!r} is missing or has {len(row)} values, not "
-                                 f"{n_joints}")
+                raise ValueError(
+                    f"field {name!r} is missing or has {len(row)} values, not {n_joints}"
+                )
             out[k] = row
     return list(message.joint_names), lower, upper
 
@@ -447,7 +498,7 @@ def robot_of(trace):
     return robot if robot is not None else trace.scenario.robot
 
 
-def sample_stride(trace, rate_hz: Optional[float]) -> int:
+def sample_stride(trace, rate_hz: float | None) -> int:
     """Every stride-th sample of the trace is logged; rate_hz None = every sample. See
     check_log_rate for the rates accepted."""
     if rate_hz is None:
@@ -473,50 +524,62 @@ def check_log_rate(rate_hz, sample_period_s: float, span_s: float) -> int:
     say: it is refused, with the nearest rates that are exact. A run of one sample (span 0) logs
     that sample at any rate. Usable before a run: sample_period_s = record_every · dt,
     span_s = the duration."""
-    if isinstance(rate_hz, bool) or not (isinstance(rate_hz, (int, float))
-                                         and math.isfinite(rate_hz) and rate_hz > 0):
+    if isinstance(rate_hz, bool) or not (
+        isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0
+    ):
         raise _core.RrnnError(f"rate_hz (Hz) must be a finite number > 0, got {rate_hz!r}")
     if not (span_s > 0):
         return 1
     if not (math.isfinite(sample_period_s) and sample_period_s > 0):
-        raise _core.RrnnError(f"cannot log at rate_hz (--log-rate) {rate_hz:.6g} Hz: the "
-                              f"trace's sample spacing is {sample_period_s!r} s, not > 0")
+        raise _core.RrnnError(
+            f"cannot log at rate_hz (--log-rate) {rate_hz:.6g} Hz: the "
+            f"trace's sample spacing is {sample_period_s!r} s, not > 0"
+        )
     sample_rate = 1.0 / sample_period_s
     most = max(1, math.floor(span_s / sample_period_s * (1.0 + _RATE_RTOL)))  # largest k
     name = f"rate_hz (--log-rate) {rate_hz:.6g} Hz"
-    valid = (f"the valid rates are {sample_rate:.6g} Hz / k for a whole k from 1 to {most} "
-             f"({sample_rate:.6g} down to {sample_rate / most:.6g} Hz), or none to log every "
-             "sample")
+    valid = (
+        f"the valid rates are {sample_rate:.6g} Hz / k for a whole k from 1 to {most} "
+        f"({sample_rate:.6g} down to {sample_rate / most:.6g} Hz), or none to log every "
+        "sample"
+    )
     ratio = sample_rate / rate_hz  # inf for a rate below ~1e-308 Hz: refused as too low
     if ratio < 1.0 - _RATE_RTOL:
-        raise _core.RrnnError(f"{name} is above the run's sample rate of {sample_rate:.6g} Hz: "
-                              f"{valid}")
+        raise _core.RrnnError(
+            f"{name} is above the run's sample rate of {sample_rate:.6g} Hz: {valid}"
+        )
     if ratio > most * (1.0 + _RATE_RTOL):
-        raise _core.RrnnError(f"{name} is below one logged interval in the {span_s:.6g} s "
-                              f"run: {valid}")
+        raise _core.RrnnError(
+            f"{name} is below one logged interval in the {span_s:.6g} s run: {valid}"
+        )
     stride = max(1, round(ratio))
     if abs(ratio - stride) > _RATE_RTOL * ratio:
-        nearest = [f"{sample_rate / k:.6g} Hz (k = {k})"
-                   for k in (math.floor(ratio), math.ceil(ratio)) if 1 <= k <= most]
-        raise _core.RrnnError(f"{name} is not {sample_rate:.6g} Hz divided by a whole number k "
-                              f"({sample_rate:.6g} / {rate_hz:.6g} = {ratio:.6g}): the nearest "
-                              f"valid rates are {' and '.join(nearest)}")
+        nearest = [
+            f"{sample_rate / k:.6g} Hz (k = {k})"
+            for k in (math.floor(ratio), math.ceil(ratio))
+            if 1 <= k <= most
+        ]
+        raise _core.RrnnError(
+            f"{name} is not {sample_rate:.6g} Hz divided by a whole number k "
+            f"({sample_rate:.6g} / {rate_hz:.6g} = {ratio:.6g}): the nearest "
+            f"valid rates are {' and '.join(nearest)}"
+        )
     return stride
 
 
 def sample_period(trace) -> float:
     """Spacing (s) of the trace's samples: the median of the differences of the times."""
     t = trace.t
-    return float(np.median(np.diff(np.asarray(t, dtype=float)))) if len(t) > 1 else \
-        float(trace.dt)
+    return float(np.median(np.diff(np.asarray(t, dtype=float)))) if len(t) > 1 else float(trace.dt)
 
 
 def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
     """Every message of the run, channel by channel, logging every stride-th sample; the
     /joint_state and /tool values in `precision` (see PRECISIONS)."""
     if precision not in PRECISIONS:
-        raise _core.RrnnError(f"precision must be one of {', '.join(PRECISIONS)}, got "
-                              f"{precision!r}")
+        raise _core.RrnnError(
+            f"precision must be one of {', '.join(PRECISIONS)}, got {precision!r}"
+        )
     from foxglove import messages as fm
 
     robot = robot_of(trace)
@@ -536,56 +599,112 @@ def streams(trace, stride: int = 1, precision: str = "float64") -> list[Stream]:
     def add(topic, schema, times, payloads, latched=False):
         out.append(Stream(topic, schema, np.asarray(times, dtype=np.int64), payloads, latched))
 
-    add("/joint_state", rrnn_schema(JOINT_STATE, precision), ns[logged],
-        encode_joint_states(t[logged], trace.derivatives[:, logged], precision))
-    add("/tool", rrnn_schema(TOOL_POINT, precision), ns[logged],
-        encode_tool_points(t[logged], trace.ee[logged], trace.ee_desired[logged],
-                           trace.error[logged], precision))
-    bounds = encode_bounds(robot.joint_names, np.asarray(trace.lower, dtype=float),
-                           np.asarray(trace.upper, dtype=float))
+    add(
+        "/joint_state",
+        rrnn_schema(JOINT_STATE, precision),
+        ns[logged],
+        encode_joint_states(t[logged], trace.derivatives[:, logged], precision),
+    )
+    add(
+        "/tool",
+        rrnn_schema(TOOL_POINT, precision),
+        ns[logged],
+        encode_tool_points(
+            t[logged], trace.ee[logged], trace.ee_desired[logged], trace.error[logged], precision
+        ),
+    )
+    bounds = encode_bounds(
+        robot.joint_names,
+        np.asarray(trace.lower, dtype=float),
+        np.asarray(trace.upper, dtype=float),
+    )
     bound_times = _periodic(ns[logged], BOUNDS_PERIOD_S)
-    add("/bounds", rrnn_schema(BOUNDS, precision), bound_times, [bounds] * len(bound_times),
-        latched=True)
+    add(
+        "/bounds",
+        rrnn_schema(BOUNDS, precision),
+        bound_times,
+        [bounds] * len(bound_times),
+        latched=True,
+    )
 
     tf_idx = logged[::tf_every]
-    add("/tf", foxglove_schema("FrameTransforms"), ns[tf_idx],
-        frame_transforms(robot, ns[tf_idx], trace.q[tf_idx]))
+    add(
+        "/tf",
+        foxglove_schema("FrameTransforms"),
+        ns[tf_idx],
+        frame_transforms(robot, ns[tf_idx], trace.q[tf_idx]),
+    )
 
     path_idx = _subsample(logged, MAX_PATH_POINTS)
     desired_xyz = trace.ee_desired[path_idx].tolist()
     actual_xyz = trace.ee[path_idx].tolist()
     identity = fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
-    add("/path/desired", foxglove_schema("PosesInFrame"), [t0_ns], [fm.PosesInFrame(
-        timestamp=_stamp(fm, t0_ns), frame_id=base,
-        poses=[fm.Pose(position=fm.Vector3(x=x, y=y, z=z), orientation=identity)
-               for x, y, z in desired_xyz]).encode()], latched=True)
+    add(
+        "/path/desired",
+        foxglove_schema("PosesInFrame"),
+        [t0_ns],
+        [
+            fm.PosesInFrame(
+                timestamp=_stamp(fm, t0_ns),
+                frame_id=base,
+                poses=[
+                    fm.Pose(position=fm.Vector3(x=x, y=y, z=z), orientation=identity)
+                    for x, y, z in desired_xyz
+                ],
+            ).encode()
+        ],
+        latched=True,
+    )
 
     # Positions as in /tool; the orientation of the tip shows how the redundancy is used.
     tips = np.asarray(robot.forward_kinematics(trace.q[path_idx])).reshape(-1, 4, 4)
     quats = quaternions(tips[:, :3, :3])
-    actual = [fm.Pose(position=fm.Vector3(x=x, y=y, z=z),
-                      orientation=fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]))
-              for (x, y, z), q in zip(actual_xyz, quats.tolist())]
+    actual = [
+        fm.Pose(
+            position=fm.Vector3(x=x, y=y, z=z),
+            orientation=fm.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+        )
+        for (x, y, z), q in zip(actual_xyz, quats.tolist())
+    ]
     path_times = [int(x) for x in _periodic(ns[logged], PATH_PERIOD_S)[1:-1]] + [end_ns]
     path_payloads = []
     for when in path_times:
         done = int(np.searchsorted(ns[path_idx], when, side="right"))
-        path_payloads.append(fm.PosesInFrame(timestamp=_stamp(fm, when), frame_id=base,
-                                             poses=actual[:done]).encode())
+        path_payloads.append(
+            fm.PosesInFrame(timestamp=_stamp(fm, when), frame_id=base, poses=actual[:done]).encode()
+        )
     add("/path/actual", foxglove_schema("PosesInFrame"), path_times, path_payloads)
 
-    scene_start = fm.SceneUpdate(entities=[
-        _line_entity(fm, t0_ns, base, "desired_path", _points(fm, desired_xyz),
-                     (0.2, 0.6, 1.0, 1.0)),
-        *arm_entities(fm, robot, t0_ns, trace.q[logged[0]])]).encode()
-    scene_end = fm.SceneUpdate(entities=[_line_entity(
-        fm, end_ns, base, "actual_path", _points(fm, actual_xyz), (1.0, 0.45, 0.1, 1.0))]).encode()
-    add("/scene", foxglove_schema("SceneUpdate"), [t0_ns, end_ns], [scene_start, scene_end],
-        latched=True)
+    scene_start = fm.SceneUpdate(
+        entities=[
+            _line_entity(
+                fm, t0_ns, base, "desired_path", _points(fm, desired_xyz), (0.2, 0.6, 1.0, 1.0)
+            ),
+            *arm_entities(fm, robot, t0_ns, trace.q[logged[0]]),
+        ]
+    ).encode()
+    scene_end = fm.SceneUpdate(
+        entities=[
+            _line_entity(
+                fm, end_ns, base, "actual_path", _points(fm, actual_xyz), (1.0, 0.45, 0.1, 1.0)
+            )
+        ]
+    ).encode()
+    add(
+        "/scene",
+        foxglove_schema("SceneUpdate"),
+        [t0_ns, end_ns],
+        [scene_start, scene_end],
+        latched=True,
+    )
 
-    add("/metrics", rrnn_schema(METRICS, precision), [end_ns],
+    add(
+        "/metrics",
+        rrnn_schema(METRICS, precision),
+        [end_ns],
         [encode_metrics(trace.metrics, trace.gains)],
-        latched=True)
+        latched=True,
+    )
     return out
 
 
@@ -643,21 +762,31 @@ def quaternions(R: np.ndarray) -> np.ndarray:
     number."""
     R = np.asarray(R, dtype=float)
     m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
-    squares = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
-                        1 - m00 - m11 + m22], axis=-1)  # 4w², 4x², 4y², 4z²
+    squares = np.stack(
+        [1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22],
+        axis=-1,
+    )  # 4w², 4x², 4y², 4z²
     pivot = np.argmax(squares, axis=-1)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(squares, pivot[..., None], -1)[..., 0],
-                                 1e-300))
-    d21, d02, d10 = R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], \
-        R[..., 1, 0] - R[..., 0, 1]
-    s01, s02, s12 = R[..., 0, 1] + R[..., 1, 0], R[..., 0, 2] + R[..., 2, 0], \
-        R[..., 1, 2] + R[..., 2, 1]
-    candidates = np.stack([
-        np.stack([d21 / s, d02 / s, d10 / s, 0.25 * s], -1),   # pivot w
-        np.stack([0.25 * s, s01 / s, s02 / s, d21 / s], -1),   # pivot x
-        np.stack([s01 / s, 0.25 * s, s12 / s, d02 / s], -1),   # pivot y
-        np.stack([s02 / s, s12 / s, 0.25 * s, d10 / s], -1),   # pivot z
-    ], axis=-2)
+    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(squares, pivot[..., None], -1)[..., 0], 1e-300))
+    d21, d02, d10 = (
+        R[..., 2, 1] - R[..., 1, 2],
+        R[..., 0, 2] - R[..., 2, 0],
+        R[..., 1, 0] - R[..., 0, 1],
+    )
+    s01, s02, s12 = (
+        R[..., 0, 1] + R[..., 1, 0],
+        R[..., 0, 2] + R[..., 2, 0],
+        R[..., 1, 2] + R[..., 2, 1],
+    )
+    candidates = np.stack(
+        [
+            np.stack([d21 / s, d02 / s, d10 / s, 0.25 * s], -1),  # pivot w
+            np.stack([0.25 * s, s01 / s, s02 / s, d21 / s], -1),  # pivot x
+            np.stack([s01 / s, 0.25 * s, s12 / s, d02 / s], -1),  # pivot y
+            np.stack([s02 / s, s12 / s, 0.25 * s, d10 / s], -1),  # pivot z
+        ],
+        axis=-2,
+    )
     q = np.take_along_axis(candidates, pivot[..., None, None], -2)[..., 0, :]
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
@@ -669,19 +798,28 @@ def frame_transforms(robot, times_ns: np.ndarray, q: np.ndarray) -> list[bytes]:
     from foxglove import messages as fm
 
     names = robot.link_names
-    poses = link_poses_batch(robot, q)                       # (m, L, 4, 4)
-    rel = relative(poses[:, :-1], poses[:, 1:])              # (m, L - 1, 4, 4)
-    quats = quaternions(rel[..., :3, :3]).tolist()           # (m, L - 1, 4)
-    trans = rel[..., :3, 3].tolist()                         # (m, L - 1, 3)
+    poses = link_poses_batch(robot, q)  # (m, L, 4, 4)
+    rel = relative(poses[:, :-1], poses[:, 1:])  # (m, L - 1, 4, 4)
+    quats = quaternions(rel[..., :3, :3]).tolist()  # (m, L - 1, 4)
+    trans = rel[..., :3, 3].tolist()  # (m, L - 1, 3)
     pairs = list(zip(names[:-1], names[1:]))
     out = []
     for when, translations, rotations in zip(times_ns.tolist(), trans, quats):
         stamp = _stamp(fm, when)
-        out.append(fm.FrameTransforms(transforms=[
-            fm.FrameTransform(timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
-                              translation=fm.Vector3(x=t[0], y=t[1], z=t[2]),
-                              rotation=fm.Quaternion(x=r[0], y=r[1], z=r[2], w=r[3]))
-            for (parent, child), t, r in zip(pairs, translations, rotations)]).encode())
+        out.append(
+            fm.FrameTransforms(
+                transforms=[
+                    fm.FrameTransform(
+                        timestamp=stamp,
+                        parent_frame_id=parent,
+                        child_frame_id=child,
+                        translation=fm.Vector3(x=t[0], y=t[1], z=t[2]),
+                        rotation=fm.Quaternion(x=r[0], y=r[1], z=r[2], w=r[3]),
+                    )
+                    for (parent, child), t, r in zip(pairs, translations, rotations)
+                ]
+            ).encode()
+        )
     return out
 
 
@@ -697,25 +835,54 @@ def arm_entities(fm, robot, when_ns: int, q: np.ndarray) -> list:
         if np.linalg.norm(offset) < 1e-9:
             continue
         points = _points(fm, [[0.0, 0.0, 0.0], offset.tolist()])
-        entities.append(_line_entity(fm, when_ns, name, f"arm/{name}", points,
-                                     (0.8, 0.8, 0.8, 1.0), thickness=0.02,
-                                     scale_invariant=False, frame_locked=True))
+        entities.append(
+            _line_entity(
+                fm,
+                when_ns,
+                name,
+                f"arm/{name}",
+                points,
+                (0.8, 0.8, 0.8, 1.0),
+                thickness=0.02,
+                scale_invariant=False,
+                frame_locked=True,
+            )
+        )
     return entities
 
 
-def _line_entity(fm, when_ns: int, frame: str, entity_id: str, points: list, rgba: tuple, *,
-                 thickness: float = 3.0,
-                 scale_invariant: bool = True, frame_locked: bool = False):
+def _line_entity(
+    fm,
+    when_ns: int,
+    frame: str,
+    entity_id: str,
+    points: list,
+    rgba: tuple,
+    *,
+    thickness: float = 3.0,
+    scale_invariant: bool = True,
+    frame_locked: bool = False,
+):
     # thickness is in px when scale_invariant, else in m.
     line = fm.LinePrimitive(
         type=fm.LinePrimitiveLineType.LineStrip,
-        pose=fm.Pose(position=fm.Vector3(x=0.0, y=0.0, z=0.0),
-                     orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)),
-        thickness=thickness, scale_invariant=scale_invariant, points=points,
-        color=fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]))
-    return fm.SceneEntity(timestamp=_stamp(fm, when_ns), frame_id=frame,
-                          id=entity_id, lifetime=fm.Duration(0, 0),
-                          frame_locked=frame_locked, lines=[line])
+        pose=fm.Pose(
+            position=fm.Vector3(x=0.0, y=0.0, z=0.0),
+            orientation=fm.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+        thickness=thickness,
+        scale_invariant=scale_invariant,
+        points=points,
+        color=fm.Color(r=rgba[0], g=rgba[1], b=rgba[2], a=rgba[3]),
+    )
+    return fm.SceneEntity(
+        timestamp=_stamp(fm, when_ns),
+        frame_id=frame,
+        id=entity_id,
+        lifetime=fm.Duration(0, 0),
+        frame_locked=frame_locked,
+        lines=[line],
+    )
 
 
 def open_channels(all_streams: list[Stream], context) -> list:
@@ -723,10 +890,17 @@ def open_channels(all_streams: list[Stream], context) -> list:
     of that context, one MCAP file or one server, see them)."""
     import foxglove
 
-    return [foxglove.Channel(s.topic, message_encoding=s.schema.encoding, context=context,
-                             schema=foxglove.Schema(name=s.schema.name, encoding=s.schema.encoding,
-                                                    data=s.schema.data))
-            for s in all_streams]
+    return [
+        foxglove.Channel(
+            s.topic,
+            message_encoding=s.schema.encoding,
+            context=context,
+            schema=foxglove.Schema(
+                name=s.schema.name, encoding=s.schema.encoding, data=s.schema.data
+            ),
+        )
+        for s in all_streams
+    ]
 
 
 def merged_order(all_streams: list[Stream]):
@@ -737,4 +911,3 @@ def merged_order(all_streams: list[Stream]):
     index = np.concatenate([np.arange(len(s.times_ns)) for s in all_streams])
     order = np.argsort(times, kind="stable")
     return which[order], index[order], times[order]
-

@@ -11,7 +11,7 @@ import math
 import queue
 import threading
 import time
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from rrnn import _core
 from rrnn import foxglove as fg
@@ -27,11 +27,20 @@ class LiveError(_core.RrnnError):
     """The live view cannot start (bad argument, port in use)."""
 
 
-def serve(trace, *, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1",
-          rate_hz: Optional[float] = None, wait_for_client: bool = False,
-          linger_s: Optional[float] = 0.0, on_start: Optional[Callable[[int], None]] = None,
-          progress: Optional[Callable[[float], None]] = None,
-          stop: Optional[threading.Event] = None, name: str = "rrnn") -> int:
+def serve(
+    trace,
+    *,
+    speed: float = 1.0,
+    port: int = 8765,
+    host: str = "127.0.0.1",
+    rate_hz: float | None = None,
+    wait_for_client: bool = False,
+    linger_s: float | None = 0.0,
+    on_start: Callable[[int], None] | None = None,
+    progress: Callable[[float], None] | None = None,
+    stop: threading.Event | None = None,
+    name: str = "rrnn",
+) -> int:
     """Serve `trace` to Foxglove over the foxglove-sdk WebSocket server; return the number of
     messages sent.
 
@@ -51,10 +60,12 @@ def serve(trace, *, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1
     import foxglove
     from foxglove.websocket import Capability
 
-    if isinstance(speed, bool) or not (isinstance(speed, (int, float)) and math.isfinite(speed)
-                                       and speed > 0):
-        raise LiveError(f"speed (simulated s per wall s) must be a finite number > 0, "
-                        f"got {speed!r}")
+    if isinstance(speed, bool) or not (
+        isinstance(speed, (int, float)) and math.isfinite(speed) and speed > 0
+    ):
+        raise LiveError(
+            f"speed (simulated s per wall s) must be a finite number > 0, got {speed!r}"
+        )
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise LiveError(f"port must be an integer in 0..65535, got {port!r}")
     if linger_s is not None and not (isinstance(linger_s, (int, float)) and linger_s >= 0):
@@ -70,9 +81,14 @@ def serve(trace, *, speed: float = 1.0, port: int = 8765, host: str = "127.0.0.1
     by_id = {c.id(): i for i, c in enumerate(channels)}
     listener = _Listener()
     try:
-        server = foxglove.start_server(name=name, host=host, port=port, context=context,
-                                       server_listener=listener,
-                                       capabilities=[Capability.Time])
+        server = foxglove.start_server(
+            name=name,
+            host=host,
+            port=port,
+            context=context,
+            server_listener=listener,
+            capabilities=[Capability.Time],
+        )
     except Exception as exc:  # the SDK raises its own error types for bind failures
         raise LiveError(f"cannot start the live view on {host}:{port}: {exc}") from None
     sent = 0

@@ -14,16 +14,25 @@ Units: s, m (errors in mm on the plots), rad/s^k.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Optional, Sequence
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from rrnn import files
 from rrnn.errors import RrnnError
-from rrnn.report import (METHOD_NAMES, fd_spacing, format_bound, gains_kind,  # noqa: F401
-                         is_unstable, metrics_table_markdown, order_unit, trace_label, trace_stem)
+from rrnn.report import (  # noqa: F401
+    METHOD_NAMES,
+    fd_spacing,
+    format_bound,
+    gains_kind,
+    is_unstable,
+    metrics_table_markdown,
+    order_unit,
+    trace_label,
+    trace_stem,
+)
 
 PANEL_LETTERS = "abcdefghijklmnop"
 
@@ -50,7 +59,7 @@ def _unit_text(k: int) -> str:
 # ------------------------------------------------------------------------ finite differences
 
 
-def finite_differences(trace, order: int, spacing: Optional[float] = None):
+def finite_differences(trace, order: int, spacing: float | None = None):
     """Finite-difference estimate of θ^(order) from the recorded joint angles.
 
     As in the simulator's metrics: θ is sampled every H (default: the trace's fd_spacing, rounded
@@ -119,7 +128,7 @@ def envelope(t, values, max_points: int = MAX_POINTS):
     # Equal buckets as one (buckets, size) grid of indices; the last one is padded with the
     # last sample, which adds no extreme that is not in the series.
     grid = np.minimum(np.arange(buckets * size), n - 1).reshape(buckets, size)
-    cells = columns[grid]                                   # (buckets, size, m)
+    cells = columns[grid]  # (buckets, size, m)
     rows = np.arange(buckets)[:, None]
     picks = [grid[rows, cells.argmin(axis=1)], grid[rows, cells.argmax(axis=1)]]
     idx = np.unique(np.concatenate([p.ravel() for p in picks] + [np.array([0, n - 1])]))
@@ -137,7 +146,7 @@ def column_envelopes(t, values, max_points: int = MAX_POINTS) -> list:
     buckets = max(1, max_points // 2)
     size = -(-n // buckets)
     grid = np.minimum(np.arange(buckets * size), n - 1).reshape(buckets, size)
-    cells = v[grid]                                         # (buckets, size, m)
+    cells = v[grid]  # (buckets, size, m)
     rows = np.arange(buckets)[:, None]
     lo, hi = grid[rows, cells.argmin(axis=1)], grid[rows, cells.argmax(axis=1)]
     picks = np.empty((2 * buckets + 2, m), dtype=np.intp)
@@ -158,16 +167,32 @@ def _thin_path(points: np.ndarray, max_points: int = MAX_POINTS) -> np.ndarray:
     return np.vstack([points[::step], points[-1:]])
 
 
-def _margins(fig: Figure, rows: int, cols: int, *, left: float, right: float, top: float,
-             bottom: float, hgap: float, wgap: float) -> None:
+def _margins(
+    fig: Figure,
+    rows: int,
+    cols: int,
+    *,
+    left: float,
+    right: float,
+    top: float,
+    bottom: float,
+    hgap: float,
+    wgap: float,
+) -> None:
     """Place a rows × cols grid with margins and gaps given in inches. A fixed layout instead of
     matplotlib's constrained one, which measured every text of a figure before drawing it and
     took 40 % of `rrnn plot`."""
     width, height = fig.get_size_inches()
     axes_w = (width - left - right - (cols - 1) * wgap) / cols
     axes_h = (height - top - bottom - (rows - 1) * hgap) / rows
-    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
-                        top=1 - top / height, wspace=wgap / axes_w, hspace=hgap / axes_h)
+    fig.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        bottom=bottom / height,
+        top=1 - top / height,
+        wspace=wgap / axes_w,
+        hspace=hgap / axes_h,
+    )
 
 
 def tracking_figure(traces_or_trace) -> Figure:
@@ -206,8 +231,12 @@ def tracking_figure(traces_or_trace) -> Figure:
         m = tr.metrics or {}
         if "max_error_m" in m:
             # y given: see joint_orders_figure.
-            ax.set_title(f"({PANEL_LETTERS[cols + c]}) max {m['max_error_m'] * 1e3:.3g} mm, "
-                         f"RMS {m['rms_error_m'] * 1e3:.3g} mm", fontsize=9, y=1.0)
+            ax.set_title(
+                f"({PANEL_LETTERS[cols + c]}) max {m['max_error_m'] * 1e3:.3g} mm, "
+                f"RMS {m['rms_error_m'] * 1e3:.3g} mm",
+                fontsize=9,
+                y=1.0,
+            )
         ax.grid(True, alpha=0.3)
         ax.legend(fontsize=7, ncol=4, loc="best")
     return fig
@@ -226,8 +255,11 @@ def joint_orders_figure(trace) -> Figure:
     _margins(fig, rows, cols, left=0.95, right=0.2, top=0.6, bottom=0.85, hgap=0.7, wgap=1.0)
     axes = [fig.add_subplot(rows, cols, k + 1) for k in range(n_panels)]
     n = trace.n_joints
-    names = list(trace.robot.joint_names) if trace.robot.n_joints == n else \
-        [f"joint {j + 1}" for j in range(n)]
+    names = (
+        list(trace.robot.joint_names)
+        if trace.robot.n_joints == n
+        else [f"joint {j + 1}" for j in range(n)]
+    )
     lines = []
     for k, ax in enumerate(axes):
         if k < n_states:
@@ -257,8 +289,11 @@ def joint_orders_figure(trace) -> Figure:
         ax.set_ylabel(f"{order_symbol(k)} ({_unit_text(k)})")
         ax.grid(True, alpha=0.3)
     fig.legend(lines, names, loc="lower center", ncol=min(n, 8), fontsize=8)
-    fig.suptitle(f"{trace.scenario.path}: {trace_label(trace)} — joint variables of orders "
-                 f"0..{trace.orders}, bounds dashed", fontsize=10)
+    fig.suptitle(
+        f"{trace.scenario.path}: {trace_label(trace)} — joint variables of orders "
+        f"0..{trace.orders}, bounds dashed",
+        fontsize=10,
+    )
     return fig
 
 
@@ -283,8 +318,11 @@ def save_figures(traces, out_dir, dpi: int = 110) -> list:
     out = files.check_directory(out_dir, "figure")
     stems = _unique([trace_stem(t) for t in traces])
     paths_ = {t.scenario.path if t.scenario is not None else "run" for t in traces}
-    track = f"tracking-{stems[0]}" if len(traces) == 1 else \
-        f"tracking-{paths_.pop() if len(paths_) == 1 else 'all'}"
+    track = (
+        f"tracking-{stems[0]}"
+        if len(traces) == 1
+        else f"tracking-{paths_.pop() if len(paths_) == 1 else 'all'}"
+    )
     written = [save_figure(tracking_figure(traces), out / f"{track}.png", dpi)]
     for tr, stem in zip(traces, stems):
         written.append(save_figure(joint_orders_figure(tr), out / f"joints-{stem}.png", dpi))
@@ -297,5 +335,3 @@ def _unique(stems: Sequence[str]) -> list:
         seen[s] = seen.get(s, 0) + 1
         out.append(s if seen[s] == 1 else f"{s}-{seen[s]}")
     return out
-
-

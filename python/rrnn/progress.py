@@ -15,12 +15,24 @@ SPINNER = "|/-\\"
 def enabled(quiet: bool) -> bool:
     """Only for a person watching: not quiet, stdout and stderr both terminals."""
     # A closed stream (``>&-``) is None in sys.
-    return (not quiet and sys.stdout is not None and sys.stderr is not None
-            and sys.stdout.isatty() and sys.stderr.isatty())
+    return (
+        not quiet
+        and sys.stdout is not None
+        and sys.stderr is not None
+        and sys.stdout.isatty()
+        and sys.stderr.isatty()
+    )
 
 
-def run_with_progress(fn, label: str, enabled: bool, stream=None, delay: float = PROGRESS_DELAY_S,
-                      interval: float = 0.1, fraction=None):
+def run_with_progress(
+    fn,
+    label: str,
+    enabled: bool,
+    stream=None,
+    delay: float = PROGRESS_DELAY_S,
+    interval: float = 0.1,
+    fraction=None,
+):
     """Return `fn()`; if it takes longer than `delay` seconds and `enabled`, a spinner with the
     elapsed time runs on `stream` (default stderr) meanwhile and is erased at the end.
 

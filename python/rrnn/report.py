@@ -5,7 +5,7 @@ so a text summary does not pay for importing it."""
 from __future__ import annotations
 
 import math
-from typing import Iterable, Optional
+from collections.abc import Iterable
 
 import numpy as np
 
@@ -24,7 +24,7 @@ def _g(x) -> str:
     return NOT_AVAILABLE if x is None else f"{x:.4g}"
 
 
-def format_ratio(ratio: Optional[float], violations: int = 0, unbounded: bool = False) -> str:
+def format_ratio(ratio: float | None, violations: int = 0, unbounded: bool = False) -> str:
     """max |θ^(k)|/bound as text: 3 significant digits, but a violated ratio never reads as 1
     or below (1.000763 → "1.0008"); "n/a" for an order without a bound, "inf" for a zero bound
     left."""
@@ -43,8 +43,11 @@ def format_ratio(ratio: Optional[float], violations: int = 0, unbounded: bool = 
 
 def _paper_structure_only(trace) -> bool:
     """The RRNN in the paper's structure with gains that are not the paper's (those imply it)."""
-    return (trace.method == "rrnn" and (trace.metrics or {}).get("structure") == "paper"
-            and gains_kind(trace) != "paper")
+    return (
+        trace.method == "rrnn"
+        and (trace.metrics or {}).get("structure") == "paper"
+        and gains_kind(trace) != "paper"
+    )
 
 
 def _robust_not_strict(trace) -> bool:
@@ -53,8 +56,8 @@ def _robust_not_strict(trace) -> bool:
     return trace.method == "rrnn" and m.get("structure") == "robust" and m.get("strict") is False
 
 
-def gains_kind(trace) -> Optional[str]:
-    """"tuned", "paper" or "custom" for the RRNN; None for the baselines."""
+def gains_kind(trace) -> str | None:
+    """ "tuned", "paper" or "custom" for the RRNN; None for the baselines."""
     if trace.method != "rrnn":
         return None
     g = trace.scenario.gains if trace.scenario is not None else "custom"
@@ -140,14 +143,21 @@ def _largest(values):
 def _order_rows(trace) -> Iterable[dict]:
     """Per order: bound text, max |state| and ratio, max |FD| and ratio, violation counts."""
     for o in (trace.metrics or {}).get("per_order", []):
-        row = {"order": o["order"], "name": o["name"], "unit": o["unit"],
-               "bound": format_bound(o["lower"], o["upper"])}
+        row = {
+            "order": o["order"],
+            "name": o["name"],
+            "unit": o["unit"],
+            "bound": format_bound(o["lower"], o["upper"]),
+        }
         for kind in ("states", "finite_differences"):
             s = o[kind]
             if s.get("available"):
-                row[kind] = (_largest(s.get("max_abs"))[1], s.get("max_ratio"),
-                             s.get("violations_total") or 0,
-                             _largest(s.get("violation_time_s"))[1] or 0.0)
+                row[kind] = (
+                    _largest(s.get("max_abs"))[1],
+                    s.get("max_ratio"),
+                    s.get("violations_total") or 0,
+                    _largest(s.get("violation_time_s"))[1] or 0.0,
+                )
             else:
                 row[kind] = None
         yield row
@@ -161,12 +171,18 @@ def metrics_table_markdown(traces) -> str:
     if traces:
         s = traces[0].scenario
         if s is not None:
-            out.append(f"# {s.path}: {traces[0].orders} orders, timing {s.timing}, "
-                       f"{s.duration:g} s, dt = {s.dt * 1e3:g} ms\n")
-    out.append("Ratio = max over joints and time of θ^(k) / bound on its side; above 1 is a "
-               "violation (**bold**). FD: finite differences of θ at spacing H.\n")
-    out.append("| run | gains (1/s) | stable | max error (mm) | RMS error (mm) | "
-               "within bounds (states) | within bounds (FD) |")
+            out.append(
+                f"# {s.path}: {traces[0].orders} orders, timing {s.timing}, "
+                f"{s.duration:g} s, dt = {s.dt * 1e3:g} ms\n"
+            )
+    out.append(
+        "Ratio = max over joints and time of θ^(k) / bound on its side; above 1 is a "
+        "violation (**bold**). FD: finite differences of θ at spacing H.\n"
+    )
+    out.append(
+        "| run | gains (1/s) | stable | max error (mm) | RMS error (mm) | "
+        "within bounds (states) | within bounds (FD) |"
+    )
     out.append("|---|---|---|---|---|---|---|")
     for tr in traces:
         m = tr.metrics or {}
@@ -174,28 +190,34 @@ def metrics_table_markdown(traces) -> str:
         gtxt = NOT_AVAILABLE if not gains else ", ".join(f"{g:.4g}" for g in gains)
         check = m.get("gain_check")
         stable = NOT_AVAILABLE if not check else ("yes" if check.get("stable") else "**UNSTABLE**")
-        out.append(f"| {trace_label(tr)} | {gtxt} | {stable} | {_mm(m.get('max_error_m'))} | "
-                   f"{_mm(m.get('rms_error_m'))} | "
-                   f"{_yes(m.get('within_bounds_states'))} | "
-                   f"{_yes(m.get('within_bounds_finite_differences'))} |")
+        out.append(
+            f"| {trace_label(tr)} | {gtxt} | {stable} | {_mm(m.get('max_error_m'))} | "
+            f"{_mm(m.get('rms_error_m'))} | "
+            f"{_yes(m.get('within_bounds_states'))} | "
+            f"{_yes(m.get('within_bounds_finite_differences'))} |"
+        )
     out.append("")
     h = {f"{fd_spacing(tr) * 1e3:g} ms" for tr in traces}
     out.append(f"FD spacing H = {', '.join(sorted(h))}.\n")
-    out.append("| run | order | bound | max \\|state\\| | ratio | violations | max \\|FD\\| | "
-               "ratio | violations |")
+    out.append(
+        "| run | order | bound | max \\|state\\| | ratio | violations | max \\|FD\\| | "
+        "ratio | violations |"
+    )
     out.append("|---|---|---|---|---|---|---|---|---|")
     for tr in traces:
         for row in _order_rows(tr):
-            cells = [trace_label(tr), f"{row['order']} {row['name']} ({row['unit']})",
-                     row["bound"]]
+            cells = [trace_label(tr), f"{row['order']} {row['name']} ({row['unit']})", row["bound"]]
             for kind in ("states", "finite_differences"):
                 v = row[kind]
                 if v is None:
                     cells += [NOT_AVAILABLE] * 3
                     continue
                 mx, ratio, nviol, _ = v
-                rtxt = NOT_AVAILABLE if mx is None else \
-                    format_ratio(ratio, nviol, unbounded=row["bound"] == "none")
+                rtxt = (
+                    NOT_AVAILABLE
+                    if mx is None
+                    else format_ratio(ratio, nviol, unbounded=row["bound"] == "none")
+                )
                 if nviol:
                     rtxt = f"**{rtxt}**"
                 cells += [_fmt(mx), rtxt, f"**{nviol}**" if nviol else "0"]
@@ -226,10 +248,15 @@ def settle_text(trace) -> str:
     m = trace.metrics or {}
     limit = settle_mm(trace)
     final, when, length = m.get("final_error_m"), m.get("settle_time_s"), m.get("duration_s")
-    if not (_is_number(final) and final * 1e3 < limit and _is_number(when)
-            and (not _is_number(length) or when < length)):
-        why = "at or above it at the end" if _is_number(final) else \
-            "the final error is not a number"
+    if not (
+        _is_number(final)
+        and final * 1e3 < limit
+        and _is_number(when)
+        and (not _is_number(length) or when < length)
+    ):
+        why = (
+            "at or above it at the end" if _is_number(final) else "the final error is not a number"
+        )
         return f"never settled below {limit:g} mm ({why})"
     if when == 0:
         return f"below {limit:g} mm throughout"
@@ -249,23 +276,32 @@ def strict_line(m: dict) -> str:
     elif governor["identity"]:
         text += "; governor: the path's own timing needs no re-timing"
     else:
-        text += (f"; governor: re-timed, end lag {m['end_lag_s']:.4g} s over "
-                 f"{governor['pieces']} rest-to-rest piece(s)")
+        text += (
+            f"; governor: re-timed, end lag {m['end_lag_s']:.4g} s over "
+            f"{governor['pieces']} rest-to-rest piece(s)"
+        )
     if m.get("strict"):
         infeasible = m.get("filter_infeasible_steps", 0)
-        text += (f"; strict filter acted on {m['filter_active_steps']} step(s)" +
-                 (f", {infeasible} WITHOUT an admissible u" if infeasible else ""))
+        text += f"; strict filter acted on {m['filter_active_steps']} step(s)" + (
+            f", {infeasible} WITHOUT an admissible u" if infeasible else ""
+        )
     elif m.get("method") == "rrnn" and m.get("structure") == "robust":
         text += "; strict mode off"
         # Off by default when an order has no bound: say which, or the run looks filtered.
-        open_orders = [o["order"] for o in m.get("per_order", [])
-                       if 1 <= o["order"] <= (m.get("controller_orders") or 0)
-                       and not all(v is not None and math.isfinite(v)
-                                   for v in list(o["lower"]) + list(o["upper"]))]
+        open_orders = [
+            o["order"]
+            for o in m.get("per_order", [])
+            if 1 <= o["order"] <= (m.get("controller_orders") or 0)
+            and not all(
+                v is not None and math.isfinite(v) for v in list(o["lower"]) + list(o["upper"])
+            )
+        ]
         if open_orders:
-            text += (f" (order{'s' if len(open_orders) > 1 else ''} "
-                     f"{', '.join(map(str, open_orders))} unbounded: the filter needs a bound "
-                     "on every order 1..N, e.g. from --limits)")
+            text += (
+                f" (order{'s' if len(open_orders) > 1 else ''} "
+                f"{', '.join(map(str, open_orders))} unbounded: the filter needs a bound "
+                "on every order 1..N, e.g. from --limits)"
+            )
     return text
 
 
@@ -280,14 +316,18 @@ def summary_text(trace, verbose: bool = False) -> str:
     H = fd_spacing(trace)
     if s is not None:
         name = f" ({s.name})" if s.name != s.path else ""
-        head = f"{s.path}{name}, {trace_label(trace)}, timing {s.timing}, " \
-               f"{m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
+        head = (
+            f"{s.path}{name}, {trace_label(trace)}, timing {s.timing}, "
+            f"{m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
+        )
     else:
         head = f"{trace_label(trace)}, {m['duration_s']:g} s at dt = {trace.dt * 1e3:g} ms"
-    lines = [head,
-             f"tool-point error: max {_mm(m.get('max_error_m'))} mm, "
-             f"RMS {_mm(m.get('rms_error_m'))} mm, "
-             f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}"]
+    lines = [
+        head,
+        f"tool-point error: max {_mm(m.get('max_error_m'))} mm, "
+        f"RMS {_mm(m.get('rms_error_m'))} mm, "
+        f"final {_mm(m.get('final_error_m'), '.3g')} mm, {settle_text(trace)}",
+    ]
     lines += _bounds_table(trace, m, H)
     lines.append(strict_line(m))
     if verbose:
@@ -301,23 +341,32 @@ def _details(trace, m: dict, s) -> list:
     if m.get("gains"):
         check = m.get("gain_check") or {}
         verdict = "stable" if check.get("stable") else "UNSTABLE (run with allow unstable)"
-        lines.append("gains k1..k{} (1/s): {}  [check_gains: {}]".format(
-            len(m["gains"]), ", ".join(f"{g:.4g}" for g in m["gains"]), verdict))
+        lines.append(
+            "gains k1..k{} (1/s): {}  [check_gains: {}]".format(
+                len(m["gains"]), ", ".join(f"{g:.4g}" for g in m["gains"]), verdict
+            )
+        )
     if m.get("seed") is not None:
         noisy = s is not None and s.noise > 0
-        lines.append(f"seed: {m['seed']} (" + ("seeds the measurement noise)" if noisy
-                                               else "nothing in this run is random)"))
+        lines.append(
+            f"seed: {m['seed']} ("
+            + ("seeds the measurement noise)" if noisy else "nothing in this run is random)")
+        )
     if m.get("pole"):
         pole = m["pole"]
-        lines.append(f"structure {m.get('structure')}: every pole at -{pole['p']:.4g} 1/s "
-                     f"(bound by {pole['binding']}; p_lin {_g(pole['p_lin'])}, "
-                     f"p_max {_g(pole['p_max'])}, 0.1/dt {_g(pole['p_dt'])} 1/s)")
+        lines.append(
+            f"structure {m.get('structure')}: every pole at -{pole['p']:.4g} 1/s "
+            f"(bound by {pole['binding']}; p_lin {_g(pole['p_lin'])}, "
+            f"p_max {_g(pole['p_max'])}, 0.1/dt {_g(pole['p_dt'])} 1/s)"
+        )
     elif m.get("structure"):
         lines.append(f"structure {m['structure']}")
     relay = m.get("relay_fraction")
-    lines.append(f"top-order command at its bound in "
-                 f"{_fmt(None if relay is None else relay * 100, '.3g')} % of the last 30 % of "
-                 "steps (near 100 %: a relay limit cycle; 0 when tracking)")
+    lines.append(
+        f"top-order command at its bound in "
+        f"{_fmt(None if relay is None else relay * 100, '.3g')} % of the last 30 % of "
+        "steps (near 100 %: a relay limit cycle; 0 when tracking)"
+    )
     return lines
 
 
@@ -342,23 +391,31 @@ def _bounds_table(trace, m: dict, H: float) -> list:
             cells.append(f"{_fmt(largest)}{joint}")
             violations = st.get("violations_total") or 0
             # No number to compare with the bound (no samples, or none finite): no ratio either.
-            cells.append(NOT_AVAILABLE if largest is None else
-                         format_ratio(st.get("max_ratio"), violations, bound == "none"))
+            cells.append(
+                NOT_AVAILABLE
+                if largest is None
+                else format_ratio(st.get("max_ratio"), violations, bound == "none")
+            )
             if violations:
-                flags.append(f"{tag}: {violations} samples, "
-                             f"{_fmt(_largest(st.get('violation_time_s'))[1], '.3g')} s")
+                flags.append(
+                    f"{tag}: {violations} samples, "
+                    f"{_fmt(_largest(st.get('violation_time_s'))[1], '.3g')} s"
+                )
         if flags:
             violated.append(o["order"])
         cells.append(("<-- VIOLATED (" + "; ".join(flags) + ")") if flags else "")
         rows.append(tuple(cells))
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
     for r in rows:
-        text = "  ".join(c.rjust(w) if i in (4, 5, 6, 7) else c.ljust(w)
-                         for i, (c, w) in enumerate(zip(r, widths)))
+        text = "  ".join(
+            c.rjust(w) if i in (4, 5, 6, 7) else c.ljust(w)
+            for i, (c, w) in enumerate(zip(r, widths))
+        )
         lines.append((text + ("  " + r[-1] if r[-1] else "")).rstrip())
     if violated:
-        lines.append("BOUNDS VIOLATED at order(s) " + ", ".join(map(str, violated))
-                     + " (/bound > 1)")
+        lines.append(
+            "BOUNDS VIOLATED at order(s) " + ", ".join(map(str, violated)) + " (/bound > 1)"
+        )
     else:
         lines.append(f"all bounds met (states, and finite differences at H = {H * 1e3:g} ms)")
     return lines

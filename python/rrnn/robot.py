@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from importlib import resources
 from pathlib import Path
-from typing import Optional
 
 import numpy as np
 
@@ -28,20 +27,19 @@ class Robot:
         self._core = core
 
     @classmethod
-    def from_urdf(cls, path, base: Optional[str] = None, tip: Optional[str] = None) -> "Robot":
+    def from_urdf(cls, path, base: str | None = None, tip: str | None = None) -> Robot:
         """Load a URDF file. ``base`` defaults to the root link, ``tip`` to the single leaf."""
         return cls(_core.Robot.from_urdf(str(path), base or "", tip or ""))
 
     @classmethod
-    def from_urdf_string(
-        cls, xml: str, base: Optional[str] = None, tip: Optional[str] = None
-    ) -> "Robot":
+    def from_urdf_string(cls, xml: str, base: str | None = None, tip: str | None = None) -> Robot:
         """Load a URDF from its XML text."""
         return cls(_core.Robot.from_urdf_string(xml, base or "", tip or ""))
 
     @classmethod
-    def iiwa14(cls) -> "Robot":
-        """The KUKA LBR iiwa 14 R820 shipped with rrnn (base ``iiwa_link_0``, tip ``iiwa_link_ee``)."""
+    def iiwa14(cls) -> Robot:
+        """The KUKA LBR iiwa 14 R820 shipped with rrnn (base ``iiwa_link_0``, tip
+        ``iiwa_link_ee``)."""
         return cls.from_urdf(urdf_path("iiwa14.urdf"))
 
     @property
@@ -81,8 +79,11 @@ class Robot:
         """Unit of order `order` (0: position, 1: velocity, ...) of joint `joint` (0-based):
         rad, rad/s, rad/s^2, ... for a revolute or continuous joint, m, m/s, ... for a prismatic
         one."""
-        if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) \
-                or not 0 <= joint < self.n_joints:
+        if (
+            isinstance(joint, bool)
+            or not isinstance(joint, (int, np.integer))
+            or not 0 <= joint < self.n_joints
+        ):
             raise RrnnError(f"joint index {joint!r} is not an integer 0..{self.n_joints - 1}")
         if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
             raise RrnnError(f"order {order!r} is not an integer >= 0")
@@ -128,12 +129,16 @@ class Robot:
         return self._core.jacobian(_as_float_array(q, "q"))
 
     def link_poses(self, q) -> dict:
-        """Pose (4, 4) of every link from the base to the tip, keyed by link name, in chain order."""
+        """Pose (4, 4) of every link from the base to the tip, keyed by link name, in chain
+        order."""
         poses = self._core.link_poses(_as_float_array(q, "q"))
         return dict(zip(self.link_names, poses))
 
     def __repr__(self) -> str:
-        return f"Robot({self.name!r}, joints={self.n_joints}, base={self.base_link!r}, tip={self.tip_link!r})"
+        return (
+            f"Robot({self.name!r}, joints={self.n_joints}, base={self.base_link!r}, "
+            f"tip={self.tip_link!r})"
+        )
 
 
 def _as_float_array(value, name: str) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -32,7 +32,7 @@ class Trace:
         metrics: a plain JSON-serialisable dict (keys in docs/method.md).
     """
 
-    scenario: Optional[Scenario]
+    scenario: Scenario | None
     method: str
     orders: int
     dt: float
@@ -44,9 +44,9 @@ class Trace:
     error: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
-    gains: Optional[np.ndarray]
+    gains: np.ndarray | None
     metrics: dict = field(default_factory=dict)
-    robot: Optional[Robot] = None
+    robot: Robot | None = None
 
     def __post_init__(self):
         if self.robot is None and self.scenario is not None:
@@ -68,35 +68,48 @@ def make_controller(robot: Robot, config) -> _core.Controller:
     return config.make(robot._core)
 
 
-def prepare_tables(config, progress=None) -> Optional[dict]:
+def prepare_tables(config, progress=None) -> dict | None:
     """Fetches or builds the strict filter's viability tables of `config` (a strict robust
     rrnn.Rrnn) without holding the GIL, so that Ctrl-C stays responsive while they are built; the
     controller's constructor then finds them in memory. `progress(fraction)` is called while
     building. Returns what _core.prepare_viability_tables reports, or None for other configs."""
-    if not (isinstance(config, _core.Rrnn) and config.structure == "robust" and config.strict
-            and config.limits.orders >= config.orders >= 1):
+    if not (
+        isinstance(config, _core.Rrnn)
+        and config.structure == "robust"
+        and config.strict
+        and config.limits.orders >= config.orders >= 1
+    ):
         return None
-    return _core.prepare_viability_tables(config.limits, config.orders, config.dt,
-                                          progress=progress)
+    return _core.prepare_viability_tables(
+        config.limits, config.orders, config.dt, progress=progress
+    )
 
 
 def _require_types(robot, config, path=None) -> None:
     if not isinstance(robot, Robot):
         raise RrnnError(f"robot must be an rrnn.Robot, got {robot!r}")
     if not hasattr(config, "make") or not hasattr(type(config), "method"):
-        raise RrnnError(f"controller must be a controller config such as rrnn.Rrnn(), got "
-                        f"{config!r}")
+        raise RrnnError(
+            f"controller must be a controller config such as rrnn.Rrnn(), got {config!r}"
+        )
     if path is not None and not isinstance(path, _core.Path):
         raise RrnnError(f"path must be an rrnn.Path, got {path!r}")
 
 
-def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q0=None, *,
-             duration: Optional[float] = None, options: Optional[_core.SimulationOptions] = None,
-             progress: Optional[_core.Progress] = None,
-             cancel: Optional[_core.Cancel] = None,
-             governor: Optional[_core.Governor] = None) -> Trace:
-    """Run `controller` (a config: rrnn.Rrnn, rrnn.Pseudoinverse, rrnn.ProjectionRnn) on `robot` along
-    `path` from rest at `q0` (rad; default: the robot's home). The loop runs in C++.
+def simulate(
+    robot,
+    controller: Any = None,
+    path: _core.Path | None = None,
+    q0=None,
+    *,
+    duration: float | None = None,
+    options: _core.SimulationOptions | None = None,
+    progress: _core.Progress | None = None,
+    cancel: _core.Cancel | None = None,
+    governor: _core.Governor | None = None,
+) -> Trace:
+    """Run `controller` (a config: rrnn.Rrnn, rrnn.Pseudoinverse, rrnn.ProjectionRnn) on `robot`
+    along `path` from rest at `q0` (rad; default: the robot's home). The loop runs in C++.
 
     `simulate(scenario)` runs a Scenario's recipe (`scenario.build()`).
 
@@ -130,8 +143,13 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
     if options is None:
         options = _core.SimulationOptions()
         limits = getattr(controller, "limits", None)
-        options.limits = limits if limits is not None and limits.orders >= 1 else \
-            _core.Limits(np.full((2, robot.n_joints), -np.inf), np.full((2, robot.n_joints), np.inf))
+        options.limits = (
+            limits
+            if limits is not None and limits.orders >= 1
+            else _core.Limits(
+                np.full((2, robot.n_joints), -np.inf), np.full((2, robot.n_joints), np.inf)
+            )
+        )
     options = options.replace(q0=q0)
     if duration is not None:
         options.duration = duration
@@ -145,22 +163,44 @@ def simulate(robot, controller: Any = None, path: Optional[_core.Path] = None, q
         raise RrnnError(f"rrnn: {raw.message}")
     metrics = raw.metrics
     if not (math.isfinite(metrics["max_error"]) and np.isfinite(raw.ee_desired).all()):
-        raise RrnnError("rrnn: the tool-point error is not finite: the path leaves the range of "
-                        "floating point")
+        raise RrnnError(
+            "rrnn: the tool-point error is not finite: the path leaves the range of floating point"
+        )
     info = dict(built.info)
     gains = np.asarray(info["gains"]) if "gains" in info else None
     limits = options.limits
-    trace = Trace(scenario=scenario, method=type(controller).method, orders=limits.orders,
-                  dt=built.dt, t=raw.t, q=raw.q, derivatives=np.stack(raw.derivatives),
-                  ee=raw.ee, ee_desired=raw.ee_desired, error=raw.error,
-                  lower=limits.lower, upper=limits.upper, gains=gains, robot=robot)
+    trace = Trace(
+        scenario=scenario,
+        method=type(controller).method,
+        orders=limits.orders,
+        dt=built.dt,
+        t=raw.t,
+        q=raw.q,
+        derivatives=np.stack(raw.derivatives),
+        ee=raw.ee,
+        ee_desired=raw.ee_desired,
+        error=raw.error,
+        lower=limits.lower,
+        upper=limits.upper,
+        gains=gains,
+        robot=robot,
+    )
     trace.metrics = _metrics(trace, raw, info, built, options)
-    trace.metrics["strict"] = isinstance(controller, _core.Rrnn) and \
-        controller.structure == "robust" and controller.strict
-    trace.metrics["governor"] = None if governor is None else {
-        "identity": governor.identity, "end_lag_s": governor.end_lag,
-        "planned_shares": [float(x) for x in governor.planned_shares],
-        "pieces": len(governor.pieces)}
+    trace.metrics["strict"] = (
+        isinstance(controller, _core.Rrnn)
+        and controller.structure == "robust"
+        and controller.strict
+    )
+    trace.metrics["governor"] = (
+        None
+        if governor is None
+        else {
+            "identity": governor.identity,
+            "end_lag_s": governor.end_lag,
+            "planned_shares": [float(x) for x in governor.planned_shares],
+            "pieces": len(governor.pieces),
+        }
+    )
     return trace
 
 
@@ -168,16 +208,19 @@ def _metrics(trace: Trace, raw, info: dict, built, options) -> dict:
     m = raw.metrics
     per_order = []
     for k in range(trace.orders + 1):
-        per_order.append({
-            "order": k,
-            "name": _core.order_name(k),
-            "unit": _core.order_unit(k),
-            "lower": _finite_or_none(trace.lower[k]),
-            "upper": _finite_or_none(trace.upper[k]),
-            "states": _stats(m["states"][k], trace.lower[k], trace.upper[k]),
-            "finite_differences": _stats(m["finite_differences"][k], trace.lower[k],
-                                         trace.upper[k]),
-        })
+        per_order.append(
+            {
+                "order": k,
+                "name": _core.order_name(k),
+                "unit": _core.order_unit(k),
+                "lower": _finite_or_none(trace.lower[k]),
+                "upper": _finite_or_none(trace.upper[k]),
+                "states": _stats(m["states"][k], trace.lower[k], trace.upper[k]),
+                "finite_differences": _stats(
+                    m["finite_differences"][k], trace.lower[k], trace.upper[k]
+                ),
+            }
+        )
 
     def within(kind):
         return all(o[kind]["violations_total"] == 0 for o in per_order if o[kind]["available"])

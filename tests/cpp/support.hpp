@@ -2,9 +2,9 @@
 // Fixtures shared by the C++ test files: the iiwa 14, the paper's start pose and bounds.
 #include <Eigen/Eigenvalues>
 #include <functional>
-#include <string>
 #include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "rrnn/controller.hpp"
@@ -59,8 +59,7 @@ inline rrnn::StepOutput& scratch_output(const rrnn::Controller& c) {
 inline double lambda_max() { return lambda_max_at(theta0()); }
 
 /// The paper's circle bounds ±(2, 0.2, 0.1, 0.1, 0.2, 0.2) for orders 0..5, then `extra`.
-inline rrnn::Limits box_limits(int orders,
-                               double extra = std::numeric_limits<double>::infinity()) {
+inline rrnn::Limits box_limits(int orders, double extra = std::numeric_limits<double>::infinity()) {
   const double b[9] = {2, 0.2, 0.1, 0.1, 0.2, 0.2, extra, extra, extra};
   return rrnn::Limits::symmetric(7, std::vector<double>(b, b + orders + 1));
 }

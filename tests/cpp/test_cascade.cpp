@@ -39,7 +39,7 @@ constexpr double kEps = std::numeric_limits<double>::epsilon();
 rrnn::RrnnConfig tuned_config(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max_at(theta0()));
   c.limits = box_limits(orders);
@@ -214,7 +214,7 @@ TYPED_TEST(CascadeZohChain, IncrementIsTheStepOfThetaWithoutTheta) {
 void check_compensated_theta(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max_at(theta0()));
   std::vector<double> b(orders + 1, kInf);
@@ -510,8 +510,8 @@ void check_active_bounds(int orders) {
   EXPECT_LE(worst_u_diff, 1e-6 * c.limits.upper[N](0)) << "N = " << N;
   EXPECT_LE(worst_box, 0.0) << "N = " << N << ": a recovered target left its box by " << worst_box;
   for (int i = 0; i < N; ++i) {
-    EXPECT_GT(saturated_steps(i), 0) << "N = " << N << ": level " << i + 1
-                                     << " never saturated; the bounds were not active";
+    EXPECT_GT(saturated_steps(i), 0)
+        << "N = " << N << ": level " << i + 1 << " never saturated; the bounds were not active";
   }
 }
 
@@ -695,7 +695,8 @@ TEST(CascadeStep, WrongShapeIsInvalidInputAndLeavesTheStateAlone) {
     rrnn::TaskReference ref;
     ref.position = tip_at(theta0()) + Eigen::Vector3d(0, 0.01, 0);
     rrnn::JointState good = ctl->initial_state(theta0());
-    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ref, good, scratch_output(*ctl)), rrnn::Result::Working);
+    for (int m = 0; m < 3; ++m)
+      ASSERT_EQ(ctl->step(ref, good, scratch_output(*ctl)), rrnn::Result::Working);
 
     std::vector<std::pair<std::string, rrnn::JointState>> bad;
     auto with = [&](const std::string& what, const std::function<void(rrnn::JointState&)>& f) {
@@ -703,16 +704,14 @@ TEST(CascadeStep, WrongShapeIsInvalidInputAndLeavesTheStateAlone) {
       f(s);
       bad.emplace_back(what, s);
     };
-    with("N rows", [&](rrnn::JointState& s) {
-      s.derivatives.conservativeResize(N, Eigen::NoChange);
-    });
+    with("N rows",
+         [&](rrnn::JointState& s) { s.derivatives.conservativeResize(N, Eigen::NoChange); });
     with("N+2 rows", [&](rrnn::JointState& s) {
       s.derivatives.conservativeResize(N + 2, Eigen::NoChange);
       s.derivatives.row(N + 1).setZero();
     });
-    with("6 columns", [&](rrnn::JointState& s) {
-      s.derivatives.conservativeResize(Eigen::NoChange, 6);
-    });
+    with("6 columns",
+         [&](rrnn::JointState& s) { s.derivatives.conservativeResize(Eigen::NoChange, 6); });
     with("compensation of 8", [&](rrnn::JointState& s) {
       s.compensation.conservativeResize(8);
       s.compensation(7) = 0;
@@ -733,7 +732,8 @@ TEST(CascadeStep, NonFiniteReferenceIsInvalidInputAndLeavesTheStateAlone) {
     rrnn::JointState s = ctl->initial_state(theta0());
     rrnn::TaskReference ok;
     ok.position = tip_at(theta0()) + Eigen::Vector3d(0, 0.01, 0);
-    for (int m = 0; m < 3; ++m) ASSERT_EQ(ctl->step(ok, s, scratch_output(*ctl)), rrnn::Result::Working);
+    for (int m = 0; m < 3; ++m)
+      ASSERT_EQ(ctl->step(ok, s, scratch_output(*ctl)), rrnn::Result::Working);
     for (int axis = 0; axis < 3; ++axis) {
       for (double v : {nan, kInf, -kInf}) {
         for (bool in_velocity : {false, true}) {
@@ -741,8 +741,8 @@ TEST(CascadeStep, NonFiniteReferenceIsInvalidInputAndLeavesTheStateAlone) {
           (in_velocity ? ref.velocity : ref.position)(axis) = v;
           const rrnn::JointState copy = s;
           EXPECT_EQ(ctl->step(ref, s, scratch_output(*ctl)), rrnn::Result::ErrorInvalidInput)
-              << ctl->to_string() << ": " << (in_velocity ? "velocity" : "position") << "("
-              << axis << ") = " << v;
+              << ctl->to_string() << ": " << (in_velocity ? "velocity" : "position") << "(" << axis
+              << ") = " << v;
           EXPECT_TRUE(same_state(s, copy)) << ctl->to_string();
         }
       }

@@ -9,7 +9,7 @@
 #pragma GCC diagnostic pop
 #endif
 
-#include "rrnn/gains.hpp"
+#include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
@@ -20,9 +20,8 @@
 #include <string>
 #include <vector>
 
-#include <gtest/gtest.h>
-
 #include "rrnn/error.hpp"
+#include "rrnn/gains.hpp"
 
 namespace {
 
@@ -128,15 +127,13 @@ TEST(DesignGains, ValidatesArguments) {
   const std::string m9 = thrown([] { rrnn::design_gains(9, 1e-3); });
   EXPECT_NE(m9.find("orders 9"), std::string::npos) << m9;
   EXPECT_NE(thrown([] { rrnn::design_gains(5, 0); }).find("dt_s 0 s"), std::string::npos);
-  EXPECT_NE(thrown([] { rrnn::design_gains(5, -1e-3); }).find("dt_s -0.001 s"),
-            std::string::npos);
+  EXPECT_NE(thrown([] { rrnn::design_gains(5, -1e-3); }).find("dt_s -0.001 s"), std::string::npos);
   EXPECT_NE(thrown([] { rrnn::design_gains(5, 1e-3, 1.0); }).find("ratio 1 "), std::string::npos);
   EXPECT_NE(thrown([] { rrnn::design_gains(5, 1e-3, 2.0, 0); }).find("lambda_max 0"),
             std::string::npos);
   EXPECT_FALSE(thrown([] { rrnn::design_gains(5, std::nan(""), 2.0); }).empty());
   EXPECT_FALSE(
-      thrown([] { rrnn::design_gains(5, 1e-3, std::numeric_limits<double>::infinity()); })
-          .empty());
+      thrown([] { rrnn::design_gains(5, 1e-3, std::numeric_limits<double>::infinity()); }).empty());
 }
 
 // ------------------------------------------------------------------ polynomial and loop matrices
@@ -288,12 +285,12 @@ TEST(Routh, SpecialCases) {
   // Zero first-column entry, epsilon method: textbook case with 2 RHP roots.
   EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 2, 2, 4, 11, 10})), 2);
   // Zero rows (roots symmetric about the origin); imaginary-axis roots are not counted.
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 1})), 0);               // +-j
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 1, 1})), 0);            // -1, +-j
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 0, 0, -1})), 1);        // +-1, +-j
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 7, 6, 42, 8, 56})), 0);    // -7, +-j2, +-j sqrt2
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, -1, 0})), 1);           // 0, +-1
-  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 0})), 0);               // 0, -1
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 1})), 0);             // +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 1, 1})), 0);          // -1, +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, 0, 0, -1})), 1);      // +-1, +-j
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 7, 6, 42, 8, 56})), 0);  // -7, +-j2, +-j sqrt2
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 0, -1, 0})), 1);         // 0, +-1
+  EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 1, 0})), 0);             // 0, -1
   // Huge coefficients (the paper's square gains reach 1e23) are rescaled, not overflowed.
   EXPECT_EQ(rrnn::routh_hurwitz_rhp_roots(poly({1, 3e60, 3e120, 1e180})), 0);  // (s + 1e60)^3
 
@@ -322,8 +319,8 @@ TEST(PaperGains, CircleIsUnstable) {
   EXPECT_FALSE(r.discrete_stable);
   EXPECT_FALSE(r.stable());
   EXPECT_EQ(r.orders, 5);
-  EXPECT_NEAR(r.max_real_part, 3376, 0.02 * 3376);      // measured +3378.2 1/s at lambda 0.72
-  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);     // +3376: the inner loop (method.md §6.2)
+  EXPECT_NEAR(r.max_real_part, 3376, 0.02 * 3376);   // measured +3378.2 1/s at lambda 0.72
+  EXPECT_NEAR(r.inner_max_real_part, 3376.19, 0.5);  // +3376: the inner loop (method.md §6.2)
   EXPECT_DOUBLE_EQ(r.worst_lambda, 0.72);
   EXPECT_EQ(r.routh_sign_changes, 2);
   EXPECT_GT(r.spectral_radius, 1);
@@ -392,7 +389,11 @@ TEST(DesignedGains, RatioOnePointTwoIsUnstable) {
   // unscaled closed-loop matrix spans 1..1e14 and Eigen's solver, which does not balance, is off
   // by 50 % on it).
   const Eigen::VectorXd k = rrnn::design_gains(5, 1e-3, 1.2, kLambdaMax);
-  const double c[6] = {1, k(4), k(4) * k(3), k(4) * k(3) * k(2), k(4) * k(3) * k(2) * k(1),
+  const double c[6] = {1,
+                       k(4),
+                       k(4) * k(3),
+                       k(4) * k(3) * k(2),
+                       k(4) * k(3) * k(2) * k(1),
                        k(4) * k(3) * k(2) * k(1) * k(0) * r.worst_lambda};
   const double rho = k(4);
   Eigen::Matrix<double, 5, 5> companion = Eigen::Matrix<double, 5, 5>::Zero();
@@ -448,7 +449,7 @@ TEST(CheckGains, AgreesWithTheExposedMatrices) {
   for (int n = 1; n <= 8; ++n)
     for (int trial = 0; trial < 10; ++trial) {
       const VectorXd k = random_gains(rng, n);
-      const double dt = 0.5 / k(n - 1);  // kN dt = 0.5
+      const double dt = 0.5 / k(n - 1);                             // kN dt = 0.5
       const rrnn::GainReport r = rrnn::check_gains(k, dt, 0.8, 1);  // one point: lambda = 0.8
       const double tau = time_unit(rrnn::characteristic_polynomial(k, 0.8));
       const Eigen::VectorXcd mu =

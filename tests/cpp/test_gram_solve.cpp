@@ -17,8 +17,8 @@ rrnn::RobotModel iiwa() { return rrnn::RobotModel::from_urdf_file(RRNN_URDF_DIR 
 
 double sigma_min(const rrnn::Matrix3Xd& J) {
   const Eigen::Matrix3d A = J * J.transpose();
-  return std::sqrt(std::max(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(0),
-                            0.0));
+  return std::sqrt(
+      std::max(Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues()(0), 0.0));
 }
 
 // Random configurations, and the same with joint 4 (the elbow) pulled towards the stretched-out
@@ -53,7 +53,8 @@ TEST(GramSolve, MatchesTheExplicitDampedPseudoinverse) {
       // Both solve the same 3×3 system; its conditioning (σ_max² / (σ_min² + μ²)) bounds how far
       // two correct solutions can differ.
       const Eigen::Matrix3d A = task.jacobian() * task.jacobian().transpose();
-      const Eigen::Vector3d lambda = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues();
+      const Eigen::Vector3d lambda =
+          Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(A).eigenvalues();
       double mu2 = 0;
       if (s < sigma0) mu2 = max_damping * max_damping * (1 - (s / sigma0) * (s / sigma0));
       const double cond = (lambda(2) + mu2) / std::max(lambda(0) + mu2, 1e-300);

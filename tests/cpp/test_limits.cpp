@@ -1,12 +1,11 @@
-#include "rrnn/limits.hpp"
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <limits>
 #include <string>
 
-#include <gtest/gtest.h>
-
 #include "rrnn/error.hpp"
+#include "rrnn/limits.hpp"
 
 namespace {
 
@@ -139,8 +138,8 @@ TEST(Limits, ValidateRejectsLowerAboveUpper) {
             "rad/s^2 is above the upper bound 0.1 rad/s^2");
   // Without names the joint is numbered from 1, like the names.
   const std::string m = message(l, 7, 5);
-  EXPECT_NE(m.find("order 2 (acceleration), joint 4: lower bound 0.5 rad/s^2"),
-            std::string::npos) << m;
+  EXPECT_NE(m.find("order 2 (acceleration), joint 4: lower bound 0.5 rad/s^2"), std::string::npos)
+      << m;
 }
 
 TEST(Limits, ValidateRequiresZeroInsideBoxesAboveOrderZero) {
@@ -148,7 +147,8 @@ TEST(Limits, ValidateRequiresZeroInsideBoxesAboveOrderZero) {
   l.lower[1](0) = 0.05;  // [0.05, 0.2] rad/s: the joint could never stop
   const std::string m = message(l, 7, 5);
   EXPECT_NE(m.find("order 1 (velocity), joint 1: lower bound 0.05 rad/s is above 0"),
-            std::string::npos) << m;
+            std::string::npos)
+      << m;
   EXPECT_NE(m.find("cannot be held at rest"), std::string::npos) << m;
 
   Limits l2 = circle_limits();
@@ -156,7 +156,8 @@ TEST(Limits, ValidateRequiresZeroInsideBoxesAboveOrderZero) {
   l2.lower[5](2) = -0.2;
   const std::string m2 = message(l2, 7, 5);
   EXPECT_NE(m2.find("order 5 (crackle), joint 3: upper bound -0.01 rad/s^5 is below 0"),
-            std::string::npos) << m2;
+            std::string::npos)
+      << m2;
 
   // The angle box need not contain 0 (a joint may range over [0.1, 2] rad).
   Limits l3 = circle_limits();
@@ -178,8 +179,7 @@ TEST(Limits, ValidateInfiniteBounds) {
   l2.lower[0](1) = kInf;
   l2.upper[0](1) = kInf;
   const std::string m2 = message(l2, 7, 5);
-  EXPECT_NE(m2.find("order 0 (angle), joint 2: lower bound is +inf rad"), std::string::npos)
-      << m2;
+  EXPECT_NE(m2.find("order 0 (angle), joint 2: lower bound is +inf rad"), std::string::npos) << m2;
 
   Limits l3 = circle_limits();
   l3.upper[1](5) = -kInf;
@@ -220,11 +220,14 @@ TEST(Limits, ToStringIsExactAndReadable) {
   const std::string s = l.to_string();
   EXPECT_NE(s.find("Limits: 2 joints, orders 0..2"), std::string::npos) << s;
   EXPECT_NE(s.find("order 0 (angle, rad): lower [-2, -2], upper [2, 0.3333333333333333]"),
-            std::string::npos) << s;
+            std::string::npos)
+      << s;
   EXPECT_NE(s.find("order 1 (velocity, rad/s): lower [-0.1, -0.1], upper [0.1, 0.1]"),
-            std::string::npos) << s;
+            std::string::npos)
+      << s;
   EXPECT_NE(s.find("order 2 (acceleration, rad/s^2): lower [-inf, -inf], upper [inf, inf]"),
-            std::string::npos) << s;
+            std::string::npos)
+      << s;
   EXPECT_EQ(std::stod("0.3333333333333333"), 1.0 / 3.0);  // the printed digits round-trip
 
   Limits broken = l;

@@ -1,7 +1,6 @@
-#include "rrnn/path.hpp"
-
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <initializer_list>
@@ -11,9 +10,8 @@
 #include <type_traits>
 #include <vector>
 
-#include <Eigen/Geometry>
-
 #include "rrnn/error.hpp"
+#include "rrnn/path.hpp"
 
 namespace rrnn {
 namespace {
@@ -34,8 +32,8 @@ template <class F>
     }
     for (const std::string& part : parts) {
       if (message.find(part) == std::string::npos) {
-        return ::testing::AssertionFailure() << "message \"" << message << "\" lacks \"" << part
-                                             << "\"";
+        return ::testing::AssertionFailure()
+               << "message \"" << message << "\" lacks \"" << part << "\"";
       }
     }
     return ::testing::AssertionSuccess() << message;
@@ -58,8 +56,8 @@ double smooth_monomial(double tau) {
   // The expanded form of the degree-11 smoothstep, only to show the symmetry test has teeth.
   const double t2 = tau * tau;
   const double t6 = t2 * t2 * t2;
-  return t6 * (462.0 + tau * (-1980.0 + tau * (3465.0 + tau * (-3080.0 + tau * (1386.0 -
-                                                                                 252.0 * tau)))));
+  return t6 * (462.0 +
+               tau * (-1980.0 + tau * (3465.0 + tau * (-3080.0 + tau * (1386.0 - 252.0 * tau)))));
 }
 
 /// max over [0,1] of |d^j s / d tau^j|, j = 0..7, an upper bound (rounded up) of each law.
@@ -69,9 +67,12 @@ double smooth_monomial(double tau) {
 double derivative_bound(Timing timing, int j) {
   static const double smooth[8] = {1.0, 2.71, 11.27, 108.3, 945.8, 10395.0, 332640.0, 9979200.0};
   switch (timing) {
-    case Timing::Smooth: return smooth[j];
-    case Timing::Sin2: return j == 0 ? 1.0 : 0.5 * std::pow(kPi, j);
-    case Timing::Const: return j <= 1 ? 1.0 : 0.0;
+    case Timing::Smooth:
+      return smooth[j];
+    case Timing::Sin2:
+      return j == 0 ? 1.0 : 0.5 * std::pow(kPi, j);
+    case Timing::Const:
+      return j <= 1 ? 1.0 : 0.0;
   }
   return 0.0;
 }
@@ -218,16 +219,27 @@ std::vector<Case> all_cases(Timing timing) {
                    2 * kPi * 0.15,
                    {0.4, -0.1, 0.5},
                    {0.4, -0.1, 0.5}});
-  cases.push_back({"square", Path::square({0.3, 0.1, 0.4}, 0.2, T, timing),
-                   {T / 4, T / 2, 3 * T / 4}, 0.8, {0.3, 0.1, 0.4}, {0.3, 0.1, 0.4}});
-  cases.push_back({"line", Path::line({0.3, 0.0, 0.5}, {0.5, 0.2, 0.3}, T, timing), {},
-                   std::sqrt(0.12), {0.3, 0.0, 0.5}, {0.5, 0.2, 0.3}});
+  cases.push_back({"square",
+                   Path::square({0.3, 0.1, 0.4}, 0.2, T, timing),
+                   {T / 4, T / 2, 3 * T / 4},
+                   0.8,
+                   {0.3, 0.1, 0.4},
+                   {0.3, 0.1, 0.4}});
+  cases.push_back({"line",
+                   Path::line({0.3, 0.0, 0.5}, {0.5, 0.2, 0.3}, T, timing),
+                   {},
+                   std::sqrt(0.12),
+                   {0.3, 0.0, 0.5},
+                   {0.5, 0.2, 0.3}});
   // Segment lengths 0.1, 0.3, 0.2 m: kinks at T/6, 4T/6.
-  cases.push_back({"waypoints",
-                   Path::waypoints({{0.3, 0.0, 0.4}, {0.4, 0.0, 0.4}, {0.4, 0.3, 0.4},
-                                    {0.4, 0.3, 0.2}},
-                                   T, timing),
-                   {T / 6, 4 * T / 6}, 0.6, {0.3, 0.0, 0.4}, {0.4, 0.3, 0.2}});
+  cases.push_back(
+      {"waypoints",
+       Path::waypoints({{0.3, 0.0, 0.4}, {0.4, 0.0, 0.4}, {0.4, 0.3, 0.4}, {0.4, 0.3, 0.2}}, T,
+                       timing),
+       {T / 6, 4 * T / 6},
+       0.6,
+       {0.3, 0.0, 0.4},
+       {0.4, 0.3, 0.2}});
   return cases;
 }
 
@@ -279,8 +291,8 @@ TEST(PathSample, VelocityMatchesFiniteDifferenceOfPosition) {
         const Eigen::Vector3d fd =
             central_difference([&](double x) { return position_at(c.path, x); }, t, h);
         const double tolerance = 1e-7 * (v.norm() + c.length / T);
-        ASSERT_LE((v - fd).norm(), tolerance) << "t=" << t << " v=" << v.transpose()
-                                              << " fd=" << fd.transpose();
+        ASSERT_LE((v - fd).norm(), tolerance)
+            << "t=" << t << " v=" << v.transpose() << " fd=" << fd.transpose();
         ++checked;
       }
     }
@@ -372,8 +384,7 @@ TEST(PathCircle, Sin2CompletesExactlyOneTurn) {
   // sin^2(pi/6) = 1/4, sin^2(pi/4) = 1/2, sin^2(pi/3) = 3/4: phi = pi/2, pi, 3 pi/2.
   EXPECT_LE((position_at(path, T / 3) - (centre + R * Eigen::Vector3d::UnitZ())).norm(), 1e-12);
   EXPECT_LE((position_at(path, T / 2) - (centre - R * Eigen::Vector3d::UnitY())).norm(), 1e-12);
-  EXPECT_LE((position_at(path, 2 * T / 3) - (centre - R * Eigen::Vector3d::UnitZ())).norm(),
-            1e-12);
+  EXPECT_LE((position_at(path, 2 * T / 3) - (centre - R * Eigen::Vector3d::UnitZ())).norm(), 1e-12);
   // Unwrapped angle over dense samples up to T: exactly one positive turn, never backwards.
   constexpr int n = 20000;
   double previous = angle(0.0);
@@ -395,9 +406,9 @@ TEST(PathSquare, VisitsCornersAtQuarterPeriodsAtRest) {
   const Eigen::Vector3d start(0.3, 0.1, 0.4);
   constexpr double L = 0.2;
   constexpr double T = 20.0;
-  const std::vector<Eigen::Vector3d> corners = {
-      start, start + Eigen::Vector3d(0, L, 0), start + Eigen::Vector3d(0, L, L),
-      start + Eigen::Vector3d(0, 0, L), start};
+  const std::vector<Eigen::Vector3d> corners = {start, start + Eigen::Vector3d(0, L, 0),
+                                                start + Eigen::Vector3d(0, L, L),
+                                                start + Eigen::Vector3d(0, 0, L), start};
   for (Timing timing : kAllTimings) {
     SCOPED_TRACE(to_string(timing));
     const Path path = Path::square(start, L, T, timing);
@@ -833,8 +844,8 @@ TEST(PathValidation, Circle) {
   EXPECT_TRUE(throws_error_with(circle(s, 0.1, 1, 2 * y, z), {"u", "unit", "1e-09", "= 2"}));
   EXPECT_TRUE(throws_error_with(circle(s, 0.1, 1, y, 0.5 * z), {"v", "unit", "0.5"}));
   EXPECT_TRUE(throws_error_with(circle(s, 0.1, 1, (1 + 1e-8) * y, z), {"u", "1.00000001"}));
-  EXPECT_TRUE(throws_error_with(circle(s, 0.1, 1, y, {0, 0.6, 0.8}),
-                                {"orthogonal", "1e-09", "u.v = 0.6"}));
+  EXPECT_TRUE(
+      throws_error_with(circle(s, 0.1, 1, y, {0, 0.6, 0.8}), {"orthogonal", "1e-09", "u.v = 0.6"}));
   EXPECT_TRUE(throws_error_with(circle(s, 0.1, 1, y, {0, 2e-9, 1}), {"orthogonal", "2e-09"}));
   // Just inside the tolerances is accepted.
   EXPECT_NO_THROW(circle(s, 0.1, 1, (1 + 1e-10) * y, z)());
@@ -867,14 +878,20 @@ TEST(PathValidation, Line) {
   const Eigen::Vector3d b(0.2, 0.2, 0.3);
   EXPECT_TRUE(throws_error_with([&] { Path::line(a, a, 1.0, Timing::Smooth); },
                                 {"path line", "start and end", "differ", "(0.1, 0.2, 0.3)"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::line({kNan, 0, 0}, b, 1.0, Timing::Smooth); },
-                                {"start", "finite", "nan"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::line(a, {0, 0, -kInf}, 1.0, Timing::Smooth); },
-                                {"end", "finite", "-inf"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::line({kNan, 0, 0}, b, 1.0, Timing::Smooth);
+      },
+      {"start", "finite", "nan"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::line(a, {0, 0, -kInf}, 1.0, Timing::Smooth);
+      },
+      {"end", "finite", "-inf"}));
   EXPECT_TRUE(throws_error_with([&] { Path::line(a, b, 0.0, Timing::Smooth); },
                                 {"duration", "> 0 s", "got 0"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::line(a, b, -3.5, Timing::Smooth); },
-                                {"duration", "-3.5"}));
+  EXPECT_TRUE(
+      throws_error_with([&] { Path::line(a, b, -3.5, Timing::Smooth); }, {"duration", "-3.5"}));
   EXPECT_TRUE(throws_error_with([&] { Path::line(a, b, kNan, Timing::Smooth); },
                                 {"duration", "finite", "nan"}));
 }
@@ -887,20 +904,36 @@ TEST(PathValidation, Waypoints) {
                                 {"path waypoints", "at least 2", "got 0"}));
   EXPECT_TRUE(throws_error_with([&] { Path::waypoints({a}, 1.0, Timing::Smooth); },
                                 {"at least 2", "got 1"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::waypoints({a, b, b, c}, 1.0, Timing::Smooth); },
-                                {"segment 1", "point 1 -> point 2", "zero length", "(1, 0, 0)"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::waypoints({a, a}, 1.0, Timing::Smooth); },
-                                {"segment 0", "zero length"}));
   EXPECT_TRUE(throws_error_with(
-      [&] { Path::waypoints({a, b, Eigen::Vector3d(0, kNan, 0)}, 1.0, Timing::Smooth); },
+      [&] {
+        Path::waypoints({a, b, b, c}, 1.0, Timing::Smooth);
+      },
+      {"segment 1", "point 1 -> point 2", "zero length", "(1, 0, 0)"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::waypoints({a, a}, 1.0, Timing::Smooth);
+      },
+      {"segment 0", "zero length"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::waypoints({a, b, Eigen::Vector3d(0, kNan, 0)}, 1.0, Timing::Smooth);
+      },
       {"point 2", "finite", "nan"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::waypoints({a, b, c}, -1.0, Timing::Smooth); },
-                                {"duration", "> 0 s", "-1"}));
-  EXPECT_TRUE(throws_error_with([&] { Path::waypoints({a, b, c}, kInf, Timing::Smooth); },
-                                {"duration", "finite", "inf"}));
   EXPECT_TRUE(throws_error_with(
-      [&] { Path::waypoints({a, Eigen::Vector3d(1e308, 0, 0), Eigen::Vector3d(-1e308, 0, 0)}, 1.0,
-                            Timing::Smooth); },
+      [&] {
+        Path::waypoints({a, b, c}, -1.0, Timing::Smooth);
+      },
+      {"duration", "> 0 s", "-1"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::waypoints({a, b, c}, kInf, Timing::Smooth);
+      },
+      {"duration", "finite", "inf"}));
+  EXPECT_TRUE(throws_error_with(
+      [&] {
+        Path::waypoints({a, Eigen::Vector3d(1e308, 0, 0), Eigen::Vector3d(-1e308, 0, 0)}, 1.0,
+                        Timing::Smooth);
+      },
       {"total length", "finite", "inf"}));
 }
 

@@ -26,7 +26,8 @@ std::vector<Eigen::Vector3d> arc(int n, double radius = 0.065, double angle = 2.
   for (int i = 0; i < n; ++i) {
     const double phi = angle * i / (n - 1);
     Eigen::Vector3d p = centre + radius * Eigen::Vector3d(0.0, std::cos(phi), std::sin(phi));
-    if (i > 0 && i + 1 < n && noise > 0) p += Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng));
+    if (i > 0 && i + 1 < n && noise > 0)
+      p += Eigen::Vector3d(jitter(rng), jitter(rng), jitter(rng));
     points.push_back(p);
   }
   points.front() = kStart;

@@ -19,20 +19,19 @@
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "rrnn/baselines.hpp"
 #include "rrnn/cascade.hpp"
 #include "rrnn/controller.hpp"
-#include "rrnn/simulator.hpp"
 #include "rrnn/gains.hpp"
 #include "rrnn/governor.hpp"
 #include "rrnn/kinematics.hpp"
 #include "rrnn/limits.hpp"
-#include "rrnn/path.hpp"
 #include "rrnn/paper.hpp"
+#include "rrnn/path.hpp"
 #include "rrnn/robot_model.hpp"
+#include "rrnn/simulator.hpp"
 #include "support.hpp"
-
-#include "allocation_counter.hpp"
 
 namespace {
 
@@ -176,7 +175,7 @@ void expect_allocation_free(rrnn::Controller& ctl) {
 void check_cascade(int orders, bool feedforward) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(orders);
@@ -217,10 +216,8 @@ TEST(RealtimeStep, GovernorSampleDoesNotAllocate) {
   for (int N : {3, 5}) {
     for (rrnn::Timing timing : {rrnn::Timing::Const, rrnn::Timing::Smooth}) {
       const std::vector<double>& b = rrnn::paper::square_bounds();
-      const rrnn::Governor g(iiwa(), rrnn::Path::square(start_tip(), 0.2, 40.0, timing),
-                             theta0(),
-                             rrnn::Limits::symmetric(7, {b.begin(), b.begin() + N + 1}), N,
-                             1e-3);
+      const rrnn::Governor g(iiwa(), rrnn::Path::square(start_tip(), 0.2, 40.0, timing), theta0(),
+                             rrnn::Limits::symmetric(7, {b.begin(), b.begin() + N + 1}), N, 1e-3);
       rrnn::TaskReference ref;
       double s[rrnn::kMaxPathOrder + 1];
       g.sample(0.0, 1e-3, N + 1, ref);
@@ -254,7 +251,7 @@ TEST(RealtimeStep, ProjectionRnn) {
 TEST(RealtimeStep, InvalidInputDoesNotAllocate) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = 5;
   c.gains = rrnn::design_gains(5, 1e-3, 2.0, lambda_max());
   c.limits = box_limits(5);

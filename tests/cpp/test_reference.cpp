@@ -568,7 +568,8 @@ TEST(IkReference, SingularJacobianWithoutDampingIsReported) {
 
 TEST(IkReference, AChainOfTwoJointsIsRefusedUpFrontWithoutDamping) {
   // A planar 2R arm: J J^T is 3x3 of rank 2 everywhere, so the exact reference cannot exist.
-  const rrnn::RobotModel planar = rrnn::RobotModel::from_urdf_file(RRNN_FIXTURE_DIR "/planar2.urdf");
+  const rrnn::RobotModel planar =
+      rrnn::RobotModel::from_urdf_file(RRNN_FIXTURE_DIR "/planar2.urdf");
   const std::string message = error_of([&] { IkReference r(planar); });
   EXPECT_NE(message.find("has 2 moving joint(s)"), std::string::npos) << message;
   EXPECT_NE(message.find("at least 3 joints"), std::string::npos) << message;

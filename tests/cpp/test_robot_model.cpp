@@ -1,7 +1,6 @@
 // URDF loading: what the model reads, and that every failure names its culprit.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
-
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -86,7 +85,8 @@ TEST(RobotModel, BaseAndTipNotConnected) {
 TEST(RobotModel, UnsupportedJointTypes) {
   for (const std::string type : {"floating", "planar"}) {
     const std::string xml = R"(<robot name="f"><link name="a"/><link name="b"/>
-      <joint name="free" type=")" + type + R"("><parent link="a"/><child link="b"/></joint></robot>)";
+      <joint name="free" type=")" +
+                            type + R"("><parent link="a"/><child link="b"/></joint></robot>)";
     const std::string msg = load_error(xml);
     EXPECT_THAT(msg, HasSubstr("'free'"));
     EXPECT_THAT(msg, HasSubstr(type));
@@ -163,10 +163,10 @@ TEST(RobotModelTree, ExtraJointFromTheTipBackUpTheChainIsRefusedAtOnce) {
 
 TEST(RobotModelTree, RingOfLinksBesideTheTreeIsRefusedNamingItsLinks) {
   // Every link of the ring has one parent, so neither urdfdom nor the two-parent check sees it.
-  const std::string xml =
-      std::string(tree::kHead) + "<link name='p'/><link name='q'/><link name='r'/>" +
-      tree::joint("pq", "p", "q") + tree::joint("qr", "q", "r") + tree::joint("rp", "r", "p") +
-      "</robot>";
+  const std::string xml = std::string(tree::kHead) +
+                          "<link name='p'/><link name='q'/><link name='r'/>" +
+                          tree::joint("pq", "p", "q") + tree::joint("qr", "q", "r") +
+                          tree::joint("rp", "r", "p") + "</robot>";
   for (const std::string tip : {"p", "tool0"}) {
     const std::string msg = load_error(xml, "", tip);
     EXPECT_THAT(msg, HasSubstr("is its own ancestor")) << msg;

@@ -85,8 +85,7 @@ TEST(RobustCascade, StrictModeHoldsEveryOrderOfAnInfeasibleReference) {
   o.q0 = theta0();
   o.limits = box_limits(5, 1.0);
   o.record_every = 10;
-  const rrnn::Path fast =
-      rrnn::Path::circle(tip_at(theta0()), 0.15, 15.0, rrnn::Timing::Smooth);
+  const rrnn::Path fast = rrnn::Path::circle(tip_at(theta0()), 0.15, 15.0, rrnn::Timing::Smooth);
   const rrnn::Trace tr = rrnn::simulate(*ctl, fast, o);
   ASSERT_EQ(tr.result, rrnn::Result::Finished) << tr.message;
   EXPECT_GT(tr.filter_active_steps, 0);

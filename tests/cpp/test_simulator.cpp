@@ -48,7 +48,7 @@ const rrnn::Path& circle() {
 rrnn::RrnnConfig tuned(int orders) {
   rrnn::RrnnConfig c;
   c.structure = "paper";  // these tests are about the paper's structure
-  c.strict = false;         // the paper structure has no viability filter
+  c.strict = false;       // the paper structure has no viability filter
   c.orders = orders;
   c.gains = rrnn::design_gains(orders, kDt, 2.0, lambda_max());
   c.limits = box_limits(orders);
@@ -105,10 +105,9 @@ TEST(SimulatorTuned, SmoothCircleN5TracksWithinTenMillimetresAndEveryBound) {
     const rrnn::OrderStats& fd = tr.metrics.finite_differences[k];
     ASSERT_TRUE(st.available) << "order " << k;
     ASSERT_TRUE(fd.available) << "order " << k;
-    EXPECT_EQ(st.violations.sum(), 0) << "states, order " << k << ": ratio "
-                                      << st.ratio.maxCoeff();
-    EXPECT_EQ(fd.violations.sum(), 0) << "finite differences, order " << k << ": ratio "
-                                      << fd.ratio.maxCoeff();
+    EXPECT_EQ(st.violations.sum(), 0) << "states, order " << k << ": ratio " << st.ratio.maxCoeff();
+    EXPECT_EQ(fd.violations.sum(), 0)
+        << "finite differences, order " << k << ": ratio " << fd.ratio.maxCoeff();
     EXPECT_LE(st.ratio.maxCoeff(), 1.0) << "order " << k;
     EXPECT_LE(fd.ratio.maxCoeff(), 1.0) << "order " << k;
     EXPECT_EQ(st.violation_time.sum(), 0.0);
@@ -189,8 +188,8 @@ TEST(SimulatorTrace, RowsAreTheStateAtTAndTheCommandOverTheStep) {
       for (int k = 0; k < 5; ++k) x(k) = tr.derivatives[k](i, j);
       const Eigen::Matrix<double, 5, 1> y = chain.phi * x + chain.gamma * tr.derivatives[5](i, j);
       for (int k = 1; k < 5; ++k) {
-        worst_zoh = std::max(worst_zoh, std::abs(tr.derivatives[k](i + 1, j) - y(k)) /
-                                            (1e-15 + std::abs(y(k))));
+        worst_zoh = std::max(
+            worst_zoh, std::abs(tr.derivatives[k](i + 1, j) - y(k)) / (1e-15 + std::abs(y(k))));
       }
       ASSERT_EQ(tr.q(i, j), tr.derivatives[0](i, j));
     }
@@ -250,8 +249,7 @@ struct FdRecomputation {
 // difference, with Σ|binomial(k−1, i)| = 2^(k−1), by ≤ 2^k ulp(|θ|)/H^k. For |θ| ≤ 2 rad and
 // H = 10 ms that is 4.4e-14 (k = 1) … 1.4e-4 rad/s^5 (k = 5), well under the bounds (≥ 0.1).
 // Doubled for safety, plus 1e-12 relative for the simulator's own rounding.
-FdRecomputation recompute_fd(const rrnn::Trace& tr, const rrnn::Limits& limits,
-                             double tolerance) {
+FdRecomputation recompute_fd(const rrnn::Trace& tr, const rrnn::Limits& limits, double tolerance) {
   const int N = limits.orders();
   const long every = std::lround(kH / tr.dt);
   const long M = (tr.q.rows() - 1) / every;  // samples m = 1..M have row m·every in the trace
@@ -400,9 +398,8 @@ TEST(SimulatorFiniteDifferences, KnownCubicMotion) {
   const double T = 1.0;
   const long M = std::lround(T / kH);
   // The fake ignores its reference; any path of duration T will do.
-  const rrnn::Path path = rrnn::Path::line(tip_at(theta0()),
-                                           tip_at(theta0()) + Eigen::Vector3d(0, 0, 1e-3), T,
-                                           rrnn::Timing::Smooth);
+  const rrnn::Path path = rrnn::Path::line(
+      tip_at(theta0()), tip_at(theta0()) + Eigen::Vector3d(0, 0, 1e-3), T, rrnn::Timing::Smooth);
   rrnn::SimulationOptions o =
       options(rrnn::Limits::symmetric(7, {kInf, kInf, kInf, 1.0, kInf, kInf}));
   o.duration = T;
@@ -439,8 +436,7 @@ TEST(SimulatorFiniteDifferences, KnownCubicMotion) {
   // Its velocity state is the mean over each step; the last step's is the largest.
   for (int j = 0; j < 7; ++j) {
     const double a = std::abs(c(j));
-    EXPECT_NEAR(tr.metrics.states[1].max_abs(j), a * (T * T - T * kDt + kDt * kDt / 3) / 2,
-                1e-12);
+    EXPECT_NEAR(tr.metrics.states[1].max_abs(j), a * (T * T - T * kDt + kDt * kDt / 3) / 2, 1e-12);
   }
 }
 

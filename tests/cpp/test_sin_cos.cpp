@@ -31,9 +31,9 @@ TEST(SinCos, AgreesWithLibmToAFewUlpsOfOne) {
   for (std::size_t i = 0; i < x.size(); ++i) {
     const double es = std::abs(s[i] - std::sin(x[i])), ec = std::abs(c[i] - std::cos(x[i]));
     worst = std::max({worst, es, ec});
-    ASSERT_LE(std::max(es, ec), 4e-16) << "x = " << x[i] << " rad: sin " << s[i] << " vs "
-                                       << std::sin(x[i]) << ", cos " << c[i] << " vs "
-                                       << std::cos(x[i]);
+    ASSERT_LE(std::max(es, ec), 4e-16)
+        << "x = " << x[i] << " rad: sin " << s[i] << " vs " << std::sin(x[i]) << ", cos " << c[i]
+        << " vs " << std::cos(x[i]);
   }
   RecordProperty("worst_abs_error", std::to_string(worst));
 }

@@ -914,7 +914,8 @@ TEST(ViabilityCache, DirectoryFromTheEnvironment) {
   {
     EnvVar a("RRNN_CACHE_DIR", "/somewhere/tables"), b("XDG_CACHE_HOME", "/xdg");
     EXPECT_EQ(rrnn::viability_cache_dir(), "/somewhere/tables");
-    EXPECT_EQ(rrnn::viability_cache_file(0xabcull), "/somewhere/tables/viability-0000000000000abc.bin");
+    EXPECT_EQ(rrnn::viability_cache_file(0xabcull),
+              "/somewhere/tables/viability-0000000000000abc.bin");
   }
   {
     EnvVar a("RRNN_CACHE_DIR", nullptr), b("XDG_CACHE_HOME", "/xdg");
@@ -967,7 +968,8 @@ TEST(ViabilityCache, StoredOnDiskAndLoadedBack) {
   EXPECT_TRUE(file_exists(file)) << file;
   rrnn::viability_forget_tables();
   std::vector<double> seen;
-  const auto loaded = rrnn::viability_table(b, {}, [&](double f) { seen.push_back(f); }, &src);
+  const auto loaded = rrnn::viability_table(
+      b, {}, [&](double f) { seen.push_back(f); }, &src);
   EXPECT_EQ(src, rrnn::TableSource::Disk);
   EXPECT_TRUE(seen.empty()) << "progress is reported only while building";
   EXPECT_NE(loaded.get(), built.get());
@@ -1170,9 +1172,10 @@ TEST(ViabilityCache, ProgressExceptionStopsTheBuildAndCachesNothing) {
   const ViabilityBounds b = circle_bounds(5, 1e-2);
   struct Cancelled {};
   int calls = 0;
-  EXPECT_THROW(rrnn::viability_table(b, {}, [&](double) {
-                 if (++calls == 3) throw Cancelled{};
-               }),
+  EXPECT_THROW(rrnn::viability_table(b, {},
+                                     [&](double) {
+                                       if (++calls == 3) throw Cancelled{};
+                                     }),
                Cancelled);
   EXPECT_EQ(calls, 3);
   EXPECT_FALSE(file_exists(rrnn::viability_cache_file(ViabilityTable::key_for(b))));

@@ -64,8 +64,9 @@ def zoh_matrices(N, h):
     return phi, gamma
 
 
-def cascade_targets(x, r, J, r_d, rdot_d, gains, lower, upper, kappa=1.0, feedforward=False,
-                    damping=1e-3):
+def cascade_targets(
+    x, r, J, r_d, rdot_d, gains, lower, upper, kappa=1.0, feedforward=False, damping=1e-3
+):
     """The targets w1..wN of one step, shape (N, n): row i−1 = w_i (wN = u)."""
     x = np.asarray(x, float)
     gains = np.asarray(gains, float)
@@ -89,8 +90,9 @@ def cascade_targets(x, r, J, r_d, rdot_d, gains, lower, upper, kappa=1.0, feedfo
     return w
 
 
-def cascade_step(x, r, J, r_d, rdot_d, gains, lower, upper, dt, kappa=1.0, feedforward=False,
-                 damping=1e-3):
+def cascade_step(
+    x, r, J, r_d, rdot_d, gains, lower, upper, dt, kappa=1.0, feedforward=False, damping=1e-3
+):
     """One control period of the N-order cascade for n joints.
 
     Args:

@@ -60,8 +60,9 @@ def test_generator_covers_every_order_step_timing_and_path_within_its_ranges(iiw
         assert np.all(np.abs(start) < b[0] * (1 - 1e-3))
         assert cert.MIN_DURATION_S <= s["duration"] <= cert.MAX_DURATION_S
         if s["path"] == "waypoints":
-            steps = np.linalg.norm(np.diff(np.vstack([np.zeros(3), s["waypoints"]]), axis=0),
-                                   axis=1)
+            steps = np.linalg.norm(
+                np.diff(np.vstack([np.zeros(3), s["waypoints"]]), axis=0), axis=1
+            )
             assert np.all(steps <= cert.SIZE_RANGE_M[1] * (1 + 1e-12))
         else:
             assert cert.SIZE_RANGE_M[0] * (1 - 1e-12) <= s["size"] <= cert.SIZE_RANGE_M[1]
@@ -111,16 +112,19 @@ def _build(b, orders, dt):
 
 @pytest.mark.parametrize("side", [-1, 1])
 def test_the_between_samples_slack_is_the_table_builds_refusal_on_both_sides_of_it(
-        side, tmp_path, monkeypatch):
+    side, tmp_path, monkeypatch
+):
     monkeypatch.setenv("RRNN_CACHE_DIR", str(tmp_path))
     dt = 1e-3
     # Order 2 against order 4: τ_3 = τ_4 = τ at 1 ± 1e-3 of the limit τ² = h²/(4 (1 − 2t)).
     tau = dt / 2 / math.sqrt(1 - 2 * _TIGHTENING) * (1 + side * 1e-3)
-    b = [1.5, 1.0, 1.0, 1.0 / tau, 1.0 / tau ** 2]
+    b = [1.5, 1.0, 1.0, 1.0 / tau, 1.0 / tau**2]
     # The angle against order 2: h²/8·b_2 at 1 ± 1e-3 of b_0 (1 − t).
-    angle = [1.0, 10.0, 8 / dt ** 2 * (1 - _TIGHTENING) * (1 - side * 1e-3)]
-    for bounds, refusal in ((b, "cannot be held between samples"),
-                            (angle, "narrower than their tightening")):
+    angle = [1.0, 10.0, 8 / dt**2 * (1 - _TIGHTENING) * (1 - side * 1e-3)]
+    for bounds, refusal in (
+        (b, "cannot be held between samples"),
+        (angle, "narrower than their tightening"),
+    ):
         assert np.sign(_between_samples_slack(bounds, dt)) == side
         if side < 0:
             with pytest.raises(rrnn.RrnnError, match=refusal):
@@ -130,10 +134,13 @@ def test_the_between_samples_slack_is_the_table_builds_refusal_on_both_sides_of_
 
 
 def _pool_slacks(seeds):
-    return sorted((_between_samples_slack(cert.bound_set(seed, orders, dt, j), dt),
-                   seed, orders, dt, j)
-                  for seed in seeds for orders in cert.ORDERS for dt in cert.STEPS_S
-                  for j in range(cert.MAX_POOL))
+    return sorted(
+        (_between_samples_slack(cert.bound_set(seed, orders, dt, j), dt), seed, orders, dt, j)
+        for seed in seeds
+        for orders in cert.ORDERS
+        for dt in cert.STEPS_S
+        for j in range(cert.MAX_POOL)
+    )
 
 
 def test_no_bound_set_of_the_pool_is_refused_by_the_table_build(tmp_path, monkeypatch):
@@ -159,15 +166,24 @@ def test_every_case_is_a_scenario_that_round_trips_through_json():
 @pytest.mark.parametrize("timing", ["smooth", "sin2", "const"])
 def test_path_positions_are_sample_one_by_one_bit_for_bit(timing):
     start = np.array([0.55, 0.05, 0.6])
-    paths = [rrnn.Path.circle(start, 0.12, 0.7, timing),
-             rrnn.Path.square(start, 0.1, 0.9, timing),
-             rrnn.Path.line(start, start + [0.0, 0.2, -0.05], 0.4, timing),
-             rrnn.Path.waypoints(start + np.array([[0, 0, 0], [0, 0.1, 0], [0.02, 0.1, 0.1]]),
-                                 0.6, timing)]
+    paths = [
+        rrnn.Path.circle(start, 0.12, 0.7, timing),
+        rrnn.Path.square(start, 0.1, 0.9, timing),
+        rrnn.Path.line(start, start + [0.0, 0.2, -0.05], 0.4, timing),
+        rrnn.Path.waypoints(
+            start + np.array([[0, 0, 0], [0, 0.1, 0], [0.02, 0.1, 0.1]]), 0.6, timing
+        ),
+    ]
     for path in paths:
         # Before the start, both ends, the rest points (corners) and past the end included.
-        times = np.concatenate([[-0.1], np.linspace(0.0, path.duration, 257), path.rest_times,
-                                [path.duration * (1 + 1e-12), 2 * path.duration]])
+        times = np.concatenate(
+            [
+                [-0.1],
+                np.linspace(0.0, path.duration, 257),
+                path.rest_times,
+                [path.duration * (1 + 1e-12), 2 * path.duration],
+            ]
+        )
         one_by_one = np.array([path.sample(t)[0] for t in times])
         batch = path.positions(times)
         assert batch.shape == (len(times), 3)
@@ -193,12 +209,16 @@ def test_the_reach_checks_farthest_distance_is_that_of_the_one_by_one_samples():
 def test_controller_keys_are_equal_only_for_equal_configs():
     """Equal configs share a cached controller; configs that differ anywhere (an array entry in
     its 12th digit, which numpy's 8-digit repr would not show) do not."""
+
     def config(shares, velocity_rad_s=1.0):
         c = rrnn.Rrnn()
         c.orders, c.reference_shares = 2, shares
-        c.limits = rrnn.Limits(np.array([[-2.0] * 7, [-velocity_rad_s] * 7, [-50.0] * 7]),
-                               np.array([[2.0] * 7, [velocity_rad_s] * 7, [50.0] * 7]))
+        c.limits = rrnn.Limits(
+            np.array([[-2.0] * 7, [-velocity_rad_s] * 7, [-50.0] * 7]),
+            np.array([[2.0] * 7, [velocity_rad_s] * 7, [50.0] * 7]),
+        )
         return c
+
     key = cert._config_key(config([0.1, 0.2]))
     assert key == cert._config_key(config([0.1, 0.2]))
     assert hash(key) == hash(cert._config_key(config([0.1, 0.2])))
@@ -210,8 +230,8 @@ def test_controller_keys_are_equal_only_for_equal_configs():
 # -------------------------------------------------------------------------------- runner
 def test_a_reused_controller_runs_a_case_exactly_as_a_fresh_one_and_as_rrnn_simulate():
     cases = [c for c in cert.generate(40, 9, pool=1) if c["scenario"]["orders"] in (3, 5)][:6]
-    first = [cert.run_case(c) for c in cases]      # builds (or reuses) per bound set
-    again = [cert.run_case(c) for c in cases]      # every controller reused
+    first = [cert.run_case(c) for c in cases]  # builds (or reuses) per bound set
+    again = [cert.run_case(c) for c in cases]  # every controller reused
     fresh = [cert.run_case(c, reuse=False) for c in cases]
     for a, b, f, c in zip(first, again, fresh, cases):
         for key in ("ok", "max_ratio", "filter_active_steps", "steps", "max_error_m"):
@@ -264,8 +284,12 @@ def test_a_non_finite_value_is_a_violation():
     case = cert.generate(1, 2)[0]
     result = cert.run_case(case)
     raw = type("Raw", (), {})()
-    raw.result, raw.message, raw.steps, raw.filter_active_steps = \
-        rrnn._core.Result.Finished, "", 10, 0
+    raw.result, raw.message, raw.steps, raw.filter_active_steps = (
+        rrnn._core.Result.Finished,
+        "",
+        10,
+        0,
+    )
     n = 7
     orders = case["scenario"]["orders"]
     state = {"available": True, "ratio": [0.5] * n, "max_abs": [0.1] * n, "violations": [0] * n}
@@ -285,9 +309,12 @@ def test_a_non_finite_value_is_a_violation():
 def test_a_dask_local_cluster_gives_the_summary_of_the_local_pool():
     distributed = pytest.importorskip("distributed")
     local = cert.certify(120, 8, workers=2)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
-                                  dashboard_address=":0") as cluster, \
-            distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=":0"
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         remote = cert.certify(120, 8, scheduler=client)
     assert remote["scheduler"].startswith(("inproc://", "tcp://"))
     assert _strip(remote) == _strip(local)
@@ -296,8 +323,7 @@ def test_a_dask_local_cluster_gives_the_summary_of_the_local_pool():
 
 # ----------------------------------------------------------------------------------- CLI
 def test_cli_json_has_cases_and_violations_and_exits_0():
-    r = CliRunner().invoke(certify, ["--cases", "30", "--seed", "3", "--workers", "1",
-                                     "--json"])
+    r = CliRunner().invoke(certify, ["--cases", "30", "--seed", "3", "--workers", "1", "--json"])
     assert r.exit_code == 0, r.output
     summary = json.loads(r.output)
     assert summary["cases"] == 30 and summary["violations"] == 0
@@ -306,8 +332,9 @@ def test_cli_json_has_cases_and_violations_and_exits_0():
 
 def test_cli_text_summary_exits_1_and_prints_a_reproduction_on_a_violation(monkeypatch):
     _, broken, _ = _violating_non_strict_case()
-    monkeypatch.setattr(cert, "generate_indices",
-                        lambda indices, seed, pool, governor=False: [broken])
+    monkeypatch.setattr(
+        cert, "generate_indices", lambda indices, seed, pool, governor=False: [broken]
+    )
     r = CliRunner().invoke(certify, ["--cases", "1", "--workers", "1"])
     assert r.exit_code == EXIT_VIOLATION, r.output
     assert "violations: 1" in r.output
@@ -322,10 +349,12 @@ def test_without_dask_only_scheduler_fails_in_one_line_naming_the_extra(monkeypa
     r = CliRunner().invoke(certify, ["--cases", "5", "--scheduler", "tcp://127.0.0.1:1"])
     assert r.exit_code == 2
     assert "rrnn[dask]" in r.output and len(r.output.strip().splitlines()) == 1
-    code = ("import sys; sys.modules['distributed'] = sys.modules['dask'] = None\n"
-            "import rrnn, rrnn.certify, rrnn.cli.certify\n"
-            "s = rrnn.certify.certify(8, 1, workers=1)\n"
-            "assert s['cases'] == 8 and s['violations'] == 0, s\n")
+    code = (
+        "import sys; sys.modules['distributed'] = sys.modules['dask'] = None\n"
+        "import rrnn, rrnn.certify, rrnn.cli.certify\n"
+        "s = rrnn.certify.certify(8, 1, workers=1)\n"
+        "assert s['cases'] == 8 and s['violations'] == 0, s\n"
+    )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
 

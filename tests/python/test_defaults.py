@@ -13,8 +13,11 @@ from rrnn.cli import main
 
 PACKAGE = pathlib.Path(rrnn.__file__).parent
 #: The modules that build configs and options; the places where copies of defaults had drifted.
-BUILDERS = ("scenarios.py", "simulate.py",
-            *sorted(str(p.relative_to(PACKAGE)) for p in (PACKAGE / "cli").glob("*.py")))
+BUILDERS = (
+    "scenarios.py",
+    "simulate.py",
+    *sorted(str(p.relative_to(PACKAGE)) for p in (PACKAGE / "cli").glob("*.py")),
+)
 
 
 def cpp_defaults() -> dict:
@@ -45,8 +48,11 @@ def test_no_builder_module_restates_a_cpp_default():
     for name in BUILDERS:
         tree = ast.parse((PACKAGE / name).read_text(encoding="utf-8"))
         for node in ast.walk(tree):
-            if isinstance(node, ast.Constant) and type(node.value) in (int, float) \
-                    and (type(node.value), node.value) in distinctive:
+            if (
+                isinstance(node, ast.Constant)
+                and type(node.value) in (int, float)
+                and (type(node.value), node.value) in distinctive
+            ):
                 found.append(f"{name}:{node.lineno}: {node.value!r}")
     assert not found, "literal copies of C++ defaults: " + ", ".join(found)
 
@@ -73,21 +79,27 @@ def test_scenario_defaults_are_read_from_cpp():
     assert list(s.bounds) == list(rrnn.paper.circle_bounds)
 
 
-@pytest.mark.parametrize("option,value", [("--dt", lambda: rrnn.Rrnn().dt),
-                                          ("--fd-spacing",
-                                           lambda: rrnn.SimulationOptions().fd_spacing),
-                                          ("--orders", lambda: rrnn.Rrnn().orders)])
+@pytest.mark.parametrize(
+    "option,value",
+    [
+        ("--dt", lambda: rrnn.Rrnn().dt),
+        ("--fd-spacing", lambda: rrnn.SimulationOptions().fd_spacing),
+        ("--orders", lambda: rrnn.Rrnn().orders),
+    ],
+)
 def test_help_shows_the_cpp_default(option, value):
     text = " ".join(CliRunner().invoke(main, ["simulate", "--help"]).output.split())
     i = text.index(option)
-    assert f"{value():g}" in text[i:i + 400], text[i:i + 400]
+    assert f"{value():g}" in text[i : i + 400], text[i : i + 400]
 
 
 def test_repr_pastes_back():
-    for config in (rrnn.Rrnn(orders=3, feedforward=True, gains=[1.0, 2.0, 4.0]),
-                   rrnn.Pseudoinverse(gain=50.0),
-                   rrnn.ProjectionRnn(epsilon=2e-4, limits=rrnn.Limits.symmetric(7, [2, 0.2])),
-                   rrnn.SimulationOptions(fd_spacing=0.02, q0=[0.0] * 7)):
+    for config in (
+        rrnn.Rrnn(orders=3, feedforward=True, gains=[1.0, 2.0, 4.0]),
+        rrnn.Pseudoinverse(gain=50.0),
+        rrnn.ProjectionRnn(epsilon=2e-4, limits=rrnn.Limits.symmetric(7, [2, 0.2])),
+        rrnn.SimulationOptions(fd_spacing=0.02, q0=[0.0] * 7),
+    ):
         again = eval(repr(config), {"rrnn": rrnn})
         assert again == config and repr(again) == repr(config)
     limits = rrnn.Limits.symmetric(7, [2.0, 0.2, float("inf")])

@@ -22,8 +22,12 @@ TOLERANCE = 1e-9  # relative, as the simulator counts violations
 
 # The whole grid runs at both steps: one run costs ≲ 1 s at 1 ms (≈ 5 s for the 8 runs at 1 ms,
 # ≈ 2 s at 10 ms on an idle core), so no combination had to be dropped to stay within budget.
-GRID = [(path, timing, speed) for path in ("circle", "square") for timing in ("const", "sin2")
-        for speed in (1, 2)]
+GRID = [
+    (path, timing, speed)
+    for path in ("circle", "square")
+    for timing in ("const", "sin2")
+    for speed in (1, 2)
+]
 # Issue 9's contour targets: tighter at 1 ms on the circle than on the square's corners.
 CONTOUR_1MS_M = {"circle": 0.01 * MM, "square": 0.1 * MM}
 CONTOUR_10MS_M = 0.25 * MM
@@ -34,7 +38,7 @@ def scenario(path, timing, speed=1, dt=1e-3, **fields):
     return base.replace(duration=base.duration / speed)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def governed(path, timing, speed, dt):
     """The metrics of the default (strict, auto-governed) run; cached: several tests read them."""
     return rrnn.simulate(scenario(path, timing, speed, dt)).metrics
@@ -49,8 +53,7 @@ def state_ratios(metrics):
 
 @pytest.mark.parametrize("dt", [1e-3, 1e-2], ids=["1ms", "10ms"])
 @pytest.mark.parametrize("path,timing,speed", GRID)
-def test_grid_every_order_within_its_bound_and_the_filter_never_infeasible(path, timing, speed,
-                                                                          dt):
+def test_grid_every_order_within_its_bound_and_the_filter_never_infeasible(path, timing, speed, dt):
     m = governed(path, timing, speed, dt)
     assert m["strict"] and m["governor"] is not None and not m["governor"]["identity"]
     assert m["orders"] == N
@@ -71,16 +74,22 @@ def test_grid_contour_error_within_the_issue_target(path, timing, speed, dt):
     assert 0 <= m["contour_error_m"] <= bound, (m["contour_error_m"], bound)
 
 
-@pytest.mark.parametrize("path,timing,bound_s", [("circle", "sin2", 3.0), ("circle", "const", 3.0),
-                                                 ("square", "const", 10.0),
-                                                 ("square", "sin2", 10.0)])
+@pytest.mark.parametrize(
+    "path,timing,bound_s",
+    [
+        ("circle", "sin2", 3.0),
+        ("circle", "const", 3.0),
+        ("square", "const", 10.0),
+        ("square", "sin2", 10.0),
+    ],
+)
 def test_end_lag_at_1x_within_the_issue_target(path, timing, bound_s):
     m = governed(path, timing, 1, 1e-3)
     assert 0 <= m["end_lag_s"] <= bound_s, m["end_lag_s"]
     assert m["end_lag_s"] == m["governor"]["end_lag_s"]
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def never_faster(path, timing):
     """Metrics of the same run with max_speed = 1: the cruise never outruns the path's timing."""
     return rrnn.simulate(scenario(path, timing, governor={"max_speed": 1.0})).metrics
@@ -138,13 +147,16 @@ def square_governor():
 def knots(piece):
     """Every time (s) of a piece where s^(N+1) may jump: the subset sums of each ramp's box
     widths (the ramp ṡ = v · step ∗ box ∗ … ∗ box), from the start up and from the end down."""
+
     def sums(widths):
         out = {0.0}
         for w in widths:
             out |= {x + w for x in out}
         return sorted(out)
-    return ([piece["t_begin"] + x for x in sums(piece["up"])]
-            + [piece["t_end"] - x for x in sums(piece["down"])])
+
+    return [piece["t_begin"] + x for x in sums(piece["up"])] + [
+        piece["t_end"] - x for x in sums(piece["down"])
+    ]
 
 
 def test_progress_lands_exactly_on_every_rest_point_with_derivatives_zero(square_governor):
@@ -154,7 +166,7 @@ def test_progress_lands_exactly_on_every_rest_point_with_derivatives_zero(square
     for piece in g.pieces:
         s = g.progress(piece["t_end"], N + 1)
         assert s[0] == piece["s_end"], (piece, s)
-        assert np.all(s[1:N + 1] == 0), (piece, s)
+        assert np.all(s[1 : N + 1] == 0), (piece, s)
     assert g.pieces[-1]["t_end"] == g.end_time
     assert g.end_lag == g.end_time - g.path.duration
 
@@ -175,7 +187,7 @@ def test_progress_derivatives_1_to_N_continuous_across_every_switch(square_gover
     # Largest |s^(k)| over the run, k = 0..N+1: a derivative's jump over 2 eps is at most
     # 2 eps max|s^(k+1)| when s^(k) is continuous; the factor 2 covers round-off.
     peak = np.abs(np.array([g.progress(t, N + 1) for t in times])).max(axis=0)
-    assert np.all(peak[1:N + 2] > 0)
+    assert np.all(peak[1 : N + 2] > 0)
     checked = 0
     for piece in g.pieces:
         for t in knots(piece):
@@ -189,16 +201,19 @@ def test_progress_derivatives_1_to_N_continuous_across_every_switch(square_gover
 
 def test_retimed_reference_lies_on_the_geometric_path(square_governor):
     g = square_governor
-    worst = max(g.path.distance_to(g.reference(t).position)
-                for t in np.linspace(0.0, g.end_time, 1000))
+    worst = max(
+        g.path.distance_to(g.reference(t).position) for t in np.linspace(0.0, g.end_time, 1000)
+    )
     assert worst <= 1e-12, worst
 
 
 # ------------------------------------------------------------- governed vs plain, 2× speed
 
 
-@pytest.mark.parametrize("path,timing", [("circle", "const"), ("circle", "sin2"),
-                                         ("square", "const"), ("square", "sin2")])
+@pytest.mark.parametrize(
+    "path,timing",
+    [("circle", "const"), ("circle", "sin2"), ("square", "const"), ("square", "sin2")],
+)
 def test_without_the_governor_at_2x_the_contour_error_is_far_larger(path, timing):
     plain_strict_off = scenario(path, timing, speed=2, controller={"strict": False})
     with_governor = rrnn.simulate(plain_strict_off.replace(governor=True)).metrics
@@ -206,8 +221,10 @@ def test_without_the_governor_at_2x_the_contour_error_is_far_larger(path, timing
     assert with_governor["governor"] is not None and without["governor"] is None
     # Measured: 0.04–0.1 m without the governor against ≤ 1e-7 m with it; the top order rides
     # its bound without it (the cascade is clipped), at ≈ 0.8 (the share) with it.
-    assert without["contour_error_m"] >= 1000 * with_governor["contour_error_m"], \
-        (without["contour_error_m"], with_governor["contour_error_m"])
+    assert without["contour_error_m"] >= 1000 * with_governor["contour_error_m"], (
+        without["contour_error_m"],
+        with_governor["contour_error_m"],
+    )
     assert without["contour_error_m"] > 1 * MM
     assert state_ratios(without)[N] >= 1 - TOLERANCE
     assert state_ratios(with_governor)[N] < 0.9
@@ -216,10 +233,17 @@ def test_without_the_governor_at_2x_the_contour_error_is_far_larger(path, timing
 # -------------------------------------------------------------------------------- errors
 
 
-@pytest.mark.parametrize("settings,named", [
-    ({"bogus": 1}, "bogus"), ({"share": 0}, "share"), ({"share": 1.5}, "share"),
-    ({"min_box": 0}, "min_box"), ({"min_box": -0.01}, "min_box"),
-    ({"check_samples": 3}, "check_samples")])
+@pytest.mark.parametrize(
+    "settings,named",
+    [
+        ({"bogus": 1}, "bogus"),
+        ({"share": 0}, "share"),
+        ({"share": 1.5}, "share"),
+        ({"min_box": 0}, "min_box"),
+        ({"min_box": -0.01}, "min_box"),
+        ({"check_samples": 3}, "check_samples"),
+    ],
+)
 def test_bad_governor_settings_raise_naming_the_setting(settings, named):
     value = str(next(iter(settings.values())))
     with pytest.raises(rrnn.RrnnError) as info:
@@ -257,8 +281,20 @@ def invoke(args):
 
 
 def simulate_json(tmp_path, *extra):
-    result = invoke(["simulate", "--path", "square", "--timing", "const", "--json", "-q",
-                     "--out", str(tmp_path / "run.mcap"), *extra])
+    result = invoke(
+        [
+            "simulate",
+            "--path",
+            "square",
+            "--timing",
+            "const",
+            "--json",
+            "-q",
+            "--out",
+            str(tmp_path / "run.mcap"),
+            *extra,
+        ]
+    )
     return json.loads(result.stdout)
 
 
@@ -288,12 +324,25 @@ def test_cli_json_has_the_governor_keys_and_the_switches_change_them(tmp_path):
 
 @pytest.mark.slow
 def test_cli_compare_lists_a_not_strict_row(tmp_path):
-    invoke(["compare", "--path", "square", "--timing", "const", "--duration", "4", "-q",
-            "--out", str(tmp_path)])
+    invoke(
+        [
+            "compare",
+            "--path",
+            "square",
+            "--timing",
+            "const",
+            "--duration",
+            "4",
+            "-q",
+            "--out",
+            str(tmp_path),
+        ]
+    )
     table = (tmp_path / "metrics.md").read_text()
     rows = [line for line in table.splitlines() if line.startswith("| RRNN N=5, tuned gains")]
     summary = [line.split("|")[1].strip() for line in rows]
     assert "RRNN N=5, tuned gains" in summary
     assert "RRNN N=5, tuned gains, not strict" in summary
-    assert summary.index("RRNN N=5, tuned gains") < \
-        summary.index("RRNN N=5, tuned gains, not strict")
+    assert summary.index("RRNN N=5, tuned gains") < summary.index(
+        "RRNN N=5, tuned gains, not strict"
+    )

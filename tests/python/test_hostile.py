@@ -7,7 +7,6 @@ figures and metrics.md), which are all written or none.
 Also here: a writer killed with SIGKILL leaves a temporary that the next write removes; a signal
 during a multi-file write leaves nothing new; symbolic links are written through."""
 
-import json
 import os
 import shutil
 import signal
@@ -59,9 +58,11 @@ def _rewrite(src: Path, dst: Path, record=None, key=None, value=None, attachment
                 schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
             if channel.id not in channels:
                 channels[channel.id] = w.register_channel(
-                    channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata)
-            w.add_message(channels[channel.id], message.log_time, message.data,
-                          message.publish_time)
+                    channel.topic, channel.message_encoding, schemas[schema.id], channel.metadata
+                )
+            w.add_message(
+                channels[channel.id], message.log_time, message.data, message.publish_time
+            )
         for name, m in meta.items():
             w.add_metadata(name, m)
         for a in attachments:
@@ -94,20 +95,20 @@ EDITS = {
 #: What the one stderr line says of an edit, beyond naming the file.
 EDIT_SAYS = {
     "dt_text.mcap": "'dt_text.mcap': metadata 'rrnn.run' field 'dt' is \"x\"; expected the "
-                    "control step in s, a finite number > 0",
+    "control step in s, a finite number > 0",
     "dt_zero.mcap": "'dt_zero.mcap': metadata 'rrnn.run' field 'dt' is 0; expected the control "
-                    "step in s",
+    "step in s",
     "dt_double.mcap": "expected sample_stride · a whole number of control steps of dt = 0.002 s",
     "method_foo.mcap": "'method_foo.mcap': metadata 'rrnn.run' field 'method' is \"foo\"; "
-                       "expected one of rrnn, pinv, rnn",
+    "expected one of rrnn, pinv, rnn",
     "joint_names_1.mcap": "'joint_names_1.mcap': metadata 'rrnn.run' field 'joint_names' is [1]; "
-                          "expected a list of n_joints = 7",
+    "expected a list of n_joints = 7",
     "scenario_orders.mcap": "'scenario_orders.mcap': metadata 'rrnn.scenario' field 'orders' is "
-                            "3; expected 5",
+    "3; expected 5",
     "scenario_path.mcap": "'scenario_path.mcap': metadata 'rrnn.scenario' describes a path "
-                          "(\"path\": \"circle\"",
+    '("path": "circle"',
     "scenario_bounds.mcap": "'scenario_bounds.mcap': metadata 'rrnn.scenario' field 'bounds' is "
-                            "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
+    "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
 }
 
 
@@ -124,9 +125,15 @@ def inputs(tmp_path_factory):
     (d / "flipped.mcap").write_bytes(bytes(flipped))
     for name, (record, key, value) in EDITS.items():
         _rewrite(good, d / name, record, key, value)
-    _rewrite(good, d / "urdf_edited.mcap",
-             attachment=lambda urdf: urdf.replace(b'xyz="0 0 0.42"', b'xyz="0 0 0.43"', 1)
-             if b'xyz="0 0 0.42"' in urdf else urdf + b" ")
+    _rewrite(
+        good,
+        d / "urdf_edited.mcap",
+        attachment=lambda urdf: (
+            urdf.replace(b'xyz="0 0 0.42"', b'xyz="0 0 0.43"', 1)
+            if b'xyz="0 0 0.42"' in urdf
+            else urdf + b" "
+        ),
+    )
     return d
 
 
@@ -176,9 +183,15 @@ def _run(args, stdout="pipe", cwd=None, timeout=300):
     out = {"pipe": subprocess.PIPE, "full": None, "closed": None}[stdout]
     sink = open("/dev/full", "w") if stdout == "full" else None
     try:
-        proc = subprocess.run(cmd, stdout=sink if sink else out, stderr=subprocess.PIPE,
-                              text=True, timeout=timeout, cwd=cwd,
-                              env=dict(os.environ, COLUMNS="100"))
+        proc = subprocess.run(
+            cmd,
+            stdout=sink if sink else out,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=timeout,
+            cwd=cwd,
+            env=dict(os.environ, COLUMNS="100"),
+        )
     finally:
         if sink:
             sink.close()
@@ -212,8 +225,11 @@ CASES = [
     (["simulate", *QUICK, "--out", "nowhere/"], "pipe", "directory 'nowhere/' does not exist"),
     (["simulate", *QUICK, "--figures", "a_file"], "pipe", "Directory 'a_file' is a file"),
     # --- outputs that are not regular files, and symbolic links that cannot be written through
-    (["simulate", *QUICK, "--out", "dangling.mcap"], "pipe",
-     "(the target of the symbolic link 'dangling.mcap'): directory"),
+    (
+        ["simulate", *QUICK, "--out", "dangling.mcap"],
+        "pipe",
+        "(the target of the symbolic link 'dangling.mcap'): directory",
+    ),
     (["simulate", *QUICK, "--out", "loop.mcap"], "pipe", "loop.mcap"),
     (["simulate", *QUICK, "--out", "null.mcap"], "pipe", "not a regular file"),
     (["simulate", *QUICK, "--out", "/dev/null"], "pipe", "not a regular file"),
@@ -244,64 +260,121 @@ CASES = [
     *[(["plot", name, "--out", "figs"], "pipe", EDIT_SAYS.get(name, name)) for name in EDITS],
     # --- a finite-difference spacing the run is too short for (it would print as a measured 0)
     (["simulate", *QUICK, "--fd-spacing", "5"], "pipe", "--fd-spacing 5: the finite difference"),
-    (["simulate", "--path", "line", "--size", "0.02", "--duration", "0.04"], "pipe",
-     "--duration 0.04: the finite difference of order N = 5"),
+    (
+        ["simulate", "--path", "line", "--size", "0.02", "--duration", "0.04"],
+        "pipe",
+        "--duration 0.04: the finite difference of order N = 5",
+    ),
     (["compare", "--duration", "0.02"], "pipe", "give --duration ≥ 0.05 s"),
     # --- no command, a warning from a dependency next to an error
     ([], "pipe", "rrnn: error: missing command"),
     (["simulate", "--size", "1e308"], "pipe", "beyond the arm's reach"),
     # --- starts and measurements no arm has
-    (["simulate", *QUICK, "--start-offset", "1=1e300"], "pipe",
-     "the arm would start at 1e+300 rad, outside the model's joint limits"),
-    (["simulate", *QUICK, "--start-offset", "4=-1"], "pipe",
-     "start_offset of joint 4 (iiwa_joint_4): the arm would start at -2.2 rad"),
+    (
+        ["simulate", *QUICK, "--start-offset", "1=1e300"],
+        "pipe",
+        "the arm would start at 1e+300 rad, outside the model's joint limits",
+    ),
+    (
+        ["simulate", *QUICK, "--start-offset", "4=-1"],
+        "pipe",
+        "start_offset of joint 4 (iiwa_joint_4): the arm would start at -2.2 rad",
+    ),
     (["simulate", *QUICK, "--noise", "1e300"], "pipe", "is not a measurement"),
     # inside the model's limits (±2.0944 rad) but outside the ±2 rad bound strict mode holds
-    (["simulate", *QUICK, "--start-offset", "4=-0.85"], "pipe",
-     "the start q0 + start_offset: viability: joint 4 order 0 (angle) value -2.05 rad is "
-     "outside its bounds [-2, 2] rad"),
+    (
+        ["simulate", *QUICK, "--start-offset", "4=-0.85"],
+        "pipe",
+        "the start q0 + start_offset: viability: joint 4 order 0 (angle) value -2.05 rad is "
+        "outside its bounds [-2, 2] rad",
+    ),
     (["simulate", "--dt", "10"], "pipe", "strict mode at --dt 10: viability"),
     # --- a chain too short for the exact joint reference (its J J^T is singular everywhere)
-    (["simulate", "--urdf", str(FIXTURE_DIR / "planar2.urdf"), "--path", "line", "--size", "0.02"],
-     "pipe", "planar2 has 2 moving joint(s); the exact reference"),
+    (
+        [
+            "simulate",
+            "--urdf",
+            str(FIXTURE_DIR / "planar2.urdf"),
+            "--path",
+            "line",
+            "--size",
+            "0.02",
+        ],
+        "pipe",
+        "planar2 has 2 moving joint(s); the exact reference",
+    ),
     # --- logging rates no whole number of samples gives (the QUICK run samples at 1 kHz)
-    (["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"], "pipe",
-     "(--log-rate) 1e-300 Hz is below one logged interval"),
-    (["simulate", *QUICK, "--log-rate", "1e300", "--out", "x.mcap"], "pipe",
-     "(--log-rate) 1e+300 Hz is above the run's sample rate of 1000 Hz"),
-    (["simulate", *QUICK, "--log-rate", "1001", "--out", "x.mcap"], "pipe",
-     "(--log-rate) 1001 Hz is above the run's sample rate of 1000 Hz"),
-    (["simulate", *QUICK, "--log-rate", "300", "--out", "x.mcap"], "pipe",
-     "(--log-rate) 300 Hz is not 1000 Hz divided by a whole number k"),
+    (
+        ["simulate", *QUICK, "--log-rate", "1e-300", "--out", "x.mcap"],
+        "pipe",
+        "(--log-rate) 1e-300 Hz is below one logged interval",
+    ),
+    (
+        ["simulate", *QUICK, "--log-rate", "1e300", "--out", "x.mcap"],
+        "pipe",
+        "(--log-rate) 1e+300 Hz is above the run's sample rate of 1000 Hz",
+    ),
+    (
+        ["simulate", *QUICK, "--log-rate", "1001", "--out", "x.mcap"],
+        "pipe",
+        "(--log-rate) 1001 Hz is above the run's sample rate of 1000 Hz",
+    ),
+    (
+        ["simulate", *QUICK, "--log-rate", "300", "--out", "x.mcap"],
+        "pipe",
+        "(--log-rate) 300 Hz is not 1000 Hz divided by a whole number k",
+    ),
     # --- a single-valued option given twice (Click would keep the last, silently)
-    (["simulate", *QUICK, "--orders", "5", "--orders", "3"], "pipe",
-     "--orders given more than once"),
+    (
+        ["simulate", *QUICK, "--orders", "5", "--orders", "3"],
+        "pipe",
+        "--orders given more than once",
+    ),
     (["simulate", *QUICK, "-N", "5", "--orders", "3"], "pipe", "--orders given more than once"),
     (["simulate", *QUICK, "--strict", "--no-strict"], "pipe", "--strict given more than once"),
-    (["simulate", *QUICK, "--out", "a.mcap", "--out=b.mcap"], "pipe",
-     "--out given more than once"),
+    (["simulate", *QUICK, "--out", "a.mcap", "--out=b.mcap"], "pipe", "--out given more than once"),
     (["simulate", "--path", "line", *QUICK], "pipe", "--path given more than once"),
     (["simulate", *QUICK, "-q", "--quiet"], "pipe", "--quiet given more than once"),
     (["info", "--urdf", "a.urdf", "--urdf", "b.urdf"], "pipe", "--urdf given more than once"),
-    (["plot", "good.mcap", "--out", "figs", "--out", "figs"], "pipe",
-     "--out given more than once"),
+    (["plot", "good.mcap", "--out", "figs", "--out", "figs"], "pipe", "--out given more than once"),
     (["compare", "--dt", "0.01", "--dt", "0.02"], "pipe", "--dt given more than once"),
     (["certify", "--seed", "1", "--seed", "2"], "pipe", "--seed given more than once"),
     # --- a repeatable option: each joint at most once
-    (["simulate", *QUICK, "--start-offset", "1=0.01", "--start-offset", "1=0.02"], "pipe",
-     "joint 1 is given twice (0.01 rad and 0.02 rad)"),
-    (["simulate", *QUICK, "--start-offset", "2=0.01", "--start-offset", "3=0",
-      "--start-offset", "02=0.01"], "pipe", "joint 2 is given twice"),
+    (
+        ["simulate", *QUICK, "--start-offset", "1=0.01", "--start-offset", "1=0.02"],
+        "pipe",
+        "joint 1 is given twice (0.01 rad and 0.02 rad)",
+    ),
+    (
+        [
+            "simulate",
+            *QUICK,
+            "--start-offset",
+            "2=0.01",
+            "--start-offset",
+            "3=0",
+            "--start-offset",
+            "02=0.01",
+        ],
+        "pipe",
+        "joint 2 is given twice",
+    ),
     # --- a reference step the run never reaches (recorded, never applied)
-    (["simulate", *QUICK, "--reference-step", "5,0,0,0.01"], "pipe",
-     "the step time 5 s is outside the run, [0, 2) s"),
+    (
+        ["simulate", *QUICK, "--reference-step", "5,0,0,0.01"],
+        "pipe",
+        "the step time 5 s is outside the run, [0, 2) s",
+    ),
     (["simulate", *QUICK, "--reference-step", "2,0,0,0.01"], "pipe", "outside the run"),
     (["simulate", *QUICK, "--reference-step", "-0.5,0,0,0.01"], "pipe", "outside the run"),
     (["simulate", *QUICK, "--reference-step", "1e308,0,0,0"], "pipe", "outside the run"),
     (["simulate", *QUICK, "--reference-step", "nan,0,0,0"], "pipe", "outside the run"),
     # --- numbers that would overflow later, and options out of their range
-    (["simulate", "--duration", "1e308"], "pipe",
-     "'--duration': '1e308' is above the largest accepted value"),
+    (
+        ["simulate", "--duration", "1e308"],
+        "pipe",
+        "'--duration': '1e308' is above the largest accepted value",
+    ),
     (["simulate", "--duration", "1e10"], "pipe", "above the largest accepted value, 3.2e+07 s"),
     (["simulate", "--dt", "1e308"], "pipe", "'--dt': '1e308' is above the largest accepted"),
     (["simulate", "--dt", "4e7"], "pipe", "above the largest accepted value, 3.2e+07 s"),
@@ -309,18 +382,27 @@ CASES = [
     (["simulate", "--seed", str(2**64)], "pipe", "'--seed'"),
     (["simulate", "--port", "70000"], "pipe", "'--port': 70000 is not in the range"),
     (["simulate", "--speed", "1e308"], "pipe", "'--speed': '1e308' is above the largest"),
-    (["simulate", *QUICK, "--noise", "inf"], "pipe",
-     "--noise inf: noise (rad) must be a finite number >= 0"),
+    (
+        ["simulate", *QUICK, "--noise", "inf"],
+        "pipe",
+        "--noise inf: noise (rad) must be a finite number >= 0",
+    ),
     (["simulate", *QUICK, "--noise", "nan"], "pipe", "--noise nan"),
-    (["certify", "--workers", "100000000000000000000"], "pipe",
-     "'--workers': 100000000000000000000 is not in the range 1<=x<=1024"),
+    (
+        ["certify", "--workers", "100000000000000000000"],
+        "pipe",
+        "'--workers': 100000000000000000000 is not in the range 1<=x<=1024",
+    ),
     (["certify", "--workers", "0"], "pipe", "'--workers': 0 is not in the range"),
     (["certify", "--seed", "-1"], "pipe", "'--seed': -1 is not in the range"),
     (["certify", "--cases", "1000000000000"], "pipe", "'--cases': 1000000000000 is not in"),
     (["certify", "--cases", "0"], "pipe", "'--cases': 0 is not in the range"),
     (["certify", "--pool", "0"], "pipe", "'--pool': 0 is not in the range"),
-    (["certify", "--scheduler", "not an address"], "pipe",
-     "'not an address' is not a scheduler address [PROTOCOL://]HOST:PORT"),
+    (
+        ["certify", "--scheduler", "not an address"],
+        "pipe",
+        "'not an address' is not a scheduler address [PROTOCOL://]HOST:PORT",
+    ),
     (["certify", "--scheduler", "tcp://host:99999"], "pipe", "is not a scheduler address"),
     (["certify", "--scheduler", "tcp://:8786"], "pipe", "is not a scheduler address"),
     (["certify", "--scheduler", "http://host:8786"], "pipe", "is not a scheduler address"),
@@ -331,8 +413,7 @@ def _params():
     out = []
     for args, stdout, needle, *marks in CASES:
         name = " ".join(a if len(a) < 40 else f"<{len(a)} chars>" for a in args) or "(none)"
-        out.append(pytest.param(args, stdout, needle, id=f"{name} [stdout {stdout}]",
-                                marks=marks))
+        out.append(pytest.param(args, stdout, needle, id=f"{name} [stdout {stdout}]", marks=marks))
     return out
 
 
@@ -341,8 +422,9 @@ def test_the_table_is_large():
 
 
 @pytest.mark.parametrize("args, stdout, needle", _params())
-def test_hostile_input_is_one_line_exit_2_and_leaves_everything_as_it_was(cwd, args, stdout,
-                                                                          needle):
+def test_hostile_input_is_one_line_exit_2_and_leaves_everything_as_it_was(
+    cwd, args, stdout, needle
+):
     before = _snapshot(cwd)
     code, out, err = _run(args, stdout, cwd=cwd)
     assert "Traceback" not in out + err, err
@@ -390,9 +472,9 @@ def test_a_legal_name_of_the_longest_length_is_written(tmp_path):
 
 
 def test_a_warning_of_a_successful_run_is_one_line_without_a_source_path():
-    from click.testing import CliRunner
-
     import warnings
+
+    from click.testing import CliRunner
 
     from rrnn.cli import main
 
@@ -416,13 +498,19 @@ def test_a_warning_of_a_successful_run_is_one_line_without_a_source_path():
 def test_a_killed_writers_temporary_is_removed_by_the_next_write(tmp_path):
     """SIGKILL while the log is written (after the run, whose length makes the write long)
     leaves the writer's temporary; the next write to that directory removes it."""
-    proc = subprocess.Popen([EXE, "simulate", "--path", "circle", "--duration", "60", "-q",
-                             "--out", "big.mcap"], cwd=tmp_path, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(
+        [EXE, "simulate", "--path", "circle", "--duration", "60", "-q", "--out", "big.mcap"],
+        cwd=tmp_path,
+        stderr=subprocess.DEVNULL,
+    )
     deadline = time.monotonic() + 120
     temps = []
     while time.monotonic() < deadline and not temps:
-        temps = [p for p in tmp_path.iterdir()
-                 if files.TEMP_NAME.fullmatch(p.name) and p.stat().st_size > 0]
+        temps = [
+            p
+            for p in tmp_path.iterdir()
+            if files.TEMP_NAME.fullmatch(p.name) and p.stat().st_size > 0
+        ]
         time.sleep(0.02)
     proc.kill()
     proc.wait()
@@ -456,8 +544,9 @@ def test_a_signal_during_compares_writing_leaves_nothing_new(tmp_path, signum, c
     (tmp_path / "metrics.md").write_text("old table")
     (tmp_path / "tracking-circle.png").write_bytes(b"old figure")
     before = _snapshot(tmp_path)
-    proc = subprocess.Popen([EXE, *FAST_COMPARE, "--out", str(tmp_path), "-q"],
-                            stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [EXE, *FAST_COMPARE, "--out", str(tmp_path), "-q"], stderr=subprocess.PIPE, text=True
+    )
 
     def staged(p) -> bool:
         # A temporary can be renamed into place between the listing and the stat.
@@ -484,16 +573,21 @@ def test_a_signal_during_compares_writing_leaves_nothing_new(tmp_path, signum, c
 
 
 # ------------------------------------------------------------------------------ exit codes
-@pytest.mark.parametrize("args, code", [
-    ([*QUICK], 0),
-    ([*QUICK, "--json"], 0),
-    ([*QUICK, "--method", "pinv", "--timing", "const"], 1),  # a velocity jump at the start
-    ([*QUICK, "--method", "pinv", "--timing", "const", "--json"], 1),
-    ([*QUICK, "--method", "pinv", "--timing", "const", "-q"], 1),
-    ([*QUICK, "-N", "7"], 1),  # orders 6, 7 unbounded: no filter, order 4 overshoots
-], ids=lambda v: " ".join(v) if isinstance(v, list) else str(v))
-def test_simulate_exits_1_when_a_bound_was_violated_and_0_when_every_bound_held(tmp_path,
-                                                                                args, code):
+@pytest.mark.parametrize(
+    "args, code",
+    [
+        ([*QUICK], 0),
+        ([*QUICK, "--json"], 0),
+        ([*QUICK, "--method", "pinv", "--timing", "const"], 1),  # a velocity jump at the start
+        ([*QUICK, "--method", "pinv", "--timing", "const", "--json"], 1),
+        ([*QUICK, "--method", "pinv", "--timing", "const", "-q"], 1),
+        ([*QUICK, "-N", "7"], 1),  # orders 6, 7 unbounded: no filter, order 4 overshoots
+    ],
+    ids=lambda v: " ".join(v) if isinstance(v, list) else str(v),
+)
+def test_simulate_exits_1_when_a_bound_was_violated_and_0_when_every_bound_held(
+    tmp_path, args, code
+):
     got, out, err = _run(["simulate", *args, "--out", "run.mcap"], cwd=tmp_path)
     m = log.read(tmp_path / "run.mcap").metrics
     held = m["within_bounds_states"] and m["within_bounds_finite_differences"]
@@ -515,16 +609,34 @@ def test_every_commands_help_states_its_exit_codes():
 #: Start-up, from the first line of rrnn.cli on: its imports, the parsing, the scenario and
 #: its strict tables, the run. The bare interpreter and `import rrnn` come before any code of
 #: the command line can run.
-STARTUP = ("import sys, rrnn; sys.stderr.write('ready\\n'); sys.stderr.flush(); "
-           "from rrnn.cli import main; main(sys.argv[1:])")
+STARTUP = (
+    "import sys, rrnn; sys.stderr.write('ready\\n'); sys.stderr.flush(); "
+    "from rrnn.cli import main; main(sys.argv[1:])"
+)
 
 
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("delay", [0.03, 0.06, 0.1, 0.2, 0.4, 0.8])
 def test_a_signal_at_any_moment_of_start_up_ends_with_128_plus_signum(tmp_path, signum, delay):
-    proc = subprocess.Popen([sys.executable, "-c", STARTUP, "simulate", "--path", "circle",
-                             "--duration", "2000", "-q", "--out", "run.mcap"], cwd=tmp_path,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            STARTUP,
+            "simulate",
+            "--path",
+            "circle",
+            "--duration",
+            "2000",
+            "-q",
+            "--out",
+            "run.mcap",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stderr.readline() == "ready\n"
         time.sleep(delay)

@@ -58,8 +58,9 @@ def _refused(fn, *says):
 
 def _cli(args, cwd, timeout=120, env=None):
     start = time.monotonic()
-    proc = subprocess.run([EXE, *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, env=env)
+    proc = subprocess.run(
+        [EXE, *args], cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env
+    )
     return proc, time.monotonic() - start
 
 
@@ -88,43 +89,76 @@ def _big_cell(_tmp):
 
 #: name -> (make the input in tmp, the reader, what the one line says)
 BOUNDED = {
-    "limits /dev/zero": (lambda t: Path("/dev/zero"),
-                         lambda p: limits_file.load_limits(p, 7),
-                         ["/dev/zero: limits file is not a regular file"]),
-    "limits /dev/null": (lambda t: Path("/dev/null"),
-                         lambda p: limits_file.load_limits(p, 7), ["not a regular file"]),
-    "limits directory": (lambda t: t, lambda p: limits_file.load_limits(p, 7),
-                         ["limits file is a directory"]),
-    "limits 1 MiB + 1": (lambda t: _sparse(t / "huge.yaml", (1 << 20) + 1),
-                         lambda p: limits_file.load_limits(p, 7),
-                         ["limits file is 1 MiB (1048577 bytes), above the limit of 1 MiB "
-                          "(1048576 bytes)"]),
-    "limits 8 GiB sparse": (lambda t: _sparse(t / "sparse.yaml", 8 << 30),
-                            lambda p: limits_file.load_limits(p, 7),
-                            ["limits file is 8 GiB", "above the limit of 1 MiB"]),
-    "limits not UTF-8": (lambda t: _write(t / "latin.yaml", b"orders:\n  0: 2.0 # \xe9\n"),
-                         lambda p: limits_file.load_limits(p, 7),
-                         ["limits file is not UTF-8 text (byte 19)"]),
-    "waypoints /dev/zero": (lambda t: Path("/dev/zero"), limits_file.load_waypoints,
-                            ["/dev/zero: waypoints file is not a regular file"]),
-    "waypoints 16 MiB + 1": (lambda t: _sparse(t / "huge.csv", (16 << 20) + 1),
-                             limits_file.load_waypoints,
-                             ["waypoints file is 16 MiB (16777217 bytes), above the limit of "
-                              "16 MiB (16777216 bytes)"]),
+    "limits /dev/zero": (
+        lambda t: Path("/dev/zero"),
+        lambda p: limits_file.load_limits(p, 7),
+        ["/dev/zero: limits file is not a regular file"],
+    ),
+    "limits /dev/null": (
+        lambda t: Path("/dev/null"),
+        lambda p: limits_file.load_limits(p, 7),
+        ["not a regular file"],
+    ),
+    "limits directory": (
+        lambda t: t,
+        lambda p: limits_file.load_limits(p, 7),
+        ["limits file is a directory"],
+    ),
+    "limits 1 MiB + 1": (
+        lambda t: _sparse(t / "huge.yaml", (1 << 20) + 1),
+        lambda p: limits_file.load_limits(p, 7),
+        ["limits file is 1 MiB (1048577 bytes), above the limit of 1 MiB (1048576 bytes)"],
+    ),
+    "limits 8 GiB sparse": (
+        lambda t: _sparse(t / "sparse.yaml", 8 << 30),
+        lambda p: limits_file.load_limits(p, 7),
+        ["limits file is 8 GiB", "above the limit of 1 MiB"],
+    ),
+    "limits not UTF-8": (
+        lambda t: _write(t / "latin.yaml", b"orders:\n  0: 2.0 # \xe9\n"),
+        lambda p: limits_file.load_limits(p, 7),
+        ["limits file is not UTF-8 text (byte 19)"],
+    ),
+    "waypoints /dev/zero": (
+        lambda t: Path("/dev/zero"),
+        limits_file.load_waypoints,
+        ["/dev/zero: waypoints file is not a regular file"],
+    ),
+    "waypoints 16 MiB + 1": (
+        lambda t: _sparse(t / "huge.csv", (16 << 20) + 1),
+        limits_file.load_waypoints,
+        ["waypoints file is 16 MiB (16777217 bytes), above the limit of 16 MiB (16777216 bytes)"],
+    ),
     "waypoints field over the csv limit": (
-        lambda t: _write(t / "cell.csv", _big_cell(t).encode()), limits_file.load_waypoints,
-        ["cell.csv: line 2: not CSV: field larger than field limit"]),
+        lambda t: _write(t / "cell.csv", _big_cell(t).encode()),
+        limits_file.load_waypoints,
+        ["cell.csv: line 2: not CSV: field larger than field limit"],
+    ),
     "waypoints quoted field over the csv limit": (
         lambda t: _write(t / "quoted.csv", ('x,y,z\n"' + "0" * 140_000 + '",0,0\n').encode()),
-        limits_file.load_waypoints, ["quoted.csv: line 2: not CSV"]),
-    "log /dev/zero": (lambda t: Path("/dev/zero"), log.read,
-                      ["'/dev/zero': log is not a regular file"]),
-    "log 16 GiB + 1 sparse": (lambda t: _sparse(t / "huge.mcap", (16 << 30) + 1), log.read,
-                              ["log is 16 GiB (17179869185 bytes), above the limit of 16 GiB"]),
-    "URDF /dev/zero": (lambda t: Path("/dev/zero"), Robot.from_urdf,
-                       ["/dev/zero: URDF file is not a regular file"]),
-    "URDF 64 MiB + 1": (lambda t: _sparse(t / "huge.urdf", (64 << 20) + 1), Robot.from_urdf,
-                        ["67108865 bytes, above the limit of 67108864 bytes (64 MiB)"]),
+        limits_file.load_waypoints,
+        ["quoted.csv: line 2: not CSV"],
+    ),
+    "log /dev/zero": (
+        lambda t: Path("/dev/zero"),
+        log.read,
+        ["'/dev/zero': log is not a regular file"],
+    ),
+    "log 16 GiB + 1 sparse": (
+        lambda t: _sparse(t / "huge.mcap", (16 << 30) + 1),
+        log.read,
+        ["log is 16 GiB (17179869185 bytes), above the limit of 16 GiB"],
+    ),
+    "URDF /dev/zero": (
+        lambda t: Path("/dev/zero"),
+        Robot.from_urdf,
+        ["/dev/zero: URDF file is not a regular file"],
+    ),
+    "URDF 64 MiB + 1": (
+        lambda t: _sparse(t / "huge.urdf", (64 << 20) + 1),
+        Robot.from_urdf,
+        ["67108865 bytes, above the limit of 67108864 bytes (64 MiB)"],
+    ),
     "URDF directory": (lambda t: t, Robot.from_urdf, ["URDF file is a directory"]),
 }
 
@@ -141,12 +175,15 @@ def test_an_input_is_bounded_before_it_is_read(name, tmp_path):
     _refused(lambda: read(path), *says)
 
 
-@pytest.mark.parametrize("reader, what", [
-    (lambda p: limits_file.load_limits(p, 7), "limits file"),
-    (limits_file.load_waypoints, "waypoints file"),
-    (log.read, "log"),
-    (Robot.from_urdf, "URDF file"),
-])
+@pytest.mark.parametrize(
+    "reader, what",
+    [
+        (lambda p: limits_file.load_limits(p, 7), "limits file"),
+        (limits_file.load_waypoints, "waypoints file"),
+        (log.read, "log"),
+        (Robot.from_urdf, "URDF file"),
+    ],
+)
 def test_a_fifo_without_a_writer_is_refused_at_once(reader, what, fifo):
     # Opening it for reading would wait for a writer for ever.
     _refused(lambda: reader(fifo), f"{what} is not a regular file")
@@ -155,32 +192,61 @@ def test_a_fifo_without_a_writer_is_refused_at_once(reader, what, fifo):
 def test_files_read_input_reads_a_file_up_to_its_cap_exactly(tmp_path):
     p = _write(tmp_path / "x", b"a" * 100)
     assert files.read_input(p, "thing", 100) == b"a" * 100
-    _refused(lambda: files.read_input(p, "thing", 99),
-             "thing is 100 bytes (100 bytes), above the limit of 99 bytes (99 bytes) for a thing")
+    _refused(
+        lambda: files.read_input(p, "thing", 99),
+        "thing is 100 bytes (100 bytes), above the limit of 99 bytes (99 bytes) for a thing",
+    )
     _refused(lambda: files.read_input(tmp_path / "absent", "thing", 10), "thing not found")
 
 
 #: name -> (limits file text, suffix, what the one line says): numbers that would overflow or
 #: cost a quadratic conversion, each refused naming what is wrong.
 NUMBERS = {
-    "YAML integer of 5000 digits": ("orders:\n  0: " + "9" * 5000 + "\n", ".yaml",
-                                    ["line 2: the number 999", "has more than 400 characters"]),
-    "YAML order key of 5000 digits": ("orders:\n  " + "1" * 5000 + ": 2.0\n", ".yaml",
-                                      ["not valid YAML or JSON"]),  # keys end at 1024
-    "YAML order key of 401 digits": ("orders:\n  " + "1" * 401 + ": 2.0\n", ".yaml",
-                                     ["line 2: the key 111", "more than 400 characters"]),
-    "YAML 1.0e+400": ("orders:\n  0: 1.0e+400\n", ".yaml",
-                      ["line 2: the number 1.0e+400 overflows a double"]),
-    "YAML 1.0e400 (a string to YAML 1.1)": ("orders:\n  0: 1.0e400\n", ".yaml",
-                                            ["order 0: '1.0e400' overflows a double"]),
-    "YAML integer above a double": ("orders:\n  1: " + "9" * 320 + "\n", ".yaml",
-                                    ["order 1: 9999", "(320 characters) overflows a double"]),
-    "YAML quoted 1e999": ("orders:\n  1: '1e999'\n", ".yaml",
-                          ["order 1: '1e999' overflows a double"]),
-    "JSON 1e999": ('{"orders": {"0": 2.0, "1": 1e999}}', ".json",
-                   ["the number 1e999 overflows a double"]),
-    "JSON integer of 5000 digits": ('{"orders": {"0": ' + "7" * 5000 + "}}", ".json",
-                                    ["has more than 400 characters"]),
+    "YAML integer of 5000 digits": (
+        "orders:\n  0: " + "9" * 5000 + "\n",
+        ".yaml",
+        ["line 2: the number 999", "has more than 400 characters"],
+    ),
+    "YAML order key of 5000 digits": (
+        "orders:\n  " + "1" * 5000 + ": 2.0\n",
+        ".yaml",
+        ["not valid YAML or JSON"],
+    ),  # keys end at 1024
+    "YAML order key of 401 digits": (
+        "orders:\n  " + "1" * 401 + ": 2.0\n",
+        ".yaml",
+        ["line 2: the key 111", "more than 400 characters"],
+    ),
+    "YAML 1.0e+400": (
+        "orders:\n  0: 1.0e+400\n",
+        ".yaml",
+        ["line 2: the number 1.0e+400 overflows a double"],
+    ),
+    "YAML 1.0e400 (a string to YAML 1.1)": (
+        "orders:\n  0: 1.0e400\n",
+        ".yaml",
+        ["order 0: '1.0e400' overflows a double"],
+    ),
+    "YAML integer above a double": (
+        "orders:\n  1: " + "9" * 320 + "\n",
+        ".yaml",
+        ["order 1: 9999", "(320 characters) overflows a double"],
+    ),
+    "YAML quoted 1e999": (
+        "orders:\n  1: '1e999'\n",
+        ".yaml",
+        ["order 1: '1e999' overflows a double"],
+    ),
+    "JSON 1e999": (
+        '{"orders": {"0": 2.0, "1": 1e999}}',
+        ".json",
+        ["the number 1e999 overflows a double"],
+    ),
+    "JSON integer of 5000 digits": (
+        '{"orders": {"0": ' + "7" * 5000 + "}}",
+        ".json",
+        ["has more than 400 characters"],
+    ),
 }
 
 
@@ -198,19 +264,33 @@ def test_quoted_inf_and_null_still_mean_unbounded(tmp_path):
     assert limits_file.load_limits(path, 7)[1:] == (float("inf"),) * 3
 
 
-@pytest.mark.parametrize("args, make, says", [
-    (["simulate", *QUICK, "--limits", "/dev/zero"], None,
-     "--limits /dev/zero: limits file is not a regular file"),
-    (["simulate", "--path", "waypoints", "--waypoints", "/dev/zero"], None,
-     "--waypoints /dev/zero: waypoints file is not a regular file"),
-    (["simulate", "--path", "waypoints", "--waypoints", "cell.csv"],
-     ("cell.csv", _big_cell(None)),
-     "line 2: not CSV: field larger than field limit"),
-    (["plot", "/dev/zero"], None, "log is not a regular file"),
-    (["info", "--urdf", "/dev/zero"], None, "URDF file is not a regular file"),
-    (["simulate", *QUICK, "--limits", "dup.yaml"], ("dup.yaml", "orders:\n  0: 2\n  0: 3\n"),
-     "key 0 is given twice (lines 2 and 3)"),
-])
+@pytest.mark.parametrize(
+    "args, make, says",
+    [
+        (
+            ["simulate", *QUICK, "--limits", "/dev/zero"],
+            None,
+            "--limits /dev/zero: limits file is not a regular file",
+        ),
+        (
+            ["simulate", "--path", "waypoints", "--waypoints", "/dev/zero"],
+            None,
+            "--waypoints /dev/zero: waypoints file is not a regular file",
+        ),
+        (
+            ["simulate", "--path", "waypoints", "--waypoints", "cell.csv"],
+            ("cell.csv", _big_cell(None)),
+            "line 2: not CSV: field larger than field limit",
+        ),
+        (["plot", "/dev/zero"], None, "log is not a regular file"),
+        (["info", "--urdf", "/dev/zero"], None, "URDF file is not a regular file"),
+        (
+            ["simulate", *QUICK, "--limits", "dup.yaml"],
+            ("dup.yaml", "orders:\n  0: 2\n  0: 3\n"),
+            "key 0 is given twice (lines 2 and 3)",
+        ),
+    ],
+)
 def test_the_command_line_refuses_them_in_one_line(args, make, says, tmp_path):
     if make is not None:
         (tmp_path / make[0]).write_text(make[1])
@@ -228,22 +308,46 @@ def test_the_command_line_refuses_them_in_one_line(args, make, says, tmp_path):
 
 #: name -> (file name, text, what the one line says)
 DUPLICATES = {
-    "YAML order twice": ("l.yaml", "orders:\n  0: 2.0\n  1: 0.5\n  1: 0.7\n",
-                         ["key 1 is given twice (lines 3 and 4)"]),
-    "YAML orders twice": ("l.yaml", "orders:\n  0: 2.0\norders:\n  0: 1.0\n",
-                          ["key 'orders' is given twice (lines 1 and 3)"]),
-    "YAML lower twice": ("l.yaml", "orders:\n  0: {lower: -1, upper: 1, lower: -2}\n",
-                         ["key 'lower' is given twice (lines 2 and 2)"]),
-    "YAML plain mapping of orders": ("l.yaml", "0: 2.0\n2: 0.1\n0: 1.5\n",
-                                     ["key 0 is given twice (lines 1 and 3)"]),
-    "JSON order twice": ("l.json", '{"orders": {\n "0": 2.0,\n "1": 0.5,\n "1": 0.7}}',
-                         ["key '1' is given twice (lines 3 and 4)"]),
-    "JSON orders twice": ("l.json", '{"orders": {"0": 2.0},\n"orders": {"0": 1.0}}',
-                          ["key 'orders' is given twice (lines 1 and 2)"]),
-    "JSON upper twice": ("l.json", '{"orders": {"0": {"lower": -1, "upper": 1, "upper": 3}}}',
-                         ["key 'upper' is given twice (lines 1)"]),
-    "an order as 1 and as '1'": ("l.yaml", "orders:\n  0: 2.0\n  1: 0.5\n  '1': 0.7\n",
-                                 ["order 1 is given twice"]),
+    "YAML order twice": (
+        "l.yaml",
+        "orders:\n  0: 2.0\n  1: 0.5\n  1: 0.7\n",
+        ["key 1 is given twice (lines 3 and 4)"],
+    ),
+    "YAML orders twice": (
+        "l.yaml",
+        "orders:\n  0: 2.0\norders:\n  0: 1.0\n",
+        ["key 'orders' is given twice (lines 1 and 3)"],
+    ),
+    "YAML lower twice": (
+        "l.yaml",
+        "orders:\n  0: {lower: -1, upper: 1, lower: -2}\n",
+        ["key 'lower' is given twice (lines 2 and 2)"],
+    ),
+    "YAML plain mapping of orders": (
+        "l.yaml",
+        "0: 2.0\n2: 0.1\n0: 1.5\n",
+        ["key 0 is given twice (lines 1 and 3)"],
+    ),
+    "JSON order twice": (
+        "l.json",
+        '{"orders": {\n "0": 2.0,\n "1": 0.5,\n "1": 0.7}}',
+        ["key '1' is given twice (lines 3 and 4)"],
+    ),
+    "JSON orders twice": (
+        "l.json",
+        '{"orders": {"0": 2.0},\n"orders": {"0": 1.0}}',
+        ["key 'orders' is given twice (lines 1 and 2)"],
+    ),
+    "JSON upper twice": (
+        "l.json",
+        '{"orders": {"0": {"lower": -1, "upper": 1, "upper": 3}}}',
+        ["key 'upper' is given twice (lines 1)"],
+    ),
+    "an order as 1 and as '1'": (
+        "l.yaml",
+        "orders:\n  0: 2.0\n  1: 0.5\n  '1': 0.7\n",
+        ["order 1 is given twice"],
+    ),
 }
 
 
@@ -257,8 +361,10 @@ def test_a_key_given_twice_is_refused_naming_it_and_its_lines(name, tmp_path):
 
 def test_a_limits_file_without_duplicates_still_reads(tmp_path):
     path = tmp_path / "l.yaml"
-    path.write_text("orders:\n  0: 2.0\n  1: {lower: -0.5, upper: 0.4}\n"
-                    "  2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.2]\n")
+    path.write_text(
+        "orders:\n  0: 2.0\n  1: {lower: -0.5, upper: 0.4}\n"
+        "  2: [0.1, 0.1, 0.1, 0.1, 0.1, 0.1, 0.2]\n"
+    )
     bounds = limits_file.load_limits(path, 7)
     assert bounds[0] == 2.0 and bounds[1][0][0] == -0.5 and bounds[2][6] == 0.2
 
@@ -269,32 +375,51 @@ IIWA = Path(rrnn.__file__).with_name("urdf") / "iiwa14.urdf"
 def _iiwa_with(extra: str) -> str:
     """The shipped iiwa with a `tool0` below its flange, plus `extra` joints."""
     xml = IIWA.read_text()
-    tool = ('<link name="tool0"/><joint name="tool0_joint" type="fixed">'
-            '<parent link="iiwa_link_ee"/><child link="tool0"/></joint>')
+    tool = (
+        '<link name="tool0"/><joint name="tool0_joint" type="fixed">'
+        '<parent link="iiwa_link_ee"/><child link="tool0"/></joint>'
+    )
     return xml.replace("</robot>", tool + extra + "</robot>")
 
 
 def _fixed(name, parent, child):
-    return (f'<joint name="{name}" type="fixed"><parent link="{parent}"/>'
-            f'<child link="{child}"/></joint>')
+    return (
+        f'<joint name="{name}" type="fixed"><parent link="{parent}"/>'
+        f'<child link="{child}"/></joint>'
+    )
 
 
 #: name -> (extra joints, tip, what the one line says)
 NOT_A_TREE = {
     "tool0 back to link 3 (the loop of issue 20)": (
-        _fixed("loop", "tool0", "iiwa_link_3"), "tool0",
-        ["link 'iiwa_link_3' has 2 parents", "joint 'loop' from link 'tool0'",
-         "joint 'iiwa_joint_3' from link 'iiwa_link_2'"]),
+        _fixed("loop", "tool0", "iiwa_link_3"),
+        "tool0",
+        [
+            "link 'iiwa_link_3' has 2 parents",
+            "joint 'loop' from link 'tool0'",
+            "joint 'iiwa_joint_3' from link 'iiwa_link_2'",
+        ],
+    ),
     "tool0 back to link 3, no tip given": (
-        _fixed("loop", "tool0", "iiwa_link_3"), None, ["link 'iiwa_link_3' has 2 parents"]),
+        _fixed("loop", "tool0", "iiwa_link_3"),
+        None,
+        ["link 'iiwa_link_3' has 2 parents"],
+    ),
     "flange from two links": (
-        _fixed("again", "iiwa_link_5", "iiwa_link_ee"), "tool0",
-        ["link 'iiwa_link_ee' has 2 parents", "joint 'again' from link 'iiwa_link_5'"]),
+        _fixed("again", "iiwa_link_5", "iiwa_link_ee"),
+        "tool0",
+        ["link 'iiwa_link_ee' has 2 parents", "joint 'again' from link 'iiwa_link_5'"],
+    ),
     "tool0 from two links": (
-        _fixed("second", "iiwa_link_2", "tool0"), "tool0", ["link 'tool0' has 2 parents"]),
+        _fixed("second", "iiwa_link_2", "tool0"),
+        "tool0",
+        ["link 'tool0' has 2 parents"],
+    ),
     "a ring of links beside the arm": (
         '<link name="p"/><link name="q"/>' + _fixed("pq", "p", "q") + _fixed("qp", "q", "p"),
-        "tool0", ["is its own ancestor", "'p'", "'q'"]),
+        "tool0",
+        ["is its own ancestor", "'p'", "'q'"],
+    ),
 }
 
 
@@ -347,34 +472,46 @@ def test_joint_types_give_each_joint_its_units():
 
 #: name -> (call, what the one line says)
 CERTIFY = {
-    "seed -1": (lambda: cert.certify(5, -1, workers=1), "seed must be an integer 0..2^64 - 1, got -1"),
+    "seed -1": (
+        lambda: cert.certify(5, -1, workers=1),
+        "seed must be an integer 0..2^64 - 1, got -1",
+    ),
     "seed 1.5": (lambda: cert.certify(5, 1.5, workers=1), "got 1.5"),
     "seed True": (lambda: cert.certify(5, True, workers=1), "seed must be an integer"),
-    "seed 2^64": (lambda: cert.certify(5, 2 ** 64, workers=1), "seed must be an integer"),
+    "seed 2^64": (lambda: cert.certify(5, 2**64, workers=1), "seed must be an integer"),
     "seed '7'": (lambda: cert.generate(3, "7"), "seed must be an integer"),
     "cases 0": (lambda: cert.certify(0, 1, workers=1), "cases must be an integer 1..10^8"),
-    "cases 10^12": (lambda: cert.certify(10 ** 12, 1, workers=1), "got 1000000000000"),
+    "cases 10^12": (lambda: cert.certify(10**12, 1, workers=1), "got 1000000000000"),
     "cases 2.0": (lambda: cert.plan(2.0, 1), "cases must be an integer"),
     "workers 0": (lambda: cert.certify(5, 1, workers=0), "workers must be an integer 1..256"),
-    "workers 10^20": (lambda: cert.certify(5, 1, workers=10 ** 20), "workers must be"),
+    "workers 10^20": (lambda: cert.certify(5, 1, workers=10**20), "workers must be"),
     "workers '2'": (lambda: cert.run_local([], "2"), "workers must be an integer"),
     "pool 0": (lambda: cert.certify(5, 1, workers=1, pool=0), "pool (bound sets per N and h)"),
-    "pool 10^30": (lambda: cert.plan(5, 1, pool=10 ** 30),
-                   "pool (bound sets per N and h) must be an integer 1..10^6"),
+    "pool 10^30": (
+        lambda: cert.plan(5, 1, pool=10**30),
+        "pool (bound sets per N and h) must be an integer 1..10^6",
+    ),
     "scheduler 42": (lambda: cert.certify(5, 1, scheduler=42), "scheduler must be an address"),
-    "scheduler and workers": (lambda: cert.certify(5, 1, workers=2, scheduler="tcp://x:1"),
-                              "workers and scheduler exclude each other"),
-    "on_batch not callable": (lambda: cert.certify(5, 1, workers=1, on_batch="x"),
-                              "on_batch must be callable or None, got str"),
-    "governor 'yes'": (lambda: cert.certify(5, 1, workers=1, governor="yes"),
-                       "governor must be True or False"),
+    "scheduler and workers": (
+        lambda: cert.certify(5, 1, workers=2, scheduler="tcp://x:1"),
+        "workers and scheduler exclude each other",
+    ),
+    "on_batch not callable": (
+        lambda: cert.certify(5, 1, workers=1, on_batch="x"),
+        "on_batch must be callable or None, got str",
+    ),
+    "governor 'yes'": (
+        lambda: cert.certify(5, 1, workers=1, governor="yes"),
+        "governor must be True or False",
+    ),
     "start -1": (lambda: cert.generate(3, 1, start=-1), "start (first case index)"),
-    "indices of text": (lambda: cert.generate_indices(["a"], 1, 1),
-                        "case index must be an integer 0..2^63 - 1, got 'a'"),
+    "indices of text": (
+        lambda: cert.generate_indices(["a"], 1, 1),
+        "case index must be an integer 0..2^63 - 1, got 'a'",
+    ),
     "indices not iterable": (lambda: cert.generate_indices(5, 1, 1), "indices must be an"),
     "bound_set dt 3 ms": (lambda: cert.bound_set(1, 5, 3e-3, 0), "dt 0.003 s is not one of"),
-    "bound_set orders 9": (lambda: cert.bound_set(1, 9, 1e-3, 0),
-                           "orders must be an integer 1..8"),
+    "bound_set orders 9": (lambda: cert.bound_set(1, 9, 1e-3, 0), "orders must be an integer 1..8"),
     "run_task of a list": (lambda: cert.run_task([1, 2]), "a task must be a dict"),
     "size 0": (lambda: cert.plan(5, 1, size=0), "size (cases per task)"),
 }
@@ -388,14 +525,16 @@ def test_every_bad_certify_argument_is_an_rrnn_error(name):
 
 def test_a_malformed_scheduler_address_is_an_rrnn_error():
     pytest.importorskip("distributed")
-    _refused(lambda: cert.certify(5, 1, scheduler="not an address ::"),
-             "cannot connect to the Dask scheduler 'not an address ::'")
+    _refused(
+        lambda: cert.certify(5, 1, scheduler="not an address ::"),
+        "cannot connect to the Dask scheduler 'not an address ::'",
+    )
 
 
 def test_good_certify_arguments_still_run():
     summary = cert.certify(3, 0, workers=1, pool=1)
     assert summary["cases"] == 3 and summary["seed"] == 0
-    big = cert.generate(1, 2 ** 64 - 1)  # the largest seed numpy takes
+    big = cert.generate(1, 2**64 - 1)  # the largest seed numpy takes
     assert len(big) == 1
 
 
@@ -429,16 +568,20 @@ def test_certify_workers_end_with_their_parent_even_on_sigkill(how, tmp_path):
         cmd = [sys.executable, "-c", "import rrnn.certify as c; c.certify(20000, 3, workers=2)"]
     else:
         cmd = [EXE, "certify", "--cases", "20000", "--seed", "3", "--workers", "2", "--quiet"]
-    parent = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    parent = subprocess.Popen(
+        cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     try:
         deadline = time.monotonic() + 120
         workers = []
         while time.monotonic() < deadline:
             # the spawned workers, not multiprocessing's resource tracker
-            workers = [p for p in _children(parent.pid)
-                       if "resource_tracker" not in Path(f"/proc/{p}/cmdline").read_bytes()
-                       .decode(errors="replace")]
+            workers = [
+                p
+                for p in _children(parent.pid)
+                if "resource_tracker"
+                not in Path(f"/proc/{p}/cmdline").read_bytes().decode(errors="replace")
+            ]
             if len(workers) >= 2:
                 break
             time.sleep(0.2)
@@ -473,8 +616,9 @@ CACHE_RUN = textwrap.dedent("""
 
 
 def _strict_runs(env) -> tuple:
-    proc = subprocess.run([sys.executable, "-c", CACHE_RUN], capture_output=True, text=True,
-                          env=env, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-c", CACHE_RUN], capture_output=True, text=True, env=env, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr
     count, message = proc.stdout.splitlines()[-2:]
     return int(count), message
@@ -510,11 +654,11 @@ def test_an_unreadable_cache_folder_of_a_non_root_user_falls_back_with_one_warni
         work.mkdir()
         work.chmod(0o777)
         (home / ".cache").chmod(0)
-        env = {k: v for k, v in os.environ.items()
-               if k not in ("RRNN_CACHE_DIR", "XDG_CACHE_HOME")}
+        env = {k: v for k, v in os.environ.items() if k not in ("RRNN_CACHE_DIR", "XDG_CACHE_HOME")}
         env["HOME"] = str(home)
-        proc = subprocess.run(prefix + [EXE, "simulate", *QUICK], capture_output=True, env=env,
-                              timeout=300, cwd=work)
+        proc = subprocess.run(
+            prefix + [EXE, "simulate", *QUICK], capture_output=True, env=env, timeout=300, cwd=work
+        )
         stderr = proc.stderr.decode(errors="replace")
         assert "Traceback" not in stderr and "filesystem error" not in stderr, stderr
         assert stderr.count("viability cache") == 1, stderr
@@ -522,8 +666,14 @@ def test_an_unreadable_cache_folder_of_a_non_root_user_falls_back_with_one_warni
         assert proc.returncode in (0, 1), stderr  # it ran: 0 bounds held, 1 a bound violated
 
         # The library API as that user: one warning over three runs.
-        proc = subprocess.run(prefix + [sys.executable, "-c", CACHE_RUN], capture_output=True,
-                              text=True, env=env, timeout=300, cwd=work)
+        proc = subprocess.run(
+            prefix + [sys.executable, "-c", CACHE_RUN],
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=300,
+            cwd=work,
+        )
         assert proc.returncode == 0, proc.stderr
         count, message = proc.stdout.splitlines()[-2:]
         assert int(count) == 1 and "Permission denied" in message, message

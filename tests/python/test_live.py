@@ -20,13 +20,22 @@ import time
 
 import numpy as np
 import pytest
-import rrnn
 import websockets
+
+import rrnn
 from rrnn import foxglove as fg
 from rrnn import live
 
-TOPICS = {"/joint_state", "/tool", "/bounds", "/metrics", "/tf", "/path/desired",
-          "/path/actual", "/scene"}
+TOPICS = {
+    "/joint_state",
+    "/tool",
+    "/bounds",
+    "/metrics",
+    "/tf",
+    "/path/desired",
+    "/path/actual",
+    "/scene",
+}
 TIMEOUT_S = 20.0
 
 
@@ -43,9 +52,13 @@ def _start(trace, **options):
 
     def run():
         try:
-            result["sent"] = live.serve(trace, port=0, on_start=lambda p: (ports.append(p),
-                                                                           ready.set()),
-                                        stop=stop, **options)
+            result["sent"] = live.serve(
+                trace,
+                port=0,
+                on_start=lambda p: (ports.append(p), ready.set()),
+                stop=stop,
+                **options,
+            )
         except BaseException as exc:  # surfaced by the test, not lost in the thread
             result["error"] = exc
             ready.set()
@@ -63,8 +76,12 @@ async def _client(port, until_ns=None):
     first message per channel id, time frames seen) once every channel has sent a message and a
     time frame arrived (one at or after until_ns, if given)."""
     uri = f"ws://127.0.0.1:{port}"
-    async with websockets.connect(uri, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
-                                  max_size=None, open_timeout=TIMEOUT_S) as ws:
+    async with websockets.connect(
+        uri,
+        subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"],
+        max_size=None,
+        open_timeout=TIMEOUT_S,
+    ) as ws:
         channels, first, times = {}, {}, []
         subscriptions = {}
         loop = asyncio.get_running_loop()
@@ -87,8 +104,12 @@ async def _client(port, until_ns=None):
                 first.setdefault(subscriptions[sub], (log_time, bytes(frame[13:])))
             elif frame[0] == 0x02:
                 times.append(struct.unpack_from("<Q", frame, 1)[0])
-            if channels and set(first) == set(channels) and times and \
-                    (until_ns is None or times[-1] >= until_ns):
+            if (
+                channels
+                and set(first) == set(channels)
+                and times
+                and (until_ns is None or times[-1] >= until_ns)
+            ):
                 return ws.subprotocol, channels, first, times
         return ws.subprotocol, channels, first, times
 
@@ -134,10 +155,15 @@ def test_playback_is_paced(trace):
     assert result["sent"] == sum(len(s.payloads) for s in fg.streams(trace))
 
 
-@pytest.mark.parametrize("options, match", [({"speed": 0}, "speed"),
-                                             ({"speed": float("nan")}, "speed"),
-                                             ({"port": 70000}, "port"),
-                                             ({"linger_s": -1.0}, "linger_s")])
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        ({"speed": 0}, "speed"),
+        ({"speed": float("nan")}, "speed"),
+        ({"port": 70000}, "port"),
+        ({"linger_s": -1.0}, "linger_s"),
+    ],
+)
 def test_bad_arguments(trace, options, match):
     with pytest.raises(rrnn.RrnnError, match=match):
         live.serve(trace, **options)
@@ -150,11 +176,32 @@ def test_cli_live_end_to_end(tmp_path):
     out = tmp_path / "live.mcap"
     duration = 2.0
     with subprocess.Popen(
-            [sys.executable, "-m", "rrnn.cli", "simulate", "--path", "circle", "--orders", "3",
-             "--duration", str(duration), "--live", "--speed", "4", "--port", "0", "--quiet",
-             "--out", str(out)],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"}) as proc:
+        [
+            sys.executable,
+            "-m",
+            "rrnn.cli",
+            "simulate",
+            "--path",
+            "circle",
+            "--orders",
+            "3",
+            "--duration",
+            str(duration),
+            "--live",
+            "--speed",
+            "4",
+            "--port",
+            "0",
+            "--quiet",
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    ) as proc:
         try:
             port, deadline = None, time.monotonic() + TIMEOUT_S
             while port is None and time.monotonic() < deadline:

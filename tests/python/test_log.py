@@ -18,19 +18,28 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import rrnn
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 from mcap.writer import Writer
+
+import rrnn
 from rrnn import files, log
-from rrnn.log import mcap_reader
 from rrnn import foxglove as fg
+from rrnn.log import mcap_reader
 
 ARRAYS = ("t", "q", "derivatives", "ee", "ee_desired", "error", "lower", "upper")
-FOXGLOVE = {"/tf": "foxglove.FrameTransforms", "/path/desired": "foxglove.PosesInFrame",
-            "/path/actual": "foxglove.PosesInFrame", "/scene": "foxglove.SceneUpdate"}
-RRNN = {"/joint_state": "rrnn.JointState", "/tool": "rrnn.ToolPoint", "/bounds": "rrnn.Bounds",
-        "/metrics": "rrnn.Metrics"}
+FOXGLOVE = {
+    "/tf": "foxglove.FrameTransforms",
+    "/path/desired": "foxglove.PosesInFrame",
+    "/path/actual": "foxglove.PosesInFrame",
+    "/scene": "foxglove.SceneUpdate",
+}
+RRNN = {
+    "/joint_state": "rrnn.JointState",
+    "/tool": "rrnn.ToolPoint",
+    "/bounds": "rrnn.Bounds",
+    "/metrics": "rrnn.Metrics",
+}
 README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 
 
@@ -38,8 +47,9 @@ README = pathlib.Path(__file__).resolve().parents[2] / "README.md"
 def circle():
     # governor=False: the path's own timing, so the run is 2 s (2000 samples at 1 kHz); the
     # governor would stretch a circle this fast to ~24 s, which only makes these tests slower.
-    return rrnn.simulate(rrnn.Scenario.preset("circle", duration=2.0, method="rrnn", orders=5,
-                                              governor=False))
+    return rrnn.simulate(
+        rrnn.Scenario.preset("circle", duration=2.0, method="rrnn", orders=5, governor=False)
+    )
 
 
 @pytest.fixture(scope="module")
@@ -98,9 +108,16 @@ def _stored(trace, precision):
 
     d = np.asarray(trace.derivatives, dtype=float)
     derivatives = np.concatenate([held(d[:1], "position"), held(d[1:], "derivatives")])
-    return {"t": trace.t, "q": held(trace.q, "position"), "derivatives": derivatives,
-            "ee": held(trace.ee, "point"), "ee_desired": held(trace.ee_desired, "point"),
-            "error": held(trace.error, "error"), "lower": trace.lower, "upper": trace.upper}
+    return {
+        "t": trace.t,
+        "q": held(trace.q, "position"),
+        "derivatives": derivatives,
+        "ee": held(trace.ee, "point"),
+        "ee_desired": held(trace.ee_desired, "point"),
+        "error": held(trace.error, "error"),
+        "lower": trace.lower,
+        "upper": trace.upper,
+    }
 
 
 def _assert_same_trace(back, trace, precision="mixed"):
@@ -170,9 +187,27 @@ def test_to_float32_rounds_toward_zero():
     # and the next float32 away from 0 overshoots. Normal, subnormal and edge values.
     rng = np.random.default_rng(7)
     tiny = float(np.finfo(np.float32).smallest_subnormal)
-    x = np.concatenate([rng.normal(size=2000) * 10.0 ** rng.integers(-40, 38, 2000),
-                        [0.0, -0.0, 1.0, -1.0, 0.1, -0.1, 1 / 3, tiny, -tiny, tiny / 3,
-                         float(np.finfo(np.float32).max), 3.4e38, 1.5e-45, 1e-300]])
+    x = np.concatenate(
+        [
+            rng.normal(size=2000) * 10.0 ** rng.integers(-40, 38, 2000),
+            [
+                0.0,
+                -0.0,
+                1.0,
+                -1.0,
+                0.1,
+                -0.1,
+                1 / 3,
+                tiny,
+                -tiny,
+                tiny / 3,
+                float(np.finfo(np.float32).max),
+                3.4e38,
+                1.5e-45,
+                1e-300,
+            ],
+        ]
+    )
     r = fg.to_float32(x)
     assert r.dtype == np.float32
     r64 = r.astype(float)
@@ -195,12 +230,26 @@ def test_to_float32_rounds_toward_zero():
     assert fg.to_float32([below, -below]).tolist() == [flt_max, -flt_max]
     with pytest.raises(ValueError, match="float32's range"):
         fg.to_float32([-(2.0**128 - 2.0**103)])
-    edge = np.array([2.0**-126, np.nextafter(2.0**-126, 0.0), np.nextafter(2.0**-126, 1.0),
-                     -np.nextafter(2.0**-126, 0.0), 2.0**-149 * 1.5, 2.0**-150])
+    edge = np.array(
+        [
+            2.0**-126,
+            np.nextafter(2.0**-126, 0.0),
+            np.nextafter(2.0**-126, 1.0),
+            -np.nextafter(2.0**-126, 0.0),
+            2.0**-149 * 1.5,
+            2.0**-150,
+        ]
+    )
     stored = fg.to_float32(edge).astype(float)
     assert np.all(np.abs(stored) <= np.abs(edge)) and np.all(stored * edge >= 0)
-    assert stored.tolist() == [2.0**-126, 2.0**-126 - 2.0**-149, 2.0**-126,
-                               -(2.0**-126 - 2.0**-149), 2.0**-149, 0.0]
+    assert stored.tolist() == [
+        2.0**-126,
+        2.0**-126 - 2.0**-149,
+        2.0**-126,
+        -(2.0**-126 - 2.0**-149),
+        2.0**-149,
+        0.0,
+    ]
     strided = rng.normal(size=(50, 6))[:, ::2]  # a column view of the logged arrays
     np.testing.assert_array_equal(fg.to_float32(strided), fg.to_float32(strided.copy()))
 
@@ -210,9 +259,14 @@ def test_round_trip_baseline_with_array_fields(tmp_path):
     # ±inf bounds that must come back as ±inf.
     n = 7
     scenario = rrnn.Scenario.preset(
-        "waypoints", duration=0.5, method="pinv", orders=3, gains=[3.0, 4.0, 5.0],
+        "waypoints",
+        duration=0.5,
+        method="pinv",
+        orders=3,
+        gains=[3.0, 4.0, 5.0],
         bounds=(2.0, np.vstack([-0.3 * np.ones(n), 0.2 * np.ones(n)])),
-        options={"record_every": 2})
+        options={"record_every": 2},
+    )
     trace = rrnn.simulate(scenario)
     assert np.isinf(trace.upper[2:]).all()
     back = log.read(log.write(trace, tmp_path / "wp.mcap"))
@@ -230,8 +284,11 @@ def test_round_trip_without_scenario(tmp_path):
     back = log.read(log.write(trace, tmp_path / "bare.mcap"))
     _assert_same_trace(back, trace, "mixed")
     assert back.scenario is None
-    assert (back.robot.urdf, back.robot.base_link, back.robot.tip_link) == \
-        (robot.urdf, robot.base_link, robot.tip_link)
+    assert (back.robot.urdf, back.robot.base_link, back.robot.tip_link) == (
+        robot.urdf,
+        robot.base_link,
+        robot.tip_link,
+    )
 
 
 def test_sample_period_is_the_median_spacing():
@@ -319,17 +376,30 @@ def test_bad_rate_raises(circle, tmp_path, rate):
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("rate, expected", [
-    # circle: 2000 samples 1 ms apart, spanning 1.999 s, so k (the stride) may be 1..1999.
-    (1e-300, ("1e-300 Hz is below one logged interval in the 1.999 s run: the valid rates are "
-             "1000 Hz / k for a whole k from 1 to 1999 (1000 down to 0.50025 Hz)")),
-    (0.5, "0.5 Hz is below one logged interval"),
-    (1e300, "1e+300 Hz is above the run's sample rate of 1000 Hz"),
-    (1000.5, "1000.5 Hz is above the run's sample rate of 1000 Hz"),
-    (300, ("300 Hz is not 1000 Hz divided by a whole number k (1000 / 300 = 3.33333): the "
-          "nearest valid rates are 333.333 Hz (k = 3) and 250 Hz (k = 4)")),
-    (1000 / 1999.5, "0.500125 Hz is below one logged interval"),  # between k = 1999 and 2000
-])
+@pytest.mark.parametrize(
+    "rate, expected",
+    [
+        # circle: 2000 samples 1 ms apart, spanning 1.999 s, so k (the stride) may be 1..1999.
+        (
+            1e-300,
+            (
+                "1e-300 Hz is below one logged interval in the 1.999 s run: the valid rates are "
+                "1000 Hz / k for a whole k from 1 to 1999 (1000 down to 0.50025 Hz)"
+            ),
+        ),
+        (0.5, "0.5 Hz is below one logged interval"),
+        (1e300, "1e+300 Hz is above the run's sample rate of 1000 Hz"),
+        (1000.5, "1000.5 Hz is above the run's sample rate of 1000 Hz"),
+        (
+            300,
+            (
+                "300 Hz is not 1000 Hz divided by a whole number k (1000 / 300 = 3.33333): the "
+                "nearest valid rates are 333.333 Hz (k = 3) and 250 Hz (k = 4)"
+            ),
+        ),
+        (1000 / 1999.5, "0.500125 Hz is below one logged interval"),  # between k = 1999 and 2000
+    ],
+)
 def test_rate_without_a_whole_stride_raises(circle, tmp_path, rate, expected):
     with pytest.raises(log.LogError, match=r"rate_hz \(--log-rate\) ") as info:
         log.write(circle, tmp_path / "x.mcap", rate_hz=rate)
@@ -375,8 +445,14 @@ def test_write_progress_bar_shows_a_percentage(circle, tmp_path, monkeypatch):
 
     stream = io.StringIO()
     progress.run_with_progress(
-        lambda: log.write(circle, tmp_path / "bar.mcap", progress=report), "writing bar.mcap",
-        True, stream=stream, delay=0.0, interval=0.005, fraction=lambda: done[0])
+        lambda: log.write(circle, tmp_path / "bar.mcap", progress=report),
+        "writing bar.mcap",
+        True,
+        stream=stream,
+        delay=0.0,
+        interval=0.005,
+        fraction=lambda: done[0],
+    )
     shown = [int(x) for x in re.findall(r"writing bar\.mcap \[[#.]+\] +(\d+) %", stream.getvalue())]
     assert any(0 < x < 100 for x in shown), stream.getvalue()[:300]
     assert shown == sorted(shown)
@@ -393,8 +469,11 @@ def test_channels_schemas_and_encodings(circle_log):
     for topic, name in {**RRNN, **FOXGLOVE}.items():
         channel = by_topic[topic]
         schema = summary.schemas[channel.schema_id]
-        assert (channel.message_encoding, schema.encoding, schema.name) == \
-            ("protobuf", "protobuf", name), topic
+        assert (channel.message_encoding, schema.encoding, schema.name) == (
+            "protobuf",
+            "protobuf",
+            name,
+        ), topic
         if name.startswith("foxglove."):
             # Foxglove's own schema, byte for byte as the SDK ships it: the 3D panel knows it.
             official = getattr(messages, name.split(".")[1]).get_schema()
@@ -426,14 +505,14 @@ def test_joint_state_fields_decode_to_the_trace(circle, circle_log):
     for i in (0, 777, 1999):
         d = tool[i][1]
         np.testing.assert_array_equal([d.actual.x, d.actual.y, d.actual.z], circle.ee[i])
-        np.testing.assert_array_equal([d.desired.x, d.desired.y, d.desired.z],
-                                      circle.ee_desired[i])
+        np.testing.assert_array_equal([d.desired.x, d.desired.y, d.desired.z], circle.ee_desired[i])
         assert d.error_norm == stored["error"][i]
 
 
 def test_bounds_per_order_fields(tmp_path):
-    trace = rrnn.simulate(rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2),
-                                               method="pinv"))
+    trace = rrnn.simulate(
+        rrnn.Scenario.preset("line", duration=0.3, bounds=(2.0, 0.2), method="pinv")
+    )
     path = log.write(trace, tmp_path / "line.mcap")
     (_, first), *_ = _messages(path, "/bounds")
     assert list(first.joint_names) == trace.scenario.robot.joint_names
@@ -443,7 +522,7 @@ def test_bounds_per_order_fields(tmp_path):
 
 
 def test_metrics_message(circle, circle_log):
-    (_, metrics), = _messages(circle_log, "/metrics")
+    ((_, metrics),) = _messages(circle_log, "/metrics")
     assert json.loads(metrics.metrics_json) == circle.metrics
     np.testing.assert_array_equal(metrics.gains, circle.gains)
 
@@ -467,8 +546,9 @@ def _check_path(path: str, schemas: dict, n_joints: int) -> None:
     repeated = False
     for step in re.findall(_STEP, rest):
         if step.startswith("."):
-            assert descriptor is not None and not repeated, \
+            assert descriptor is not None and not repeated, (
                 f"{path!r}: {step} applied to a value without fields"
+            )
             field = descriptor.fields_by_name.get(step[1:])
             assert field is not None, f"{path!r}: {descriptor.full_name} has no field {step[1:]}"
             repeated = field.is_repeated
@@ -492,13 +572,25 @@ def schemas(circle_log):
 
 
 def test_message_path_check_rejects_bad_paths(schemas):
-    for bad in ("/joint_state.derivatives[1][3]", "/joint_state.velocity.x", "/nope.x",
-                "/joint_state.velocity[7]", "/tool[0]", "joint_state.velocity[0]",
-                "/joint_state.velocity[1:3]"):
+    for bad in (
+        "/joint_state.derivatives[1][3]",
+        "/joint_state.velocity.x",
+        "/nope.x",
+        "/joint_state.velocity[7]",
+        "/tool[0]",
+        "joint_state.velocity[0]",
+        "/joint_state.velocity[1:3]",
+    ):
         with pytest.raises(AssertionError):
             _check_path(bad, schemas, 7)
-    for good in ("/joint_state.velocity[3]", "/joint_state.crackle[-1]", "/tool.actual.x",
-                 "/bounds.jerk_upper[0]", "/tf.transforms[2].translation.z", "/scene"):
+    for good in (
+        "/joint_state.velocity[3]",
+        "/joint_state.crackle[-1]",
+        "/tool.actual.x",
+        "/bounds.jerk_upper[0]",
+        "/tf.transforms[2].translation.z",
+        "/scene",
+    ):
         _check_path(good, schemas, 7)
 
 
@@ -520,9 +612,13 @@ def test_readme_paths_are_plottable(schemas, doc):
 # ------------------------------------------------------------------- foxglove.* message content
 def _to_matrix(tf):
     x, y, z, w = tf.rotation.x, tf.rotation.y, tf.rotation.z, tf.rotation.w
-    R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                  [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                  [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    R = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = [tf.translation.x, tf.translation.y, tf.translation.z]
@@ -562,12 +658,22 @@ def test_tf_bytes_equal_the_sdks_encoding(circle_log):
         assert len(UnknownFieldSet(d)) == 0
         for tf in d.transforms:
             assert len(UnknownFieldSet(tf)) == 0
-        sdk = fm.FrameTransforms(transforms=[fm.FrameTransform(
-            timestamp=fm.Timestamp(tf.timestamp.seconds, tf.timestamp.nanos),
-            parent_frame_id=tf.parent_frame_id, child_frame_id=tf.child_frame_id,
-            translation=fm.Vector3(x=tf.translation.x, y=tf.translation.y, z=tf.translation.z),
-            rotation=fm.Quaternion(x=tf.rotation.x, y=tf.rotation.y, z=tf.rotation.z,
-                                   w=tf.rotation.w)) for tf in d.transforms]).encode()
+        sdk = fm.FrameTransforms(
+            transforms=[
+                fm.FrameTransform(
+                    timestamp=fm.Timestamp(tf.timestamp.seconds, tf.timestamp.nanos),
+                    parent_frame_id=tf.parent_frame_id,
+                    child_frame_id=tf.child_frame_id,
+                    translation=fm.Vector3(
+                        x=tf.translation.x, y=tf.translation.y, z=tf.translation.z
+                    ),
+                    rotation=fm.Quaternion(
+                        x=tf.rotation.x, y=tf.rotation.y, z=tf.rotation.z, w=tf.rotation.w
+                    ),
+                )
+                for tf in d.transforms
+            ]
+        ).encode()
         assert sdk == message.data
         assert cls.FromString(sdk) == d
 
@@ -583,13 +689,18 @@ def test_quaternions_of_every_pivot():
         R = np.eye(3) + math.sin(angle) * K + (1 - math.cos(angle)) * K @ K
         x, y, z, w = fg.quaternions(R)
         expected = np.append(axis * math.sin(angle / 2), math.cos(angle / 2))
-        assert min(np.abs(np.array([x, y, z, w]) - expected).max(),
-                   np.abs(np.array([x, y, z, w]) + expected).max()) < 1e-12
+        assert (
+            min(
+                np.abs(np.array([x, y, z, w]) - expected).max(),
+                np.abs(np.array([x, y, z, w]) + expected).max(),
+            )
+            < 1e-12
+        )
 
 
 def test_paths_and_scene(circle, circle_log):
     base = circle.scenario.robot.base_link
-    (_, desired), = _messages(circle_log, "/path/desired")
+    ((_, desired),) = _messages(circle_log, "/path/desired")
     assert desired.frame_id == base
     pts = np.array([[p.position.x, p.position.y, p.position.z] for p in desired.poses])
     np.testing.assert_array_equal(pts[0], circle.ee_desired[0])
@@ -687,10 +798,10 @@ def test_only_unlocked_old_temps_of_ours_are_removed(circle, tmp_path):
     import fcntl
 
     old = time.time() - 2 * files.STALE_TEMP_AGE_S
-    stale = tmp_path / ".rrnn-0123abcd.tmp"    # ours, old, unlocked: removed
-    fresh = tmp_path / ".rrnn-89abcdef.tmp"    # ours, unlocked but new: just created, kept
-    held = tmp_path / ".rrnn-4567cdef.tmp"     # ours, old but locked by a live writer: kept
-    other = tmp_path / ".rrnn-notours.tmp"     # old and unlocked, not our naming: kept
+    stale = tmp_path / ".rrnn-0123abcd.tmp"  # ours, old, unlocked: removed
+    fresh = tmp_path / ".rrnn-89abcdef.tmp"  # ours, unlocked but new: just created, kept
+    held = tmp_path / ".rrnn-4567cdef.tmp"  # ours, old but locked by a live writer: kept
+    other = tmp_path / ".rrnn-notours.tmp"  # old and unlocked, not our naming: kept
     for p in (stale, fresh, held, other):
         p.write_bytes(b"partial")
     for p in (stale, held, other):
@@ -700,13 +811,15 @@ def test_only_unlocked_old_temps_of_ours_are_removed(circle, tmp_path):
         fcntl.flock(writer, fcntl.LOCK_EX)  # what a writer still filling it holds
         log.write(circle, tmp_path / "run.mcap")
         assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-            [fresh.name, held.name, other.name, "run.mcap"])
+            [fresh.name, held.name, other.name, "run.mcap"]
+        )
     finally:
         os.close(writer)
     # Its writer gone (the lock dies with it), the old temporary is removed by the next write.
     log.write(circle, tmp_path / "run2.mcap")
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [fresh.name, other.name, "run.mcap", "run2.mcap"])
+        [fresh.name, other.name, "run.mcap", "run2.mcap"]
+    )
 
 
 def test_refuses_pipe(circle, tmp_path):
@@ -737,8 +850,13 @@ def test_unwritable_directory_raises(circle, tmp_path, monkeypatch):
         if os.access(locked, os.W_OK):
             # root ignores the mode bits: make access() report what it would for anyone else.
             real_access = os.access
-            monkeypatch.setattr(os, "access", lambda p, mode, **kw: False if str(p) == str(locked)
-                                else real_access(p, mode, **kw))
+            monkeypatch.setattr(
+                os,
+                "access",
+                lambda p, mode, **kw: (
+                    False if str(p) == str(locked) else real_access(p, mode, **kw)
+                ),
+            )
         with pytest.raises(rrnn.RrnnError, match="not writable") as info:
             log.write(circle, locked / "run.mcap")
         assert str(locked) in str(info.value)
@@ -821,12 +939,22 @@ def test_truncated_logs_fail_cleanly(short_log, tmp_path):
     path, _ = short_log
     data = path.read_bytes()
     cut = tmp_path / "cut.mcap"
-    for length in (0, 5, 8, 12, 100, 1000, len(data) // 3, len(data) // 2, len(data) - 30,
-                   len(data) - 9, len(data) - 1):
+    for length in (
+        0,
+        5,
+        8,
+        12,
+        100,
+        1000,
+        len(data) // 3,
+        len(data) // 2,
+        len(data) - 30,
+        len(data) - 9,
+        len(data) - 1,
+    ):
         cut.write_bytes(data[:length])
         message = _expect_clean_failure(cut, length)
-        assert ("truncated" in message or "MCAP magic" in message or "damaged" in message), \
-            message
+        assert "truncated" in message or "MCAP magic" in message or "damaged" in message, message
 
 
 def _copy_log(source, target, urdf: bytes = None, edit=None):
@@ -843,19 +971,24 @@ def _copy_log(source, target, urdf: bytes = None, edit=None):
     with open(target, "wb") as f:
         writer = Writer(f)
         writer.start()
-        schema_ids = {s.id: writer.register_schema(s.name, s.encoding, s.data)
-                      for s in summary.schemas.values()}
-        channel_ids = {c.id: writer.register_channel(c.topic, c.message_encoding,
-                                                     schema_ids[c.schema_id])
-                       for c in summary.channels.values()}
+        schema_ids = {
+            s.id: writer.register_schema(s.name, s.encoding, s.data)
+            for s in summary.schemas.values()
+        }
+        channel_ids = {
+            c.id: writer.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id])
+            for c in summary.channels.values()
+        }
         for name, values in metadata:
             writer.add_metadata(name, edit(name, values) if edit else values)
         for a in attachments:
-            writer.add_attachment(a.create_time, a.log_time, a.name, a.media_type,
-                                  a.data if urdf is None else urdf)
+            writer.add_attachment(
+                a.create_time, a.log_time, a.name, a.media_type, a.data if urdf is None else urdf
+            )
         for _, channel, message in messages:
-            writer.add_message(channel_ids[channel.id], message.log_time, message.data,
-                               message.publish_time)
+            writer.add_message(
+                channel_ids[channel.id], message.log_time, message.data, message.publish_time
+            )
         writer.finish()
     return target
 
@@ -919,8 +1052,9 @@ def test_read_locates_messages_through_the_index(circle, circle_log, monkeypatch
     fast = log.read(circle_log)
     assert walks == []  # every chunk of a log `write` wrote is read through its index
     _assert_same_trace(fast, circle)
-    monkeypatch.setattr(mcap_reader.McapFile, "_indexed_chunk_records",
-                        lambda self, records, idx: False)
+    monkeypatch.setattr(
+        mcap_reader.McapFile, "_indexed_chunk_records", lambda self, records, idx: False
+    )
     walked = log.read(circle_log)
     assert len(walks) >= 1
     for name in ARRAYS:
@@ -954,23 +1088,30 @@ def _edit_index(data: bytes, how: str) -> bytes:
         return first + 16 * i + 8
 
     if how == "reversed":  # entries out of log-time order: still a valid index
-        entries = [bytes(out[first + 16 * i:first + 16 * i + 16]) for i in range(count)]
-        out[first:first + 16 * count] = b"".join(reversed(entries))
+        entries = [bytes(out[first + 16 * i : first + 16 * i + 16]) for i in range(count)]
+        out[first : first + 16 * count] = b"".join(reversed(entries))
     elif how == "duplicate":  # one message indexed twice, another not at all
-        out[offset(1):offset(1) + 8] = out[offset(0):offset(0) + 8]
+        out[offset(1) : offset(1) + 8] = out[offset(0) : offset(0) + 8]
     elif how == "inside a record":
         struct.pack_into("<Q", out, offset(0), struct.unpack_from("<Q", out, offset(0))[0] + 1)
     elif how == "other channel":  # the two first index records' channel ids swapped
         a, b = first - 6, second - 6
-        out[a:a + 2], out[b:b + 2] = bytes(out[b:b + 2]), bytes(out[a:a + 2])
+        out[a : a + 2], out[b : b + 2] = bytes(out[b : b + 2]), bytes(out[a : a + 2])
     elif how == "past the chunk":
         struct.pack_into("<Q", out, offset(0), 1 << 40)
     return _with_data_crc(out)
 
 
-@pytest.mark.parametrize("how, walked", [("reversed", False), ("duplicate", True),
-                                         ("inside a record", True), ("other channel", True),
-                                         ("past the chunk", True)])
+@pytest.mark.parametrize(
+    "how, walked",
+    [
+        ("reversed", False),
+        ("duplicate", True),
+        ("inside a record", True),
+        ("other channel", True),
+        ("past the chunk", True),
+    ],
+)
 def test_an_edited_index_is_not_trusted(short_log, tmp_path, monkeypatch, how, walked):
     # A message index edited with every CRC valid (the data section's recomputed) cannot change
     # what is read: one that does not tile the chunk exactly is ignored and the chunk walked.
@@ -991,8 +1132,15 @@ def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
     def message(cid, payload):
         return record(0x05, struct.pack("<HIQQ", cid, 0, 0, 0) + payload)
 
-    channel = record(0x04, struct.pack("<HH", 3, 1) + struct.pack("<I", 2) + b"/a"
-                     + struct.pack("<I", 0) + struct.pack("<I", 0) + struct.pack("<I", 0))
+    channel = record(
+        0x04,
+        struct.pack("<HH", 3, 1)
+        + struct.pack("<I", 2)
+        + b"/a"
+        + struct.pack("<I", 0)
+        + struct.pack("<I", 0)
+        + struct.pack("<I", 0),
+    )
     parts = [channel, message(3, b"x" * 5), message(3, b"y" * 5), message(3, b"z" * 5)]
     records = b"".join(parts)
     starts = np.cumsum([0] + [len(p) for p in parts])[:-1]
@@ -1011,8 +1159,9 @@ def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
     assert mcap._indexed_chunk_records(records, index(starts[1:]))
     assert mcap.channels == {3: "/a"}
     assert mcap.messages_of("/a") == [b"x" * 5, b"y" * 5, b"z" * 5]
-    np.testing.assert_array_equal(mcap.rows_of("/a", 5), np.frombuffer(b"xxxxxyyyyyzzzzz",
-                                                                       np.uint8).reshape(3, 5))
+    np.testing.assert_array_equal(
+        mcap.rows_of("/a", 5), np.frombuffer(b"xxxxxyyyyyzzzzz", np.uint8).reshape(3, 5)
+    )
     for offsets in (starts[1:3], starts[[1, 3]], starts[2:]):  # a message left out
         mcap = fresh()
         assert not mcap._indexed_chunk_records(records, index(offsets))
@@ -1028,10 +1177,12 @@ def test_a_chunk_the_index_does_not_cover_is_walked(monkeypatch):
 def _edit_metadata(source, target, record, key, value):
     """A copy of `source` with metadata `record`'s `key` set to the JSON text `value`, written
     by the `mcap` writer: every CRC is valid, so only rrnn's own checks of the content can tell."""
+
     def edit(name, values):
         if name == record:
             values[key] = value
         return values
+
     return _copy_log(source, target, edit=edit)
 
 
@@ -1055,58 +1206,123 @@ METADATA_EDITS = [
     (R, "dt", "0", "field 'dt' is 0; expected the control step in s, a finite number > 0"),
     (R, "dt", "-0.001", "field 'dt' is -0.001; expected"),
     (R, "dt", "0.002", "field 'sample_period_s' is 0.00100000000000000"),  # + round-off
-    (R, "dt", "0.002", ("; expected sample_stride · a whole number of control steps of dt = "
-                       "0.002 s (sample_stride 1; the ratio is 0.5)")),
+    (
+        R,
+        "dt",
+        "0.002",
+        (
+            "; expected sample_stride · a whole number of control steps of dt = "
+            "0.002 s (sample_stride 1; the ratio is 0.5)"
+        ),
+    ),
     (R, "dt", "0.0005", "field 'dt' is 0.0005; expected 0.001, the 'dt_s' of the /metrics"),
     (R, "method", '"foo"', "field 'method' is \"foo\"; expected one of rrnn, pinv, rnn"),
-    (R, "method", '"pinv"', ("field 'method' is \"pinv\"; expected \"rrnn\", the 'method' of the "
-                            "/metrics message")),
+    (
+        R,
+        "method",
+        '"pinv"',
+        ("field 'method' is \"pinv\"; expected \"rrnn\", the 'method' of the /metrics message"),
+    ),
     (R, "orders", "true", "field 'orders' is true; expected a whole number of orders from 1 to 8"),
     (R, "orders", "9", "field 'orders' is 9; expected a whole number of orders from 1 to 8"),
-    (R, "orders", "4", ("field 'top_derivative_order' is 5; expected the controller's top "
-                       "derivative order, a whole number from 1 to orders = 4")),
+    (
+        R,
+        "orders",
+        "4",
+        (
+            "field 'top_derivative_order' is 5; expected the controller's top "
+            "derivative order, a whole number from 1 to orders = 4"
+        ),
+    ),
     (R, "bound_order", "4", "field 'bound_order' is 4; expected the orders of the run, 5"),
     (R, "top_derivative_order", "1.0", "field 'top_derivative_order' is 1.0"),
-    (R, "top_derivative_order", "4", ("/joint_state: message 0 has 217 bytes, not the 187 of "
-                                      "this layout (the layout metadata 'rrnn.run' gives: "
-                                      "top_derivative_order 4, n_joints 7")),
+    (
+        R,
+        "top_derivative_order",
+        "4",
+        (
+            "/joint_state: message 0 has 217 bytes, not the 187 of "
+            "this layout (the layout metadata 'rrnn.run' gives: "
+            "top_derivative_order 4, n_joints 7"
+        ),
+    ),
     (R, "precision", '"float64"', "of this layout (the layout metadata 'rrnn.run' gives: "),
     (R, "n_joints", "6", "field 'joint_names' is [\"iiwa_joint_1\""),
     (R, "n_joints", "true", "field 'n_joints' is true; expected the number of joints"),
-    (R, "joint_names", "[1]", ("field 'joint_names' is [1]; expected a list of n_joints = 7 joint "
-                              "names (strings)")),
+    (
+        R,
+        "joint_names",
+        "[1]",
+        ("field 'joint_names' is [1]; expected a list of n_joints = 7 joint names (strings)"),
+    ),
     (R, "joint_names", NAMES7, "field 'joint_names' is [\"j1\""),
     (R, "link_names", '["a"]', "field 'link_names' is [\"a\"]; expected ['iiwa_link_0'"),
-    (R, "has_scenario", "false", ("field 'has_scenario' is false; expected true: the log holds "
-                                 "'rrnn.scenario' metadata")),
+    (
+        R,
+        "has_scenario",
+        "false",
+        ("field 'has_scenario' is false; expected true: the log holds 'rrnn.scenario' metadata"),
+    ),
     (R, "has_scenario", "1", "field 'has_scenario' is 1; expected true or false"),
     (R, "precision", '"float16"', "field 'precision' is \"float16\"; expected one of float64"),
     (R, "rate_hz", "500", "field 'rate_hz' is 500; expected 1 / sample_period_s = 1000 Hz"),
     (R, "rate_hz", "0", "field 'rate_hz' is 0; expected null (every sample) or the logging rate"),
-    (R, "sample_stride", "2", ("field 'sample_stride' is 2; expected a whole number ≥ 1, and 1 "
-                              "when rate_hz is null")),
-    (R, "sample_period_s", "0.002", ("field 'sample_period_s' is 0.002; expected the spacing of "
-                                    "the logged times: /joint_state messages")),
+    (
+        R,
+        "sample_stride",
+        "2",
+        ("field 'sample_stride' is 2; expected a whole number ≥ 1, and 1 when rate_hz is null"),
+    ),
+    (
+        R,
+        "sample_period_s",
+        "0.002",
+        (
+            "field 'sample_period_s' is 0.002; expected the spacing of "
+            "the logged times: /joint_state messages"
+        ),
+    ),
     (R, "sample_period_s", '"1 ms"', "field 'sample_period_s' is \"1 ms\"; expected the spacing"),
     (R, "tip_link", "5", "field 'tip_link' is 5; expected a link name (a string)"),
-    (S, "orders", "3", ("'rrnn.scenario' field 'orders' is 3; expected 5, the 'orders' of "
-                       "'rrnn.run'")),
+    (
+        S,
+        "orders",
+        "3",
+        ("'rrnn.scenario' field 'orders' is 3; expected 5, the 'orders' of 'rrnn.run'"),
+    ),
     (S, "method", '"pinv"', "'rrnn.scenario' field 'method' is \"pinv\"; expected \"rrnn\""),
     (S, "dt", "0.002", "'rrnn.scenario' field 'dt' is 0.002; expected 0.001, the 'dt' of"),
-    (S, "bounds", "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
-     ("'rrnn.scenario' field 'bounds' is [2.0, 0.3, 0.1, 0.1, 0.2, 0.2]; expected the lower bounds "
-     "logged on /bounds (order 1, joint 1: -0.3 against -0.1 logged)")),
-    (S, "duration", "0.4", ("'rrnn.scenario' field 'duration' is 0.4; expected the run's length "
-                           "0.3 s less the end lag 0.0 s of its metrics")),
-    (S, "path", '"circle"', "metadata 'rrnn.scenario' describes a path (\"path\": \"circle\""),
+    (
+        S,
+        "bounds",
+        "[2.0, 0.3, 0.1, 0.1, 0.2, 0.2]",
+        (
+            "'rrnn.scenario' field 'bounds' is [2.0, 0.3, 0.1, 0.1, 0.2, 0.2]; expected the lower "
+            "bounds "
+            "logged on /bounds (order 1, joint 1: -0.3 against -0.1 logged)"
+        ),
+    ),
+    (
+        S,
+        "duration",
+        "0.4",
+        (
+            "'rrnn.scenario' field 'duration' is 0.4; expected the run's length "
+            "0.3 s less the end lag 0.0 s of its metrics"
+        ),
+    ),
+    (S, "path", '"circle"', 'metadata \'rrnn.scenario\' describes a path ("path": "circle"'),
     (S, "size", "0.03", "is 0.01 m from where the path puts it at that time (expected within"),
-    (S, "timing", '"sin2"', "\"timing\": \"sin2\""),
-    (S, "q0", "[0.1, 0.5, 0.0, -1.2, 0.0, 1.0, 0.0]", "\"q0\": [0.1, 0.5, 0.0, -1.2"),
+    (S, "timing", '"sin2"', '"timing": "sin2"'),
+    (S, "q0", "[0.1, 0.5, 0.0, -1.2, 0.0, 1.0, 0.0]", '"q0": [0.1, 0.5, 0.0, -1.2'),
 ]
 
 
-@pytest.mark.parametrize("record, key, value, expected", METADATA_EDITS,
-                         ids=[f"{r}.{k}={v}"[:60] for r, k, v, _ in METADATA_EDITS])
+@pytest.mark.parametrize(
+    "record, key, value, expected",
+    METADATA_EDITS,
+    ids=[f"{r}.{k}={v}"[:60] for r, k, v, _ in METADATA_EDITS],
+)
 def test_edited_metadata_is_refused(line_logs, tmp_path, record, key, value, expected):
     own, _ = line_logs
     edited = _edit_metadata(own, tmp_path / "edited.mcap", record, key, value)
@@ -1139,18 +1355,32 @@ def test_checked_logs_of_every_kind_still_read(tmp_path):
     # What the checks must accept: a reference step (desired points off the path after it), a
     # subsampled float32 log, a baseline (top derivative order 1) and record_every > 1.
     cases = {
-        "step": (rrnn.Scenario.preset("line", size=0.02, duration=0.3, governor=False,
-                                      reference_step=(0.1, (0.0, 0.001, 0.0))), {}),
-        "rate32": (rrnn.Scenario.preset("line", size=0.02, duration=0.3),
-                   {"rate_hz": 100, "precision": "float32"}),
-        "rnn": (rrnn.Scenario.preset("line", size=0.02, duration=0.3, method="rnn",
-                                     options={"record_every": 3}), {}),
+        "step": (
+            rrnn.Scenario.preset(
+                "line",
+                size=0.02,
+                duration=0.3,
+                governor=False,
+                reference_step=(0.1, (0.0, 0.001, 0.0)),
+            ),
+            {},
+        ),
+        "rate32": (
+            rrnn.Scenario.preset("line", size=0.02, duration=0.3),
+            {"rate_hz": 100, "precision": "float32"},
+        ),
+        "rnn": (
+            rrnn.Scenario.preset(
+                "line", size=0.02, duration=0.3, method="rnn", options={"record_every": 3}
+            ),
+            {},
+        ),
     }
     for name, (scenario, kwargs) in cases.items():
         trace = rrnn.simulate(scenario)
         back = log.read(log.write(trace, tmp_path / f"{name}.mcap", **kwargs))
         assert back.scenario.to_dict() == scenario.to_dict(), name
-        assert len(back.t) == len(trace.t[::10 if "rate_hz" in kwargs else 1]), name
+        assert len(back.t) == len(trace.t[:: 10 if "rate_hz" in kwargs else 1]), name
 
 
 # ------------------------------------------------------------- the schema file, the old logs
@@ -1184,9 +1414,10 @@ def test_proto_file_is_the_schema_the_logs_carry():
     assert [line for line in text if line] == _proto_lines(fg.file_descriptor("mixed"))
     # The other precisions change the types of their value groups only.
     mixed = _proto_lines(fg.file_descriptor("mixed"))
-    for precision, floats in (("float64", set()),
-                              ("float32", {"x", "y", "z", "position", *fg.ORDER_FIELDS[1:],
-                                           "error_norm"})):
+    for precision, floats in (
+        ("float64", set()),
+        ("float32", {"x", "y", "z", "position", *fg.ORDER_FIELDS[1:], "error_norm"}),
+    ):
         lines = _proto_lines(fg.file_descriptor(precision))
         assert len(lines) == len(mixed)
         for ours, theirs in zip(lines, mixed):
@@ -1210,16 +1441,18 @@ def test_logs_of_format_2_still_read(name):
     for i, (message, decoded) in enumerate(joint):
         assert decoded.t == back.t[i] and message.log_time == round(back.t[i] * 1e9)
         for k in range(back.derivatives.shape[0]):
-            np.testing.assert_array_equal(getattr(decoded, fg.ORDER_FIELDS[k]),
-                                          back.derivatives[k, i])
+            np.testing.assert_array_equal(
+                getattr(decoded, fg.ORDER_FIELDS[k]), back.derivatives[k, i]
+            )
     np.testing.assert_array_equal(back.q, back.derivatives[0])
     tool = [d for _, d in _messages(path, "/tool")]
-    np.testing.assert_array_equal([[d.desired.x, d.desired.y, d.desired.z] for d in tool],
-                                  back.ee_desired)
+    np.testing.assert_array_equal(
+        [[d.desired.x, d.desired.y, d.desired.z] for d in tool], back.ee_desired
+    )
     np.testing.assert_array_equal([d.error_norm for d in tool], back.error)
     (_, bounds), *_ = _messages(path, "/bounds")
     np.testing.assert_array_equal(bounds.velocity_upper, back.upper[1])
-    (_, metrics), = _messages(path, "/metrics")
+    ((_, metrics),) = _messages(path, "/metrics")
     assert json.loads(metrics.metrics_json) == back.metrics
     assert back.scenario.to_dict()["path"] == "line"
 
@@ -1232,8 +1465,10 @@ def test_logs_of_format_2_still_read(name):
         for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
             stored.setdefault(channel.topic, []).append(message.data)
     assert fg.encode_joint_states(back.t, back.derivatives, precision) == stored["/joint_state"]
-    assert fg.encode_tool_points(back.t, back.ee, back.ee_desired, back.error,
-                                 precision) == stored["/tool"]
+    assert (
+        fg.encode_tool_points(back.t, back.ee, back.ee_desired, back.error, precision)
+        == stored["/tool"]
+    )
     assert fg.encode_bounds(back.robot.joint_names, back.lower, back.upper) == stored["/bounds"][0]
     assert fg.decode_metrics(fg.encode_metrics(back.metrics, back.gains))[0] == back.metrics
 
@@ -1265,18 +1500,25 @@ def _own(path) -> dict:
         np.testing.assert_array_equal(mcap.sizes_of(topic), [len(m) for m in payloads])
         if len(set(map(len, payloads))) == 1:
             assert mcap.rows_of(topic, len(payloads[0])).tobytes() == b"".join(payloads)
-    return {"messages": {t: m for t, m in messages.items() if m}, "metadata": mcap.metadata,
-            "attachments": {k: bytes(v) for k, v in mcap.attachments.items()}}
+    return {
+        "messages": {t: m for t, m in messages.items() if m},
+        "metadata": mcap.metadata,
+        "attachments": {k: bytes(v) for k, v in mcap.attachments.items()},
+    }
 
 
 def test_own_reader_reads_what_the_mcap_package_reads(circle, circle_log, short_log, tmp_path):
     # The verifying reader is rrnn's own (the official one costs ~8x as much, see its module):
     # on the same files, both find the same messages per topic in the same order, the same
     # metadata and the same attachments.
-    files_ = [circle_log, short_log[0], *(FIXTURES / n for n in sorted(OLD_LOGS)),
-              log.write(circle, tmp_path / "lz4.mcap", compression="lz4"),
-              log.write(circle, tmp_path / "plain.mcap", compression=None, rate_hz=250),
-              _copy_log(short_log[0], tmp_path / "copy.mcap")]  # the `mcap` writer's layout
+    files_ = [
+        circle_log,
+        short_log[0],
+        *(FIXTURES / n for n in sorted(OLD_LOGS)),
+        log.write(circle, tmp_path / "lz4.mcap", compression="lz4"),
+        log.write(circle, tmp_path / "plain.mcap", compression=None, rate_hz=250),
+        _copy_log(short_log[0], tmp_path / "copy.mcap"),
+    ]  # the `mcap` writer's layout
     for path in files_:
         ours, theirs = _own(path), _official(path)
         assert ours == theirs, path

@@ -17,13 +17,12 @@ import re
 from fractions import Fraction
 
 import numpy as np
+import oracle
 import pytest
 
 import rrnn
 from rrnn import _core
 from rrnn import scenarios as S
-
-import oracle
 
 FD_SPACING = 0.01  # H (s) of every finite-difference metric in this file
 PAPER_CIRCLE_BOUNDS = tuple(_core.paper.circle_bounds)
@@ -41,7 +40,7 @@ TOL = 1e-9  # the simulator's relative violation tolerance
 
 
 # --------------------------------------------------------------------------- helpers
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _robot():
     return rrnn.Robot.iiwa14()
 
@@ -69,7 +68,7 @@ def _unhash(v):
     return v
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _run_cached(key):
     preset, method, orders, items = key
     overrides = {k: _unhash(v) for k, v in items}
@@ -80,8 +79,9 @@ def _run_cached(key):
     options.setdefault("fd_spacing", FD_SPACING)
     if orders is not None:
         overrides["orders"] = orders
-    sc = S.Scenario.preset(preset, robot=_robot(), method=method, controller=controller,
-                           options=options, **overrides)
+    sc = S.Scenario.preset(
+        preset, robot=_robot(), method=method, controller=controller, options=options, **overrides
+    )
     return rrnn.simulate(sc)
 
 
@@ -90,14 +90,16 @@ def rrnn_controller(N, gains, lower, upper, dt, **fields):
     fields.setdefault("structure", PAPER)
     if fields["structure"] == PAPER:
         fields.setdefault("strict", False)  # the paper's structure has no viability filter
-    config = rrnn.Rrnn(orders=N, gains=np.asarray(gains, float), limits=rrnn.Limits(lower, upper),
-                       dt=dt, **fields)
+    config = rrnn.Rrnn(
+        orders=N, gains=np.asarray(gains, float), limits=rrnn.Limits(lower, upper), dt=dt, **fields
+    )
     return rrnn.make_controller(_robot(), config)
 
 
 def reference(position, velocity):
-    return rrnn.TaskReference(position=np.asarray(position, float),
-                              velocity=np.asarray(velocity, float))
+    return rrnn.TaskReference(
+        position=np.asarray(position, float), velocity=np.asarray(velocity, float)
+    )
 
 
 def order(tr, k):
@@ -114,13 +116,16 @@ def fd_ratio(tr, k):
 
 def describe(tr):
     """One line per order, for assertion messages."""
-    lines = [f"{tr.method} max error {tr.metrics['max_error_m'] * 1e3:.4g} mm, "
-             f"H = {tr.metrics['fd_spacing_s']} s"]
+    lines = [
+        f"{tr.method} max error {tr.metrics['max_error_m'] * 1e3:.4g} mm, "
+        f"H = {tr.metrics['fd_spacing_s']} s"
+    ]
     for o in tr.metrics["per_order"]:
         s, f = o["states"], o["finite_differences"]
         st = f"{s['max_ratio']}/{s['violations_total']}" if s["available"] else "-"
-        lines.append(f"  order {o['order']}: states {st}, FD "
-                     f"{f['max_ratio']}/{f['violations_total']}")
+        lines.append(
+            f"  order {o['order']}: states {st}, FD {f['max_ratio']}/{f['violations_total']}"
+        )
     return "\n".join(lines)
 
 
@@ -136,8 +141,9 @@ def assert_all_within(tr, kinds=("states", "finite_differences"), orders=None):
             if all(b is None for b in order(tr, k)["lower"] + order(tr, k)["upper"]):
                 assert s["max_ratio"] is None  # no bound at this order: nothing to compare
                 continue
-            assert s["max_ratio"] is not None and s["max_ratio"] <= 1 + TOL, \
+            assert s["max_ratio"] is not None and s["max_ratio"] <= 1 + TOL, (
                 f"{kind} order {k}\n{describe(tr)}"
+            )
 
 
 def fd_from_states(tr, H):
@@ -154,8 +160,10 @@ def fd_from_states(tr, H):
     inc = sum(coef[j] * D[j] for j in range(1, N + 1))
     T, n = inc.shape
     W = T // every
-    sums = [[Fraction(math.fsum(inc[m * every:(m + 1) * every, j])) for j in range(n)]
-            for m in range(W)]
+    sums = [
+        [Fraction(math.fsum(inc[m * every : (m + 1) * every, j])) for j in range(n)]
+        for m in range(W)
+    ]
     sums = [[Fraction(0)] * n] * N + sums  # at rest before t = 0
     ratios = []
     for k in range(1, N + 1):
@@ -222,8 +230,9 @@ def test_step_matches_numpy_oracle(N, feedforward):
         mode = MODES[trial % len(MODES)]
         x, lower, upper, gains, h, kappa = _random_case(rng, N, mode, feedforward)
         # Random gains may be proven unstable: this compares one step, not a run.
-        ctrl = rrnn_controller(N, gains, lower, upper, h, kappa=kappa, feedforward=feedforward,
-                               allow_unstable=True)
+        ctrl = rrnn_controller(
+            N, gains, lower, upper, h, kappa=kappa, feedforward=feedforward, allow_unstable=True
+        )
         assert _kappa_of(ctrl) == pytest.approx(kappa, rel=1e-15)
         state = ctrl.initial_state(x[0])
         state.derivatives = x.copy()
@@ -234,8 +243,9 @@ def test_step_matches_numpy_oracle(N, feedforward):
         out = ctrl.step(reference(r_d, rdot_d), state)  # raises RrnnError on an error result
         assert isinstance(out, rrnn.StepOutput)
 
-        x_next, inc = oracle.cascade_step(x, r, J, r_d, rdot_d, gains, lower, upper, h, kappa,
-                                          feedforward)
+        x_next, inc = oracle.cascade_step(
+            x, r, J, r_d, rdot_d, gains, lower, upper, h, kappa, feedforward
+        )
         ok = _close(state.derivatives, x_next)
         assert ok.all(), (trial, mode, np.argwhere(~ok), state.derivatives - x_next)
         assert _close(out.increment, inc).all(), (trial, mode)
@@ -244,8 +254,9 @@ def test_step_matches_numpy_oracle(N, feedforward):
         # Compensated summation: θ⁺ − c equals θ + δ exactly (Fast2Sum, |θ| >= |δ| here).
         for j in range(7):
             if abs(x[0, j]) >= abs(out.increment[j]):
-                assert (Fraction(state.derivatives[0, j]) - Fraction(state.compensation[j])
-                        == Fraction(x[0, j]) + Fraction(out.increment[j]))
+                assert Fraction(state.derivatives[0, j]) - Fraction(
+                    state.compensation[j]
+                ) == Fraction(x[0, j]) + Fraction(out.increment[j])
 
         # What the trial exercised.
         lo_a, hi_a = kappa * (lower[0] - x[0]), kappa * (upper[0] - x[0])
@@ -349,8 +360,9 @@ def _numpy_spectral_radius(gains, dt, lambdas):
 
 @pytest.mark.parametrize("preset,expected", [("paper-circle", 3.4e3), ("paper-square", 9.2e3)])
 def test_paper_gains_are_unstable(preset, expected):
-    sc = S.Scenario.preset(preset, robot=_robot(), controller={"allow_unstable": True,
-                                                               "structure": PAPER})
+    sc = S.Scenario.preset(
+        preset, robot=_robot(), controller={"allow_unstable": True, "structure": PAPER}
+    )
     lam_max = _lambda_max_at_start(sc)
     lam = LAMBDA_MARGIN * lam_max
     gains = PAPER_CIRCLE_GAINS if preset == "paper-circle" else PAPER_SQUARE_GAINS
@@ -459,8 +471,9 @@ def test_tuned_presets_track_within_every_bound(preset, limit_mm):
     assert_all_within(tr)
     assert tr.metrics["within_bounds_states"] and tr.metrics["within_bounds_finite_differences"]
     # The path really is traversed: the tool point leaves the start by about the path size.
-    assert np.ptp(tr.ee[:, 1]) > 0.9 * (2 * tr.scenario.size if preset == "circle" else
-                                        tr.scenario.size)
+    assert np.ptp(tr.ee[:, 1]) > 0.9 * (
+        2 * tr.scenario.size if preset == "circle" else tr.scenario.size
+    )
 
 
 @pytest.mark.parametrize("preset", ["circle", "square"])
@@ -626,10 +639,19 @@ def _random_scenario(seed):
         size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(40, 50), PAPER_SQUARE_BOUNDS
     else:
         size, dur, bounds = rng.uniform(0.05, 0.2), rng.uniform(10, 15), PAPER_SQUARE_BOUNDS
-    return S.Scenario(name=f"random-{seed}", robot=_robot(), path=kind, size=float(size),
-                      duration=float(dur), bounds=bounds, q0=q0, timing="smooth",
-                      controller={"feedforward": bool(rng.integers(2))},
-                      options={"fd_spacing": FD_SPACING}, orders=int(rng.integers(4, 7)))
+    return S.Scenario(
+        name=f"random-{seed}",
+        robot=_robot(),
+        path=kind,
+        size=float(size),
+        duration=float(dur),
+        bounds=bounds,
+        q0=q0,
+        timing="smooth",
+        controller={"feedforward": bool(rng.integers(2))},
+        options={"fd_spacing": FD_SPACING},
+        orders=int(rng.integers(4, 7)),
+    )
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -682,8 +704,12 @@ def test_zoh_states_are_exact_polynomial_derivatives(N):
         incs.append(out.increment.copy())
     t = Fraction(h) * K
     for i in range(1, N):
-        exact = np.array([float(Fraction(sign[j] * c[j]) * t ** (N - i) / math.factorial(N - i))
-                          for j in range(n)])
+        exact = np.array(
+            [
+                float(Fraction(sign[j] * c[j]) * t ** (N - i) / math.factorial(N - i))
+                for j in range(n)
+            ]
+        )
         np.testing.assert_allclose(s.derivatives[i], exact, rtol=1e-12, atol=0)
     disp = np.array([float(Fraction(sign[j] * c[j]) * t**N / math.factorial(N)) for j in range(n)])
     summed = np.array([math.fsum(col) for col in np.array(incs).T])

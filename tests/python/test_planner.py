@@ -28,8 +28,14 @@ def arc(n, radius=0.065, angle=2.0, noise=0.0, seed=0):
 
 
 def arc_scenario(n, **fields):
-    return Scenario(name="arc", path="waypoints", waypoints=arc(n), duration=6.7,
-                    bounds=tuple(_core.paper.circle_bounds), **fields)
+    return Scenario(
+        name="arc",
+        path="waypoints",
+        waypoints=arc(n),
+        duration=6.7,
+        bounds=tuple(_core.paper.circle_bounds),
+        **fields,
+    )
 
 
 def ratios(metrics):
@@ -84,7 +90,9 @@ def test_blend_zero_stops_exactly_at_every_waypoint():
 def test_the_square_given_as_waypoints_keeps_its_exact_corners():
     # 90 degree corners between 0.2 m sides stay stops under any tolerance.
     sc = Scenario.preset("waypoints", blend=5e-3)
-    assert sc.make_path().rest_times == Scenario.preset("waypoints", blend=0.0).make_path().rest_times
+    assert (
+        sc.make_path().rest_times == Scenario.preset("waypoints", blend=0.0).make_path().rest_times
+    )
 
 
 @pytest.mark.parametrize("blend", [-1e-3, float("nan"), float("inf"), "1mm", True])
@@ -117,17 +125,25 @@ def paper_bounds(angle=None):
 
 REFUSED = {
     # The elbow's reference swings past a tightened angle bound on the paper's circle.
-    "angle bound": (dict(path="circle", bounds=paper_bounds(1.21)),
-                    ["path time t = ", "tool at (", "joint 4", "angle bound -1.21 rad"]),
+    "angle bound": (
+        dict(path="circle", bounds=paper_bounds(1.21)),
+        ["path time t = ", "tool at (", "joint 4", "angle bound -1.21 rad"],
+    ),
     # A line across the base: joint 4 would have to fold past its bound.
-    "folded": (dict(path="waypoints", waypoints=np.array([[-0.69, 0.0, 0.0]]), duration=10.0),
-               ["joint 4", "angle bound -2 rad"]),
+    "folded": (
+        dict(path="waypoints", waypoints=np.array([[-0.69, 0.0, 0.0]]), duration=10.0),
+        ["joint 4", "angle bound -2 rad"],
+    ),
     # A line to the edge of the workspace: the arm stretched out, the reference leaves the path.
-    "stretched": (dict(path="waypoints", waypoints=np.array([[0.5, 0.0, 0.0]]), duration=10.0),
-                  ["path time t = ", "tool at ("]),
+    "stretched": (
+        dict(path="waypoints", waypoints=np.array([[0.5, 0.0, 0.0]]), duration=10.0),
+        ["path time t = ", "tool at ("],
+    ),
     # The prismatic fixture: a line it cannot follow at 10 ms (it used to run 1200 s and fail).
-    "prismatic": (dict(path="line", urdf=str(FIXTURES / "prismatic4.urdf"), timing="sin2",
-                       dt=0.01, orders=5), ["path time t = ", "tool at ("]),
+    "prismatic": (
+        dict(path="line", urdf=str(FIXTURES / "prismatic4.urdf"), timing="sin2", dt=0.01, orders=5),
+        ["path time t = ", "tool at ("],
+    ),
 }
 
 
@@ -144,8 +160,18 @@ def test_a_path_the_arm_cannot_follow_is_refused_before_the_run(case):
 
 def test_the_cli_refuses_in_one_line_with_exit_2_and_writes_nothing(tmp_path):
     out = tmp_path / "run.mcap"
-    result = CliRunner().invoke(main, ["simulate", "--path", "circle", "--limits",
-                                       str(write_limits(tmp_path, 1.21)), "--out", str(out)])
+    result = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "--path",
+            "circle",
+            "--limits",
+            str(write_limits(tmp_path, 1.21)),
+            "--out",
+            str(out),
+        ],
+    )
     assert result.exit_code == 2, result.output
     lines = [x for x in result.output.splitlines() if x.strip()]
     assert len(lines) == 1 and "joint 4" in lines[0] and "path time" in lines[0], result.output
@@ -181,9 +207,16 @@ def test_a_path_nearer_a_singularity_than_the_floor_is_refused():
     assert governor("circle", min_singular_value=0.01).end_time > 0
 
 
-@pytest.mark.parametrize("name,value", [("min_singular_value", 0.0), ("max_ik_error", -1.0),
-                                        ("max_plan_ratio", 0.5), ("max_plan_ratio", float("nan")),
-                                        ("max_plan_extra", -1.0)])
+@pytest.mark.parametrize(
+    "name,value",
+    [
+        ("min_singular_value", 0.0),
+        ("max_ik_error", -1.0),
+        ("max_plan_ratio", 0.5),
+        ("max_plan_ratio", float("nan")),
+        ("max_plan_extra", -1.0),
+    ],
+)
 def test_the_refusal_settings_are_range_checked(name, value):
     with pytest.raises(rrnn.RrnnError, match=name):
         governor("circle", **{name: value})

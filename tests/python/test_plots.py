@@ -22,16 +22,18 @@ def traces():
     # The paper's structure comes to rest by the end (the robust one still lags this fast,
     # small square at t = T), so every finite-difference window is visible in the samples.
     runs["rrnn"] = rrnn.simulate(s.replace(controller={"structure": "paper"}))
-    runs["paper"] = rrnn.simulate(s.replace(method="rrnn", gains="paper", duration=1.0,
-                                            controller={"allow_unstable": True}))
+    runs["paper"] = rrnn.simulate(
+        s.replace(method="rrnn", gains="paper", duration=1.0, controller={"allow_unstable": True})
+    )
     return runs
 
 
 def fake_trace(q, dt=0.001, H=0.01):
     """Just what finite_differences reads."""
     t = np.arange(len(q)) * dt
-    return SimpleNamespace(t=t, q=np.asarray(q, float).reshape(len(q), -1), dt=dt,
-                           metrics={"fd_spacing_s": H})
+    return SimpleNamespace(
+        t=t, q=np.asarray(q, float).reshape(len(q), -1), dt=dt, metrics={"fd_spacing_s": H}
+    )
 
 
 # ------------------------------------------------------------------ finite differences
@@ -126,7 +128,7 @@ def test_column_envelopes_are_each_columns_envelope():
     rng = np.random.default_rng(11)
     t = np.linspace(0, 40, 40_001)
     values = np.cumsum(rng.normal(size=(40_001, 7)), axis=0)
-    values[12_345, 2] = 1e3   # a spike in one column only
+    values[12_345, 2] = 1e3  # a spike in one column only
     values[20_000:20_010, 5] = values[19_999, 5]  # a flat stretch: repeated picks
     for max_points in (plots.MAX_POINTS, 500, 40_001):
         both = plots.column_envelopes(t, values, max_points)
@@ -152,18 +154,25 @@ def test_thinned_panels_have_the_full_data_limits(traces):
         assert (lim.x0, lim.x1) == (t[0], t[-1]), k
         # A dashed bound enters the limits through axhline's axes-to-data transform, which
         # rounds in the last bits (0.4 -> 0.40000000000000013); the samples' own are exact.
-        np.testing.assert_allclose((lim.y0, lim.y1), (low, high), rtol=1e-14, atol=0,
-                                   err_msg=str(k))
+        np.testing.assert_allclose(
+            (lim.y0, lim.y1), (low, high), rtol=1e-14, atol=0, err_msg=str(k)
+        )
     error_panel = plots.tracking_figure(tr).get_axes()[1]
-    e_mm = np.column_stack([(np.asarray(tr.ee) - np.asarray(tr.ee_desired)) * 1e3,
-                            np.asarray(tr.error) * 1e3])
+    e_mm = np.column_stack(
+        [(np.asarray(tr.ee) - np.asarray(tr.ee_desired)) * 1e3, np.asarray(tr.error) * 1e3]
+    )
     lim = error_panel.dataLim
     assert (lim.x0, lim.x1, lim.y0, lim.y1) == (t[0], t[-1], e_mm.min(), e_mm.max())
 
 
 def _dashed_levels(ax):
-    return sorted({round(float(line.get_ydata()[0]), 12) for line in ax.get_lines()
-                   if line.get_linestyle() == "--"})
+    return sorted(
+        {
+            round(float(line.get_ydata()[0]), 12)
+            for line in ax.get_lines()
+            if line.get_linestyle() == "--"
+        }
+    )
 
 
 def test_joint_orders_figure_rrnn_states(traces):
@@ -178,8 +187,11 @@ def test_joint_orders_figure_rrnn_states(traces):
         assert len(solid) == 7
         assert_thinned_copy(solid[3], tr.t, tr.derivatives[k][:, 3])
     assert axes[5].get_title() == "(f) θ⁽⁵⁾ (rad/s⁵)"
-    assert [ax.get_ylabel() for ax in axes[:3]] == ["θ (rad)", "θ\u0307 (rad/s)",
-                                                    "θ\u0308 (rad/s²)"]
+    assert [ax.get_ylabel() for ax in axes[:3]] == [
+        "θ (rad)",
+        "θ\u0307 (rad/s)",
+        "θ\u0308 (rad/s²)",
+    ]
     assert "iiwa_joint_7" in [t.get_text() for t in fig.legends[0].get_texts()]
 
 
@@ -194,12 +206,20 @@ def test_joint_orders_figure_baseline_uses_finite_differences(traces):
 
 
 def test_joint_orders_figure_per_joint_and_missing_bounds():
-    lower = (np.array([-0.1, -0.2, -0.1, -0.1, -0.1, -0.1, -0.3]),
-             np.array([0.1, 0.2, 0.1, 0.1, 0.1, 0.1, 0.3]))
+    lower = (
+        np.array([-0.1, -0.2, -0.1, -0.1, -0.1, -0.1, -0.3]),
+        np.array([0.1, 0.2, 0.1, 0.1, 0.1, 0.1, 0.3]),
+    )
     # strict False: the strict filter needs a finite top bound, and this one has none.
-    s = Scenario.preset("line", size=0.01, duration=1.0,
-                        bounds=(2.0, np.stack(lower), float("inf")), method="rrnn", orders=2,
-                        controller={"strict": False})
+    s = Scenario.preset(
+        "line",
+        size=0.01,
+        duration=1.0,
+        bounds=(2.0, np.stack(lower), float("inf")),
+        method="rrnn",
+        orders=2,
+        controller={"strict": False},
+    )
     tr = rrnn.simulate(s)
     axes = plots.joint_orders_figure(tr).get_axes()
     assert _dashed_levels(axes[1]) == [-0.3, -0.2, -0.1, 0.1, 0.2, 0.3]
@@ -209,8 +229,11 @@ def test_joint_orders_figure_per_joint_and_missing_bounds():
 def test_save_figures(traces, tmp_path):
     written = plots.save_figures([traces["rrnn"], traces["paper"]], tmp_path)
     names = [p.name for p in written]
-    assert names == ["tracking-square.png", "joints-square-rrnn-N5-paper-structure.png",
-                     "joints-square-rrnn-N5-paper.png"]
+    assert names == [
+        "tracking-square.png",
+        "joints-square-rrnn-N5-paper-structure.png",
+        "joints-square-rrnn-N5-paper.png",
+    ]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(names)  # no temporary files
     for p in written:
         data = p.read_bytes()
@@ -231,8 +254,12 @@ def test_saved_png_is_savefigs_png(traces, tmp_path):
 
     import matplotlib
 
-    for setting in ({}, {"savefig.facecolor": "black"}, {"savefig.transparent": True},
-                    {"savefig.bbox": "tight"}):
+    for setting in (
+        {},
+        {"savefig.facecolor": "black"},
+        {"savefig.transparent": True},
+        {"savefig.bbox": "tight"},
+    ):
         with matplotlib.rc_context(setting):
             fig = plots.joint_orders_figure(traces["pinv"])
             reference = io.BytesIO()
@@ -251,8 +278,10 @@ def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.text import Text
 
-    for fig in (plots.tracking_figure(list(traces.values())),
-                *(plots.joint_orders_figure(tr) for tr in traces.values())):
+    for fig in (
+        plots.tracking_figure(list(traces.values())),
+        *(plots.joint_orders_figure(tr) for tr in traces.values()),
+    ):
         assert fig.get_layout_engine() is None
         texts = [t.get_text() for t in fig.findobj(Text)]
         assert texts and not [t for t in texts if "$" in t]
@@ -265,7 +294,7 @@ def test_figures_have_no_mathtext_and_a_fixed_layout(traces):
             assert e.x0 >= box.x0 - 1 and e.x1 <= box.x1 + 1, e
             assert e.y0 >= box.y0 - 1 and e.y1 <= box.y1 + 1, e
         for i, a in enumerate(extents):
-            for b in extents[i + 1:]:
+            for b in extents[i + 1 :]:
                 assert not a.overlaps(b), (a, b)
 
 
@@ -278,9 +307,12 @@ def test_titles_clear_the_y_offset_text(traces):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     tr = traces["rrnn"]
-    shifted = dataclasses.replace(tr, derivatives=tr.derivatives + 1e6,
-                                  ee=tr.ee_desired + (tr.ee - tr.ee_desired) * 1e8,
-                                  error=tr.error * 1e8)
+    shifted = dataclasses.replace(
+        tr,
+        derivatives=tr.derivatives + 1e6,
+        ee=tr.ee_desired + (tr.ee - tr.ee_desired) * 1e8,
+        error=tr.error * 1e8,
+    )
     for fig in (plots.joint_orders_figure(shifted), plots.tracking_figure(shifted)):
         canvas = FigureCanvasAgg(fig)
         canvas.draw()
@@ -309,10 +341,12 @@ def test_importing_plots_changes_nothing_of_matplotlib_or_the_collector(tmp_path
         "from matplotlib.lines import Line2D\n"
         "print('Properties' in (Line2D.set.__doc__ or ''),\n"
         "      'linewidth' in inspect.signature(Line2D.set).parameters,\n"
-        "      gc.get_freeze_count() == 0, gc.isenabled())\n")
+        "      gc.get_freeze_count() == 0, gc.isenabled())\n"
+    )
     for argv0 in ("/somewhere/bin/rrnn", "python"):
-        out = subprocess.run([sys.executable, str(script), argv0], capture_output=True,
-                             text=True, check=True)
+        out = subprocess.run(
+            [sys.executable, str(script), argv0], capture_output=True, text=True, check=True
+        )
         assert out.stdout.split() == ["True"] * 4, (argv0, out.stdout)
 
 
@@ -334,8 +368,11 @@ def test_metrics_table_markdown(traces):
     assert lines[0] == "# square: 5 orders, timing smooth, 10 s, dt = 1 ms"
     header = next(line for line in lines if line.startswith("| run | gains"))
     assert "max error (mm)" in header and "RMS error (mm)" in header
-    rows = [line for line in lines
-            if line.startswith("| RRNN N=5, tuned gains, paper structure | 0 angle")]
+    rows = [
+        line
+        for line in lines
+        if line.startswith("| RRNN N=5, tuned gains, paper structure | 0 angle")
+    ]
     assert len(rows) == 1 and "| ±2 |" in rows[0]
     pinv_accel = next(line for line in lines if line.startswith("| pseudoinverse | 2 acc"))
     assert pinv_accel.split(" | ")[3:6] == ["n/a", "n/a", "n/a"]  # no state of order 2
@@ -344,8 +381,11 @@ def test_metrics_table_markdown(traces):
     assert "**UNSTABLE**" in paper and "**no**" in paper
     m = traces["rrnn"].metrics
     k1 = f"{m['gains'][0]:.4g}, "
-    summary = next(line for line in lines
-                   if line.startswith(f"| RRNN N=5, tuned gains, paper structure | {k1}"))
+    summary = next(
+        line
+        for line in lines
+        if line.startswith(f"| RRNN N=5, tuned gains, paper structure | {k1}")
+    )
     assert f"| {m['max_error_m'] * 1e3:.4g} | {m['rms_error_m'] * 1e3:.4g} |" in summary
     assert "FD spacing H = 10 ms." in md
     n_order_rows = sum(1 for line in lines if line.count("|") == 10 and "(rad" in line)
@@ -366,8 +406,11 @@ def test_labels_and_bounds_text(traces):
 
 # ------------------------------------------------------------------ summary wording
 def _tool_line(trace) -> str:
-    return next(line for line in report.summary_text(trace).splitlines()
-                if line.startswith("tool-point error:"))
+    return next(
+        line
+        for line in report.summary_text(trace).splitlines()
+        if line.startswith("tool-point error:")
+    )
 
 
 def test_settle_time_is_when_the_error_stays_below_to_the_end():
@@ -385,8 +428,7 @@ def test_settle_time_is_when_the_error_stays_below_to_the_end():
 def test_a_run_that_ends_off_the_path_never_settled():
     # A 0.5 rad start offset the RRNN cannot pull in within 0.3 s: the simulator's settle time
     # is the end of the run, which must not read as "settled from t = 0.3 s".
-    s = Scenario.preset("line", size=0.02, duration=0.3, governor=False,
-                        start_offset={1: 0.5})
+    s = Scenario.preset("line", size=0.02, duration=0.3, governor=False, start_offset={1: 0.5})
     tr = rrnn.simulate(s)
     assert tr.metrics["final_error_m"] > 1e-3
     line = _tool_line(tr)
@@ -409,10 +451,15 @@ def test_values_that_are_not_numbers_print_as_not_available():
     fd.update(max_abs=[None] * 7, max_ratio=None, violations_total=0, violation_time_s=[None] * 7)
     broken = dataclasses.replace(tr, metrics=m)
     line = _tool_line(broken)
-    assert line == ("tool-point error: max n/a mm, RMS n/a mm, final n/a mm, never settled "
-                    "below 0.1 mm (the final error is not a number)")
-    relay = next(r for r in report.summary_text(broken, verbose=True).splitlines()
-                 if r.startswith("top-order command at its bound"))
+    assert line == (
+        "tool-point error: max n/a mm, RMS n/a mm, final n/a mm, never settled "
+        "below 0.1 mm (the final error is not a number)"
+    )
+    relay = next(
+        r
+        for r in report.summary_text(broken, verbose=True).splitlines()
+        if r.startswith("top-order command at its bound")
+    )
     assert relay.startswith("top-order command at its bound in n/a % of the last 30 % of steps")
     row0 = next(r for r in report.summary_text(broken).splitlines() if r.startswith("0 "))
     assert row0.split()[-2:] == ["n/a", "n/a"]  # FD max |θ| and so its ratio unknown

@@ -14,8 +14,14 @@ def mdh_forward(q):
     T = np.eye(4)
     for a, d, t in zip(ALPHA, D, q):
         ca, sa, ct, st = np.cos(a), np.sin(a), np.cos(t), np.sin(t)
-        A = np.array([[ct, -st, 0, 0], [st * ca, ct * ca, -sa, -sa * d],
-                      [st * sa, ct * sa, ca, ca * d], [0, 0, 0, 1]])
+        A = np.array(
+            [
+                [ct, -st, 0, 0],
+                [st * ca, ct * ca, -sa, -sa * d],
+                [st * sa, ct * sa, ca, ca * d],
+                [0, 0, 0, 1],
+            ]
+        )
         T = T @ A
     return T
 
@@ -50,8 +56,12 @@ def test_attributes(iiwa):
     assert iiwa.n_joints == 7
     assert iiwa.joint_names == [f"iiwa_joint_{i}" for i in range(1, 8)]
     assert iiwa.position_limits.shape == (2, 7)
-    np.testing.assert_allclose(np.degrees(iiwa.position_limits[1]), [170, 120, 170, 120, 170, 120, 175])
-    np.testing.assert_allclose(np.degrees(iiwa.velocity_limits[1]), [85, 85, 100, 75, 130, 135, 135])
+    np.testing.assert_allclose(
+        np.degrees(iiwa.position_limits[1]), [170, 120, 170, 120, 170, 120, 175]
+    )
+    np.testing.assert_allclose(
+        np.degrees(iiwa.velocity_limits[1]), [85, 85, 100, 75, 130, 135, 135]
+    )
     np.testing.assert_array_equal(iiwa.velocity_limits[0], -iiwa.velocity_limits[1])
 
 
@@ -104,8 +114,9 @@ def test_one_joint_by_hand():
     q = 0.7
     T = robot.forward_kinematics([q])
     np.testing.assert_allclose(T[:3, 3], [0.3 * np.cos(q), 0.3 * np.sin(q), 0.5], atol=1e-15)
-    np.testing.assert_allclose(robot.jacobian([q])[:, 0],
-                               [-0.3 * np.sin(q), 0.3 * np.cos(q), 0, 0, 0, 1], atol=1e-15)
+    np.testing.assert_allclose(
+        robot.jacobian([q])[:, 0], [-0.3 * np.sin(q), 0.3 * np.cos(q), 0, 0, 0, 1], atol=1e-15
+    )
 
 
 def test_two_joint_by_hand():
@@ -118,8 +129,10 @@ def test_two_joint_by_hand():
     np.testing.assert_allclose(T[:3, :3], [[c, 0, s], [0, 1, 0], [-s, 0, c]], atol=1e-15)
 
 
-@pytest.mark.parametrize("bad, shape", [([0] * 6, "(6,)"), (np.zeros((3, 5)), "(3, 5)"),
-                                         (np.zeros((2, 2, 7)), "(2, 2, 7)")])
+@pytest.mark.parametrize(
+    "bad, shape",
+    [([0] * 6, "(6,)"), (np.zeros((3, 5)), "(3, 5)"), (np.zeros((2, 2, 7)), "(2, 2, 7)")],
+)
 def test_wrong_shape(iiwa, bad, shape):
     for f in (iiwa.forward_kinematics, iiwa.jacobian):
         with pytest.raises(ValueError, match=r"\(7,\) or \(m, 7\)") as err:
@@ -134,14 +147,22 @@ def test_non_finite(iiwa):
         iiwa.jacobian(["a"] * 7)
 
 
-@pytest.mark.parametrize("xml, base, tip, needle", [
-    ("<robot name='x'><link name='a'></robot", None, None, "not a valid URDF"),
-    (ONE_JOINT, "nope", None, "unknown base link 'nope'"),
-    (ONE_JOINT, None, "nada", "unknown tip link 'nada'"),
-    (ONE_JOINT, "tip", "base", "not connected"),
-    ("""<robot name="f"><link name="a"/><link name="b"/><joint name="free" type="floating">
-       <parent link="a"/><child link="b"/></joint></robot>""", None, None, "'free' is of type floating"),
-])
+@pytest.mark.parametrize(
+    "xml, base, tip, needle",
+    [
+        ("<robot name='x'><link name='a'></robot", None, None, "not a valid URDF"),
+        (ONE_JOINT, "nope", None, "unknown base link 'nope'"),
+        (ONE_JOINT, None, "nada", "unknown tip link 'nada'"),
+        (ONE_JOINT, "tip", "base", "not connected"),
+        (
+            """<robot name="f"><link name="a"/><link name="b"/><joint name="free" type="floating">
+       <parent link="a"/><child link="b"/></joint></robot>""",
+            None,
+            None,
+            "'free' is of type floating",
+        ),
+    ],
+)
 def test_bad_urdf(xml, base, tip, needle):
     with pytest.raises(rrnn.RrnnError, match=needle):
         rrnn.Robot.from_urdf_string(xml, base=base, tip=tip)

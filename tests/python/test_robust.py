@@ -25,8 +25,9 @@ def run(preset="circle", **fields):
 
 def assert_bounds_and_no_relay(trace):
     m = trace.metrics
-    assert m["within_bounds_states"], [(o["order"], o["states"]["max_ratio"])
-                                       for o in m["per_order"]]
+    assert m["within_bounds_states"], [
+        (o["order"], o["states"]["max_ratio"]) for o in m["per_order"]
+    ]
     for o in m["per_order"]:
         ratio = o["states"]["max_ratio"]
         assert ratio is None or ratio <= 1 + 1e-9, (o["order"], ratio)
@@ -46,7 +47,7 @@ def test_designed_gains_put_every_pole_at_minus_p(N):
     for k in reversed(gains):
         prod *= k
         poly.append(prod)
-    want = [math.comb(N, m) * p ** m for m in range(N + 1)]
+    want = [math.comb(N, m) * p**m for m in range(N + 1)]
     np.testing.assert_allclose(poly, want, rtol=1e-12)
 
 
@@ -126,7 +127,8 @@ def test_noise_is_seeded():
 @pytest.mark.parametrize("when", [0.0005, 7.3, 15.0, 29.9])
 @pytest.mark.parametrize("step", [(1e-8, 0, 0), (0, 0, -1e-8)])
 def test_a_reference_step_of_ten_nanometres_changes_the_error_by_under_a_tenth_micrometre(
-        when, step):
+    when, step
+):
     base = run().metrics["max_error_m"]
     tr = run(reference_step=(when, step))
     assert abs(tr.metrics["max_error_m"] - base) <= 0.1 * UM + 1e-8, tr.metrics["max_error_m"]
@@ -146,10 +148,17 @@ def test_a_jump_at_the_start_is_absorbed_by_46_s(timing):
 # ------------------------------------------------------------- every order, two step sizes
 
 
-CASES = [(N, preset, timing) for N in range(1, 9)
-         for preset, timing in (("circle", "smooth"), ("circle", "sin2"), ("square", "smooth"),
-                                ("square", "sin2"))
-         if (N, preset, timing) != (8, "square", "smooth")]
+CASES = [
+    (N, preset, timing)
+    for N in range(1, 9)
+    for preset, timing in (
+        ("circle", "smooth"),
+        ("circle", "sin2"),
+        ("square", "smooth"),
+        ("square", "sin2"),
+    )
+    if (N, preset, timing) != (8, "square", "smooth")
+]
 
 
 def high_order_bounds(preset, N):
@@ -167,8 +176,13 @@ def test_finding_n8_needs_a_reference_smoother_than_the_smooth_law_at_corners():
     """The degree-11 smoothstep is C⁵ at rest points (s⁽⁶⁾(0) = 332640): at the square's corners
     θ_d^(7) jumps, so the step mean of θ_d^(8) spikes to far beyond b_8 = 1 and the N = 8 cascade
     relays. A C^N reference (corner blends, issue 9's governor) is what removes it."""
-    tr = run("square", orders=8, timing="smooth", bounds=high_order_bounds("square", 8),
-             controller={"strict": False})
+    tr = run(
+        "square",
+        orders=8,
+        timing="smooth",
+        bounds=high_order_bounds("square", 8),
+        controller={"strict": False},
+    )
     assert tr.metrics["relay_fraction"] > 0.05
     assert not tr.metrics["within_bounds_states"]
 
@@ -203,8 +217,9 @@ def test_the_paper_structure_stays_selectable_and_fragile():
 
 
 def run_paper(**fields):
-    return rrnn.simulate(rrnn.Scenario.preset("circle", controller={"structure": "paper"},
-                                              **fields))
+    return rrnn.simulate(
+        rrnn.Scenario.preset("circle", controller={"structure": "paper"}, **fields)
+    )
 
 
 def test_stepping_api_runs_the_robust_cascade():
@@ -234,8 +249,9 @@ def test_the_null_space_term_keeps_an_avoidable_angle_bound_away():
     assert clamped.metrics["max_error_m"] > 1e-3
     target = rrnn.Robot.iiwa14().home.copy()
     target[3] = -1.0
-    avoided = run(bounds=bounds, controller={"null_gain": 0.02, "null_target": list(target),
-                                             "strict": False})
+    avoided = run(
+        bounds=bounds, controller={"null_gain": 0.02, "null_target": list(target), "strict": False}
+    )
     assert avoided.metrics["bound_active_steps"] == 0
     assert avoided.metrics["max_error_m"] <= 2 * UM, avoided.metrics["max_error_m"]
     assert_bounds_and_no_relay(avoided)
@@ -294,9 +310,15 @@ def test_a_reference_that_crosses_the_angle_bound_is_refused_and_the_filter_stil
 @pytest.mark.parametrize("preset", ["circle", "square", "line", "waypoints"])
 def test_the_joint_reference_stays_on_every_preset_path(preset):
     setup = rrnn.Scenario.preset(preset).build()
-    profile = _core.profile_reference(setup.robot._core, setup.path, setup.q0,
-                                      setup.options.limits, setup.controller.orders,
-                                      setup.controller.dt, setup.controller.ik_gain)
+    profile = _core.profile_reference(
+        setup.robot._core,
+        setup.path,
+        setup.q0,
+        setup.options.limits,
+        setup.controller.orders,
+        setup.controller.dt,
+        setup.controller.ik_gain,
+    )
     assert profile["max_task_error_m"] <= 1e-9, profile["max_task_error_m"]
 
 
@@ -329,5 +351,6 @@ def test_strict_mode_holds_every_order_of_an_infeasible_reference():
 
 def test_strict_mode_needs_the_robust_structure():
     with pytest.raises(rrnn.RrnnError, match="strict mode"):
-        rrnn.simulate(rrnn.Scenario.preset("circle",
-                                           controller={"strict": True, "structure": "paper"}))
+        rrnn.simulate(
+            rrnn.Scenario.preset("circle", controller={"strict": True, "structure": "paper"})
+        )

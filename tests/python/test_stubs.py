@@ -30,7 +30,8 @@ def _annotation_is_classvar(node: ast.AnnAssign) -> bool:
     ann = node.annotation
     target = ann.value if isinstance(ann, ast.Subscript) else ann
     return (isinstance(target, ast.Name) and target.id == "ClassVar") or (
-        isinstance(target, ast.Attribute) and target.attr == "ClassVar")
+        isinstance(target, ast.Attribute) and target.attr == "ClassVar"
+    )
 
 
 def _assigned_names(node: ast.stmt) -> list:
@@ -46,9 +47,9 @@ class StubClass:
 
     def __init__(self, node: ast.ClassDef):
         self.node = node
-        self.members: set = set()      # every declared name: methods, properties, attributes
-        self.attributes: list = []     # annotated instance attributes (not ClassVar): the fields
-        self.functions: dict = {}      # name -> [FunctionDef, ...] (several for @overload)
+        self.members: set = set()  # every declared name: methods, properties, attributes
+        self.attributes: list = []  # annotated instance attributes (not ClassVar): the fields
+        self.functions: dict = {}  # name -> [FunctionDef, ...] (several for @overload)
         for item in node.body:
             if isinstance(item, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 self.members.add(item.name)
@@ -138,11 +139,11 @@ def _binding_parameters(obj, name: str):
     if not first.startswith(name + "(") or "Overloaded function" in doc:
         return None
     depth = 0
-    for i, ch in enumerate(first[len(name):], start=len(name)):
+    for i, ch in enumerate(first[len(name) :], start=len(name)):
         depth += ch == "("
         depth -= ch == ")"
         if depth == 0:
-            inner = first[len(name) + 1:i]
+            inner = first[len(name) + 1 : i]
             break
     else:
         return None
@@ -190,8 +191,9 @@ def test_kinds_agree():
         elif callable(obj):
             assert name in STUB_FUNCTIONS, f"{name} is a function in rrnn._core"
         else:
-            assert name not in STUB_CLASSES and name not in STUB_FUNCTIONS, \
+            assert name not in STUB_CLASSES and name not in STUB_FUNCTIONS, (
                 f"{name} is a value in rrnn._core"
+            )
 
 
 @pytest.mark.parametrize("name", _module_classes())
@@ -204,7 +206,8 @@ def test_class_members(name):
         assert sorted(declared) == sorted(fields), (
             f"{name}.fields = {fields}; _core.pyi declares the attributes {declared} "
             f"(missing {sorted(set(fields) - set(declared))}, "
-            f"extra {sorted(set(declared) - set(fields))})")
+            f"extra {sorted(set(declared) - set(fields))})"
+        )
         assert len(declared) == len(set(declared)), f"{name}: a field is declared twice"
     actual = _own_public_attributes(cls)
     missing = sorted(actual - stub.members)
@@ -213,14 +216,17 @@ def test_class_members(name):
     assert not stale, f"_core.pyi declares {name}.{stale}, which rrnn._core.{name} lacks"
 
 
-@pytest.mark.parametrize("name", sorted(n for n in _module_names()
-                                        if isinstance(getattr(_core, n), types.ModuleType)))
+@pytest.mark.parametrize(
+    "name", sorted(n for n in _module_names() if isinstance(getattr(_core, n), types.ModuleType))
+)
 def test_submodule_members(name):
     module = getattr(_core, name)
     actual = {n for n in dir(module) if _public(n)}
     declared = {n for n in STUB_CLASSES[name].members if _public(n)}
-    assert declared == actual, (f"rrnn._core.{name}: missing in the stub "
-                                f"{sorted(actual - declared)}, stale {sorted(declared - actual)}")
+    assert declared == actual, (
+        f"rrnn._core.{name}: missing in the stub "
+        f"{sorted(actual - declared)}, stale {sorted(declared - actual)}"
+    )
 
 
 def _callables():
@@ -263,9 +269,12 @@ def test_a_missing_field_is_caught():
     lines = STUB.read_text(encoding="utf-8").splitlines(keepends=True)
     for name in ("Rrnn", "SimulationOptions", "StepOutput"):
         stub = STUB_CLASSES[name]
-        field = next(n for n in stub.node.body if isinstance(n, ast.AnnAssign)
-                     and not _annotation_is_classvar(n))
-        broken = ast.parse("".join(lines[:field.lineno - 1] + lines[field.lineno:]))
+        field = next(
+            n
+            for n in stub.node.body
+            if isinstance(n, ast.AnnAssign) and not _annotation_is_classvar(n)
+        )
+        broken = ast.parse("".join(lines[: field.lineno - 1] + lines[field.lineno :]))
         node = next(n for n in broken.body if isinstance(n, ast.ClassDef) and n.name == name)
         declared = StubClass(node).attributes
         assert sorted(declared) != sorted(getattr(_core, name).fields), name

@@ -32,13 +32,13 @@ std::unique_ptr<Controller> make_pseudoinverse(const RobotModel& model,
 /// The filter is integrated exactly with P held over the step: w⁺ = P + (w − P) e^(−dt/ε), and θ
 /// by the exact integral of w, so it is stable for any ε (explicit Euler needs dt < 2ε).
 struct ProjectionRnnConfig {
-  double gain = 100.0;    ///< k (1/s per unit of λ(J Jᵀ)), the paper's κ in front of Jᵀ
-  double epsilon = 1e-4;  ///< ε (s), the paper's ε1
-  double kappa = 1.0;     ///< 1/s, angle box conversion
-  double dt = 1e-3;       ///< s
-  Limits limits;          ///< orders 0 and 1 used (more may be given; they are ignored)
-  bool feedforward = false;          ///< add J⁺ ṙ_d inside the projection
-  double feedforward_damping = 1e-3; ///< m: singular-value threshold of that damped J⁺
+  double gain = 100.0;       ///< k (1/s per unit of λ(J Jᵀ)), the paper's κ in front of Jᵀ
+  double epsilon = 1e-4;     ///< ε (s), the paper's ε1
+  double kappa = 1.0;        ///< 1/s, angle box conversion
+  double dt = 1e-3;          ///< s
+  Limits limits;             ///< orders 0 and 1 used (more may be given; they are ignored)
+  bool feedforward = false;  ///< add J⁺ ṙ_d inside the projection
+  double feedforward_damping = 1e-3;  ///< m: singular-value threshold of that damped J⁺
   std::string to_string() const;
 };
 /// Throws rrnn::Error for a bad gain, ε, κ or dt, or limits without orders 0 and 1.
@@ -116,8 +116,12 @@ class ProjectionRnn final : public detail::FirstOrderController {
  public:
   /// Throws rrnn::Error for a bad gain, ε, κ or dt, or limits without orders 0 and 1.
   ProjectionRnn(const RobotModel& model, const ProjectionRnnConfig& c)
-      : FirstOrderController(model), c_(validated(model, c)), drive_(n_), next_(2, n_),
-        inc_(n_), decay_(std::exp(-c.dt / c.epsilon)) {}
+      : FirstOrderController(model),
+        c_(validated(model, c)),
+        drive_(n_),
+        next_(2, n_),
+        inc_(n_),
+        decay_(std::exp(-c.dt / c.epsilon)) {}
   const char* name() const override { return "rnn"; }
   double dt() const override { return c_.dt; }
 
@@ -134,8 +138,8 @@ class ProjectionRnn final : public detail::FirstOrderController {
     for (int j = 0; j < n_; ++j) {
       const double theta = s.derivatives(0, j), w = s.derivatives(1, j);
       double lo, hi;
-      velocity_box(theta, L.lower[0](j), L.upper[0](j), L.lower[1](j), L.upper[1](j), c_.kappa,
-                   lo, hi);
+      velocity_box(theta, L.lower[0](j), L.upper[0](j), L.lower[1](j), L.upper[1](j), c_.kappa, lo,
+                   hi);
       const double p = std::clamp(drive_(j), lo, hi);
       active |= p != drive_(j);
       // Exact solution of ε w' = −w + p over the step, and of θ' = w.

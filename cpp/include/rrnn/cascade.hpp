@@ -27,16 +27,16 @@ namespace rrnn {
 /// In both, u = w_N and the chain is integrated exactly under a zero-order hold of u. Every default
 /// of the cascade is stated here and nowhere else.
 struct RrnnConfig {
-  int orders = 5;            ///< N, 1..8
+  int orders = 5;                    ///< N, 1..8
   std::string structure = "robust";  ///< "robust" or "paper"
   /// k1..kN (1/s). Empty: designed — robust: pole_placement_gains(N, p) with p = `pole` or
   /// choose_pole(limits, reference_shares, dt, start_error, pole_max); paper: design_gains for
   /// max(dt, design_min_dt) with `design_ratio` and λmax at the model's home configuration (k1 is
   /// then in 1/s per unit of λ(J Jᵀ)).
   Eigen::VectorXd gains;
-  Limits limits;             ///< orders 0..N
-  double dt = 1e-3;          ///< s
-  double kappa = 1.0;        ///< 1/s: angle box → velocity box, Ω1 ∩ [κ(θ⁻ − θ), κ(θ⁺ − θ)]
+  Limits limits;     ///< orders 0..N
+  double dt = 1e-3;  ///< s
+  double kappa = 1.0;  ///< 1/s: angle box → velocity box, Ω1 ∩ [κ(θ⁻ − θ), κ(θ⁺ − θ)]
   bool feedforward = false;  ///< add J⁺ ṙ_d inside the first target
   double damping = 1e-3;     ///< m: singular-value threshold of the damped J⁺ (feed-forward only)
   /// Ratio of consecutive designed gains: N = 5 needs more than ≈ 1.466 for the linear loop; 2
@@ -79,13 +79,13 @@ std::unique_ptr<Controller> make_rrnn(const RobotModel& model, const RrnnConfig&
 
 /// The gains make_rrnn would run (designed or given) and their check: for reports.
 struct ResolvedGains {
-  Eigen::VectorXd gains;       ///< k1..kN (1/s)
-  double lambda_max = 0.0;     ///< λmax(J Jᵀ) used (m²/rad²); paper structure only
+  Eigen::VectorXd gains;    ///< k1..kN (1/s)
+  double lambda_max = 0.0;  ///< λmax(J Jᵀ) used (m²/rad²); paper structure only
   /// Paper: check_gains over λ ∈ [0, lambda_margin · lambda_max]. Robust: the joint-space loop
   /// (Routh–Hurwitz and the discrete spectral radius of one joint's error chain).
   GainReport report;
-  bool designed = false;       ///< the library designed them
-  PoleChoice pole;             ///< robust, designed: how p was chosen
+  bool designed = false;  ///< the library designed them
+  PoleChoice pole;        ///< robust, designed: how p was chosen
 };
 ResolvedGains resolve_gains(const RobotModel& model, const RrnnConfig& config);
 
@@ -250,7 +250,8 @@ class Cascade final : public Controller {
         active |= w[j] != target;
       }
     }
-    for (int j = 0; j < n_; ++j) stepper_.integrate(j, state + j * (N + 1), w[j], s.compensation(j));
+    for (int j = 0; j < n_; ++j)
+      stepper_.integrate(j, state + j * (N + 1), w[j], s.compensation(j));
     if (!stepper_.commit(s, out)) return Result::ErrorNonFinite;
     out.tip_position = task_.position();
     out.task_error = e;
@@ -258,8 +259,9 @@ class Cascade final : public Controller {
     return Result::Working;
   }
 
-  std::string to_string() const override { return "Cascade<" + std::to_string(N) + ">(" +
-                                                   config_.to_string() + ")"; }
+  std::string to_string() const override {
+    return "Cascade<" + std::to_string(N) + ">(" + config_.to_string() + ")";
+  }
 
  private:
   RrnnConfig config_;
@@ -268,7 +270,7 @@ class Cascade final : public Controller {
   ChainStepper<N> stepper_;
   Vec gains_;
   Eigen::MatrixXd lower_, upper_;  // n × (N+1), column k = order k (contiguous over joints)
-  Eigen::VectorXd q_, w_;           // w_: the current target of every joint
+  Eigen::VectorXd q_, w_;          // w_: the current target of every joint
 };
 
 }  // namespace rrnn

@@ -4,8 +4,8 @@
 #include <Eigen/Core>
 #include <string>
 
-#include "rrnn/robot_model.hpp"
 #include "rrnn/result.hpp"
+#include "rrnn/robot_model.hpp"
 
 namespace rrnn {
 

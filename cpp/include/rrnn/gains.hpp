@@ -1,8 +1,7 @@
 #pragma once
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "rrnn/limits.hpp"
 
@@ -32,19 +31,19 @@ struct GainReport {
   /// at lambda = 0.
   bool discrete_stable = false;
   bool stable() const { return continuous_stable && discrete_stable; }
-  double max_real_part = 0;        // 1/s: largest real part of the continuous roots over the grid
+  double max_real_part = 0;  // 1/s: largest real part of the continuous roots over the grid
   /// 1/s: of the inner loop alone (orders 1..N-1, theta not fed back, lambda = 0, s = 0 root
   /// excluded); -inf for N = 1, which has no inner loop.
   double inner_max_real_part = 0;
-  double spectral_radius = 0;      // max over the grid (lambda > 0) of the discrete spectral radius
-  double worst_lambda = 0;         // where max_real_part occurs (units of J^T J)
-  int routh_sign_changes = 0;      // max over the grid: right-half-plane roots by Routh
+  double spectral_radius = 0;  // max over the grid (lambda > 0) of the discrete spectral radius
+  double worst_lambda = 0;     // where max_real_part occurs (units of J^T J)
+  int routh_sign_changes = 0;  // max over the grid: right-half-plane roots by Routh
   // Context, so that to_string() can say what was checked.
   double inner_spectral_radius = 0;  // discrete inner loop at lambda = 0 (0 for N = 1)
   double dt_s = 0;                   // s
   double lambda_max = 0;
   int grid = 0;
-  std::string to_string() const;     // one paragraph a person can read
+  std::string to_string() const;  // one paragraph a person can read
 };
 
 /// Checks the linearised loop at lambda_j = lambda_max * j / grid, j = 1..grid (so lambda_max is

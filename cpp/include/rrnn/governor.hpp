@@ -49,8 +49,8 @@ struct GovernorConfig {
   /// A plan longer than max_plan_ratio × the path's own duration and more than max_plan_extra
   /// beyond it is refused, naming its slowest stretch, instead of running for hours. (The slack
   /// lets a path of a fraction of a second take the few seconds its speed ramps need.)
-  double max_plan_ratio = 10.0;  ///< ≥ 1
-  double max_plan_extra = 30.0;  ///< s, ≥ 0
+  double max_plan_ratio = 10.0;   ///< ≥ 1
+  double max_plan_extra = 30.0;   ///< s, ≥ 0
   std::string to_string() const;  ///< paste-able, round-trip precision
 };
 
@@ -70,13 +70,13 @@ struct GovernorSlowdown {
 /// A ramp is ṡ = v · (step ∗ box_T1 ∗ … ∗ box_TN): N boxes make s a C^N function whose
 /// derivatives 1..N vanish at both ends of the piece, and every derivative has a closed form.
 struct GovernorPiece {
-  double s_begin = 0, s_end = 0;  ///< s of the path's own time at the rest points
-  double t_begin = 0, t_end = 0;  ///< s of wall time
-  double speed = 1;               ///< v: cruise ṡ (> 1 only to catch up: ≤ max_speed)
-  std::vector<double> up, down;   ///< box widths (s) of the ramps up and down
+  double s_begin = 0, s_end = 0;            ///< s of the path's own time at the rest points
+  double t_begin = 0, t_end = 0;            ///< s of wall time
+  double speed = 1;                         ///< v: cruise ṡ (> 1 only to catch up: ≤ max_speed)
+  std::vector<double> up, down;             ///< box widths (s) of the ramps up and down
   std::vector<GovernorSlowdown> slowdowns;  ///< slower stretches of the cruise, in order
-  double up_duration() const;     ///< Σ up (s)
-  double down_duration() const;   ///< Σ down (s)
+  double up_duration() const;               ///< Σ up (s)
+  double down_duration() const;             ///< Σ down (s)
 };
 
 /// A re-timed reference: r_d(t) = p(s(t)) with p the path at its own timing and s(t) planned

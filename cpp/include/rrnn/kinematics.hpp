@@ -18,7 +18,7 @@ class ChainKernel;
 /// rad: absolute error within a few 1e-16 of the exact values (libm beyond that, and for inf or
 /// NaN). What the kinematics kernels evaluate the joint angles with; exposed for its test.
 void sin_cos(const double* x, int n, double* s, double* c) noexcept;
-}
+}  // namespace detail
 
 /// Which forward-kinematics kernel a `Kinematics` workspace runs. kAuto picks a kernel compiled
 /// for the model's joint count (6 or 7 joints: fixed-size, unrolled) and falls back to the

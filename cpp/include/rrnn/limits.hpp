@@ -1,9 +1,8 @@
 #pragma once
+#include <Eigen/Core>
 #include <algorithm>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace rrnn {
 
@@ -45,8 +44,8 @@ struct Limits {
 /// box [lo0, hi0] converted by κ (1/s) into [κ(lo0 − θ), κ(hi0 − θ)]. Outside the angle box the
 /// two can be disjoint; the velocity bound is physical, so it wins and the joint returns to the
 /// box at full speed.
-inline void velocity_box(double theta, double lo0, double hi0, double lo1, double hi1,
-                         double kappa, double& lo, double& hi) {
+inline void velocity_box(double theta, double lo0, double hi0, double lo1, double hi1, double kappa,
+                         double& lo, double& hi) {
   lo = std::min(std::max(lo1, kappa * (lo0 - theta)), hi1);
   hi = std::max(std::min(hi1, kappa * (hi0 - theta)), lo1);
 }

@@ -1,8 +1,7 @@
 #pragma once
+#include <Eigen/Core>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
 
 namespace rrnn {
 
@@ -53,8 +52,8 @@ class Path {
                      const Eigen::Vector3d& v = Eigen::Vector3d::UnitZ());
   /// Square of side L (m): corners start -> start+L u -> start+L u+L v -> start+L v -> start;
   /// each side a rest-to-rest segment of duration T/4 with the timing law applied per segment.
-  static Path square(const Eigen::Vector3d& start, double side_m, double duration_s,
-                     Timing timing, const Eigen::Vector3d& u = Eigen::Vector3d::UnitY(),
+  static Path square(const Eigen::Vector3d& start, double side_m, double duration_s, Timing timing,
+                     const Eigen::Vector3d& u = Eigen::Vector3d::UnitY(),
                      const Eigen::Vector3d& v = Eigen::Vector3d::UnitZ());
   /// Straight rest-to-rest line from start to end (m) in duration_s (s).
   static Path line(const Eigen::Vector3d& start, const Eigen::Vector3d& end, double duration_s,
@@ -66,11 +65,11 @@ class Path {
   /// within blend_m / 2 (Douglas–Peucker), and every corner left is rounded instead of stopped
   /// at, except one turning by more than kMaxBlendTurn between sides longer than kMinStopSide ×
   /// blend_m: the pieces run from one such corner (or the ends) to the next without stopping,
-  /// the timing law applied once per piece along its arc length. The rounding is a convolution of the polyline
-  /// with a smooth kernel of compact support (the derivative of the degree-11 smoothstep), one
-  /// window per corner: the path is C^6 in arc length, exact (on the polyline) outside the
-  /// windows, and every point of it lies within blend_m of the polyline (checked when built,
-  /// the windows shrunk until it holds). Throws Error for blend_m < 0 or not finite.
+  /// the timing law applied once per piece along its arc length. The rounding is a convolution of
+  /// the polyline with a smooth kernel of compact support (the derivative of the degree-11
+  /// smoothstep), one window per corner: the path is C^6 in arc length, exact (on the polyline)
+  /// outside the windows, and every point of it lies within blend_m of the polyline (checked when
+  /// built, the windows shrunk until it holds). Throws Error for blend_m < 0 or not finite.
   static Path waypoints(const std::vector<Eigen::Vector3d>& points, double duration_s,
                         Timing timing, double blend_m = 0.0);
   /// rad: the sharpest turn of the direction at a waypoint that blending rounds; sharper corners
@@ -130,24 +129,24 @@ class Path {
   struct Segment {
     Eigen::Vector3d from;
     Eigen::Vector3d to;
-    Eigen::Vector3d delta;  ///< to - from (m)
-    double t_begin = 0.0;   ///< s
+    Eigen::Vector3d delta;      ///< to - from (m)
+    double t_begin = 0.0;       ///< s
     double inv_duration = 0.0;  ///< 1/s
   };
 
   /// A rounded corner: the polyline plus turn · w · I(1/2 − |x|), x = (λ − lambda) / w, inside
   /// the window |x| < 1/2 (λ the arc length, I the integral of the smoothstep).
   struct Corner {
-    double lambda = 0.0;                     ///< m: arc length of the waypoint
+    double lambda = 0.0;                             ///< m: arc length of the waypoint
     Eigen::Vector3d turn = Eigen::Vector3d::Zero();  ///< d_after − d_before (unit directions)
-    double width = 0.0;                      ///< m: w, the window's length in arc length
+    double width = 0.0;                              ///< m: w, the window's length in arc length
   };
   /// A rest-to-rest stretch of a rounded polyline: λ = lambda_begin + length · s(τ).
   struct Piece {
-    double t_begin = 0.0;       ///< s
-    double inv_duration = 0.0;  ///< 1/s
-    double lambda_begin = 0.0;  ///< m
-    double length = 0.0;        ///< m
+    double t_begin = 0.0;             ///< s
+    double inv_duration = 0.0;        ///< 1/s
+    double lambda_begin = 0.0;        ///< m
+    double length = 0.0;              ///< m
     std::size_t first = 0, last = 0;  ///< its first and last point of the thinned polyline
   };
 
@@ -182,7 +181,7 @@ class Path {
   // Rounded waypoints only (blend_ > 0 and at least one corner rounded).
   double blend_ = 0.0;
   double blend_deviation_ = 0.0;
-  double max_width_ = 0.0;           ///< m: the widest corner window
+  double max_width_ = 0.0;  ///< m: the widest corner window
   // The thinned polyline the rounding is built on: its points, their arc length (m) along it,
   // segment directions, and each point's index among the given points.
   std::vector<Eigen::Vector3d> geo_points_;
@@ -190,8 +189,8 @@ class Path {
   std::vector<Eigen::Vector3d> geo_direction_;
   std::vector<std::size_t> geo_source_;
   std::vector<double> source_lambda_;  ///< m: arc length of the given points
-  std::vector<Corner> corners_;      ///< sorted by lambda
-  std::vector<Piece> pieces_;        ///< sorted by t_begin
+  std::vector<Corner> corners_;        ///< sorted by lambda
+  std::vector<Piece> pieces_;          ///< sorted by t_begin
 };
 
 }  // namespace rrnn

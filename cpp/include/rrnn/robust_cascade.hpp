@@ -99,8 +99,8 @@ class RobustCascade final : public Controller {
     for (int j = 0; j < n_; ++j) {
       const Vec x = s.derivatives.col(j).template head<N>();
       double lo, hi;
-      velocity_box(q_(j), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), config_.kappa,
-                   lo, hi);
+      velocity_box(q_(j), lower_(0, j), upper_(0, j), lower_(1, j), upper_(1, j), config_.kappa, lo,
+                   hi);
       const double first = (N == 1 ? top(j) : d(1, j)) - gains_(0) * (q_(j) - d(0, j));
       double w = std::clamp(first, lo, hi);
       active |= w != first;

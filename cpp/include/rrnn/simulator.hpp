@@ -11,12 +11,12 @@
 namespace rrnn {
 
 struct SimulationOptions {
-  double duration = 0.0;        ///< s; 0 means the path's duration
-  int record_every = 1;         ///< keep every k-th control step in the trace (metrics use all)
-  double fd_spacing = 0.01;     ///< H (s): spacing of the finite-difference metrics, a multiple of dt
-  double tolerance = 1e-9;      ///< relative: |x| > bound (1 + tol) counts as a violation
-  Limits limits;                ///< bounds the metrics compare against, orders 0..N
-  Eigen::VectorXd q0;           ///< start (rad), at rest
+  double duration = 0.0;     ///< s; 0 means the path's duration
+  int record_every = 1;      ///< keep every k-th control step in the trace (metrics use all)
+  double fd_spacing = 0.01;  ///< H (s): spacing of the finite-difference metrics, a multiple of dt
+  double tolerance = 1e-9;   ///< relative: |x| > bound (1 + tol) counts as a violation
+  Limits limits;             ///< bounds the metrics compare against, orders 0..N
+  Eigen::VectorXd q0;        ///< start (rad), at rest
   /// rad, one per joint or empty: the arm starts at rest at q0 + start_offset while the
   /// controller's reference (and the path, placed by the caller) start at q0.
   Eigen::VectorXd start_offset;
@@ -39,10 +39,10 @@ struct SimulationOptions {
 
 /// Statistics of one derivative order, per joint.
 struct OrderStats {
-  bool available = false;       ///< false where a method has no state of that order
-  Eigen::VectorXd max_abs;      ///< max |θ^(k)| (rad/s^k)
-  Eigen::VectorXd ratio;        ///< max of θ^(k)/upper (θ^(k) > 0) or θ^(k)/lower (< 0); 0 for no bound
-  Eigen::VectorXi violations;   ///< samples beyond the bound
+  bool available = false;   ///< false where a method has no state of that order
+  Eigen::VectorXd max_abs;  ///< max |θ^(k)| (rad/s^k)
+  Eigen::VectorXd ratio;  ///< max of θ^(k)/upper (θ^(k) > 0) or θ^(k)/lower (< 0); 0 for no bound
+  Eigen::VectorXi violations;      ///< samples beyond the bound
   Eigen::VectorXd violation_time;  ///< s: violations × sample spacing
   /// Finite differences only (0 for states): the largest round-off floor of a sample, rad/s^k —
   /// 2^(k−1)·(K + 1)·ε·Σ|δ|/H^k for order k, Σ|δ| the absolute increments of one window, K the
@@ -51,15 +51,15 @@ struct OrderStats {
 };
 
 struct Metrics {
-  double max_error = 0.0;       ///< m, tool-point position error
-  double rms_error = 0.0;       ///< m
-  double final_error = 0.0;     ///< m, at the last step
+  double max_error = 0.0;    ///< m, tool-point position error
+  double rms_error = 0.0;    ///< m
+  double final_error = 0.0;  ///< m, at the last step
   /// s: the time after which the error stays below options.settle_error (0: always below).
   double settle_time = 0.0;
   /// Share of the steps in the last 30 % of the run in which some joint's top order was at its
   /// bound (|u| ≥ b_N (1 − 1e-9)): near 1 in a relay limit cycle, 0 when tracking.
   double relay_fraction = 0.0;
-  double fd_spacing = 0.0;      ///< H (s) used for `finite_differences`
+  double fd_spacing = 0.0;  ///< H (s) used for `finite_differences`
   /// m: max over the run of the tool point's distance from the geometric path (Path::distance_to),
   /// whatever the timing.
   double contour_error = 0.0;
@@ -77,17 +77,17 @@ struct Trace {
   Result result = Result::Working;  ///< Finished, or the error that stopped the run
   std::string message;              ///< why it stopped early (empty when Finished)
   double dt = 0.0;
-  int steps = 0;                    ///< control steps completed
-  Eigen::VectorXd t;                ///< s, (T)
-  Eigen::MatrixXd q;                ///< rad, (T × n)
+  int steps = 0;      ///< control steps completed
+  Eigen::VectorXd t;  ///< s, (T)
+  Eigen::MatrixXd q;  ///< rad, (T × n)
   /// derivatives[k] (T × n), k = 0..orders of the controller: state at t, top order the value
   /// commanded over [t, t + dt).
   std::vector<Eigen::MatrixXd> derivatives;
-  Eigen::MatrixXd ee, ee_desired;   ///< m, (T × 3)
-  Eigen::VectorXd error;            ///< m, |ee − ee_desired|, (T)
-  long bound_active_steps = 0;      ///< steps in which some clamp of the controller acted
-  long filter_active_steps = 0;     ///< steps in which the strict filter changed some u
-  long filter_infeasible_steps = 0; ///< steps in which it had no admissible u (expected: 0)
+  Eigen::MatrixXd ee, ee_desired;    ///< m, (T × 3)
+  Eigen::VectorXd error;             ///< m, |ee − ee_desired|, (T)
+  long bound_active_steps = 0;       ///< steps in which some clamp of the controller acted
+  long filter_active_steps = 0;      ///< steps in which the strict filter changed some u
+  long filter_infeasible_steps = 0;  ///< steps in which it had no admissible u (expected: 0)
   Metrics metrics;
 };
 

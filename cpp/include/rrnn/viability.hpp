@@ -31,9 +31,13 @@ struct HugePageAllocator {
   T* allocate(std::size_t n) { return static_cast<T*>(huge_page_allocate(n * sizeof(T))); }
   void deallocate(T* p, std::size_t n) noexcept { huge_page_free(p, n * sizeof(T)); }
   template <class U>
-  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+  bool operator==(const HugePageAllocator<U>&) const noexcept {
+    return true;
+  }
   template <class U>
-  bool operator!=(const HugePageAllocator<U>&) const noexcept { return false; }
+  bool operator!=(const HugePageAllocator<U>&) const noexcept {
+    return false;
+  }
 };
 /// Doubles per node record and per row record of Set::walk for N orders.
 constexpr int walk_node_size(int n) { return 5 + 3 * n; }
@@ -283,9 +287,9 @@ const char* to_string(TableSource source);
 /// options all match (a damaged or foreign file is a miss, never an error), else (c) built now,
 /// then written to the cache directory through a temporary file and a rename. A cache directory
 /// that cannot be read or written (or a full disk) is never an error: the table is still
-/// returned, and viability_cache_take_warning() tells why it was not cached. progress(fraction) is called
-/// only while building; an exception thrown by it ends the build and propagates, and nothing is
-/// cached. Throws rrnn::Error for invalid bounds or options, as build() does.
+/// returned, and viability_cache_take_warning() tells why it was not cached. progress(fraction) is
+/// called only while building; an exception thrown by it ends the build and propagates, and nothing
+/// is cached. Throws rrnn::Error for invalid bounds or options, as build() does.
 std::shared_ptr<const ViabilityTable> viability_table(
     const ViabilityBounds& bounds, const ViabilityOptions& options = {},
     const std::function<void(double)>& progress = {}, TableSource* source = nullptr);

@@ -21,8 +21,6 @@ if _threading.current_thread() is _threading.main_thread():
     for _s in (_signal.SIGINT, _signal.SIGTERM):
         _signal.signal(_s, _leave_at_once)
 
-from typing import Optional  # noqa: E402
-
 import click  # noqa: E402
 
 import rrnn  # noqa: E402
@@ -52,6 +50,6 @@ for _module in (info, simulate, compare, plot, certify):
     main.add_command(getattr(_module, _module.__name__.rpartition(".")[2]))
 
 
-def run(argv: Optional[list] = None) -> int:
+def run(argv: list | None = None) -> int:
     """main() without sys.exit, for tests."""
     return main.main(args=argv, standalone_mode=False)

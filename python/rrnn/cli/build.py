@@ -72,8 +72,10 @@ def _offsets(items) -> dict:
             fail(f"--start-offset {item!r}: expected J=RAD, J the joint (1-based), RAD in rad")
         j = int(joint)
         if j in offsets:
-            fail(f"--start-offset {item}: joint {j} is given twice ({offsets[j]:g} rad and "
-                 f"{rad} rad); give each joint once")
+            fail(
+                f"--start-offset {item}: joint {j} is given twice ({offsets[j]:g} rad and "
+                f"{rad} rad); give each joint once"
+            )
         offsets[j] = _floats(rad, f"--start-offset {item}", "an angle in rad")[0]
     return offsets
 
@@ -90,14 +92,25 @@ def _fields(opts) -> dict:
         fields["blend"] = opts.blend / 1e3  # the option is in mm, the scenario in m
     if opts.gains is not None:
         key = opts.gains.strip().lower()
-        fields["gains"] = key if key in ("tuned", "paper") else \
-            _floats(opts.gains, "--gains", "'tuned', 'paper' or comma-separated k1,…,kN in 1/s")
-    controller = {k: getattr(opts, k) for k in ("structure", "feedforward", "strict")
-                  if getattr(opts, k) is not None}
+        fields["gains"] = (
+            key
+            if key in ("tuned", "paper")
+            else _floats(
+                opts.gains, "--gains", "'tuned', 'paper' or comma-separated k1,…,kN in 1/s"
+            )
+        )
+    controller = {
+        k: getattr(opts, k)
+        for k in ("structure", "feedforward", "strict")
+        if getattr(opts, k) is not None
+    }
     if opts.allow_unstable:
         controller["allow_unstable"] = True
-    fields["controller"] = {k: v for k, v in controller.items()
-                            if k in rrnn.scenarios.controller_type(opts.method).fields}
+    fields["controller"] = {
+        k: v
+        for k, v in controller.items()
+        if k in rrnn.scenarios.controller_type(opts.method).fields
+    }
     if opts.fd_spacing is not None:
         fields["options"] = {"fd_spacing": opts.fd_spacing}
     elif opts.dt is not None:
@@ -119,8 +132,10 @@ def _fields(opts) -> dict:
         if opts.duration is None:
             length = lf.polyline_length(pts)
             if not length > 0:
-                fail(f"--waypoints {opts.waypoints}: the polyline through the start and its "
-                     f"{len(pts)} points has zero length (m)")
+                fail(
+                    f"--waypoints {opts.waypoints}: the polyline through the start and its "
+                    f"{len(pts)} points has zero length (m)"
+                )
             fields["duration"] = SECONDS_PER_METRE * length
     if opts.start_offset:
         fields["start_offset"] = _offsets(opts.start_offset)
@@ -143,8 +158,10 @@ def _check_reference_step(scenario: Scenario, opts) -> None:
         return
     when = scenario.reference_step[0]
     if not (math.isfinite(when) and 0 <= when < scenario.duration):
-        fail(f"--reference-step {opts.reference_step}: the step time {when:g} s is outside the "
-             f"run, [0, {scenario.duration:g}) s; give 0 ≤ T < --duration")
+        fail(
+            f"--reference-step {opts.reference_step}: the step time {when:g} s is outside the "
+            f"run, [0, {scenario.duration:g}) s; give 0 ≤ T < --duration"
+        )
 
 
 def build_scenario(opts) -> Scenario:
@@ -155,8 +172,13 @@ def build_scenario(opts) -> Scenario:
     scenario = checked(opts, Scenario.preset, opts.path, **_fields(opts))
     if opts.limits is not None:
         robot = scenario.robot
-        bounds = library(f"--limits {opts.limits}", lf.load_limits, opts.limits, robot.n_joints,
-                         robot.joint_names)
+        bounds = library(
+            f"--limits {opts.limits}",
+            lf.load_limits,
+            opts.limits,
+            robot.n_joints,
+            robot.joint_names,
+        )
         scenario = scenario.replace(bounds=bounds)
     _check_reference_step(scenario, opts)
     spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
@@ -179,12 +201,18 @@ def _prepare_tables(config, scenario: Scenario, opts) -> None:
         try:
             return prepare_tables(config, progress=lambda f: built_share.update(fraction=f))
         except rrnn.RrnnError as exc:  # name the CLI's options, not the C++ ones
-            raise rrnn.RrnnError(str(exc).removeprefix("rrnn: ").replace(
-                "between_samples = false", "--no-strict")) from None
+            raise rrnn.RrnnError(
+                str(exc).removeprefix("rrnn: ").replace("between_samples = false", "--no-strict")
+            ) from None
 
-    library(f"strict mode at --dt {scenario.dt:g}", progress.run_with_progress, tables,
-            "building the strict filter's viability tables", progress.enabled(opts.quiet),
-            fraction=lambda: built_share["fraction"])
+    library(
+        f"strict mode at --dt {scenario.dt:g}",
+        progress.run_with_progress,
+        tables,
+        "building the strict filter's viability tables",
+        progress.enabled(opts.quiet),
+        fraction=lambda: built_share["fraction"],
+    )
 
 
 def check_fd_span(scenario: Scenario, given: bool, has_option: bool = True) -> None:
@@ -193,9 +221,15 @@ def check_fd_span(scenario: Scenario, given: bool, has_option: bool = True) -> N
     spacing = scenario.options.get("fd_spacing", rrnn.SimulationOptions().fd_spacing)
     span = scenario.orders * spacing
     if span > scenario.duration:
-        option = f"--fd-spacing {spacing:g}" if given else \
-            f"--duration {scenario.duration:g}"
-        fail(f"{option}: the finite difference of order N = {scenario.orders} at spacing "
-             f"H = {spacing:g} s spans N·H = {span:g} s, longer than the {scenario.duration:g} s "
-             "run; give " + (f"--fd-spacing ≤ {scenario.duration / scenario.orders:g} s or "
-                             if has_option else "") + f"--duration ≥ {span:g} s")
+        option = f"--fd-spacing {spacing:g}" if given else f"--duration {scenario.duration:g}"
+        fail(
+            f"{option}: the finite difference of order N = {scenario.orders} at spacing "
+            f"H = {spacing:g} s spans N·H = {span:g} s, longer than the {scenario.duration:g} s "
+            "run; give "
+            + (
+                f"--fd-spacing ≤ {scenario.duration / scenario.orders:g} s or "
+                if has_option
+                else ""
+            )
+            + f"--duration ≥ {span:g} s"
+        )

@@ -7,7 +7,6 @@ import json
 import re
 import threading
 from dataclasses import dataclass
-from typing import Optional
 
 import click
 
@@ -22,8 +21,10 @@ SHOWN_FAILURES = 10
 #: Largest accepted --cases (10^7 cases take days even on a cluster) and --workers.
 MAX_CASES, MAX_WORKERS, MAX_POOL = 10**7, 1024, 1000
 #: Dask scheduler addresses: [protocol://]host:port.
-ADDRESS = re.compile(r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)"
-                     r":(\d{1,5})$")
+ADDRESS = re.compile(
+    r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+)"
+    r":(\d{1,5})$"
+)
 
 
 class Address(click.ParamType):
@@ -32,34 +33,57 @@ class Address(click.ParamType):
     def convert(self, value, param, ctx):
         match = ADDRESS.match(str(value))
         if match is None or not 1 <= int(match.group(1)) <= 65535:
-            self.fail(f"{value!r} is not a scheduler address [PROTOCOL://]HOST:PORT (protocol "
-                      "tcp, tls, ucx, ws or wss; port 1..65535), e.g. tcp://10.0.0.5:8786",
-                      param, ctx)
+            self.fail(
+                f"{value!r} is not a scheduler address [PROTOCOL://]HOST:PORT (protocol "
+                "tcp, tls, ucx, ws or wss; port 1..65535), e.g. tcp://10.0.0.5:8786",
+                param,
+                ctx,
+            )
         return value
 
 
 @dataclass
 class CertifyOptions(o.Options):
-    cases: int = o.option(f"Random scenarios to run, 1..{MAX_CASES}.", 1000,
-                          type=click.IntRange(1, MAX_CASES), show_default=True)
-    seed: int = o.option("Seed of the generator (0..2^64-1): the same seed and count give the "
-                         "same cases.", 0, type=click.IntRange(0, 2**64 - 1), show_default=True)
-    workers: Optional[int] = o.option(
+    cases: int = o.option(
+        f"Random scenarios to run, 1..{MAX_CASES}.",
+        1000,
+        type=click.IntRange(1, MAX_CASES),
+        show_default=True,
+    )
+    seed: int = o.option(
+        "Seed of the generator (0..2^64-1): the same seed and count give the same cases.",
+        0,
+        type=click.IntRange(0, 2**64 - 1),
+        show_default=True,
+    )
+    workers: int | None = o.option(
         f"Local worker processes, 1..{MAX_WORKERS} [default: the CPU count; 1 runs in this "
-        "process].", type=click.IntRange(1, MAX_WORKERS))
-    scheduler: Optional[str] = o.option(
+        "process].",
+        type=click.IntRange(1, MAX_WORKERS),
+    )
+    scheduler: str | None = o.option(
         "Run on the Dask distributed cluster at ADDRESS (e.g. tcp://host:8786) instead of "
-        "locally; needs the optional extra rrnn[dask].", type=Address(), metavar="ADDRESS")
-    pool: Optional[int] = o.option(
+        "locally; needs the optional extra rrnn[dask].",
+        type=Address(),
+        metavar="ADDRESS",
+    )
+    pool: int | None = o.option(
         f"Bound sets per (N, h), 1..{MAX_POOL} [default: one per 2500 cases, 1..32]; each costs "
-        "one viability table build per worker that meets it.", type=click.IntRange(1, MAX_POOL))
+        "one viability table build per worker that meets it.",
+        type=click.IntRange(1, MAX_POOL),
+    )
     governor: bool = o.option(
         "Keep the reference governor on in every case (strict mode's default); without it the "
         "filter alone is certified, since planning the governor costs 0.1-4.5 s per case "
-        "(N = 8 at 0.5 ms the slowest).", flag=True)
+        "(N = 8 at 0.5 ms the slowest).",
+        flag=True,
+    )
     json: bool = o.option("Print the summary as JSON (keys cases, violations, …).", flag=True)
-    quiet: bool = o.option("No progress indicator and no text summary (the exit code tells); "
-                           "--json still prints.", flag=True, short="-q")
+    quiet: bool = o.option(
+        "No progress indicator and no text summary (the exit code tells); --json still prints.",
+        flag=True,
+        short="-q",
+    )
 
 
 @o.command(CertifyOptions)
@@ -80,11 +104,21 @@ def certify(opts: CertifyOptions) -> int:
 
     where = f"on {opts.scheduler}" if opts.scheduler else f"on {opts.workers or 'all'} worker(s)"
     summary = progress.run_with_progress(
-        lambda: library("", cert.certify, opts.cases, opts.seed, workers=opts.workers,
-                        scheduler=opts.scheduler, pool=opts.pool, on_batch=on_batch,
-                        governor=opts.governor),
-        f"certifying {opts.cases} cases {where}", progress.enabled(opts.quiet),
-        fraction=lambda: done[0] / opts.cases)
+        lambda: library(
+            "",
+            cert.certify,
+            opts.cases,
+            opts.seed,
+            workers=opts.workers,
+            scheduler=opts.scheduler,
+            pool=opts.pool,
+            on_batch=on_batch,
+            governor=opts.governor,
+        ),
+        f"certifying {opts.cases} cases {where}",
+        progress.enabled(opts.quiet),
+        fraction=lambda: done[0] / opts.cases,
+    )
     if opts.json:
         click.echo(json.dumps(json_safe(summary), indent=2, allow_nan=False))
     elif not opts.quiet:
@@ -92,8 +126,7 @@ def certify(opts: CertifyOptions) -> int:
     return EXIT_VIOLATION if summary["violations"] else EXIT_OK
 
 
-certify.help += exit_codes(" and no case violated an invariant",
-                           "some case violated an invariant")
+certify.help += exit_codes(" and no case violated an invariant", "some case violated an invariant")
 
 
 def format_summary(s: dict) -> str:
@@ -110,13 +143,20 @@ def format_summary(s: dict) -> str:
     ]
     for w in s["worst_ratio_per_order"]:
         below = w["max_ratio_below_top"]
-        lines.append(f"  order {w['order']} ({w['name']}): {w['max_ratio']:.12g} (case {w['case']})"
-                     + ("" if below is None else f"; below the top order {below:.12g}"))
+        lines.append(
+            f"  order {w['order']} ({w['name']}): {w['max_ratio']:.12g} (case {w['case']})"
+            + ("" if below is None else f"; below the top order {below:.12g}")
+        )
     for f in s["failures"][:SHOWN_FAILURES]:
         lines.append(f"case {f['index']} FAILED: " + "; ".join(f["problems"]))
-        lines.append("  reproduce: rrnn.simulate(rrnn.Scenario.from_dict(json.loads(r'''"
-                     + cert.scenario_json(f["scenario"]) + "''')))")
+        lines.append(
+            "  reproduce: rrnn.simulate(rrnn.Scenario.from_dict(json.loads(r'''"
+            + cert.scenario_json(f["scenario"])
+            + "''')))"
+        )
     if len(s["failures"]) > SHOWN_FAILURES:
-        lines.append(f"… and {len(s['failures']) - SHOWN_FAILURES} more failing cases "
-                     "(--json lists every one)")
+        lines.append(
+            f"… and {len(s['failures']) - SHOWN_FAILURES} more failing cases "
+            "(--json lists every one)"
+        )
     return "\n".join(lines)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import inspect
 import math
-from typing import Optional
 
 import click
 from click.core import ParameterSource
@@ -24,7 +23,7 @@ class PositiveNumber(click.ParamType):
 
     name = "number"
 
-    def __init__(self, maximum: Optional[float] = None, unit: str = "", zero: bool = False):
+    def __init__(self, maximum: float | None = None, unit: str = "", zero: bool = False):
         self.maximum, self.unit, self.zero = maximum, unit, zero
 
     def convert(self, value, param, ctx):
@@ -33,23 +32,46 @@ class PositiveNumber(click.ParamType):
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number", param, ctx)
         if not (math.isfinite(number) and (number > 0 or (self.zero and number == 0))):
-            self.fail(f"{value!r} is not a finite number {'>=' if self.zero else '>'} 0", param,
-                      ctx)
+            self.fail(
+                f"{value!r} is not a finite number {'>=' if self.zero else '>'} 0", param, ctx
+            )
         if self.maximum is not None and number > self.maximum:
-            self.fail(f"{value!r} is above the largest accepted value, {self.maximum:g}"
-                      f"{self.unit}", param, ctx)
+            self.fail(
+                f"{value!r} is above the largest accepted value, {self.maximum:g}{self.unit}",
+                param,
+                ctx,
+            )
         return number
 
 
 POSITIVE = PositiveNumber()
 
 
-def option(help: str, default=None, *, type=None, metavar=None, flag: bool = False,
-           negatable: bool = False, multiple: bool = False, short: Optional[str] = None,
-           show_default: bool = False, name: Optional[str] = None):
+def option(
+    help: str,
+    default=None,
+    *,
+    type=None,
+    metavar=None,
+    flag: bool = False,
+    negatable: bool = False,
+    multiple: bool = False,
+    short: str | None = None,
+    show_default: bool = False,
+    name: str | None = None,
+):
     """A dataclass field that is a command-line option named after the field."""
-    spec = dict(help=help, type=type, metavar=metavar, flag=flag, negatable=negatable,
-                multiple=multiple, short=short, show_default=show_default, name=name)
+    spec = dict(
+        help=help,
+        type=type,
+        metavar=metavar,
+        flag=flag,
+        negatable=negatable,
+        multiple=multiple,
+        short=short,
+        show_default=show_default,
+        name=name,
+    )
     if multiple:
         return dataclasses.field(default=tuple(default or ()), metadata={"option": spec})
     return dataclasses.field(default=default, metadata={"option": spec})
@@ -121,13 +143,15 @@ class Command(click.Command):
         for param in order:
             if isinstance(param, click.Option) and not param.multiple and not param.is_eager:
                 if param in seen:
-                    fail(f"{param.opts[0]} given more than once; give it once (the last "
-                         "would silently win)")
+                    fail(
+                        f"{param.opts[0]} given more than once; give it once (the last "
+                        "would silently win)"
+                    )
                 seen.add(param)
         return super().parse_args(ctx, args)
 
 
-def command(options_cls, name: Optional[str] = None):
+def command(options_cls, name: str | None = None):
     """A Click command of the function `fn(options)`, its options the fields of options_cls."""
 
     def decorate(fn):
@@ -135,14 +159,23 @@ def command(options_cls, name: Optional[str] = None):
 
         def callback(**values):
             ctx = click.get_current_context()
-            given = frozenset(k for k in values if ctx.get_parameter_source(k)
-                              in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT))
+            given = frozenset(
+                k
+                for k in values
+                if ctx.get_parameter_source(k)
+                in (ParameterSource.COMMANDLINE, ParameterSource.ENVIRONMENT)
+            )
             code = fn(options_cls(given=given, **values))
             if code:  # an exit code, also when the command is run on its own (not via `rrnn`)
                 ctx.exit(code)
 
-        return Command(name or fn.__name__, callback=callback, params=params,
-                       help=inspect.cleandoc(fn.__doc__ or ""), context_settings=CONTEXT)
+        return Command(
+            name or fn.__name__,
+            callback=callback,
+            params=params,
+            help=inspect.cleandoc(fn.__doc__ or ""),
+            context_settings=CONTEXT,
+        )
 
     return decorate
 
@@ -152,18 +185,24 @@ def orders_option():
     from rrnn import Rrnn
     from rrnn.scenarios import MAX_ORDERS
 
-    return option(f"Number N of orders, 1..{MAX_ORDERS}: the RRNN clamps each order's target and "
-                  "holds order N (N−1 within b_N·dt); orders ≤ N−2 can overshoot when a bound is "
-                  "active. Every method is measured on orders 0..N.",
-                  Rrnn().orders, type=click.IntRange(1, MAX_ORDERS), short="-N",
-                  show_default=True)
+    return option(
+        f"Number N of orders, 1..{MAX_ORDERS}: the RRNN clamps each order's target and "
+        "holds order N (N−1 within b_N·dt); orders ≤ N−2 can overshoot when a bound is "
+        "active. Every method is measured on orders 0..N.",
+        Rrnn().orders,
+        type=click.IntRange(1, MAX_ORDERS),
+        short="-N",
+        show_default=True,
+    )
 
 
 def timing_option():
     from rrnn.scenarios import TIMINGS
 
-    return option("Time law along the path: smooth (degree-11 smoothstep, default), sin2, const.",
-                  type=click.Choice(TIMINGS))
+    return option(
+        "Time law along the path: smooth (degree-11 smoothstep, default), sin2, const.",
+        type=click.Choice(TIMINGS),
+    )
 
 
 #: s: the longest motion (and step) accepted, a year; longer would overflow step counts later.
@@ -173,25 +212,36 @@ MAX_DURATION_S = 3.2e7
 def dt_option():
     from rrnn import Rrnn
 
-    return option(f"Control step in s (default {Rrnn().dt:g}).",
-                  type=PositiveNumber(MAX_DURATION_S, " s"), metavar="S")
+    return option(
+        f"Control step in s (default {Rrnn().dt:g}).",
+        type=PositiveNumber(MAX_DURATION_S, " s"),
+        metavar="S",
+    )
 
 
 def duration_option():
-    return option("Duration of the motion in s at the path's own timing (default: the preset's: "
-                  "circle 30 s, square 40 s, line 10 s, waypoints 40 s, or 50 s per metre of a "
-                  "--waypoints file's polyline); the governor can make the run longer.",
-                  type=PositiveNumber(MAX_DURATION_S, " s"), metavar="S")
+    return option(
+        "Duration of the motion in s at the path's own timing (default: the preset's: "
+        "circle 30 s, square 40 s, line 10 s, waypoints 40 s, or 50 s per metre of a "
+        "--waypoints file's polyline); the governor can make the run longer.",
+        type=PositiveNumber(MAX_DURATION_S, " s"),
+        metavar="S",
+    )
 
 
 def quiet_option():
-    return option("No progress indicator, no summary and no 'wrote FILE' lines: errors only.",
-                  flag=True, short="-q")
+    return option(
+        "No progress indicator, no summary and no 'wrote FILE' lines: errors only.",
+        flag=True,
+        short="-q",
+    )
 
 
 def urdf_option():
-    return option("URDF file of the robot (default: the bundled KUKA LBR iiwa 14).",
-                  type=click.Path(dir_okay=False))
+    return option(
+        "URDF file of the robot (default: the bundled KUKA LBR iiwa 14).",
+        type=click.Path(dir_okay=False),
+    )
 
 
 def tip_option():

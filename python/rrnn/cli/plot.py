@@ -15,19 +15,32 @@ from rrnn.cli.simulate import save_figures
 
 #: What a log whose records were edited by hand (CRCs recomputed) can make the reader or the
 #: figures raise, beyond the LogError of a damaged file.
-EDITED_LOG_ERRORS = (KeyError, TypeError, IndexError, ValueError, AttributeError,
-                     ZeroDivisionError, OverflowError)
+EDITED_LOG_ERRORS = (
+    KeyError,
+    TypeError,
+    IndexError,
+    ValueError,
+    AttributeError,
+    ZeroDivisionError,
+    OverflowError,
+)
 
 
 @dataclass
 class PlotOptions(o.Options):
-    logs: tuple = o.argument(nargs=-1, required=True,
-                             type=click.Path(exists=True, dir_okay=False, path_type=Path))
-    out: Path = o.option("Existing directory for the figures (PNG).", Path("."),
-                         type=click.Path(file_okay=False, path_type=Path), metavar="DIR",
-                         show_default=True)
-    verbose: bool = o.option("Also print each run's controller configuration, gains and pole.",
-                             flag=True, short="-v")
+    logs: tuple = o.argument(
+        nargs=-1, required=True, type=click.Path(exists=True, dir_okay=False, path_type=Path)
+    )
+    out: Path = o.option(
+        "Existing directory for the figures (PNG).",
+        Path("."),
+        type=click.Path(file_okay=False, path_type=Path),
+        metavar="DIR",
+        show_default=True,
+    )
+    verbose: bool = o.option(
+        "Also print each run's controller configuration, gains and pole.", flag=True, short="-v"
+    )
     quiet: bool = o.quiet_option()
 
 
@@ -41,8 +54,10 @@ def read_log(path: Path):
     except OSError as exc:
         fail(f"cannot read log {files.shown(path)}: {exc.strerror or exc}")
     except EDITED_LOG_ERRORS as exc:
-        fail(f"{files.shown(path)}: its records do not fit together (edited by hand?): "
-             f"{type(exc).__name__}: {one_line(exc)}")
+        fail(
+            f"{files.shown(path)}: its records do not fit together (edited by hand?): "
+            f"{type(exc).__name__}: {one_line(exc)}"
+        )
 
 
 def _drawn(logs, fn, *args):
@@ -54,8 +69,10 @@ def _drawn(logs, fn, *args):
         if isinstance(exc, rrnn.RrnnError):
             raise
         names = ", ".join(files.shown(f) for f in logs)
-        fail(f"{names}: the log's records do not fit together (edited by hand?): "
-             f"{type(exc).__name__}: {one_line(exc)}")
+        fail(
+            f"{names}: the log's records do not fit together (edited by hand?): "
+            f"{type(exc).__name__}: {one_line(exc)}"
+        )
 
 
 @o.command(PlotOptions)
@@ -70,8 +87,12 @@ def plot(opts: PlotOptions) -> None:
     with files.all_or_none():
         written = _drawn(opts.logs, lambda: save_figures(traces, opts.out, "--out"))
         if not opts.quiet:
-            emit("\n".join(f"{f}:\n{_drawn(opts.logs, report.summary_text, tr, opts.verbose)}"
-                           for f, tr in zip(opts.logs, traces)))
+            emit(
+                "\n".join(
+                    f"{f}:\n{_drawn(opts.logs, report.summary_text, tr, opts.verbose)}"
+                    for f, tr in zip(opts.logs, traces)
+                )
+            )
     for f in written:
         status(f"wrote {f}", opts.quiet)
 

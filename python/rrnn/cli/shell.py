@@ -24,8 +24,10 @@ from rrnn import files
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 #: Exit codes a script can rely on.
 EXIT_OK, EXIT_VIOLATION, EXIT_REFUSED = 0, 1, 2
-EXIT_CODES_HELP = ("Exit codes: 0 done{ok}; 1 {violation}; 2 refused (one line on stderr, "
-                   "nothing written); 130 / 143 ended by SIGINT / SIGTERM.")
+EXIT_CODES_HELP = (
+    "Exit codes: 0 done{ok}; 1 {violation}; 2 refused (one line on stderr, "
+    "nothing written); 130 / 143 ended by SIGINT / SIGTERM."
+)
 
 
 def exit_codes(ok: str = "", violation: str = "never") -> str:
@@ -56,7 +58,7 @@ def refuse(option: str, exc: BaseException):
     text = str(detail or exc).removeprefix("rrnn: ")
     value = option.partition(" ")[2]
     if value and text.startswith(value + ": "):
-        text = text[len(value) + 2:]
+        text = text[len(value) + 2 :]
     fail(f"{option}: {text}" if option else text)
 
 
@@ -141,8 +143,10 @@ def guard_standard_descriptors() -> None:
 def need_stdout(what: str) -> None:
     """Fail before anything runs when the command has to print and stdout is closed."""
     if sys.stdout is None:
-        fail(f"cannot {what}: standard output is closed; redirect it (e.g. > /dev/null)"
-             + (" or pass --quiet" if "summary" in what else ""))
+        fail(
+            f"cannot {what}: standard output is closed; redirect it (e.g. > /dev/null)"
+            + (" or pass --quiet" if "summary" in what else "")
+        )
 
 
 def silence_stdout() -> None:
@@ -247,15 +251,23 @@ class Group(click.Group):
                 fail_stdout_if_broken()
                 click.echo("rrnn: error: missing command (see 'rrnn --help')", err=True)
                 return EXIT_REFUSED
-            rv = super().main(args=given, prog_name=prog_name, complete_var=complete_var,
-                              standalone_mode=False, **extra)
+            rv = super().main(
+                args=given,
+                prog_name=prog_name,
+                complete_var=complete_var,
+                standalone_mode=False,
+                **extra,
+            )
             fail_stdout_if_broken()
             return rv if isinstance(rv, int) else EXIT_OK
         except click.ClickException as exc:
             ctx = getattr(exc, "ctx", None)
             where = ctx.command_path if ctx is not None else "rrnn"
-            hint = f" (see '{ctx.command_path} --help')" if isinstance(exc, click.UsageError) \
-                and ctx is not None else ""
+            hint = (
+                f" (see '{ctx.command_path} --help')"
+                if isinstance(exc, click.UsageError) and ctx is not None
+                else ""
+            )
             click.echo(f"{where}: error: {one_line(exc.format_message())}{hint}", err=True)
             return exc.exit_code
         except (click.Abort, KeyboardInterrupt):

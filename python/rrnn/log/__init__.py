@@ -12,7 +12,6 @@ Modules: `writer` (write), `reader` (read), `checks` (the metadata against itsel
 `mcap_reader` (the verifying MCAP parser), `format` (record names, LOG_FORMAT, LogError).
 """
 
-from rrnn.log.format import (LOG_FORMAT, RUN_METADATA, SCENARIO_METADATA,  # noqa: F401
-                             URDF_ATTACHMENT, LogError)
+from rrnn.log.format import LOG_FORMAT, RUN_METADATA, SCENARIO_METADATA, URDF_ATTACHMENT, LogError  # noqa: F401
 from rrnn.log.reader import read  # noqa: F401
 from rrnn.log.writer import CHUNK_SIZE, publish, write  # noqa: F401

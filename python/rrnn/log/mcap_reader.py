@@ -44,13 +44,15 @@ class McapFile:
         self.where = where
         self.metadata: dict = {}
         self.attachments: dict = {}
-        self.channels: dict = {}   # id -> topic
+        self.channels: dict = {}  # id -> topic
         # channel id -> its messages in file order: payloads (bytes) and _Run's
         self._messages: dict = {}
         size = len(data)
         if size == 0:
-            raise LogError(f"{where} is empty (0 bytes): no log was written to it, or it was "
-                           "truncated to nothing")
+            raise LogError(
+                f"{where} is empty (0 bytes): no log was written to it, or it was "
+                "truncated to nothing"
+            )
         if size < 8 and _MAGIC.startswith(data):
             raise LogError(f"{where} is truncated at byte {size}: it ends inside the MCAP magic")
         if data[:8] != _MAGIC:
@@ -59,20 +61,26 @@ class McapFile:
             near = len(data) >= 8 and sum(a != b for a, b in zip(data[:8], _MAGIC)) <= 2
             if near or data[-8:] == _MAGIC or (len(data) > 8 and data[8] == _HEADER):
                 raise LogError(f"{where} is damaged: its first 8 bytes are not the MCAP magic")
-            raise LogError(f"{where} is not an rrnn MCAP log: it is not an MCAP file (it does "
-                           "not start with the MCAP magic bytes)")
+            raise LogError(
+                f"{where} is not an rrnn MCAP log: it is not an MCAP file (it does "
+                "not start with the MCAP magic bytes)"
+            )
         pos, in_data, summary_start = 8, True, None
         while True:
             if pos + 9 > size:
-                raise LogError(f"{where} is truncated at byte {size}: it ends inside the "
-                               f"record header at byte {pos}, before the MCAP footer")
+                raise LogError(
+                    f"{where} is truncated at byte {size}: it ends inside the "
+                    f"record header at byte {pos}, before the MCAP footer"
+                )
             opcode = data[pos]
             length = _U64.unpack_from(data, pos + 1)[0]
             body, end = pos + 9, pos + 9 + length
             if end > size:
-                raise LogError(f"{where} is truncated or damaged: the record at byte {pos} "
-                               f"(opcode 0x{opcode:02x}) declares {length} bytes, but the file "
-                               f"ends at byte {size}")
+                raise LogError(
+                    f"{where} is truncated or damaged: the record at byte {pos} "
+                    f"(opcode 0x{opcode:02x}) declares {length} bytes, but the file "
+                    f"ends at byte {size}"
+                )
             try:
                 if opcode == _HEADER and pos != 8:
                     raise _Damaged(f"a second header record at byte {pos}")
@@ -95,8 +103,10 @@ class McapFile:
             except _Damaged as exc:
                 raise LogError(f"{where} is damaged: {exc}") from None
             except (struct.error, UnicodeDecodeError, IndexError) as exc:
-                raise LogError(f"{where} is damaged: the record at byte {pos} (opcode "
-                               f"0x{opcode:02x}) cannot be parsed: {exc}") from None
+                raise LogError(
+                    f"{where} is damaged: the record at byte {pos} (opcode "
+                    f"0x{opcode:02x}) cannot be parsed: {exc}"
+                ) from None
             pos = end
 
     def messages_of(self, topic: str) -> list:
@@ -108,17 +118,23 @@ class McapFile:
 
     def sizes_of(self, topic: str) -> np.ndarray:
         """The payload size (bytes) of each of `topic`'s messages, in file order."""
-        parts = [item.lengths if isinstance(item, _Run)
-                 else np.fromiter(map(len, item), np.int64, len(item))
-                 for item in self._pieces_of(topic)]
+        parts = [
+            item.lengths
+            if isinstance(item, _Run)
+            else np.fromiter(map(len, item), np.int64, len(item))
+            for item in self._pieces_of(topic)
+        ]
         return np.concatenate(parts).astype(np.int64) if parts else np.zeros(0, np.int64)
 
     def rows_of(self, topic: str, size: int) -> np.ndarray:
         """`topic`'s payloads as one (messages, size) uint8 array; every one must have `size`
         bytes (sizes_of tells which do not)."""
-        parts = [item.rows(size) if isinstance(item, _Run)
-                 else np.frombuffer(b"".join(item), np.uint8).reshape(-1, size)
-                 for item in self._pieces_of(topic)]
+        parts = [
+            item.rows(size)
+            if isinstance(item, _Run)
+            else np.frombuffer(b"".join(item), np.uint8).reshape(-1, size)
+            for item in self._pieces_of(topic)
+        ]
         return np.concatenate(parts) if parts else np.zeros((0, size), np.uint8)
 
     def _pieces_of(self, topic: str) -> list:
@@ -145,24 +161,30 @@ class McapFile:
             raise _Damaged(f"the footer at byte {pos} has {end - body} bytes, not 20")
         start, _, crc = struct.unpack_from("<QQI", data, body)
         if summary_start is None:
-            raise _Damaged(f"the footer at byte {pos} comes before the data section's end "
-                           "record")
+            raise _Damaged(f"the footer at byte {pos} comes before the data section's end record")
         expected_start = summary_start if summary_start < pos else 0
         if start != expected_start:
-            raise _Damaged(f"the footer at byte {pos} places the summary at byte {start}, but it "
-                           f"starts at byte {expected_start}")
+            raise _Damaged(
+                f"the footer at byte {pos} places the summary at byte {start}, but it "
+                f"starts at byte {expected_start}"
+            )
         if crc:
             first = start if start else pos
-            computed = zlib.crc32(data[first:body + 16])
+            computed = zlib.crc32(data[first : body + 16])
             if computed != crc:
-                raise _Damaged(f"the summary section (bytes {first}–{pos + 9 + 16}) fails its "
-                               f"CRC (stored {crc:#010x}, computed {computed:#010x})")
+                raise _Damaged(
+                    f"the summary section (bytes {first}–{pos + 9 + 16}) fails its "
+                    f"CRC (stored {crc:#010x}, computed {computed:#010x})"
+                )
         if data[end:] != _MAGIC:
             if len(data) - end < 8 and _MAGIC.startswith(data[end:]):
-                raise LogError(f"{self.where} is truncated at byte {len(data)}: the closing "
-                               "MCAP magic is incomplete")
-            raise _Damaged(f"the file does not end with the MCAP magic after the footer at byte "
-                           f"{pos}")
+                raise LogError(
+                    f"{self.where} is truncated at byte {len(data)}: the closing "
+                    "MCAP magic is incomplete"
+                )
+            raise _Damaged(
+                f"the file does not end with the MCAP magic after the footer at byte {pos}"
+            )
 
     def _data_end(self, data, pos, body, end):
         if end - body < 4:
@@ -171,17 +193,21 @@ class McapFile:
         if crc:
             computed = zlib.crc32(memoryview(data)[:pos])
             if computed != crc:
-                raise _Damaged(f"the data section (bytes 0–{pos}) fails its CRC (stored "
-                               f"{crc:#010x}, computed {computed:#010x})")
+                raise _Damaged(
+                    f"the data section (bytes 0–{pos}) fails its CRC (stored "
+                    f"{crc:#010x}, computed {computed:#010x})"
+                )
 
     def _chunk(self, data, pos, body, end):
         uncompressed_size, crc = struct.unpack_from("<QI", data, body + 16)
         compression, p = _string(data, body + 28, end)
         size = _U64.unpack_from(data, p)[0]
         if p + 8 + size != end:
-            raise _Damaged(f"the chunk at byte {pos} declares {size} bytes of records, which do "
-                           "not fill the chunk")
-        compressed = data[p + 8:end]
+            raise _Damaged(
+                f"the chunk at byte {pos} declares {size} bytes of records, which do "
+                "not fill the chunk"
+            )
+        compressed = data[p + 8 : end]
         try:
             if compression == "":
                 records = compressed
@@ -189,27 +215,32 @@ class McapFile:
                 import zstandard
 
                 records = zstandard.ZstdDecompressor().decompress(
-                    compressed, max_output_size=uncompressed_size)
+                    compressed, max_output_size=uncompressed_size
+                )
             elif compression == "lz4":
                 import lz4.frame
 
                 records = lz4.frame.decompress(compressed)
             else:
-                raise _Damaged(f"the chunk at byte {pos} has unknown compression "
-                               f"{compression!r}")
+                raise _Damaged(f"the chunk at byte {pos} has unknown compression {compression!r}")
         except _Damaged:
             raise
         except Exception as exc:  # zstd / lz4 errors have no common base class
-            raise _Damaged(f"the chunk at byte {pos} fails to decompress ({compression}): "
-                           f"{exc}") from None
+            raise _Damaged(
+                f"the chunk at byte {pos} fails to decompress ({compression}): {exc}"
+            ) from None
         if len(records) != uncompressed_size:
-            raise _Damaged(f"the chunk at byte {pos} decompresses to {len(records)} bytes, not "
-                           f"the {uncompressed_size} it declares")
+            raise _Damaged(
+                f"the chunk at byte {pos} decompresses to {len(records)} bytes, not "
+                f"the {uncompressed_size} it declares"
+            )
         if crc:
             computed = zlib.crc32(records)
             if computed != crc:
-                raise _Damaged(f"the chunk at byte {pos} fails its CRC (stored {crc:#010x}, "
-                               f"computed {computed:#010x})")
+                raise _Damaged(
+                    f"the chunk at byte {pos} fails its CRC (stored {crc:#010x}, "
+                    f"computed {computed:#010x})"
+                )
         elif compression:
             # Our writer always stores chunk CRCs; without one a damaged chunk could decode.
             raise _Damaged(f"the chunk at byte {pos} has no CRC")
@@ -241,8 +272,12 @@ class McapFile:
         heads = sliding_window_view(buffer, _RECORD_HEAD + 2)[offsets]
         lengths = heads[:, 1:9].copy().view("<u8")[:, 0]
         channel = heads[:, 9:11].copy().view("<u2")[:, 0]
-        if (np.any(heads[:, 0] != _MESSAGE) or np.any(channel != cids)
-                or np.any(lengths < _MESSAGE_HEAD) or np.any(lengths > n)):
+        if (
+            np.any(heads[:, 0] != _MESSAGE)
+            or np.any(channel != cids)
+            or np.any(lengths < _MESSAGE_HEAD)
+            or np.any(lengths > n)
+        ):
             return False
         ends = offsets + _RECORD_HEAD + lengths.astype(np.int64)
         starts_after = np.append(offsets[1:], n)
@@ -250,9 +285,10 @@ class McapFile:
             return False
         # The other records: before the first message and wherever a message does not end
         # where the next one starts.
-        gaps = [(0, int(offsets[0]))] + [(int(a), int(b)) for a, b in
-                                         zip(ends[ends < starts_after],
-                                             starts_after[ends < starts_after])]
+        gaps = [(0, int(offsets[0]))] + [
+            (int(a), int(b))
+            for a, b in zip(ends[ends < starts_after], starts_after[ends < starts_after])
+        ]
         defined = {cid: -1 for cid in self.channels}  # channel id -> offset of its definition
         channel_records = []
         for a, b in gaps:
@@ -273,9 +309,13 @@ class McapFile:
         if any(cid not in defined or defined[cid] > offset for cid, offset in first.items()):
             return False
         try:
-            topics = [(_U16.unpack_from(records, p + _RECORD_HEAD)[0],
-                       _string(records, p + _RECORD_HEAD + 4, end)[0])
-                      for p, end in channel_records]
+            topics = [
+                (
+                    _U16.unpack_from(records, p + _RECORD_HEAD)[0],
+                    _string(records, p + _RECORD_HEAD + 4, end)[0],
+                )
+                for p, end in channel_records
+            ]
         except (_Damaged, struct.error, UnicodeDecodeError):
             return False
         self.channels.update(topics)
@@ -286,7 +326,8 @@ class McapFile:
             if not mine.any():
                 continue
             self._messages.setdefault(cid, []).append(
-                _Run(records, payload_starts[mine], payload_lengths[mine]))
+                _Run(records, payload_starts[mine], payload_lengths[mine])
+            )
         return True
 
     def _chunk_records(self, records: bytes, chunk_pos: int):
@@ -306,10 +347,12 @@ class McapFile:
                 bucket = messages.get(cid)
                 if bucket is None:
                     if cid not in self.channels:
-                        raise _Damaged(f"a message in the chunk at byte {chunk_pos} is on "
-                                       f"channel {cid}, which is not defined before it")
+                        raise _Damaged(
+                            f"a message in the chunk at byte {chunk_pos} is on "
+                            f"channel {cid}, which is not defined before it"
+                        )
                     bucket = messages[cid] = []
-                bucket.append(records[p + 31:end])
+                bucket.append(records[p + 31 : end])
             elif opcode in (_SCHEMA, _CHANNEL):
                 self._record(opcode, records, p + 9, end)
             p = end
@@ -323,7 +366,7 @@ class McapFile:
             cid = _U16.unpack_from(data, body)[0]
             if cid not in self.channels:
                 raise _Damaged(f"a message at byte {body - 9} is on undefined channel {cid}")
-            self._messages.setdefault(cid, []).append(data[body + 22:end])
+            self._messages.setdefault(cid, []).append(data[body + 22 : end])
 
     def _attachment(self, data, pos, body, end):
         p = body + 16
@@ -332,15 +375,18 @@ class McapFile:
         size = _U64.unpack_from(data, p)[0]
         content = p + 8
         if content + size + 4 != end:
-            raise _Damaged(f"the attachment at byte {pos} declares {size} bytes, which do not "
-                           "fill the record")
+            raise _Damaged(
+                f"the attachment at byte {pos} declares {size} bytes, which do not fill the record"
+            )
         crc = _U32.unpack_from(data, content + size)[0]
         if crc:
-            computed = zlib.crc32(memoryview(data)[body:content + size])
+            computed = zlib.crc32(memoryview(data)[body : content + size])
             if computed != crc:
-                raise _Damaged(f"attachment {name!r} at byte {pos} fails its CRC (stored "
-                               f"{crc:#010x}, computed {computed:#010x})")
-        self.attachments[name] = data[content:content + size]
+                raise _Damaged(
+                    f"attachment {name!r} at byte {pos} fails its CRC (stored "
+                    f"{crc:#010x}, computed {computed:#010x})"
+                )
+        self.attachments[name] = data[content : content + size]
 
 
 class _Run:
@@ -352,7 +398,7 @@ class _Run:
 
     def payloads(self) -> list:
         records = self.records
-        return [records[a:a + n] for a, n in zip(self.starts.tolist(), self.lengths.tolist())]
+        return [records[a : a + n] for a, n in zip(self.starts.tolist(), self.lengths.tolist())]
 
     def rows(self, size: int) -> np.ndarray:
         """(messages, size) uint8, the payloads side by side; each one has `size` bytes."""
@@ -375,9 +421,14 @@ def _message_indexes(data: bytes, p: int) -> list:
         length = _U32.unpack_from(data, p + _RECORD_HEAD + 2)[0]
         if end > size or p + _RECORD_HEAD + 6 + length != end or length % _INDEX_ENTRY.itemsize:
             return []
-        out.append((_U16.unpack_from(data, p + _RECORD_HEAD)[0],
-                    np.frombuffer(data, _INDEX_ENTRY, length // _INDEX_ENTRY.itemsize,
-                                  p + _RECORD_HEAD + 6)))
+        out.append(
+            (
+                _U16.unpack_from(data, p + _RECORD_HEAD)[0],
+                np.frombuffer(
+                    data, _INDEX_ENTRY, length // _INDEX_ENTRY.itemsize, p + _RECORD_HEAD + 6
+                ),
+            )
+        )
         p = end
     return out
 
@@ -386,7 +437,7 @@ def _string(data, p: int, end: int):
     size = _U32.unpack_from(data, p)[0]
     if p + 4 + size > end:
         raise _Damaged(f"a string at byte {p} runs past its record")
-    return bytes(data[p + 4:p + 4 + size]).decode(), p + 4 + size
+    return bytes(data[p + 4 : p + 4 + size]).decode(), p + 4 + size
 
 
 def _map(data, p: int, end: int):

@@ -5,13 +5,12 @@ from __future__ import annotations
 import hashlib
 import json
 import pathlib
-from typing import Callable, Optional
+from collections.abc import Callable
 
 from rrnn import _core, files
 from rrnn import foxglove as fg
 from rrnn.jsonutil import json_safe as _json_safe
-from rrnn.log.format import (LOG_FORMAT, RUN_METADATA, SCENARIO_METADATA, URDF_ATTACHMENT,
-                             LogError)
+from rrnn.log.format import LOG_FORMAT, RUN_METADATA, SCENARIO_METADATA, URDF_ATTACHMENT, LogError
 from rrnn.simulate import Trace
 
 #: Target uncompressed size (bytes) of an MCAP chunk.
@@ -20,9 +19,15 @@ CHUNK_SIZE = 16 << 20
 _PROGRESS_EVERY = 1024
 
 
-def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
-          progress: Optional[Callable[[float], None]] = None,
-          compression: Optional[str] = "zstd", precision: str = "mixed") -> pathlib.Path:
+def write(
+    trace: Trace,
+    path,
+    *,
+    rate_hz: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    compression: str | None = "zstd",
+    precision: str = "mixed",
+) -> pathlib.Path:
     """Write `trace` as an MCAP log at `path` and return the path.
 
     rate_hz: logging rate (Hz) of /joint_state and /tool. None = every sample of the trace.
@@ -80,31 +85,50 @@ def write(trace: Trace, path, *, rate_hz: Optional[float] = None,
         raise LogError(f"cannot write log {str(target)!r}: {exc}") from None
     robot = fg.robot_of(trace)
     urdf = robot.urdf.encode()
-    run = {"rrnn_version": _core.__version__, "log_format": LOG_FORMAT, "method": trace.method,
-           "orders": trace.orders, "dt": trace.dt,
-           "top_derivative_order": int(trace.derivatives.shape[0] - 1),
-           "bound_order": int(len(trace.lower) - 1), "n_joints": int(trace.q.shape[1]),
-           "joint_names": robot.joint_names, "link_names": robot.link_names,
-           "base_link": robot.base_link, "tip_link": robot.tip_link,
-           "has_scenario": trace.scenario is not None,
-           "rate_hz": rate_hz, "sample_stride": stride, "precision": precision,
-           "sample_period_s": stride * fg.sample_period(trace),
-           "urdf_sha256": hashlib.sha256(urdf).hexdigest()}
+    run = {
+        "rrnn_version": _core.__version__,
+        "log_format": LOG_FORMAT,
+        "method": trace.method,
+        "orders": trace.orders,
+        "dt": trace.dt,
+        "top_derivative_order": int(trace.derivatives.shape[0] - 1),
+        "bound_order": int(len(trace.lower) - 1),
+        "n_joints": int(trace.q.shape[1]),
+        "joint_names": robot.joint_names,
+        "link_names": robot.link_names,
+        "base_link": robot.base_link,
+        "tip_link": robot.tip_link,
+        "has_scenario": trace.scenario is not None,
+        "rate_hz": rate_hz,
+        "sample_stride": stride,
+        "precision": precision,
+        "sample_period_s": stride * fg.sample_period(trace),
+        "urdf_sha256": hashlib.sha256(urdf).hexdigest(),
+    }
 
     with files.atomic_output(target, "log") as stream:
         context = foxglove.Context()  # a private context: no other sink sees these channels
         # 16 MB chunks (uncompressed): the 40 s square's log is 9.91 MB against 9.98 MB with 4
         # MB and 10.19 MB with 1 MB chunks, and a seek in Foxglove still decompresses one chunk.
         # zstd at its default level 3: level 5 saves 2 % more but costs 0.2 s of a 0.8 s run.
-        options = MCAPWriteOptions(compression=codecs[compression], profile="",
-                                   chunk_size=CHUNK_SIZE, compression_threads=0)
+        options = MCAPWriteOptions(
+            compression=codecs[compression],
+            profile="",
+            chunk_size=CHUNK_SIZE,
+            compression_threads=0,
+        )
         with foxglove.open_mcap(stream, context=context, writer_options=options) as writer:
             if trace.scenario is not None:
                 writer.write_metadata(SCENARIO_METADATA, _json_values(trace.scenario.to_dict()))
             writer.write_metadata(RUN_METADATA, _json_values(run))
             # Times 0 keep the file a function of the trace alone (no wall clock).
-            writer.attach(log_time=0, create_time=0, name=URDF_ATTACHMENT,
-                          media_type="application/xml", data=urdf)
+            writer.attach(
+                log_time=0,
+                create_time=0,
+                name=URDF_ATTACHMENT,
+                media_type="application/xml",
+                data=urdf,
+            )
             publish(all_streams, fg.open_channels(all_streams, context), progress)
     if progress is not None:
         progress(1.0)
@@ -126,4 +150,3 @@ def publish(all_streams: list, channels: list, progress=None) -> None:
 def _json_values(d: dict) -> dict:
     """MCAP metadata values are strings: each one is JSON text."""
     return {k: json.dumps(_json_safe(v), allow_nan=False) for k, v in d.items()}
-
