@@ -39,11 +39,16 @@ set(target "${CMAKE_MATCH_1}")
 
 file(REMOVE_RECURSE "${WORK_DIR}")
 run(${CMAKE_COMMAND} --install "${RRNN_BUILD_DIR}" --prefix "${WORK_DIR}/prefix")
-# The project: the executable the README's lines name, then the README's lines verbatim.
+# The project: the README's block verbatim when it is a whole CMakeLists.txt (it declares the
+# project and the executable), else the executable its lines name, then its lines verbatim.
 file(WRITE "${WORK_DIR}/src/main.cpp" "${snippet}\n")
-file(WRITE "${WORK_DIR}/src/CMakeLists.txt"
-     "cmake_minimum_required(VERSION 3.20)\nproject(${target} LANGUAGES CXX)\n"
-     "add_executable(${target} main.cpp)\n${lines}\n")
+if(lines MATCHES "add_executable\\(" AND lines MATCHES "project\\(")
+  file(WRITE "${WORK_DIR}/src/CMakeLists.txt" "${lines}\n")
+else()
+  file(WRITE "${WORK_DIR}/src/CMakeLists.txt"
+       "cmake_minimum_required(VERSION 3.20)\nproject(${target} LANGUAGES CXX)\n"
+       "add_executable(${target} main.cpp)\n${lines}\n")
+endif()
 run(${CMAKE_COMMAND} -S "${WORK_DIR}/src" -B "${WORK_DIR}/build" -G "${GENERATOR}"
     "-DCMAKE_CXX_COMPILER=${CXX}" -DCMAKE_BUILD_TYPE=Release
     "-DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix")
