@@ -13,39 +13,44 @@ void bind_governor(py::module_& m) {
   py::class_<Governor>(m, "Governor",
                        "A path re-timed so that its joint reference needs at most share * b_k "
                        "of every bound, stopping exactly at each rest point (docs/method.md §12).")
-      .def(py::init([](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
-                       const Limits& limits, int orders, double dt, double share, double min_box,
-                       int check_samples, double ik_gain, bool viable, double max_speed,
-                       double min_singular_value, double max_ik_error, double max_plan_ratio,
-                       double max_plan_extra) {
-             GovernorConfig c;
-             c.share = share;
-             c.min_box = min_box;
-             c.check_samples = check_samples;
-             c.ik_gain = ik_gain;
-             c.viable = viable;
-             c.max_speed = max_speed;
-             c.min_singular_value = min_singular_value;
-             c.max_ik_error = max_ik_error;
-             c.max_plan_ratio = max_plan_ratio;
-             c.max_plan_extra = max_plan_extra;
-             // rrnn.Robot wraps the compiled robot as `_core`; either will do.
-             const auto model =
-                 shared_model_of(py::hasattr(robot, "_core") ? robot.attr("_core") : robot);
-             py::gil_scoped_release release;  // planning profiles the whole path
-             return new Governor(*model, path, q0, limits, orders, dt, c);
-           }),
-           py::arg("robot"), py::arg("path"), py::arg("q0"), py::arg("limits"), py::arg("orders"),
-           py::arg("dt"), py::arg("share") = GovernorConfig{}.share,
-           py::arg("min_box") = GovernorConfig{}.min_box,
-           py::arg("check_samples") = GovernorConfig{}.check_samples,
-           py::arg("ik_gain") = GovernorConfig{}.ik_gain,
-           py::arg("viable") = GovernorConfig{}.viable,
-           py::arg("max_speed") = GovernorConfig{}.max_speed,
-           py::arg("min_singular_value") = GovernorConfig{}.min_singular_value,
-           py::arg("max_ik_error") = GovernorConfig{}.max_ik_error,
-           py::arg("max_plan_ratio") = GovernorConfig{}.max_plan_ratio,
-           py::arg("max_plan_extra") = GovernorConfig{}.max_plan_extra)
+      .def(
+          py::init([](const py::object& robot, const Path& path, const Eigen::VectorXd& q0,
+                      const Limits& limits, int orders, double dt, double share, double min_box,
+                      int check_samples, double ik_gain, bool viable, double max_speed,
+                      double min_singular_value, double max_ik_error, double max_plan_ratio,
+                      double max_plan_extra, double null_gain, const Eigen::VectorXd& null_target) {
+            GovernorConfig c;
+            c.share = share;
+            c.min_box = min_box;
+            c.check_samples = check_samples;
+            c.ik_gain = ik_gain;
+            c.viable = viable;
+            c.max_speed = max_speed;
+            c.min_singular_value = min_singular_value;
+            c.max_ik_error = max_ik_error;
+            c.max_plan_ratio = max_plan_ratio;
+            c.max_plan_extra = max_plan_extra;
+            c.null_gain = null_gain;
+            c.null_target = null_target;
+            // rrnn.Robot wraps the compiled robot as `_core`; either will do.
+            const auto model =
+                shared_model_of(py::hasattr(robot, "_core") ? robot.attr("_core") : robot);
+            py::gil_scoped_release release;  // planning profiles the whole path
+            return new Governor(*model, path, q0, limits, orders, dt, c);
+          }),
+          py::arg("robot"), py::arg("path"), py::arg("q0"), py::arg("limits"), py::arg("orders"),
+          py::arg("dt"), py::arg("share") = GovernorConfig{}.share,
+          py::arg("min_box") = GovernorConfig{}.min_box,
+          py::arg("check_samples") = GovernorConfig{}.check_samples,
+          py::arg("ik_gain") = GovernorConfig{}.ik_gain,
+          py::arg("viable") = GovernorConfig{}.viable,
+          py::arg("max_speed") = GovernorConfig{}.max_speed,
+          py::arg("min_singular_value") = GovernorConfig{}.min_singular_value,
+          py::arg("max_ik_error") = GovernorConfig{}.max_ik_error,
+          py::arg("max_plan_ratio") = GovernorConfig{}.max_plan_ratio,
+          py::arg("max_plan_extra") = GovernorConfig{}.max_plan_extra,
+          py::arg("null_gain") = GovernorConfig{}.null_gain,
+          py::arg("null_target") = Eigen::VectorXd())
       .def_property_readonly("identity", &Governor::identity)
       .def_property_readonly("end_time", &Governor::end_time)
       .def_property_readonly("end_lag", &Governor::end_lag)

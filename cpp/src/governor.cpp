@@ -138,8 +138,8 @@ std::string GovernorConfig::to_string() const {
   std::ostringstream out;
   out << "GovernorConfig(share=" << fmt(share) << ", min_box=" << fmt(min_box)
       << " s, check_samples=" << check_samples << ", ik_gain=" << fmt(ik_gain)
-      << " 1/s, viable=" << (viable ? "true" : "false") << ", max_speed=" << fmt(max_speed)
-      << ", min_singular_value=" << fmt(min_singular_value)
+      << " 1/s, null_gain=" << fmt(null_gain) << " 1/s, viable=" << (viable ? "true" : "false")
+      << ", max_speed=" << fmt(max_speed) << ", min_singular_value=" << fmt(min_singular_value)
       << " m, max_ik_error=" << fmt(max_ik_error) << " m, max_plan_ratio=" << fmt(max_plan_ratio)
       << ", max_plan_extra=" << fmt(max_plan_extra) << " s)";
   return out.str();
@@ -464,6 +464,9 @@ Governor::Governor(const RobotModel& model, const Path& path, const Eigen::Vecto
   if (!(std::isfinite(config.ik_gain) && config.ik_gain >= 0)) {
     throw Error("governor: ik_gain must be finite and >= 0 1/s, got " + fmt(config.ik_gain));
   }
+  if (!(std::isfinite(config.null_gain) && config.null_gain >= 0)) {
+    throw Error("governor: null_gain must be finite and >= 0 1/s, got " + fmt(config.null_gain));
+  }
   if (!(std::isfinite(config.min_singular_value) && config.min_singular_value > 0)) {
     throw Error("governor: min_singular_value must be finite and > 0 m, got " +
                 fmt(config.min_singular_value));
@@ -501,6 +504,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   ik.orders = N;
   ik.dt = dt_;
   ik.task_gain = config_.ik_gain;
+  ik.null_gain = config_.null_gain;
+  ik.null_target = config_.null_target;
   IkReference reference(model, ik);
   reference.reset(q0);
   const double T = path_.duration();

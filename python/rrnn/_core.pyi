@@ -369,6 +369,8 @@ class Governor:
         max_ik_error: float = ...,
         max_plan_ratio: float = ...,
         max_plan_extra: float = ...,
+        null_gain: float = ...,
+        null_target: ArrayLike = ...,
     ) -> None: ...
     # robot: rrnn.Robot; q0 (n,) rad; limits of orders 0..orders; dt s; min_box s; ik_gain 1/s;
     # viable: keep the reference inside the strict filter's viable sets; max_speed: ṡ at most

@@ -436,6 +436,9 @@ class Scenario:
         rrnn_config = isinstance(config, _core.Rrnn)
         orders = config.orders if rrnn_config else self.orders
         ik_gain = config.ik_gain if rrnn_config else _RRNN.ik_gain
+        # The plan is made for the reference the controller runs, null-space centring included.
+        if rrnn_config:
+            settings.update(null_gain=config.null_gain, null_target=config.null_target)
         try:
             return _core.Governor(
                 self.robot._core, path, q0, limits, orders, self.dt, ik_gain=ik_gain, **settings

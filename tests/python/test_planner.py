@@ -220,3 +220,21 @@ def test_a_path_nearer_a_singularity_than_the_floor_is_refused():
 def test_the_refusal_settings_are_range_checked(name, value):
     with pytest.raises(rrnn.RrnnError, match=name):
         governor("circle", **{name: value})
+
+
+def test_the_plan_is_made_for_the_reference_the_controller_runs():
+    """|θ| ≤ 1.25 rad on the circle with the reference's null-space centring on (null_gain,
+    centred on the middle of the joint limits): the centring bends the elbow into its bound.
+    The governor now profiles that same reference and refuses the run; it used to plan the
+    null_gain = 0 slowdown for a reference the controller did not run. Without the governor the
+    controller's own reference does cross the bound: the filter has to act."""
+    bounds = paper_bounds(1.25)
+    plain = Scenario.preset("circle", bounds=bounds).build().governor
+    assert plain is not None and plain.end_lag > 0  # planned, slowed near the bound
+    centred = Scenario.preset("circle", bounds=bounds, controller={"null_gain": 0.05})
+    with pytest.raises(rrnn.RrnnError, match=r"joint 4 .* angle bound -1.25 rad"):
+        centred.build()
+    m = rrnn.simulate(centred.replace(governor=False)).metrics
+    assert m["filter_active_steps"] > 0
+    for k, r in ratios(m).items():
+        assert r <= 1 + TOLERANCE, (k, r)

@@ -26,6 +26,11 @@ struct GovernorConfig {
   int check_samples = 400;
   /// K_r (1/s) of the IK that profiles the path (that of the controller's joint reference).
   double ik_gain = 1.0;
+  /// k_null (1/s) and q_c (rad or m; empty: the middle of the joint limits) of the controller's
+  /// null-space centring (IkReferenceConfig), so that the plan is made for the very reference
+  /// the controller runs. 0: off.
+  double null_gain = 0.0;
+  Eigen::VectorXd null_target;
   /// Keep every joint's reference state (derivatives scaled by 1.02) inside the strict filter's
   /// viable sets (viability_table of the same bounds, N and dt), so that the filter stays idle
   /// while the cascade tracks: the sets are an inner approximation, smaller than the bound box.
