@@ -90,6 +90,9 @@ const char* position_unit(const RobotModel& model, int j) {
   return "rad";
 }
 
+/// Bytes the profile of a path (every step, orders 0..N, every joint) may hold.
+constexpr double kMaxProfileBytes = 4e9;
+
 /// Margin of the viability check: the reference's derivatives, scaled up by this, must still
 /// lie in a viable set, so that the tracking state (within ~1e-9 of it) leaves the filter idle.
 constexpr double kViableMargin = 1.02;
@@ -509,7 +512,18 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   IkReference reference(model, ik);
   reference.reset(q0);
   const double T = path_.duration();
-  prof.samples = static_cast<long>(std::floor(T / dt_ + 1e-9)) + 1;
+  // The profile holds (N + 1) n doubles per step of the path: refuse before allocating a table
+  // that cannot fit (a path of 1e12 s at 1 ms asked for 4e17 bytes and died in bad_alloc).
+  const double samples = std::floor(T / dt_ + 1e-9) + 1;
+  const double bytes = samples * static_cast<double>(prof.stride()) * sizeof(double);
+  if (!(bytes <= kMaxProfileBytes)) {
+    throw Error("governor: profiling the path's " + fmt(T) + " s at dt = " + fmt(dt_) +
+                    " s needs " + fmt(samples) + " samples (" + fmt(bytes / 1e9) +
+                    " GB), more than the " + fmt(kMaxProfileBytes / 1e9) +
+                    " GB the profile may hold: give a shorter duration or a larger dt",
+                "duration");
+  }
+  prof.samples = static_cast<long>(samples);
   prof.values.resize(static_cast<std::size_t>(prof.samples) * prof.stride());
   Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(N, n);
   // One line that says where on the path and why: the run is refused before it starts.

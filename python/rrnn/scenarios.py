@@ -35,6 +35,9 @@ SECONDS_PER_METRE = _core.paper.square_duration_s / (4 * _core.paper.square_side
 #: The trace keeps at most this many samples per second of simulated time (a finer dt is stepped
 #: at full rate but recorded at this rate; the metrics use every step).
 TRACE_RATE_HZ = 1000.0
+#: The most control steps a run may take (duration / dt): 1e9 steps are 11.6 days at 1 kHz; past
+#: it the step counts, the profile and the trace no longer fit in memory or in an int.
+MAX_STEPS = 1e9
 #: Times (evenly spaced over the motion, both ends included) at which the path's distance from
 #: the base is compared with the arm's reach.
 REACH_CHECK_SAMPLES = 512
@@ -346,6 +349,13 @@ class Scenario:
         path); False leaves the shares empty (a quick check of every other field)."""
         _positive(self.dt, "dt (s)", "dt")
         _positive(self.duration, "duration (s)", "duration")
+        steps = self.duration / self.dt
+        if not steps <= MAX_STEPS:
+            raise RrnnError(
+                f"duration {self.duration!r} s at dt = {self.dt!r} s is {steps:.3g} control steps, "
+                f"more than {MAX_STEPS:.0e}: give a shorter duration or a larger dt",
+                field="dt" if self.dt < 1e-6 else "duration",
+            )
         q0 = self.start()
         options = _core.SimulationOptions(**self.options)
         if "record_every" not in self.options:

@@ -92,6 +92,14 @@ TEST(GovernorRefusal, APlanPastItsCapNamesItsSlowestStretch) {
   EXPECT_EQ(refusal(square, limits, c), "");
 }
 
+TEST(GovernorRefusal, AProfileTooLargeToHoldIsRefusedBeforeItIsAllocated) {
+  const Eigen::Vector3d r0 = tip_at(theta0());
+  const Path long_line =
+      Path::line(r0, r0 + Eigen::Vector3d(0, 0.2, 0), 1e12, Timing::Smooth);  // s
+  expect_parts(refusal(long_line, circle_limits(2.0)),
+               {"profiling the path's 1000000000000 s", "GB the profile may hold"});
+}
+
 TEST(GovernorRefusal, TheSettingsAreRangeChecked) {
   for (int which = 0; which < 4; ++which) {
     GovernorConfig c;

@@ -238,3 +238,20 @@ def test_the_plan_is_made_for_the_reference_the_controller_runs():
     assert m["filter_active_steps"] > 0
     for k, r in ratios(m).items():
         assert r <= 1 + TOLERANCE, (k, r)
+
+
+@pytest.mark.parametrize(
+    "fields,field",
+    [
+        (dict(dt=1e-300), "dt"),
+        (dict(dt=1e-9), "dt"),
+        (dict(duration=1e12), "duration"),
+        (dict(duration=3e5), "duration"),
+    ],
+)
+def test_a_run_too_long_to_hold_is_refused_naming_its_field(fields, field):
+    # 1e-300 s used to fail in a pybind cast, 1e12 s in std::bad_alloc; 3e5 s at 1 ms would need
+    # a 100 GB profile for the governor.
+    with pytest.raises(rrnn.RrnnError, match="shorter duration or a larger dt") as info:
+        Scenario.preset("line", **fields).build()
+    assert info.value.field == field
