@@ -90,6 +90,13 @@ const char* position_unit(const RobotModel& model, int j) {
   return "rad";
 }
 
+/// "tool at (x, y, z) m": where the path puts the tool at path time t (s), for messages.
+std::string tool_at(const Path& path, double t) {
+  Eigen::Vector3d r, v;
+  path.sample(t, r, v);
+  return "tool at (" + fmt(r.x()) + ", " + fmt(r.y()) + ", " + fmt(r.z()) + ") m";
+}
+
 /// Bytes the profile of a path (every step, orders 0..N, every joint) may hold.
 constexpr double kMaxProfileBytes = 4e9;
 
@@ -528,11 +535,8 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
   Eigen::MatrixXd peak = Eigen::MatrixXd::Zero(N, n);
   // One line that says where on the path and why: the run is refused before it starts.
   const auto refuse = [this](double t, const std::string& why) {
-    Eigen::Vector3d r, v;
-    path_.sample(t, r, v);
-    throw Error("governor: the path cannot be followed at path time t = " + fmt(t) +
-                " s (tool at (" + fmt(r.x()) + ", " + fmt(r.y()) + ", " + fmt(r.z()) +
-                ") m): " + why);
+    throw Error("governor: the path cannot be followed at path time t = " + fmt(t) + " s (" +
+                tool_at(path_, t) + "): " + why);
   };
   Kinematics kinematics(model);
   Eigen::Vector3d tip;
@@ -846,16 +850,13 @@ void Governor::plan(const RobotModel& model, const Eigen::VectorXd& q0, const Li
         }
       }
     }
-    Eigen::Vector3d r, v;
-    path_.sample(from, r, v);
     throw Error(
         "governor: the plan would take " + fmt(end_time_) + " s, more than " +
         fmt(config_.max_plan_ratio) + " x the path's " + fmt(T) + " s (and " +
         fmt(config_.max_plan_extra) +
         " s beyond it): the path cannot be followed within the bounds at a useful speed; slowest "
         "from path time " +
-        fmt(from) + " to " + fmt(to) + " s (tool at (" + fmt(r.x()) + ", " + fmt(r.y()) + ", " +
-        fmt(r.z()) + ") m), at " + fmt(slowest) +
+        fmt(from) + " to " + fmt(to) + " s (" + tool_at(path_, from) + "), at " + fmt(slowest) +
         " x its own speed (give the path more time, or check it for a near-singular or "
         "near-bound stretch)");
   }

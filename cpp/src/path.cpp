@@ -505,11 +505,7 @@ double Path::piece_deviation(const Piece& piece, std::size_t first_corner) const
     blended_geometry(piece, lambda, 0, g);
     // The given polyline around the thinned segment λ lies on: an upper bound on the distance
     // to all of it.
-    const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
-    std::size_t a = after == geo_lambda_.begin()
-                        ? 0
-                        : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
-    a = std::clamp(a, piece.first, piece.last - 1);
+    const std::size_t a = thinned_segment(piece, lambda);
     const double from = source_lambda_[geo_source_[a]] - reach;
     const double to = source_lambda_[geo_source_[a + 1]] + reach;
     const auto lo = std::upper_bound(source_lambda_.begin(), source_lambda_.end(), from);
@@ -541,12 +537,16 @@ double Path::piece_deviation(const Piece& piece, std::size_t first_corner) const
   return worst;
 }
 
+std::size_t Path::thinned_segment(const Piece& piece, double lambda) const noexcept {
+  const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
+  const std::size_t a =
+      after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
+  return std::clamp(a, piece.first, piece.last - 1);
+}
+
 void Path::blended_geometry(const Piece& piece, double lambda, int order,
                             Eigen::Vector3d* g) const noexcept {
-  const auto after = std::upper_bound(geo_lambda_.begin(), geo_lambda_.end(), lambda);
-  std::size_t a =
-      after == geo_lambda_.begin() ? 0 : static_cast<std::size_t>(after - geo_lambda_.begin()) - 1;
-  a = std::clamp(a, piece.first, piece.last - 1);
+  const std::size_t a = thinned_segment(piece, lambda);
   g[0] = geo_points_[a] + geo_direction_[a] * (lambda - geo_lambda_[a]);
   if (order >= 1) g[1] = geo_direction_[a];
   for (int l = 2; l <= order; ++l) g[l].setZero();

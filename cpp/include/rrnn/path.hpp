@@ -151,6 +151,9 @@ class Path {
   };
 
   Path(PathKind kind, Timing timing, double duration_s);
+  /// The segment of the thinned polyline that λ (m) lies on, within `piece` (one that starts at
+  /// λ owns it).
+  std::size_t thinned_segment(const Piece& piece, double lambda) const noexcept;
   /// Arc-length derivatives d^l p / dλ^l, l = 0..order, of the rounded polyline at λ (m) in
   /// piece `piece`, into g[l].
   void blended_geometry(const Piece& piece, double lambda, int order,
